@@ -1,0 +1,82 @@
+"""exodyn: the plant model of an underactuated hydraulic stance-leg exoskeleton.
+
+A 3-DOF stance leg (passive ankle, hydraulic knee and hip) loaded from a URDF into Pinocchio,
+projected into the constrained 2-DOF Cartesian form of Eq. (7) with the wearer holding the back
+posture, driven by two valve-controlled cylinders, coupled to the wearer by a spring interface.
+"""
+
+from __future__ import annotations
+
+import pinocchio as _pinocchio  # noqa: F401  (loads libpinocchio before the native extension)
+
+from .errors import (
+    BackendUnavailableError,
+    ExodynError,
+    KinematicsError,
+    ModelError,
+    NonFiniteError,
+    ParameterError,
+    ShapeError,
+    SimulationError,
+)
+from .hydraulics import (
+    Cylinder,
+    CylinderMount,
+    HydraulicParams,
+    load_hydraulic_params,
+    orifice_flows,
+    signed_root,
+)
+from .interface import InterfaceParams, interaction_force, load_interface_params
+from .leg import (
+    CartesianDynamics,
+    ConstrainedDynamics,
+    LegParams,
+    StanceLeg,
+    default_urdf_path,
+    load_leg,
+    load_leg_params,
+)
+from .plant import STATE_NAMES, STATE_SIZE, Plant, PlantOutputs
+from .trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
+
+try:
+    from importlib.metadata import version as _version
+
+    __version__ = _version("exodyn")
+except Exception:  # pragma: no cover - running from a checkout without install
+    __version__ = "0.1.0"
+
+__all__ = [
+    "BackendUnavailableError",
+    "CartesianDynamics",
+    "ConstrainedDynamics",
+    "Cylinder",
+    "CylinderMount",
+    "ExodynError",
+    "HydraulicParams",
+    "InterfaceParams",
+    "KinematicsError",
+    "LegParams",
+    "ModelError",
+    "NonFiniteError",
+    "ParameterError",
+    "Plant",
+    "PlantOutputs",
+    "STATE_NAMES",
+    "STATE_SIZE",
+    "SampledTrajectory",
+    "ShapeError",
+    "SimulationError",
+    "SinusoidTrajectory",
+    "StanceLeg",
+    "Trajectory",
+    "default_urdf_path",
+    "interaction_force",
+    "load_hydraulic_params",
+    "load_interface_params",
+    "load_leg",
+    "load_leg_params",
+    "orifice_flows",
+    "signed_root",
+]

@@ -1,0 +1,229 @@
+"""The plant: constrained stance leg + two valve-controlled cylinders + interface (Eq. 1, 7, 11-12).
+
+State vector (Eq. 11, 10 entries, SI units):
+
+====  =================  ======================================================
+idx   symbol             meaning
+====  =================  ======================================================
+0-1   x_1a               integral of F_hm,xy (N s)
+2-3   x_2a = x_ea        back contact position [x_ex, x_ey] (m)
+4-5   x_3a = dx_ea/dt    back contact velocity (m/s)
+6-7   x_4a = P1          cap-side pressures [knee, hip] (Pa)
+8-9   x_5a = P2          rod-side pressures [knee, hip] (Pa)
+====  =================  ======================================================
+
+The back posture x_ez(t) is not a state: the wearer holds it on its prescribed trajectory
+(Eq. 5) with the torque tau_ez of Eq. (7), an output of the plant.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from .checks import as_vector
+from .errors import ParameterError, SimulationError
+from .hydraulics import Cylinder, HydraulicParams
+from .interface import InterfaceParams
+from .leg import StanceLeg
+from .trajectory import Trajectory
+
+__all__ = ["Plant", "PlantOutputs", "STATE_SIZE", "STATE_NAMES", "STATE_SLICES"]
+
+STATE_SIZE = 10
+STATE_SLICES = {
+    "x1a": slice(0, 2),
+    "x_ea": slice(2, 4),
+    "dx_ea": slice(4, 6),
+    "P1": slice(6, 8),
+    "P2": slice(8, 10),
+}
+STATE_NAMES = (
+    "int_F_x",
+    "int_F_y",
+    "x_ex",
+    "x_ey",
+    "dx_ex",
+    "dx_ey",
+    "P1_knee",
+    "P1_hip",
+    "P2_knee",
+    "P2_hip",
+)
+
+
+class PlantOutputs(NamedTuple):
+    """Everything a sensor or a logger sees at one instant."""
+
+    x_e: np.ndarray  # (3,) back pose
+    dx_e: np.ndarray  # (3,)
+    q: np.ndarray  # (3,)
+    dq: np.ndarray  # (3,)
+    x_h: np.ndarray  # (2,)
+    dx_h: np.ndarray  # (2,)
+    force_xy: np.ndarray  # (2,) F_hm,xy
+    tau_ez: float  # wearer torque, N m
+    p1: np.ndarray  # (2,)
+    p2: np.ndarray  # (2,)
+    cylinder_force: np.ndarray  # (2,) F_L
+    piston_position: np.ndarray  # (2,) x_L
+    ddx_ez: float
+
+
+class Plant:
+    """Time derivative of the plant state from time, state and valve commands (Eq. 1, 7, 12)."""
+
+    def __init__(
+        self,
+        leg: StanceLeg,
+        hydraulics: HydraulicParams,
+        interface: InterfaceParams,
+        human: Trajectory,
+        posture: Trajectory,
+    ) -> None:
+        if human.dim != 2:
+            raise ParameterError(f"human trajectory must be 2-dimensional (x, y), got {human.dim}")
+        if posture.dim != 1:
+            raise ParameterError(f"posture trajectory must be 1-dimensional, got {posture.dim}")
+        self.leg = leg
+        self.hydraulics = hydraulics
+        self.interface = interface
+        self.human = human
+        self.posture = posture
+        self.cylinders = (
+            Cylinder(hydraulics.knee, hydraulics, "knee"),
+            Cylinder(hydraulics.hip, hydraulics, "hip"),
+        )
+        self._K = np.asarray(interface.stiffness, dtype=float)
+        self._Bhm = np.asarray(interface.damping, dtype=float)
+
+    # ------------------------------------------------------------------ core
+    def _evaluate(self, t: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, PlantOutputs]:
+        leg = self.leg
+        xz, dxz, ddxz = self.posture.evaluate(t)
+        xh, dxh, _ = self.human.evaluate(t)
+        x_e = np.array([x[2], x[3], xz[0]])
+        dx_e = np.array([x[4], x[5], dxz[0]])
+        q = leg._ik(x_e)
+        J = leg.jacobian(q)
+        dq = np.linalg.solve(J, dx_e)
+        F = self._K * (xh - x_e[:2]) + self._Bhm * (dxh - dx_e[:2])
+        dstate = np.empty(STATE_SIZE)
+        tau = np.empty(2)
+        FL = np.empty(2)
+        xL = np.empty(2)
+        for i, cyl in enumerate(self.cylinders):
+            qi, dqi = q[i + 1], dq[i + 1]
+            arm = cyl.moment_arm(qi)
+            xl = cyl.length(qi) - cyl.l_retracted
+            dxl = arm * dqi
+            p1, p2 = x[6 + i], x[8 + i]
+            dp1, dp2 = cyl.pressure_rates(xl, dxl, p1, p2, float(u[i]))
+            dstate[6 + i] = dp1
+            dstate[8 + i] = dp2
+            FL[i] = cyl.A1 * p1 - cyl.A2 * p2
+            tau[i] = FL[i] * arm
+            xL[i] = xl
+        ddx_ea, tau_ez = leg._constrained_acc(q, dq, tau, F, float(ddxz[0]))
+        dstate[0:2] = F
+        dstate[2:4] = x[4:6]
+        dstate[4:6] = ddx_ea
+        out = PlantOutputs(
+            x_e,
+            dx_e,
+            q,
+            dq,
+            xh,
+            dxh,
+            F,
+            tau_ez,
+            x[6:8].copy(),
+            x[8:10].copy(),
+            FL,
+            xL,
+            float(ddxz[0]),
+        )
+        return dstate, out
+
+    def derivatives(self, t: float, state: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """d(state)/dt at time t (s) for valve commands u = [u_knee, u_hip] (V); see module doc."""
+        state = as_vector(state, STATE_SIZE, "state")
+        u = as_vector(u, 2, "u")
+        return self._evaluate(float(t), state, u)[0]
+
+    def outputs(self, t: float, state: np.ndarray, u: np.ndarray | None = None) -> PlantOutputs:
+        """Measured and logged quantities at (t, state); tau_ez depends on the valve commands only
+        through the pressures, so ``u`` defaults to closed valves."""
+        state = as_vector(state, STATE_SIZE, "state")
+        u = np.zeros(2) if u is None else as_vector(u, 2, "u")
+        return self._evaluate(float(t), state, u)[1]
+
+    # ------------------------------------------------------------------ set-up and checks
+    def initial_state(self, t0: float = 0.0, rod_pressure: float | None = None) -> np.ndarray:
+        """State at rest at x_e(t0) = [x_h(t0), x_ezd(t0)] with zero interaction force, chamber
+        pressures at static equilibrium: P2 = Ps/2, P1 from the required cylinder force
+        (DESIGN section 6). The cylinder torques make ddx_ea = 0 at t0."""
+        hp = self.hydraulics
+        p2 = hp.supply_pressure / 2.0 if rod_pressure is None else float(rod_pressure)
+        xh, _, _ = self.human.evaluate(t0)
+        xz, _, ddxz = self.posture.evaluate(t0)
+        x_e = np.array([xh[0], xh[1], xz[0]])
+        q = self.leg.inverse_kinematics(x_e)
+        cd = self.leg._constrained(q, np.zeros(3))
+        M = cd.cart.M_x
+        # B_ea tau = G_ea + M_az ddx_ez (at rest, F = 0, ddx_ea = 0), Eq. (7)
+        tau = np.linalg.solve(cd.B_ea, cd.G_ea + M[:2, 2] * ddxz[0])
+        x = np.zeros(STATE_SIZE)
+        x[2:4] = x_e[:2]
+        for i, cyl in enumerate(self.cylinders):
+            arm = cyl.moment_arm(q[i + 1])
+            F = tau[i] / arm
+            p1 = (F + cyl.A2 * p2) / cyl.A1
+            if not (hp.tank_pressure <= p1 <= hp.supply_pressure):
+                raise ParameterError(
+                    f"initial {cyl.name} cap pressure P1 = {p1:.6g} Pa for a holding force of "
+                    f"{F:.6g} N is outside [{hp.tank_pressure:g}, {hp.supply_pressure:g}] Pa"
+                )
+            x[6 + i] = p1
+            x[8 + i] = p2
+        self.check_state(t0, x)
+        return x
+
+    def check_state(self, t: float, state: np.ndarray, pressure_margin: float = 1.0e6) -> None:
+        """Raise :class:`SimulationError` naming the time and the signal if the state is not
+        physical: NaN/inf, a piston outside its stroke, a pressure outside [0, Ps + margin]."""
+        names = STATE_NAMES
+        bad = ~np.isfinite(state)
+        if np.any(bad):
+            which = [names[i] for i in np.flatnonzero(bad)]
+            raise SimulationError(f"t = {t:.6f} s: non-finite state {which}")
+        hp = self.hydraulics
+        hi = hp.supply_pressure + pressure_margin
+        for k in range(6, 10):
+            if not (0.0 <= state[k] <= hi):
+                raise SimulationError(
+                    f"t = {t:.6f} s: pressure {names[k]} = {state[k]:.6g} Pa outside [0, {hi:.6g}] Pa"
+                )
+        xz, _, _ = self.posture.evaluate(t)
+        try:
+            q = self.leg._ik(np.array([state[2], state[3], xz[0]]))
+        except Exception as exc:
+            raise SimulationError(f"t = {t:.6f} s: back pose left the workspace: {exc}") from exc
+        for i, cyl in enumerate(self.cylinders):
+            xl = cyl.piston_position(q[i + 1])
+            if not (0.0 <= xl <= hp.stroke):
+                raise SimulationError(
+                    f"t = {t:.6f} s: {cyl.name} piston at x_L = {xl:.6g} m is past its end stop "
+                    f"(stroke [0, {hp.stroke:g}] m)"
+                )
+
+    @staticmethod
+    def fluid_energy(p: float, v: float, p0: float, v0: float, bulk_modulus: float) -> float:
+        """Compression energy of a closed chamber taken from (p0, v0) to volume v, J.
+
+        With dP = -beta_e dV / V, P(V) = p0 - beta_e ln(V/v0); E = -int_{v0}^{v} P dV
+        = -p0 (v - v0) + beta_e (v ln(v/v0) - v + v0).
+        """
+        return -p0 * (v - v0) + bulk_modulus * (v * math.log(v / v0) - v + v0)
