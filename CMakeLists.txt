@@ -4,3 +4,109 @@ project(exodyn LANGUAGES CXX)
 # Package data: the leg models in urdf/ are installed inside the exodyn package so that a
 # non-editable install finds them (exodyn/_data/urdf).
 install(DIRECTORY urdf/ DESTINATION exodyn/_data/urdf FILES_MATCHING PATTERN "*.urdf")
+
+# ---------------------------------------------------------------------------------------------
+# Native backend: nanobind extension exodyn._native, linked against Pinocchio's C++ library
+# from the `pin` wheel (a cmeel wheel: everything lives under site-packages/cmeel.prefix).
+# See docs/native_build.md.
+# ---------------------------------------------------------------------------------------------
+option(EXODYN_BUILD_NATIVE "Build the nanobind/Pinocchio extension exodyn._native" ON)
+if(NOT EXODYN_BUILD_NATIVE)
+  message(STATUS "exodyn: EXODYN_BUILD_NATIVE=OFF, skipping exodyn._native")
+  return()
+endif()
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# scikit-build-core passes Python_EXECUTABLE (the build environment's interpreter).
+find_package(Python 3.11 REQUIRED COMPONENTS Interpreter Development.Module)
+
+# --- nanobind (pip package `nanobind`) -------------------------------------------------------
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+  OUTPUT_VARIABLE _exodyn_nanobind_dir
+  OUTPUT_STRIP_TRAILING_WHITESPACE
+  RESULT_VARIABLE _exodyn_nanobind_rc
+  ERROR_QUIET)
+if(NOT _exodyn_nanobind_rc EQUAL 0 OR NOT EXISTS "${_exodyn_nanobind_dir}")
+  message(FATAL_ERROR
+    "exodyn: nanobind not found: '${Python_EXECUTABLE} -m nanobind --cmake_dir' failed. "
+    "Install the build requirement `nanobind` (listed in pyproject.toml [build-system] "
+    "requires), or build with build isolation.")
+endif()
+find_package(nanobind CONFIG REQUIRED PATHS "${_exodyn_nanobind_dir}" NO_DEFAULT_PATH)
+
+# --- Pinocchio (pip package `pin`, cmeel prefix) ---------------------------------------------
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -m cmeel cmake
+  OUTPUT_VARIABLE _exodyn_cmeel_prefix
+  OUTPUT_STRIP_TRAILING_WHITESPACE
+  RESULT_VARIABLE _exodyn_cmeel_rc
+  ERROR_QUIET)
+if(NOT _exodyn_cmeel_rc EQUAL 0 OR _exodyn_cmeel_prefix STREQUAL "")
+  message(FATAL_ERROR
+    "exodyn: '${Python_EXECUTABLE} -m cmeel cmake' failed: the `cmeel` package (pulled in "
+    "by `pin==4.1.0`) is missing from the build environment. Install the build requirements "
+    "listed in pyproject.toml [build-system] requires: pin==4.1.0, cmeel-eigen, "
+    "cmeel-urdfdom-headers, nanobind, scikit-build-core.")
+endif()
+# `python -m cmeel cmake` may print several prefixes separated by the path separator.
+string(REPLACE ":" ";" _exodyn_cmeel_prefix "${_exodyn_cmeel_prefix}")
+message(STATUS "exodyn: cmeel prefix: ${_exodyn_cmeel_prefix}")
+
+# A reused build directory (editable/dev builds) may hold *_DIR cache entries that point into a
+# build environment that no longer exists; drop those so find_package searches again.
+foreach(_pkg pinocchio Eigen3 urdfdom_headers urdfdom console_bridge tinyxml2 Boost coal
+             assimp octomap qhull)
+  if(DEFINED CACHE{${_pkg}_DIR} AND NOT EXISTS "${${_pkg}_DIR}")
+    unset(${_pkg}_DIR CACHE)
+  endif()
+endforeach()
+
+list(PREPEND CMAKE_PREFIX_PATH ${_exodyn_cmeel_prefix})
+set(Boost_NO_WARN_NEW_VERSIONS ON)  # CMake 3.25 does not know Boost 1.90: harmless warning
+
+# Check the two build requirements that `pin` does not pull in before pinocchio's config asks
+# for them, so that the error names the missing pip package.
+find_package(Eigen3 CONFIG QUIET)
+if(NOT Eigen3_FOUND)
+  message(FATAL_ERROR
+    "exodyn: Eigen3 CMake config not found under the cmeel prefix (${_exodyn_cmeel_prefix}). "
+    "Install the pip package `cmeel-eigen` (a [build-system] requirement of exodyn).")
+endif()
+find_package(urdfdom_headers CONFIG QUIET)
+if(NOT urdfdom_headers_FOUND)
+  message(FATAL_ERROR
+    "exodyn: urdfdom_headers CMake config not found under the cmeel prefix "
+    "(${_exodyn_cmeel_prefix}). Install the pip package `cmeel-urdfdom-headers` "
+    "(a [build-system] requirement of exodyn).")
+endif()
+
+# Not QUIET: on failure CMake prints which dependency of pinocchioConfig.cmake is missing.
+find_package(pinocchio 4.1.0 EXACT CONFIG)
+if(NOT pinocchio_FOUND)
+  message(FATAL_ERROR
+    "exodyn: Pinocchio 4.1.0 CMake config (pinocchioConfig.cmake) not found or unusable under "
+    "the cmeel prefix (${_exodyn_cmeel_prefix}). The build needs the pip packages "
+    "pin==4.1.0 (exactly this version), cmeel-eigen and cmeel-urdfdom-headers, plus a C++17 "
+    "compiler with OpenMP. See the CMake warning above for the underlying cause.")
+endif()
+message(STATUS "exodyn: Pinocchio ${pinocchio_VERSION} from ${pinocchio_DIR}")
+
+# --- the extension ---------------------------------------------------------------------------
+# NOMINSIZE: nanobind defaults to -Os for the module; the Pinocchio numerics want -O3.
+nanobind_add_module(_native NB_STATIC NOMINSIZE
+  native/exodyn_native.cpp)
+target_link_libraries(_native PRIVATE pinocchio::pinocchio_default pinocchio::pinocchio_parsers)
+target_compile_definitions(_native PRIVATE
+  EXODYN_PINOCCHIO_CMAKE_VERSION="${pinocchio_VERSION}")
+# Installed as site-packages/exodyn/_native*.so; the pin wheel's libraries live in
+# site-packages/cmeel.prefix/lib.
+set_target_properties(_native PROPERTIES
+  INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib")
+install(TARGETS _native LIBRARY DESTINATION exodyn)
