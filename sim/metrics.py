@@ -77,8 +77,8 @@ def _time(t: object, name: str = "t") -> np.ndarray:
     if np.any(steps <= 0.0):
         k = int(np.argmax(steps <= 0.0))
         raise ParameterError(
-            f"{name} must be strictly increasing, but {name}[{k + 1}] = {arr[k + 1]!r} s "
-            f"follows {name}[{k}] = {arr[k]!r} s"
+            f"{name} must be strictly increasing, but {name}[{k + 1}] = {float(arr[k + 1])!r} s "
+            f"follows {name}[{k}] = {float(arr[k])!r} s"
         )
     return arr
 
@@ -89,7 +89,7 @@ def _check_finite(arr: np.ndarray, name: str) -> None:
     if np.any(bad):
         index = tuple(int(i) for i in np.argwhere(bad)[0])
         raise NonFiniteError(
-            f"{name} must be finite, but {name}[{', '.join(map(str, index))}] = {arr[index]!r} "
+            f"{name} must be finite, but {name}[{', '.join(map(str, index))}] = {float(arr[index])!r} "
             f"({int(bad.sum())} non-finite value(s) in all)"
         )
 
