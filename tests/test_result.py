@@ -1,0 +1,410 @@
+"""Tests of sim.result (save/load, CSV, validation) and sim.plotting."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+import numpy as np
+import pytest
+from matplotlib.figure import Figure
+
+from exodyn.errors import ParameterError, ShapeError
+from sim.metrics import compute_metrics
+from sim.plotting import plot_comparison, plot_result
+from sim.result import RESULT_FILES, SimulationResult, column_names
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(autouse=True, scope="module")
+def agg_backend():
+    """Render with Agg, as on a machine without a display."""
+    matplotlib.use("Agg")
+
+
+def make_signals(n: int = 201, seed: int = 0) -> dict[str, np.ndarray]:
+    """Every signal the step loop logs, with random values of the right shapes."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 1e-3
+    shapes = {
+        "x_h": 2,
+        "x_e": 3,
+        "F_hm": 2,
+        "q": 3,
+        "dq": 3,
+        "P1": 2,
+        "P2": 2,
+        "F_L": 2,
+        "u": 2,
+        "u_cmd": 2,
+        "theta_F": 4,
+        "theta_q": 0,
+        "theta_u": 4,
+        "z1a": 2,
+        "z2": 2,
+        "z3": 2,
+        "z4": 2,
+        "x_m": 2,
+        "dx_m": 2,
+        "tau_actd": 2,
+        "F_Ld": 2,
+    }
+    signals: dict[str, np.ndarray] = {"t": t}
+    for name, k in shapes.items():
+        signals[name] = rng.standard_normal((n, k)) * 10.0 ** rng.integers(-12, 8)
+    signals["u"] = np.clip(signals["u_cmd"], -10.0, 10.0)
+    signals["tau_ez"] = rng.standard_normal(n)
+    signals["P1"] = 5e6 + 1e5 * signals["P1"] / np.max(np.abs(signals["P1"]))
+    signals["P2"] = 5e6 + 1e5 * signals["P2"] / np.max(np.abs(signals["P2"]))
+    signals["step_ok"] = rng.integers(0, 2, n).astype(bool)
+    return signals
+
+
+def make_result(**overrides) -> SimulationResult:
+    kwargs = {
+        "signals": make_signals(),
+        "scenario": {"name": "set1", "duration": 0.2, "x_ez": -1.759, "amplitude": [0.01, 0.01]},
+        "parameters": {
+            "leg": {"lengths": [0.43, 0.43, 0.3], "payload": 20.0},
+            "hydraulics": {"Ps": 1e7, "beta_e": 7e8, "kq": 2e-9, "u_limit": 10.0},
+            "controller": {"K1": [20.0, 20.0], "Gamma1": [0.0, 0.0, 100.0, 100.0]},
+        },
+        "controller": "farc-c2-l1",
+        "backend": "python",
+        "meta": {"status": "complete", "message": "", "wall_time": 1.234, "exodyn": "0.1.0"},
+    }
+    kwargs.update(overrides)
+    return SimulationResult(**kwargs)
+
+
+def assert_same(a: SimulationResult, b: SimulationResult) -> None:
+    assert list(a.signals) == list(b.signals)
+    for name in a.signals:
+        assert a[name].dtype == b[name].dtype, name
+        assert a[name].shape == b[name].shape, name
+        assert np.array_equal(a[name], b[name], equal_nan=True), name
+    assert a.scenario == b.scenario
+    assert a.parameters == b.parameters
+    assert a.meta == b.meta
+    assert a.controller == b.controller
+    assert a.backend == b.backend
+
+
+# ---------------------------------------------------------------------------------------------
+# Construction and access
+# ---------------------------------------------------------------------------------------------
+
+
+def test_access_and_derived_quantities():
+    result = make_result()
+    assert result.duration == pytest.approx(0.2)
+    assert result["F_hm"].shape == (201, 2)
+    assert "theta_q" in result and "nothing" not in result
+    assert result.status == "complete"
+    with pytest.raises(KeyError, match="no signal 'nothing'.*available"):
+        result["nothing"]
+    metrics = result.metrics()
+    expected = compute_metrics(result.signals)
+    assert metrics == expected
+    assert metrics.x.u_max == np.max(np.abs(result["u"][:, 0]))
+    assert metrics.y.u_max == np.max(np.abs(result["u"][:, 1]))
+    with pytest.raises(AttributeError):
+        result.controller = "other"  # frozen
+
+
+def test_json_dicts_are_normalised():
+    result = make_result(
+        parameters={"K": (np.float64(1.0), np.int64(2)), "B": np.array([[0.5, 1.0]])}
+    )
+    assert result.parameters == {"K": [1.0, 2], "B": [[0.5, 1.0]]}
+    assert type(result.parameters["K"][1]) is int
+
+
+@pytest.mark.parametrize(
+    ("overrides", "error", "match"),
+    [
+        ({"parameters": {"leg": object()}}, ParameterError, r"parameters\['leg'\] must be JSON"),
+        ({"scenario": {1: "a"}}, ParameterError, "string keys"),
+        ({"meta": {"status": "done"}}, ParameterError, "status'] must be one of"),
+        ({"controller": 3}, ParameterError, "controller must be a str"),
+    ],
+)
+def test_invalid_metadata(overrides, error, match):
+    with pytest.raises(error, match=match):
+        make_result(**overrides)
+
+
+def test_invalid_signals():
+    signals = make_signals()
+    del signals["x_h"]
+    with pytest.raises(ParameterError, match=r"missing \['x_h'\]"):
+        make_result(signals=signals)
+    signals = make_signals()
+    signals["q"] = signals["q"][:-1]
+    with pytest.raises(ShapeError, match=r"signal 'q' must have 201 samples.*\(200, 3\)"):
+        make_result(signals=signals)
+    signals = make_signals()
+    signals["bad name"] = signals["t"]
+    with pytest.raises(ParameterError, match="identifiers"):
+        make_result(signals=signals)
+    signals = make_signals()
+    signals["F_hm_x"] = signals["t"]
+    with pytest.raises(ParameterError, match="both give the CSV column 'F_hm_x'"):
+        make_result(signals=signals)
+    signals = make_signals()
+    signals["label"] = np.array(["a"] * 201)
+    with pytest.raises(ParameterError, match="must be numeric"):
+        make_result(signals=signals)
+    signals = make_signals()
+    signals["t"] = signals["t"][::-1].copy()
+    with pytest.raises(ParameterError, match="strictly increasing"):
+        make_result(signals=signals)
+
+
+def test_diverged_run_is_kept_but_has_no_metrics(tmp_path: Path):
+    signals = make_signals()
+    signals["F_hm"][-1] = np.nan
+    result = make_result(signals=signals, meta={"status": "diverged", "message": "NaN at 0.2 s"})
+    folder = result.save(tmp_path / "run")
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert "F_hm[200, 0] = nan" in metrics["error"]
+    assert_same(result, SimulationResult.load(folder))
+
+
+def test_column_names():
+    assert column_names("t", (5,)) == ["t"]
+    assert column_names("F_hm", (5, 2)) == ["F_hm_x", "F_hm_y"]
+    assert column_names("x_e", (5, 3)) == ["x_e_x", "x_e_y", "x_e_z"]
+    assert column_names("u", (5, 2)) == ["u_knee", "u_hip"]
+    assert column_names("q", (5, 3)) == ["q_1", "q_2", "q_3"]
+    assert column_names("u", (5, 3)) == ["u_1", "u_2", "u_3"]  # unexpected width: indices
+    assert column_names("theta_q", (5, 0)) == []
+    assert column_names("a", (5, 2, 2)) == ["a_1_1", "a_1_2", "a_2_1", "a_2_2"]
+
+
+# ---------------------------------------------------------------------------------------------
+# Save and load
+# ---------------------------------------------------------------------------------------------
+
+
+def test_round_trip_is_exact(tmp_path: Path):
+    result = make_result()
+    folder = result.save(tmp_path / "run")
+    assert sorted(p.name for p in folder.iterdir()) == sorted(RESULT_FILES)
+    loaded = SimulationResult.load(folder)
+    assert_same(result, loaded)
+    assert loaded["theta_q"].shape == (201, 0)
+    assert loaded["step_ok"].dtype == bool
+    # No temporary folder is left next to the result.
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_saved_json_files(tmp_path: Path):
+    result = make_result()
+    folder = result.save(tmp_path / "run")
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert metrics == json.loads(json.dumps(result.metrics().as_dict()))
+    assert set(metrics["x"]) == {"max", "final", "l2", "u_max"}
+    meta = json.loads((folder / "meta.json").read_text())
+    assert meta["controller"] == "farc-c2-l1"
+    assert meta["backend"] == "python"
+    assert meta["meta"] == result.meta
+    assert meta["saved_with"]["numpy"] == np.__version__
+    assert meta["saved_with"]["exodyn"]  # the installed version, or "unknown"
+    assert json.loads((folder / "scenario.json").read_text()) == result.scenario
+    assert json.loads((folder / "parameters.json").read_text()) == result.parameters
+
+
+def test_csv_is_readable_and_exact(tmp_path: Path):
+    result = make_result()
+    folder = result.save(tmp_path / "run")
+    path = folder / "signals.csv"
+    header = path.read_text().splitlines()[0].split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    assert header[0] == "t"
+    assert data.shape == (201, len(header))
+    expected_columns = sum(max(1, int(np.prod(a.shape[1:]))) for a in result.signals.values()) - 1
+    assert len(header) == expected_columns  # theta_q (N, 0) contributes no column
+    assert len(set(header)) == len(header)
+    column = {name: data[:, i] for i, name in enumerate(header)}
+    assert np.array_equal(column["t"], result["t"])
+    assert np.array_equal(column["F_hm_x"], result["F_hm"][:, 0])
+    assert np.array_equal(column["F_hm_y"], result["F_hm"][:, 1])
+    assert np.array_equal(column["x_e_z"], result["x_e"][:, 2])
+    assert np.array_equal(column["q_1"], result["q"][:, 0])
+    assert np.array_equal(column["u_hip"], result["u"][:, 1])
+    assert np.array_equal(column["theta_F_4"], result["theta_F"][:, 3])
+    assert np.array_equal(column["tau_ez"], result["tau_ez"])
+    assert np.array_equal(column["step_ok"], result["step_ok"].astype(float))
+    # Full precision: every value, not just a few columns, reads back bit-exactly.
+    for name in result.signals:
+        cols = column_names(name, result[name].shape)
+        if cols:
+            stacked = np.column_stack([column[c] for c in cols])
+            assert np.array_equal(stacked, result[name].reshape(201, -1)), name
+    # numpy's structured reader agrees with the header.
+    structured = np.genfromtxt(path, delimiter=",", names=True)
+    assert np.array_equal(structured["P1_knee"], result["P1"][:, 0])
+
+
+def test_refuses_to_overwrite(tmp_path: Path):
+    folder = tmp_path / "run"
+    make_result().save(folder)
+    with pytest.raises(FileExistsError, match=r"run.*not empty.*force=True \(--force"):
+        make_result().save(folder)
+    # With force the old result is replaced entirely.
+    (folder / "extra.txt").write_text("from the previous run")
+    new = make_result(signals=make_signals(seed=1))
+    new.save(folder, force=True)
+    assert not (folder / "extra.txt").exists()
+    assert_same(new, SimulationResult.load(folder))
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_force_never_deletes_a_folder_that_is_not_a_result(tmp_path: Path):
+    folder = tmp_path / "documents"
+    folder.mkdir()
+    (folder / "thesis.tex").write_text("precious")
+    with pytest.raises(FileExistsError, match="holds no saved result"):
+        make_result().save(folder, force=True)
+    assert (folder / "thesis.tex").read_text() == "precious"
+    file = tmp_path / "file"
+    file.write_text("x")
+    with pytest.raises(FileExistsError, match="it is a file"):
+        make_result().save(file, force=True)
+
+
+def test_saves_into_an_empty_or_new_nested_folder(tmp_path: Path):
+    (tmp_path / "empty").mkdir()
+    make_result().save(tmp_path / "empty")
+    assert (tmp_path / "empty" / "signals.npz").is_file()
+    make_result().save(tmp_path / "a" / "b" / "run")
+    assert (tmp_path / "a" / "b" / "run" / "meta.json").is_file()
+
+
+def test_interrupted_save_leaves_nothing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    result = make_result()
+    folder = tmp_path / "run"
+    previous = make_result(signals=make_signals(seed=2))
+    previous.save(folder)
+
+    def interrupted(self, path):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(SimulationResult, "_write_csv", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        result.save(tmp_path / "new")
+    with pytest.raises(KeyboardInterrupt):
+        result.save(folder, force=True)
+    # No half-written folder, no temporary left, and the previous result is intact.
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+    assert_same(previous, SimulationResult.load(folder))
+
+
+def test_load_missing_folder(tmp_path: Path):
+    with pytest.raises(FileNotFoundError, match="does not exist"):
+        SimulationResult.load(tmp_path / "nope")
+
+
+def test_load_incomplete_folder(tmp_path: Path):
+    folder = make_result().save(tmp_path / "run")
+    (folder / "parameters.json").unlink()
+    with pytest.raises(FileNotFoundError, match="parameters.json is missing"):
+        SimulationResult.load(folder)
+
+
+def test_load_corrupt_files(tmp_path: Path):
+    folder = make_result().save(tmp_path / "run")
+    npz = folder / "signals.npz"
+    good = npz.read_bytes()
+    npz.write_bytes(good[: len(good) // 2])
+    with pytest.raises(ParameterError, match="signals.npz is corrupt"):
+        SimulationResult.load(folder)
+    npz.write_bytes(good)
+    (folder / "scenario.json").write_text('{"name": ')
+    with pytest.raises(ParameterError, match="scenario.json is corrupt: not valid JSON"):
+        SimulationResult.load(folder)
+
+
+def test_load_foreign_meta(tmp_path: Path):
+    folder = make_result().save(tmp_path / "run")
+    meta = folder / "meta.json"
+    doc = json.loads(meta.read_text())
+    meta.write_text(json.dumps({"status": "complete"}))
+    with pytest.raises(ParameterError, match="not the meta file of a saved simulation result"):
+        SimulationResult.load(folder)
+    meta.write_text(json.dumps({**doc, "format_version": 99}))
+    with pytest.raises(ParameterError, match="format_version 99"):
+        SimulationResult.load(folder)
+    meta.write_text(json.dumps({**doc, "controller": None}))
+    with pytest.raises(ParameterError, match="invalid simulation result: controller must be"):
+        SimulationResult.load(folder)
+
+
+# ---------------------------------------------------------------------------------------------
+# Plotting
+# ---------------------------------------------------------------------------------------------
+
+
+def assert_png(path: Path) -> None:
+    data = path.read_bytes()
+    assert len(data) > 10_000
+    assert data.startswith(PNG_MAGIC)
+
+
+def test_plot_result_writes_png(tmp_path: Path):
+    result = make_result()
+    fig = plot_result(result, tmp_path / "run.png")
+    assert isinstance(fig, Figure)
+    assert len(fig.axes) == 8
+    assert_png(tmp_path / "run.png")
+    assert fig.axes[0].get_title() == "Interaction force $F_{hm}$"
+    # The force panel plots the logged force itself.
+    np.testing.assert_array_equal(fig.axes[0].lines[0].get_ydata(), result["F_hm"][:, 0])
+
+
+def test_plot_method_and_minimal_signals(tmp_path: Path):
+    signals = {name: make_signals()[name] for name in ("t", "F_hm", "u", "x_h", "x_e")}
+    result = make_result(signals=signals, meta={"status": "interrupted", "message": "Ctrl-C"})
+    fig = result.plot(tmp_path / "minimal.png")
+    assert_png(tmp_path / "minimal.png")
+    assert "interrupted" in fig.get_suptitle()
+
+
+def test_plot_comparison_writes_png(tmp_path: Path):
+    results = {
+        "FARC + C1 + L1": make_result(signals=make_signals(seed=1), controller="farc-c1-l1"),
+        "FARC + C2 + L1": make_result(signals=make_signals(seed=2)),
+        "FSMC + C3 + L1": make_result(signals=make_signals(seed=3), controller="fsmc-c3-l1"),
+    }
+    fig = plot_comparison(results, tmp_path / "figure4.png")
+    assert_png(tmp_path / "figure4.png")
+    assert len(fig.axes) == 10
+    by_title = {ax.get_title(): ax for ax in fig.axes}
+    delta_y = by_title["(b) estimate of $\\Delta_{1an,y}$"]
+    assert [line.get_label() for line in delta_y.lines] == list(results)
+    for line, result in zip(delta_y.lines, results.values(), strict=True):
+        np.testing.assert_array_equal(line.get_ydata(), result["theta_F"][:, 3])
+    z4_hip = by_title["(d) low-level force error $z_4$, hip"]
+    np.testing.assert_array_equal(
+        z4_hip.lines[0].get_ydata(), results["FARC + C1 + L1"]["z4"][:, 1]
+    )
+
+
+def test_plot_comparison_rejects_empty():
+    with pytest.raises(ParameterError, match="non-empty"):
+        plot_comparison({})
+
+
+def test_l2_of_saved_metrics_matches_closed_form(tmp_path: Path):
+    # A result whose force is a whole number of periods of a sinusoid: L2 = A / sqrt(2).
+    signals = make_signals(n=4001)
+    t = signals["t"]
+    signals["F_hm"] = 2.41e-4 * np.column_stack([np.sin(math.pi * t / 2), np.cos(math.pi * t / 2)])
+    folder = make_result(signals=signals).save(tmp_path / "run")
+    metrics = json.loads((folder / "metrics.json").read_text())
+    for axis in ("x", "y"):
+        assert metrics[axis]["l2"] == pytest.approx(2.41e-4 / math.sqrt(2), rel=1e-12)
