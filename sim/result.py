@@ -127,10 +127,10 @@ def column_names(name: str, shape: tuple[int, ...]) -> list[str]:
 def _json_compatible(value: Any, where: str) -> Any:
     """Return ``value`` as plain JSON types (dict with str keys, list, str, int, float, bool,
     None), converting tuples and NumPy scalars and arrays; raise naming the offending entry."""
+    if isinstance(value, np.generic):  # before float: np.float64 subclasses float
+        return _json_compatible(value.item(), where)
     if value is None or isinstance(value, bool | int | float | str):
         return value
-    if isinstance(value, np.generic):
-        return _json_compatible(value.item(), where)
     if isinstance(value, np.ndarray):
         return _json_compatible(value.tolist(), where)
     if isinstance(value, list | tuple):

@@ -120,7 +120,7 @@ def test_json_dicts_are_normalised():
         parameters={"K": (np.float64(1.0), np.int64(2)), "B": np.array([[0.5, 1.0]])}
     )
     assert result.parameters == {"K": [1.0, 2], "B": [[0.5, 1.0]]}
-    assert type(result.parameters["K"][1]) is int
+    assert [type(v) for v in result.parameters["K"]] == [float, int]
 
 
 @pytest.mark.parametrize(
