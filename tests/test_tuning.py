@@ -1,0 +1,254 @@
+"""Tests of the gain rule of Eq. (34) against the paper's own arithmetic (Sec. 4.1)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+from arc.tuning import (
+    MIN_BANDWIDTH_RATIO,
+    PAPER_INPUTS,
+    GainRuleWarning,
+    format_table,
+    to_json,
+    tune_command,
+    tune_gains,
+)
+from exodyn.errors import ParameterError
+
+# Sec. 4.1, as printed in the paper (K3 rounded there to 4 significant digits).
+PAPER_GAINS = {
+    "K1": 20.0,
+    "K2": 60.0,
+    "K3": 9502.0,
+    "K4": 100.0,
+    "Gamma1": 100.0,
+    "Gamma2": 1120.0,
+    "Gamma3": 250000.0,
+}
+
+
+def paper(**changes):
+    return {**PAPER_INPUTS, **changes}
+
+
+def four_significant_digits(value: float) -> float:
+    return float(f"{value:.4g}")
+
+
+def test_paper_inputs_give_the_paper_gains():
+    gains = tune_gains(
+        bandwidth=(10, 60, 500),
+        damping=(1, 1.414, 1),
+        m_ea_max=56,
+        kf_max=1,
+        beta_ratio=10,
+        phi3_min=180,
+        yf_min=1,
+        phi4_min=1,
+    )
+    for name, value in PAPER_GAINS.items():
+        assert four_significant_digits(getattr(gains, name)) == value, name
+        assert isinstance(getattr(gains, name), float)
+    assert gains.warnings == ()
+
+
+def test_each_formula_is_the_arithmetic_of_section_4_1():
+    gains = tune_gains(**PAPER_INPUTS)
+    # L1: lambda_min(K4) = 2 xi_d3 w_d3 beta_emin / beta_e = 2 x 1 x 500 x 1/10
+    assert gains.K4 == pytest.approx(2 * 1 * 500 / 10)
+    # L1: lambda_min(Gamma3) = w_d3^2 = 250,000
+    assert gains.Gamma3 == pytest.approx(500**2)
+    # C2: K2 = diag{w_d2}
+    assert gains.K2 == pytest.approx(60)
+    # C2: lambda_min(K3) = 2 xi_d2 w_d2 sup lambda_max(M_ea) = 2 x 1.414 x 60 x 56 (= 9502.08)
+    assert gains.K3 == pytest.approx(2 * 1.414 * 60 * 56)
+    assert gains.K3 == pytest.approx(9502.08)
+    # C2: lambda_min(Gamma2) = w_d2^2 sup lambda_max(M_ea) / lambda_min(phi3^T phi3) = 60^2 x 56/180
+    assert gains.Gamma2 == pytest.approx(60**2 * 56 / 180)
+    # FARC: lambda_min(K1) = 2 xi_d1 w_d1 sup lambda_max(K_f) = 2 x 1 x 10 x 1
+    assert gains.K1 == pytest.approx(2 * 1 * 10 * 1)
+    # FARC: lambda_min(Gamma1) = w_d1^2 sup lambda_max(K_f) / lambda_min(Y Y^T) = 10^2 x 1/1
+    assert gains.Gamma1 == pytest.approx(10**2 * 1 / 1)
+
+
+def test_each_input_enters_only_its_own_formulas():
+    base = tune_gains(**PAPER_INPUTS)
+    cases = {
+        "m_ea_max": {"K3": 2.0, "Gamma2": 2.0},
+        "kf_max": {"K1": 2.0, "Gamma1": 2.0},
+        "beta_ratio": {"K4": 0.5},
+        "phi3_min": {"Gamma2": 0.5},
+        "yf_min": {"Gamma1": 0.5},
+        "phi4_min": {"Gamma3": 0.5},
+    }
+    names = list(PAPER_GAINS)
+    for key, factors in cases.items():
+        doubled = tune_gains(**paper(**{key: 2 * PAPER_INPUTS[key]}))
+        for name in names:
+            ratio = getattr(doubled, name) / getattr(base, name)
+            assert ratio == pytest.approx(factors.get(name, 1.0)), (key, name)
+
+
+def test_damping_scales_only_the_proportional_gains():
+    gains = tune_gains(**paper(damping=(0.5, 0.7, 2.0)))
+    assert gains.K1 == pytest.approx(2 * 0.5 * 10 * 1)
+    assert gains.K3 == pytest.approx(2 * 0.7 * 60 * 56)
+    assert gains.K4 == pytest.approx(2 * 2.0 * 500 / 10)
+    assert (gains.Gamma1, gains.Gamma2, gains.Gamma3) == pytest.approx((100, 1120, 250000))
+
+
+def test_this_legs_gamma2_from_design_notes():
+    """DESIGN: with only Delta_3an adapted (phi_3 = I), Gamma2 ~ 1.27e5 and K3 ~ 5.97e3 on
+    this leg; both follow from one sup lambda_max(M_ea), consistently."""
+    m_ea = 1.27e5 / 60**2
+    gains = tune_gains(**paper(m_ea_max=m_ea, phi3_min=1.0))
+    assert gains.Gamma2 == pytest.approx(1.27e5)
+    assert gains.K3 == pytest.approx(5.97e3, rel=5e-3)
+
+
+def test_result_is_frozen_and_carries_its_inputs():
+    gains = tune_gains(**paper(bandwidth=np.array([10.0, 60.0, 500.0])))
+    assert gains.bandwidth == (10.0, 60.0, 500.0)
+    assert gains.damping == (1.0, 1.414, 1.0)
+    assert gains.m_ea_max == 56.0 and gains.phi3_min == 180.0
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        gains.K1 = 1.0  # type: ignore[misc]
+    again = tune_gains(**gains.inputs())
+    assert again == gains
+
+
+def test_as_dict_and_json():
+    gains = tune_gains(**PAPER_INPUTS)
+    data = gains.as_dict()
+    assert {k: data[k] for k in PAPER_GAINS} == {k: getattr(gains, k) for k in PAPER_GAINS}
+    assert data["inputs"]["bandwidth"] == [10.0, 60.0, 500.0]
+    assert data["warnings"] == []
+    assert json.loads(to_json(gains)) == data
+
+
+def test_format_table_lists_gain_value_formula():
+    text = format_table(tune_gains(**PAPER_INPUTS))
+    lines = text.splitlines()
+    assert lines[0].split() == ["gain", "value", "formula"]
+    assert "K3" in text and "9502.08" in text and "2 xi_d2 w_d2 m_ea_max" in text
+    assert "250000" in text and "w_d3^2 / phi4_min" in text
+    assert "m_ea_max = 56 kg" in text
+
+
+@pytest.mark.parametrize(
+    ("bandwidth", "message"),
+    [
+        (
+            (10, 60, 250),
+            r"inner/middle bandwidth ratio 4\.17 < 5 \(w3 = 250 rad/s, w2 = 60 rad/s\)",
+        ),
+        (
+            (20, 60, 500),
+            r"middle/outer bandwidth ratio 3 < 5 \(w2 = 60 rad/s, w1 = 20 rad/s\)",
+        ),
+        (
+            (10, 60, 299.99),
+            r"inner/middle bandwidth ratio 4\.9998 < 5 \(w3 = 299\.99 rad/s",
+        ),
+    ],
+)
+def test_broken_bandwidth_ordering_warns_with_numbers(bandwidth, message):
+    with pytest.warns(GainRuleWarning, match=message):
+        gains = tune_gains(**paper(bandwidth=bandwidth))
+    assert len(gains.warnings) == 1
+    assert re.search(message, gains.warnings[0])
+
+
+def test_both_ratios_broken_give_two_warnings():
+    with pytest.warns(GainRuleWarning) as record:
+        gains = tune_gains(**paper(bandwidth=(30, 60, 120)))
+    assert len(record) == 2 and len(gains.warnings) == 2
+    assert "inner/middle bandwidth ratio 2 < 5" in gains.warnings[0]
+    assert "middle/outer bandwidth ratio 2 < 5" in gains.warnings[1]
+
+
+@pytest.mark.parametrize("bandwidth", [(10, 60, 500), (12, 60, 300), (1, 100, 1e4)])
+def test_no_warning_when_the_ordering_holds(bandwidth):
+    assert bandwidth[2] / bandwidth[1] >= MIN_BANDWIDTH_RATIO
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GainRuleWarning)
+        gains = tune_gains(**paper(bandwidth=bandwidth))
+    assert gains.warnings == ()
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"m_ea_max": 0.0}, r"m_ea_max must be > 0 and finite, got 0\.0"),
+        ({"kf_max": -1.0}, r"kf_max must be > 0 and finite, got -1\.0"),
+        ({"beta_ratio": float("nan")}, r"beta_ratio must be > 0 and finite, got nan"),
+        ({"phi3_min": float("inf")}, r"phi3_min must be > 0 and finite, got inf"),
+        ({"yf_min": "1"}, r"yf_min must be a number > 0, got '1'"),
+        ({"phi4_min": True}, r"phi4_min must be a number > 0, got True"),
+        (
+            {"bandwidth": (10, -60, 500)},
+            r"bandwidth\[1\] \(w2, rad/s\) must be > 0 and finite, got -60\.0",
+        ),
+        ({"damping": (1, 1, 0)}, r"damping\[2\] \(xi3\) must be > 0 and finite, got 0\.0"),
+        ({"damping": (1, 1)}, r"damping must have 3 entries \(xi1, xi2, xi3\), got 2"),
+        ({"bandwidth": 10.0}, r"bandwidth must be a sequence of 3 numbers"),
+    ],
+)
+def test_bad_inputs_are_rejected_with_the_argument_and_value(changes, message):
+    with pytest.raises(ParameterError, match=message):
+        tune_gains(**paper(**changes))
+
+
+def test_cli_json_prints_the_paper_values(capsys):
+    assert tune_command(["--json"]) == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
+    for name, value in PAPER_GAINS.items():
+        assert four_significant_digits(data[name]) == value
+    assert captured.err == ""
+
+
+def test_cli_table_and_options(capsys):
+    assert tune_command(["--bandwidth", "10", "60", "500", "--m-ea-max", "28"]) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[0].split() == ["gain", "value", "formula"]
+    assert "4751.04" in out  # K3 = 2 x 1.414 x 60 x 28
+
+
+def test_cli_prints_warnings_to_stderr_with_numbers(capsys):
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", GainRuleWarning)  # the CLI must not re-emit them
+        assert tune_command(["--json", "--bandwidth", "10", "60", "250"]) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)["warnings"]
+    assert (
+        "warning: inner/middle bandwidth ratio 4.17 < 5 (w3 = 250 rad/s, w2 = 60 rad/s)"
+        in captured.err
+    )
+
+
+def test_cli_defaults_hook_replaces_the_paper_inputs(capsys):
+    assert tune_command(["--json"], defaults={"m_ea_max": 35.3, "phi3_min": 1.0}) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["inputs"]["m_ea_max"] == 35.3
+    assert data["Gamma2"] == pytest.approx(60**2 * 35.3)
+    # the command line still overrides the hook
+    assert tune_command(["--json", "--m-ea-max", "56"], defaults={"m_ea_max": 35.3}) == 0
+    assert json.loads(capsys.readouterr().out)["inputs"]["m_ea_max"] == 56.0
+
+
+def test_cli_rejects_bad_defaults_and_bad_options(capsys):
+    assert tune_command([], defaults={"mass": 3.0}) == 2
+    assert "unknown default 'mass'" in capsys.readouterr().err
+    assert tune_command([], defaults={"kf_max": -2.0}) == 2
+    assert "kf_max must be > 0 and finite, got -2.0" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as excinfo:
+        tune_command(["--kf-max", "-1"])
+    assert excinfo.value.code == 2
+    assert "argument --kf-max: must be > 0 and finite, got '-1'" in capsys.readouterr().err
