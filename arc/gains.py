@@ -1,0 +1,153 @@
+"""Default gains of every controller, derived by the rule of Eq. (34) from this leg's bounds.
+
+The rule needs sup lambda_max(M_ea) over the workspace of the scenarios (Eq. 34 middle row) and
+sup lambda_max(K_f) = 1/min(K) of the interface (Eq. 34 last row); :func:`leg_bounds` computes
+the first on the leg model. The other inputs (bandwidths, damping ratios, beta_e/beta_emin and
+the regressor bounds) are design inputs stored in ``arc/params/gains.toml``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from exodyn.config import read_toml
+from exodyn.errors import KinematicsError, ParameterError
+from exodyn.interface import InterfaceParams
+from exodyn.leg import StanceLeg
+
+from .high_level import HighLevelGains
+from .low_level import ForceTrackingGains
+from .middle_level import THETA_Q_NAMES, MotionARCGains, PIDGains
+
+__all__ = [
+    "Workspace",
+    "PAPER_WORKSPACE",
+    "leg_bounds",
+    "ControllerGains",
+    "default_gains",
+    "load_design_inputs",
+]
+
+_GAINS_FILE = Path(__file__).parent / "params" / "gains.toml"
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """A box of back poses: x and y of the back contact (m) and the posture x_ez (rad)."""
+
+    x: tuple[float, float]
+    y: tuple[float, float]
+    posture: tuple[float, float]
+
+
+# Union of the paper's Sets 1-4: x_h = (-0.0499, 1.0869) +- 0.01 m, x_ez in [-1.759, -1.359].
+PAPER_WORKSPACE = Workspace(x=(-0.0599, -0.0399), y=(1.0769, 1.0969), posture=(-1.759, -1.359))
+
+
+def leg_bounds(
+    leg: StanceLeg, workspace: Workspace = PAPER_WORKSPACE, n: int = 7
+) -> dict[str, float]:
+    """sup/inf of lambda(M_ea) over a grid of n³ poses of the workspace (kg)."""
+    lam_max, lam_min = 0.0, np.inf
+    for x, y, z in itertools.product(
+        np.linspace(*workspace.x, n),
+        np.linspace(*workspace.y, n),
+        np.linspace(*workspace.posture, n),
+    ):
+        try:
+            q = leg.inverse_kinematics(np.array([x, y, z]))
+        except KinematicsError as exc:
+            raise ParameterError(f"workspace {workspace} leaves the leg's reach: {exc}") from exc
+        ev = np.linalg.eigvalsh(leg.constrained_dynamics(q, np.zeros(3)).M_ea)
+        lam_max = max(lam_max, float(ev[-1]))
+        lam_min = min(lam_min, float(ev[0]))
+    return {"m_ea_max": lam_max, "m_ea_min": lam_min}
+
+
+def load_design_inputs(path: str | Path | None = None) -> dict:
+    """The design inputs of ``gains.toml`` (validated by the dataclasses that use them)."""
+    p = Path(path) if path is not None else _GAINS_FILE
+    data = read_toml(p)
+    allowed = {"rule", "observer", "farc_c1", "c1", "l1"}
+    extra = set(data) - allowed
+    if extra:
+        raise ParameterError(f"{p}: unknown table(s) {sorted(extra)}; allowed: {sorted(allowed)}")
+    return data
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Every gain of one controller set (the ones its levels do not use are still filled)."""
+
+    high: HighLevelGains
+    high_c1: HighLevelGains
+    observer_bandwidth: float
+    arc: MotionARCGains
+    pid: PIDGains
+    low: ForceTrackingGains
+    rule: dict
+
+    def as_dict(self) -> dict:
+        from exodyn.config import as_plain_dict
+
+        return {
+            "high": as_plain_dict(self.high),
+            "high_c1": as_plain_dict(self.high_c1),
+            "observer_bandwidth": self.observer_bandwidth,
+            "arc": as_plain_dict(self.arc),
+            "pid": as_plain_dict(self.pid),
+            "low": as_plain_dict(self.low),
+            "rule": self.rule,
+        }
+
+
+def default_gains(
+    leg: StanceLeg,
+    interface: InterfaceParams,
+    workspace: Workspace = PAPER_WORKSPACE,
+    design_path: str | Path | None = None,
+) -> ControllerGains:
+    """Gains by the rule of Eq. (34) with this leg's sup lambda_max(M_ea) and the interface's
+    sup lambda_max(K_f) = 1 / min(K); C1's by Ziegler-Nichols (stored), FARC-for-C1 the paper's."""
+    from .tuning import tune_gains
+
+    d = load_design_inputs(design_path)
+    rule = d["rule"]
+    bounds = leg_bounds(leg, workspace)
+    kf_max = 1.0 / min(interface.stiffness)
+    g = tune_gains(
+        bandwidth=tuple(rule["bandwidth"]),
+        damping=tuple(rule["damping"]),
+        m_ea_max=bounds["m_ea_max"],
+        kf_max=kf_max,
+        beta_ratio=rule["beta_ratio"],
+        phi3_min=rule["phi3_min"],
+        yf_min=rule["yf_min"],
+        phi4_min=rule["phi4_min"],
+    )
+    high = HighLevelGains(K1=(g.K1, g.K1), Gamma1=(0.0, 0.0, g.Gamma1, g.Gamma1))
+    fc1 = d["farc_c1"]
+    high_c1 = HighLevelGains(
+        K1=tuple(k * kf_max for k in fc1["K1"]), Gamma1=tuple(k * kf_max for k in fc1["Gamma1"])
+    )
+    rates = [0.0] * len(THETA_Q_NAMES)
+    rates[-2:] = [g.Gamma2, g.Gamma2]  # only Delta_3an adapted (phi3 = I on those entries)
+    arc = MotionARCGains(K2=(g.K2, g.K2), K3=(g.K3, g.K3), Gamma2=tuple(rates))
+    c1 = d["c1"]
+    pid = PIDGains(Kp=tuple(c1["Kp"]), Ki=tuple(c1["Ki"]), Kd=tuple(c1["Kd"]), Vf=tuple(c1["Vf"]))
+    low = ForceTrackingGains(
+        K4=(g.K4, g.K4),
+        Gamma3=(0.0, 0.0, g.Gamma3, g.Gamma3),
+        beta_ratio=rule["beta_ratio"],
+        derivative_bandwidth=d["l1"]["derivative_bandwidth"],
+    )
+    info = {
+        **bounds,
+        "kf_max": kf_max,
+        **{k: float(getattr(g, k)) for k in ("K1", "K2", "K3", "K4", "Gamma1", "Gamma2", "Gamma3")},
+    }
+    return ControllerGains(high, high_c1, float(d["observer"]["bandwidth"]), arc, pid, low, info)

@@ -1,0 +1,311 @@
+"""The step loop: controller at t_s with zero-order hold, plant by fixed-step RK4 substeps.
+
+``simulate(...)`` builds the plant and the controller set from a scenario, runs it with the
+chosen backend and returns a :class:`~sim.result.SimulationResult`. The Python backend below is
+the reference; ``integrator="radau"`` replaces the RK4 substeps by scipy's solve_ivp (Radau,
+tight tolerances) over each control period, to bound the discretisation error.
+
+A run that leaves the physical range (NaN, a piston past its end stop, a pressure outside
+[0, Ps + margin]) stops with a :class:`~exodyn.errors.SimulationError` naming the time and
+the signal, attached to a result holding everything computed so far (``error.result``); Ctrl-C
+gives a valid partial result with status ``interrupted``.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+import exodyn
+from arc.base import Measurement
+from arc.controller_set import ControllerSet
+from arc.gains import ControllerGains, default_gains
+from exodyn.config import as_plain_dict
+from exodyn.errors import ParameterError, SimulationError
+from exodyn.hydraulics import HydraulicParams, load_hydraulic_params
+from exodyn.interface import InterfaceParams, load_interface_params
+from exodyn.leg import StanceLeg, load_leg
+from exodyn.plant import Plant
+
+from .result import SimulationResult
+from .scenario import Scenario, load_scenario
+
+__all__ = ["Setup", "build_setup", "simulate", "run_python", "SIGNAL_NAMES"]
+
+SIGNAL_NAMES = (
+    "t",
+    "x_h",
+    "x_e",
+    "F_hm",
+    "tau_ez",
+    "q",
+    "dq",
+    "P1",
+    "P2",
+    "F_L",
+    "u",
+    "u_cmd",
+    "theta_F",
+    "theta_q",
+    "theta_u",
+    "z1a",
+    "z2",
+    "z3",
+    "z4",
+    "x_m",
+    "dx_m",
+    "tau_actd",
+    "F_Ld",
+    "x_L",
+)
+
+
+@dataclass
+class Setup:
+    """Everything one run needs: the true plant(s), the controllers' nominal model, gains."""
+
+    scenario: Scenario
+    controller: str
+    plant: Plant
+    nominal_leg: StanceLeg
+    nominal_hydraulics: HydraulicParams
+    interface: InterfaceParams
+    gains: ControllerGains
+    payload_legs: tuple[tuple[float, StanceLeg], ...]
+    pressure_margin: float = 1.0e6
+
+    def parameters(self) -> dict:
+        p = self.plant
+        return {
+            "plant": {
+                "leg": as_plain_dict(p.leg.params),
+                "urdf": str(p.leg.urdf_path),
+                "hydraulics": as_plain_dict(p.hydraulics),
+                "interface": as_plain_dict(p.interface),
+            },
+            "nominal": {
+                "leg": as_plain_dict(self.nominal_leg.params),
+                "hydraulics": as_plain_dict(self.nominal_hydraulics),
+                "interface": as_plain_dict(self.interface),
+            },
+            "gains": self.gains.as_dict(),
+            "dt": self.scenario.dt,
+            "substeps": self.scenario.substeps,
+        }
+
+
+def build_setup(
+    scenario: Scenario | str = "set1",
+    controller: str = "farc-c2-l1",
+    interface: str | InterfaceParams = "paper",
+    leg: StanceLeg | None = None,
+    hydraulics: HydraulicParams | None = None,
+    gains: ControllerGains | None = None,
+) -> Setup:
+    """Build the plant and the nominal model for a scenario (scenario differences applied to the
+    plant only)."""
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    nominal_leg = leg if leg is not None else load_leg()
+    nominal_h = hydraulics if hydraulics is not None else load_hydraulic_params()
+    itf = load_interface_params(interface) if isinstance(interface, str) else interface
+    plant_itf = itf.with_damping(sc.interface_damping)
+    ov = sc.plant_overrides
+    plant_leg = nominal_leg
+    leg_changes = {k: ov[k] for k in ("added_payload_mass", "damping") if k in ov}
+    if leg_changes:
+        plant_leg = nominal_leg.with_params(**leg_changes)
+    plant_h = nominal_h
+    if "bulk_modulus" in ov:
+        from dataclasses import replace
+
+        plant_h = replace(nominal_h, bulk_modulus=ov["bulk_modulus"])
+    plant = Plant(plant_leg, plant_h, plant_itf, sc.human, sc.posture)
+    payload_legs = tuple(
+        (ch.time, plant_leg.with_params(added_payload_mass=ch.added_payload_mass))
+        for ch in sc.payload_changes
+    )
+    g = gains if gains is not None else default_gains(nominal_leg, itf)
+    from arc.controller_set import parse_controller_name
+
+    parse_controller_name(controller)
+    return Setup(sc, controller, plant, nominal_leg, nominal_h, itf, g, payload_legs)
+
+
+def _measure(
+    plant: Plant, t: float, x: np.ndarray, rng: np.random.Generator | None, sc: Scenario
+) -> tuple[Measurement, object]:
+    out = plant.outputs(t, x)
+    q, dq, F, p1, p2 = out.q, out.dq, out.force_xy, out.p1, out.p2
+    if rng is not None:
+        n = sc.noise
+        F = F + n.force * rng.standard_normal(2)
+        q = q + n.position * rng.standard_normal(3)
+        dq = dq + n.velocity * rng.standard_normal(3)
+        p1 = p1 + n.pressure * rng.standard_normal(2)
+        p2 = p2 + n.pressure * rng.standard_normal(2)
+    return Measurement(t, F, out.tau_ez, q, dq, p1, p2), out
+
+
+def run_python(
+    setup: Setup,
+    integrator: str = "rk4",
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationResult:
+    """Run the closed loop in Python (the reference backend)."""
+    if integrator not in ("rk4", "radau"):
+        raise ParameterError(f"integrator must be 'rk4' or 'radau', got {integrator!r}")
+    sc = setup.scenario
+    plant = setup.plant
+    dt, sub = sc.dt, sc.substeps
+    n_steps = int(round(sc.duration / dt))
+    ctrl = ControllerSet(
+        setup.controller,
+        setup.nominal_leg,
+        setup.nominal_hydraulics,
+        setup.interface,
+        setup.gains,
+        dt,
+    )
+    rng = np.random.default_rng(sc.noise.seed) if sc.noise.active else None
+    x = plant.initial_state(0.0)
+    m, out = _measure(plant, 0.0, x, rng, sc)
+    ctrl.initialise(m)
+    logs: dict[str, list] = {k: [] for k in SIGNAL_NAMES}
+    status, message, error = "complete", "", None
+    wall0 = _time.perf_counter()
+    changes = list(setup.payload_legs)
+    h = dt / sub
+    try:
+        for k in range(n_steps + 1):
+            t = k * dt
+            while changes and t >= changes[0][0] - 1e-12:
+                plant.leg = changes.pop(0)[1]
+            if k > 0:
+                m, out = _measure(plant, t, x, rng, sc)
+            u = ctrl.step(m)
+            _log(logs, t, out, u, ctrl)
+            if k == n_steps:
+                break
+            if integrator == "rk4":
+                for j in range(sub):
+                    tj = t + j * h
+                    k1 = plant._evaluate(tj, x, u)[0]
+                    k2 = plant._evaluate(tj + 0.5 * h, x + 0.5 * h * k1, u)[0]
+                    k3 = plant._evaluate(tj + 0.5 * h, x + 0.5 * h * k2, u)[0]
+                    k4 = plant._evaluate(tj + h, x + h * k3, u)[0]
+                    x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            else:
+                from scipy.integrate import solve_ivp
+
+                scale = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1.0, 1.0, 1.0, 1.0])
+                sol = solve_ivp(
+                    lambda tt, xx: plant._evaluate(tt, xx, u)[0],
+                    (t, t + dt),
+                    x,
+                    method="Radau",
+                    rtol=1e-10,
+                    atol=1e-10 * scale * 1e3,
+                )
+                x = sol.y[:, -1]
+            plant.check_state(t + dt, x, setup.pressure_margin)
+            if progress is not None:
+                progress(k + 1, n_steps)
+    except SimulationError as exc:
+        status, message, error = "diverged", str(exc), exc
+    except KeyboardInterrupt:
+        status, message = (
+            "interrupted",
+            f"interrupted by the user at t = {len(logs['t']) * dt:.3f} s",
+        )
+    wall = _time.perf_counter() - wall0
+    result = _make_result(setup, logs, "python", status, message, wall, integrator)
+    if error is not None:
+        error.result = result  # type: ignore[attr-defined]
+        raise error
+    return result
+
+
+def _log(logs: dict[str, list], t: float, out: object, u: np.ndarray, ctrl: ControllerSet) -> None:
+    s = ctrl.signals()
+    logs["t"].append(t)
+    logs["x_h"].append(out.x_h)
+    logs["x_e"].append(out.x_e)
+    logs["F_hm"].append(out.force_xy)
+    logs["tau_ez"].append(out.tau_ez)
+    logs["q"].append(out.q)
+    logs["dq"].append(out.dq)
+    logs["P1"].append(out.p1)
+    logs["P2"].append(out.p2)
+    logs["F_L"].append(out.cylinder_force)
+    logs["x_L"].append(out.piston_position)
+    logs["u"].append(u.copy())
+    for key in (
+        "u_cmd",
+        "theta_F",
+        "theta_q",
+        "theta_u",
+        "z1a",
+        "z2",
+        "z3",
+        "z4",
+        "x_m",
+        "dx_m",
+        "tau_actd",
+        "F_Ld",
+    ):
+        logs[key].append(s[key])
+
+
+def _make_result(
+    setup: Setup, logs: dict, backend: str, status: str, message: str, wall: float, integrator: str
+) -> SimulationResult:
+    signals = {}
+    for k, v in logs.items():
+        arr = np.asarray(v, dtype=float)
+        if arr.ndim == 1 and k not in ("t", "tau_ez"):
+            arr = arr.reshape(len(v), -1)
+        signals[k] = arr
+    if signals["theta_q"].size == 0:
+        signals["theta_q"] = np.zeros((len(logs["t"]), 0))
+    sc = setup.scenario
+    meta = {
+        "status": status,
+        "message": message,
+        "wall_time": wall,
+        "exodyn_version": exodyn.__version__,
+        "integrator": integrator,
+        "valve_limit": setup.nominal_hydraulics.valve_limit,
+    }
+    return SimulationResult(
+        signals=signals,
+        scenario={**sc.definition, "name": sc.name, "duration": sc.duration, "source": sc.source},
+        parameters=setup.parameters(),
+        controller=setup.controller,
+        backend=backend,
+        meta=meta,
+    )
+
+
+def simulate(
+    scenario: Scenario | str = "set1",
+    controller: str = "farc-c2-l1",
+    interface: str | InterfaceParams = "paper",
+    duration: float | None = None,
+    backend: str = "python",
+    integrator: str = "rk4",
+    progress: Callable[[int, int], None] | None = None,
+    **setup_kwargs: object,
+) -> SimulationResult:
+    """Run one scenario with one controller set and return the result."""
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    if duration is not None:
+        sc = sc.with_duration(duration)
+    setup = build_setup(sc, controller, interface, **setup_kwargs)  # type: ignore[arg-type]
+    if backend == "python":
+        return run_python(setup, integrator=integrator, progress=progress)
+    from .backends import run_backend
+
+    return run_backend(backend, setup, progress=progress)

@@ -1,0 +1,299 @@
+"""Scenarios: what the wearer does, what differs between the plant and the controllers' model.
+
+A scenario is a TOML file (the paper's Sets 1-4 ship with the package as ``set1`` ... ``set4``):
+
+.. code-block:: toml
+
+    name = "mine"
+    duration = 10.0                    # s
+    [human]                            # x_h(t): sum of sinusoids ...
+    offset = [-0.0499, 1.0869]         # m
+    amplitude = [[0.01, 0.01]]         # one row per term, m
+    omega = [1.5708]                   # rad/s
+    phase = [-1.5708]                  # rad
+    # ... or samples: csv = "human.csv", columns = ["x", "y"]  (plus a column "t")
+    [posture]                          # x_ezd(t), rad; same two forms (one column)
+    offset = [-1.759]
+    [interface]                        # optional: the strap's damping B_hm (N s/m)
+    damping = [0.07, 0.07]
+    [plant]                            # optional: the true plant differs from the nominal model
+    added_payload_mass = 2.72          # kg
+    bulk_modulus = 7e8                 # Pa
+    damping = [0.5, 1.0, 1.0]          # N m s/rad
+    [[payload_change]]                 # optional: payload added (kg) in the plant from a time on
+    time = 5.0
+    added_payload_mass = 5.0
+    [noise]                            # optional sensor noise (standard deviations), seeded
+    force = 1e-5                       # N
+    position = 1e-6                    # rad (encoders)
+    velocity = 1e-4                    # rad/s
+    pressure = 1e3                     # Pa
+    seed = 0
+    [sampling]
+    dt = 1e-3                          # control period t_s, s
+    substeps = 20                      # RK4 plant steps per control period
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from exodyn.config import read_toml
+from exodyn.errors import ParameterError
+from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
+
+__all__ = [
+    "Scenario",
+    "NoiseSpec",
+    "PayloadChange",
+    "load_scenario",
+    "SCENARIO_NAMES",
+    "scenario_path",
+]
+
+_DIR = Path(__file__).parent / "scenarios"
+SCENARIO_NAMES = ("set1", "set2", "set3", "set4")
+_TOP_KEYS = {
+    "name",
+    "description",
+    "duration",
+    "human",
+    "posture",
+    "interface",
+    "plant",
+    "payload_change",
+    "noise",
+    "sampling",
+}
+
+
+@dataclass(frozen=True)
+class NoiseSpec:
+    """Gaussian sensor noise, standard deviations in SI units; ``seed`` makes it repeatable."""
+
+    force: float = 0.0
+    position: float = 0.0
+    velocity: float = 0.0
+    pressure: float = 0.0
+    seed: int = 0
+
+    @property
+    def active(self) -> bool:
+        return any(v > 0 for v in (self.force, self.position, self.velocity, self.pressure))
+
+
+@dataclass(frozen=True)
+class PayloadChange:
+    time: float
+    added_payload_mass: float
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario; ``definition`` is the raw TOML content (JSON-serialisable)."""
+
+    name: str
+    description: str
+    duration: float
+    human: Trajectory
+    posture: Trajectory
+    interface_damping: tuple[float, float]
+    plant_overrides: dict[str, Any]
+    payload_changes: tuple[PayloadChange, ...]
+    noise: NoiseSpec
+    dt: float
+    substeps: int
+    source: str
+    definition: dict = field(default_factory=dict)
+
+    def with_duration(self, duration: float) -> Scenario:
+        if not (math.isfinite(duration) and duration > 0):
+            raise ParameterError(f"duration = {duration} s must be > 0")
+        from dataclasses import replace
+
+        return replace(
+            self,
+            duration=float(duration),
+            definition={**self.definition, "duration": float(duration)},
+        )
+
+
+def scenario_path(name_or_file: str | Path) -> Path:
+    """Resolve a packaged scenario name (set1..set4) or a file path."""
+    s = str(name_or_file)
+    if s in SCENARIO_NAMES:
+        return _DIR / f"{s}.toml"
+    p = Path(s)
+    if p.is_file():
+        return p
+    raise ParameterError(
+        f"unknown scenario '{s}': not a packaged scenario ({', '.join(SCENARIO_NAMES)}) nor an existing file"
+    )
+
+
+def _number(
+    v: Any, where: str, lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False
+) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+        raise ParameterError(f"{where}: expected a finite number, got {v!r}")
+    if v > hi or (v <= lo if lo_open else v < lo):
+        left = "(" if lo_open else "["
+        raise ParameterError(f"{where} = {v!r} is out of range; allowed {left}{lo:g}, {hi:g}]")
+    return float(v)
+
+
+def _vector(v: Any, n: int, where: str, **kw: Any) -> tuple[float, ...]:
+    if not isinstance(v, list) or len(v) != n:
+        raise ParameterError(f"{where}: expected a list of {n} numbers, got {v!r}")
+    return tuple(_number(x, f"{where}[{i}]", **kw) for i, x in enumerate(v))
+
+
+def _trajectory(tab: Any, dim: int, where: str, base: Path) -> Trajectory:
+    if not isinstance(tab, dict):
+        raise ParameterError(f"{where}: must be a table, got {tab!r}")
+    if "csv" in tab:
+        extra = set(tab) - {"csv", "columns"}
+        if extra:
+            raise ParameterError(
+                f"{where}: unknown key(s) {sorted(extra)} with csv; allowed: csv, columns"
+            )
+        cols = tab.get("columns")
+        if (
+            not isinstance(cols, list)
+            or len(cols) != dim
+            or not all(isinstance(c, str) for c in cols)
+        ):
+            raise ParameterError(
+                f"{where}.columns: expected a list of {dim} column names, got {cols!r}"
+            )
+        path = Path(tab["csv"])
+        if not path.is_absolute():
+            path = base / path
+        try:
+            return SampledTrajectory.from_csv(path, cols)
+        except ParameterError as exc:
+            raise ParameterError(f"{where}: {exc}") from exc
+    allowed = {"offset", "amplitude", "omega", "phase"}
+    extra = set(tab) - allowed
+    if extra:
+        raise ParameterError(
+            f"{where}: unknown key(s) {sorted(extra)}; allowed: {sorted(allowed)} or csv, columns"
+        )
+    if "offset" not in tab:
+        raise ParameterError(f"{where}: missing key 'offset'")
+    off = _vector(tab["offset"], dim, f"{where}.offset")
+    amp = tab.get("amplitude", [])
+    om = tab.get("omega", [])
+    ph = tab.get("phase", [0.0] * len(om) if isinstance(om, list) else [])
+    if not (isinstance(amp, list) and isinstance(om, list) and isinstance(ph, list)) or not (
+        len(amp) == len(om) == len(ph)
+    ):
+        raise ParameterError(
+            f"{where}: amplitude, omega and phase must be lists with one entry per term"
+        )
+    amp_t = tuple(_vector(a, dim, f"{where}.amplitude[{k}]") for k, a in enumerate(amp))
+    om_t = tuple(_number(w, f"{where}.omega[{k}]", lo=0.0) for k, w in enumerate(om))
+    ph_t = tuple(_number(p, f"{where}.phase[{k}]") for k, p in enumerate(ph))
+    return SinusoidTrajectory(offset=off, amplitude=amp_t, omega=om_t, phase=ph_t)
+
+
+def load_scenario(name_or_file: str | Path) -> Scenario:
+    """Load and validate a scenario; every error names the file and the key."""
+    path = scenario_path(name_or_file)
+    data = read_toml(path)
+    src = str(path)
+    extra = set(data) - _TOP_KEYS
+    if extra:
+        raise ParameterError(f"{src}: unknown key(s) {sorted(extra)}; allowed: {sorted(_TOP_KEYS)}")
+    for key in ("human", "posture"):
+        if key not in data:
+            raise ParameterError(f"{src}: missing table [{key}]")
+    name = str(data.get("name", path.stem))
+    duration = _number(
+        data.get("duration", 10.0), f"{src}: key 'duration'", lo=0.0, hi=1e5, lo_open=True
+    )
+    human = _trajectory(data["human"], 2, f"{src}: [human]", path.parent)
+    posture = _trajectory(data["posture"], 1, f"{src}: [posture]", path.parent)
+    itf = data.get("interface", {})
+    if set(itf) - {"damping"}:
+        raise ParameterError(
+            f"{src}: [interface] unknown key(s) {sorted(set(itf) - {'damping'})}; allowed: damping"
+        )
+    damping = _vector(itf.get("damping", [0.0, 0.0]), 2, f"{src}: [interface].damping", lo=0.0)
+    plant = dict(data.get("plant", {}))
+    allowed_plant = {"added_payload_mass", "bulk_modulus", "damping"}
+    if set(plant) - allowed_plant:
+        raise ParameterError(
+            f"{src}: [plant] unknown key(s) {sorted(set(plant) - allowed_plant)}; allowed: {sorted(allowed_plant)}"
+        )
+    if "added_payload_mass" in plant:
+        plant["added_payload_mass"] = _number(
+            plant["added_payload_mass"], f"{src}: [plant].added_payload_mass", lo=0.0, hi=1e3
+        )
+    if "bulk_modulus" in plant:
+        plant["bulk_modulus"] = _number(
+            plant["bulk_modulus"], f"{src}: [plant].bulk_modulus", lo=0.0, hi=1e11, lo_open=True
+        )
+    if "damping" in plant:
+        plant["damping"] = _vector(plant["damping"], 3, f"{src}: [plant].damping", lo=0.0)
+    changes = []
+    raw_changes = data.get("payload_change", [])
+    if not isinstance(raw_changes, list):
+        raise ParameterError(f"{src}: payload_change must be an array of tables [[payload_change]]")
+    for k, ch in enumerate(raw_changes):
+        if not isinstance(ch, dict) or set(ch) != {"time", "added_payload_mass"}:
+            raise ParameterError(
+                f"{src}: [[payload_change]] #{k} needs exactly the keys time, added_payload_mass"
+            )
+        changes.append(
+            PayloadChange(
+                _number(ch["time"], f"{src}: payload_change[{k}].time", lo=0.0),
+                _number(
+                    ch["added_payload_mass"],
+                    f"{src}: payload_change[{k}].added_payload_mass",
+                    lo=0.0,
+                    hi=1e3,
+                ),
+            )
+        )
+    nz = data.get("noise", {})
+    allowed_noise = {"force", "position", "velocity", "pressure", "seed"}
+    if set(nz) - allowed_noise:
+        raise ParameterError(
+            f"{src}: [noise] unknown key(s) {sorted(set(nz) - allowed_noise)}; allowed: {sorted(allowed_noise)}"
+        )
+    seed = nz.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ParameterError(f"{src}: [noise].seed = {seed!r} must be an integer >= 0")
+    noise = NoiseSpec(
+        **{k: _number(nz[k], f"{src}: [noise].{k}", lo=0.0) for k in nz if k != "seed"}, seed=seed
+    )
+    smp = data.get("sampling", {})
+    if set(smp) - {"dt", "substeps"}:
+        raise ParameterError(
+            f"{src}: [sampling] unknown key(s) {sorted(set(smp) - {'dt', 'substeps'})}; allowed: dt, substeps"
+        )
+    dt = _number(smp.get("dt", 1e-3), f"{src}: [sampling].dt", lo=0.0, hi=0.1, lo_open=True)
+    sub = smp.get("substeps", 20)
+    if isinstance(sub, bool) or not isinstance(sub, int) or not (1 <= sub <= 10000):
+        raise ParameterError(
+            f"{src}: [sampling].substeps = {sub!r} must be an integer in [1, 10000]"
+        )
+    return Scenario(
+        name=name,
+        description=str(data.get("description", "")),
+        duration=duration,
+        human=human,
+        posture=posture,
+        interface_damping=damping,
+        plant_overrides=plant,
+        payload_changes=tuple(sorted(changes, key=lambda c: c.time)),
+        noise=noise,
+        dt=dt,
+        substeps=sub,
+        source=src,
+        definition=data,
+    )
