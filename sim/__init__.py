@@ -1,0 +1,25 @@
+"""sim: the step loop, the paper's scenarios, metrics, results, command line and 3-D view."""
+
+from __future__ import annotations
+
+from .loop import SIGNAL_NAMES, Setup, build_setup, run_python, simulate
+from .metrics import AxisMetrics, Metrics, compute_metrics
+from .result import SimulationResult
+from .scenario import SCENARIO_NAMES, NoiseSpec, PayloadChange, Scenario, load_scenario
+
+__all__ = [
+    "AxisMetrics",
+    "Metrics",
+    "NoiseSpec",
+    "PayloadChange",
+    "SCENARIO_NAMES",
+    "SIGNAL_NAMES",
+    "Scenario",
+    "Setup",
+    "SimulationResult",
+    "build_setup",
+    "compute_metrics",
+    "load_scenario",
+    "run_python",
+    "simulate",
+]

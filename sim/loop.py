@@ -202,7 +202,7 @@ def run_python(
 
                 scale = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1.0, 1.0, 1.0, 1.0])
                 sol = solve_ivp(
-                    lambda tt, xx: plant._evaluate(tt, xx, u)[0],
+                    lambda tt, xx, u=u: plant._evaluate(tt, xx, u)[0],
                     (t, t + dt),
                     x,
                     method="Radau",
