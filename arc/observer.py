@@ -101,14 +101,14 @@ class DifferentialObserver:
     def __init__(
         self, bandwidth: float = 300.0, dim: int = 2, dt: float = 1e-3, hold: Hold = "zoh"
     ) -> None:
-        self.bandwidth = _positive(bandwidth, "bandwidth")
+        self._bandwidth = _positive(bandwidth, "bandwidth")
         if not isinstance(dim, Integral) or isinstance(dim, bool) or dim < 1:
             raise ParameterError(f"dim must be an integer >= 1, got {dim!r}")
-        self.dim = int(dim)
-        self.dt = _positive(dt, "dt")
+        self._dim = int(dim)
+        self._dt = _positive(dt, "dt")
         if hold not in ("zoh", "foh"):
             raise ParameterError(f"hold must be 'zoh' or 'foh', got {hold!r}")
-        self.hold: Hold = hold
+        self._hold: Hold = hold
 
         w = self.bandwidth
         a = np.array([[-3.0 * w, 1.0, 0.0], [-3.0 * w**2, 0.0, 1.0], [-(w**3), 0.0, 0.0]])
@@ -135,6 +135,27 @@ class DifferentialObserver:
             f"DifferentialObserver(bandwidth={self.bandwidth!r}, dim={self.dim!r}, "
             f"dt={self.dt!r}, hold={self.hold!r})"
         )
+
+    # Read-only: the discretisation below is computed from these once, at construction.
+    @property
+    def bandwidth(self) -> float:
+        """omega_o, rad/s."""
+        return self._bandwidth
+
+    @property
+    def dim(self) -> int:
+        """Number of channels."""
+        return self._dim
+
+    @property
+    def dt(self) -> float:
+        """Sampling period, s."""
+        return self._dt
+
+    @property
+    def hold(self) -> Hold:
+        """Input hold assumed by the discretisation: "zoh" or "foh"."""
+        return self._hold
 
     @property
     def state(self) -> np.ndarray:

@@ -256,3 +256,10 @@ def test_bad_samples_are_rejected():
         observer.update([1.0, np.nan])
     with pytest.raises(ShapeError, match=r"x0 must have shape \(2,\)"):
         observer.reset([1.0])
+
+
+def test_configuration_is_read_only():
+    observer = DifferentialObserver(bandwidth=250.0, dim=3, dt=2e-3, hold="foh")
+    assert (observer.bandwidth, observer.dim, observer.dt, observer.hold) == (250.0, 3, 2e-3, "foh")
+    with pytest.raises(AttributeError):
+        observer.dt = 1e-3  # type: ignore[misc]
