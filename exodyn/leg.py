@@ -346,10 +346,18 @@ def load_leg(
 
 def _validate_urdf(path: Path) -> tuple[float, float, float]:
     """Validate a leg URDF with yourdfpy; return the link lengths (l1, l2, l3) in m."""
+    import xml.etree.ElementTree as ET
+
     import yourdfpy
 
     if not path.is_file():
         raise ModelError(f"URDF file not found: {path}")
+    # yourdfpy re-parses broken XML leniently (lxml recover mode) and would then report a
+    # consequence (a missing joint, a default axis) instead of the malformed file: parse strictly.
+    try:
+        ET.parse(path)
+    except ET.ParseError as exc:
+        raise ModelError(f"{path}: malformed URDF (not well-formed XML): {exc}") from exc
     try:
         robot = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
     except Exception as exc:

@@ -1,0 +1,581 @@
+"""Tests of exodyn.leg: the stance leg from the URDF through Pinocchio to Eq. (3) and Eq. (7).
+
+Every quantity is checked against an oracle that does not go through the code under test:
+
+* M, C, G: a closed-form Lagrangian of the planar three-link chain written here from the
+  numbers of DESIGN section 2 (not read from the URDF), C from its Christoffel symbols.
+* back_pose: yourdfpy's forward kinematics of the same URDF; J and dJ/dt: finite differences
+  and the closed-form planar Jacobian.
+* Properties 1 and 2 of Eq. (7): eigenvalues, and dM/dt from finite differences along a path.
+* The constrained form (Eq. 7) against 3-DOF forward dynamics by Pinocchio's ABA (a different
+  algorithm from the CRBA behind M), with the wearer's torque tau_ez applied through J^T; and a
+  deliberately broken term must make that comparison fail.
+
+Run with ``pytest -s`` to see the measured worst errors.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import yourdfpy
+
+from exodyn.errors import KinematicsError, ModelError, NonFiniteError, ShapeError
+from exodyn.leg import StanceLeg, default_urdf_path
+
+# --- DESIGN section 2, typed in here so that the oracle does not depend on the URDF -----------
+LENGTHS = (0.43, 0.43, 0.30)  # shank, thigh, back frame (hip to back contact), m
+MASSES = (2.5, 3.5, 8.0)  # kg
+COM = (0.215, 0.215, 0.15)  # centre of mass from the proximal joint, m
+IZZ = (2.5 * 0.43**2 / 12.0, 3.5 * 0.43**2 / 12.0, 0.06)  # about the COM, kg m^2
+PAYLOAD = 20.0  # kg, point mass at the back contact
+GRAVITY = 9.81  # m/s^2 along -y
+DAMPING = np.diag([0.5, 1.0, 1.0])  # N m s/rad
+SUM = np.tril(np.ones((3, 3)))  # absolute link angles th = SUM q (DESIGN section 1)
+
+
+# ============================================================================ closed-form oracle
+def _lumped() -> tuple[np.ndarray, np.ndarray]:
+    """Mass-length products of the chain in absolute angles.
+
+    Kinetic energy T = 1/2 dth^T [H_ij cos(th_i - th_j)] dth, potential V = g sum_i h_i sin th_i,
+    from the COM velocities of the three links and of the payload (DESIGN section 2).
+    """
+    (l1, l2, l3), (m1, m2, m3), (c1, c2, c3), (i1, i2, i3) = LENGTHS, MASSES, COM, IZZ
+    mp = PAYLOAD
+    H = np.empty((3, 3))
+    H[0, 0] = m1 * c1**2 + (m2 + m3 + mp) * l1**2 + i1
+    H[1, 1] = m2 * c2**2 + (m3 + mp) * l2**2 + i2
+    H[2, 2] = m3 * c3**2 + mp * l3**2 + i3
+    H[0, 1] = H[1, 0] = (m2 * c2 + (m3 + mp) * l2) * l1
+    H[0, 2] = H[2, 0] = (m3 * c3 + mp * l3) * l1
+    H[1, 2] = H[2, 1] = (m3 * c3 + mp * l3) * l2
+    h = np.array([m1 * c1 + (m2 + m3 + mp) * l1, m2 * c2 + (m3 + mp) * l2, m3 * c3 + mp * l3])
+    return H, h
+
+
+H_LUMPED, H_GRAV = _lumped()
+
+
+def mass_matrix(q: np.ndarray) -> np.ndarray:
+    """Closed-form M(q) = SUM^T [H_ij cos(th_i - th_j)] SUM (works for complex q too)."""
+    th = SUM @ q
+    return SUM.T @ (H_LUMPED * np.cos(th[:, None] - th[None, :])) @ SUM
+
+
+def mass_matrix_gradient(q: np.ndarray) -> np.ndarray:
+    """D[k] = dM/dq_k, by hand: d(H_ij cos(th_i - th_j))/dth_n = -H_ij sin(th_i - th_j)(d_in - d_jn)."""
+    th = SUM @ q
+    S = -H_LUMPED * np.sin(th[:, None] - th[None, :])
+    D = np.zeros((3, 3, 3))
+    for k in range(3):
+        d_abs = np.zeros((3, 3))
+        for n in range(k, 3):  # th_n depends on q_k for n >= k
+            d_abs[n, :] += S[n, :]
+            d_abs[:, n] -= S[:, n]
+        D[k] = SUM.T @ d_abs @ SUM
+    return D
+
+
+def coriolis_matrix(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    """Christoffel C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k."""
+    D = mass_matrix_gradient(q)  # D[k, i, j] = dM_ij / dq_k
+    return 0.5 * (
+        np.einsum("kij,k->ij", D, dq)
+        + np.einsum("jik,k->ij", D, dq)
+        - np.einsum("ijk,k->ij", D, dq)
+    )
+
+
+def gravity_vector(q: np.ndarray) -> np.ndarray:
+    """G = dV/dq = SUM^T g h_i cos th_i."""
+    return SUM.T @ (GRAVITY * H_GRAV * np.cos(SUM @ q))
+
+
+def potential(q: np.ndarray) -> float:
+    return float(GRAVITY * H_GRAV @ np.sin(SUM @ q))
+
+
+def back_position(q: np.ndarray) -> np.ndarray:
+    th = SUM @ q
+    return np.array([LENGTHS @ np.cos(th), LENGTHS @ np.sin(th)])
+
+
+def planar_jacobian(q: np.ndarray) -> np.ndarray:
+    """J[:, k] = [-sum_{i>=k} l_i sin th_i, sum_{i>=k} l_i cos th_i, 1]."""
+    th = SUM @ q
+    ls, lc = np.multiply(LENGTHS, np.sin(th)), np.multiply(LENGTHS, np.cos(th))
+    tail = SUM.T  # tail[k, i] = 1 for i >= k
+    return np.vstack([-(tail @ ls), tail @ lc, np.ones(3)])
+
+
+def planar_jacobian_dot(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    th, dth = SUM @ q, SUM @ dq
+    lc = np.multiply(LENGTHS, np.cos(th)) * dth
+    ls = np.multiply(LENGTHS, np.sin(th)) * dth
+    return np.vstack([-(SUM.T @ lc), -(SUM.T @ ls), np.zeros(3)])
+
+
+def ddt(f, h: float):
+    """Fourth-order central difference of t -> f(t) at t = 0 (error ~ h^4 f^(5) / 30)."""
+    return (f(-2 * h) - 8 * f(-h) + 8 * f(h) - f(2 * h)) / (12 * h)
+
+
+def skew_defect(A: np.ndarray, scale: np.ndarray) -> float:
+    """|A + A^T| / |scale|: zero iff A is skew-symmetric."""
+    return float(np.abs(A + A.T).max() / np.abs(scale).max())
+
+
+def random_state(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """A stance configuration (joint limits of the URDF, knee well away from straight)."""
+    q = np.array([rng.uniform(0.2, 2.9), rng.uniform(0.3, 2.4), rng.uniform(-2.6, 1.2)])
+    return q, rng.uniform(-2.0, 2.0, 3)
+
+
+@pytest.fixture(scope="module")
+def leg() -> StanceLeg:
+    return StanceLeg()
+
+
+# ============================================================================ the oracle itself
+def test_oracle_gradient_matches_complex_step():
+    """The hand-derived dM/dq (behind the Christoffel C) equals the complex-step derivative of the
+    closed-form M, which is exact to rounding (no subtraction)."""
+    rng = np.random.default_rng(1)
+    worst = 0.0
+    for _ in range(20):
+        q = rng.uniform(-3.0, 3.0, 3)
+        D = mass_matrix_gradient(q)
+        for k in range(3):
+            step = np.zeros(3, dtype=complex)
+            step[k] = 1e-30j
+            cs = mass_matrix(q + step).imag / 1e-30
+            worst = max(worst, np.abs(D[k] - cs).max())
+    print(f"\n[oracle] hand dM/dq vs complex step: {worst:.2e}")
+    assert worst < 1e-13
+
+
+# ============================================================================ M, C, G
+def test_joint_dynamics_equals_closed_form_lagrangian(leg):
+    rng = np.random.default_rng(2)
+    worst = {"M": 0.0, "C": 0.0, "Cdq": 0.0, "G": 0.0, "T": 0.0, "V": 0.0}
+    for _ in range(50):
+        q, dq = rng.uniform(-3.0, 3.0, 3), rng.uniform(-3.0, 3.0, 3)
+        M, C, G = leg.joint_dynamics(q, dq)
+        Mo, Co, Go = mass_matrix(q), coriolis_matrix(q, dq), gravity_vector(q)
+        worst["M"] = max(worst["M"], np.abs(M - Mo).max() / np.abs(Mo).max())
+        # Pinocchio's C is the Christoffel one: equal entry by entry, not only C dq
+        worst["C"] = max(worst["C"], np.abs(C - Co).max() / max(np.abs(Co).max(), 1.0))
+        worst["Cdq"] = max(
+            worst["Cdq"], np.abs(C @ dq - Co @ dq).max() / max(np.abs(Co @ dq).max(), 1.0)
+        )
+        worst["G"] = max(worst["G"], np.abs(G - Go).max() / np.abs(Go).max())
+        T = leg.kinetic_energy(q, dq)
+        worst["T"] = max(worst["T"], abs(T - 0.5 * dq @ Mo @ dq) / T)
+        worst["V"] = max(worst["V"], abs(leg.potential_energy(q) - potential(q)) / GRAVITY)
+    print("\n[M,C,G vs Lagrangian] " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
+    assert max(worst.values()) < 1e-10
+
+
+def test_joint_space_mdot_minus_2c_is_skew(leg):
+    """dM/dt (finite differences along q + t dq) - 2 C is skew-symmetric, and dM/dt = C + C^T."""
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(20):
+        q, dq = random_state(rng)
+        dM = ddt(lambda t, q=q, dq=dq: leg.joint_dynamics(q + t * dq, dq)[0], 1e-3)
+        _, C, _ = leg.joint_dynamics(q, dq)
+        worst = max(worst, skew_defect(dM - 2.0 * C, dM))
+        np.testing.assert_allclose(C + C.T, dM, atol=1e-8 * np.abs(dM).max())
+    print(f"\n[joint Mdot-2C] worst |S+S^T|/|Mdot| = {worst:.1e}")
+    assert worst < 1e-9
+
+
+# ============================================================================ kinematics
+def test_back_pose_equals_yourdfpy_forward_kinematics(leg):
+    robot = yourdfpy.URDF.load(str(default_urdf_path()), load_meshes=False)
+    rng = np.random.default_rng(4)
+    worst_pos, worst_ang = 0.0, 0.0
+    for _ in range(50):
+        q = rng.uniform(-3.0, 3.0, 3)
+        robot.update_cfg(dict(zip(("ankle", "knee", "hip"), q, strict=True)))
+        T = robot.get_transform(frame_to="back_contact")
+        x_e = leg.back_pose(q)
+        worst_pos = max(worst_pos, np.abs(x_e[:2] - T[:2, 3]).max())
+        # x_ez = th3 - pi (DESIGN section 1), th3 the angle of the back link's x axis, mod 2 pi
+        diff = x_e[2] - (math.atan2(T[1, 0], T[0, 0]) - math.pi)
+        worst_ang = max(worst_ang, abs(math.remainder(diff, 2.0 * math.pi)))
+        assert x_e[2] == pytest.approx(q.sum() - math.pi, abs=1e-14)  # continuous, not wrapped
+    print(f"\n[FK vs yourdfpy] position {worst_pos:.1e} m, angle {worst_ang:.1e} rad")
+    assert worst_pos < 1e-12
+    assert worst_ang < 1e-12
+
+
+def test_inverse_kinematics_inverts_forward_kinematics(leg):
+    rng = np.random.default_rng(5)
+    worst, n = 0.0, 0
+    while n < 200:
+        q = np.array([rng.uniform(0.2, 2.9), rng.uniform(0.1, 2.5), rng.uniform(-2.6, 1.2)])
+        # the IK measures the ankle-to-hip direction with atan2, i.e. in (-pi, pi]: for the hip
+        # above the ankle (a standing leg) that is the continuous angle q1 + angle(knee triangle)
+        hip_dir = q[0] + math.atan2(
+            LENGTHS[1] * math.sin(q[1]), LENGTHS[0] + LENGTHS[1] * math.cos(q[1])
+        )
+        if not 0.0 < hip_dir < math.pi:
+            continue
+        n += 1
+        worst = max(worst, np.abs(leg.inverse_kinematics(leg.back_pose(q)) - q).max())
+    print(f"\n[IK(FK(q)) - q] worst {worst:.1e} rad over {n} configurations")
+    assert worst < 1e-12
+
+
+def test_inverse_kinematics_below_the_ankle_returns_the_same_pose(leg):
+    """With the hip direction past pi, atan2 wraps: IK gives q1 - 2 pi, q3 + 2 pi, the same pose."""
+    q = np.array([2.8, 2.0, -0.5])  # hip direction 2.8 + 1.0 > pi
+    q_ik = leg.inverse_kinematics(leg.back_pose(q))
+    np.testing.assert_allclose(q_ik, q + [-2.0 * math.pi, 0.0, 2.0 * math.pi], atol=1e-12)
+    np.testing.assert_allclose(leg.back_pose(q_ik), leg.back_pose(q), atol=1e-12)
+
+
+def _numbers_after(prefix: str, message: str) -> np.ndarray:
+    m = re.search(re.escape(prefix) + r"\s*\[([^\]]*)\]", message)
+    assert m is not None, message
+    return np.array([float(v) for v in m.group(1).split()])
+
+
+def test_unreachable_pose_raises_with_pose_and_reach(leg):
+    x_e = np.array([0.05, 1.5, -math.pi / 2])  # hip at 1.2 m from the ankle, reach 0.86 m
+    with pytest.raises(KinematicsError, match=r"unreachable.*reach is \[0\.0+, 0\.860*\] m") as ei:
+        leg.inverse_kinematics(x_e)
+    np.testing.assert_allclose(_numbers_after("x_e =", str(ei.value)), x_e, atol=1e-6)
+
+
+def test_straight_knee_raises_with_pose(leg):
+    x_e = leg.back_pose(np.array([1.2, 1e-7, -0.4]))
+    with pytest.raises(KinematicsError, match=r"straight .*knee.*singular") as ei:
+        leg.inverse_kinematics(x_e)
+    np.testing.assert_allclose(_numbers_after("x_e =", str(ei.value)), x_e, atol=1e-6)
+
+
+def test_jacobian_against_finite_differences_and_closed_form(leg):
+    rng = np.random.default_rng(6)
+    worst_fd, worst_cf = 0.0, 0.0
+    for _ in range(30):
+        q, _ = random_state(rng)
+        J = leg.jacobian(q)
+        J_fd = np.column_stack(
+            [ddt(lambda t, e=e, q=q: leg.back_pose(q + t * e), 1e-3) for e in np.eye(3)]
+        )
+        worst_fd = max(worst_fd, np.abs(J - J_fd).max())
+        worst_cf = max(worst_cf, np.abs(J - planar_jacobian(q)).max())
+        np.testing.assert_array_equal(J[2], [1.0, 1.0, 1.0])
+        assert np.linalg.det(J) == pytest.approx(
+            LENGTHS[0] * LENGTHS[1] * math.sin(q[1]), abs=1e-14
+        )
+    print(f"\n[J] vs finite differences {worst_fd:.1e}, vs closed form {worst_cf:.1e}")
+    assert worst_fd < 1e-10
+    assert worst_cf < 1e-14
+
+
+def test_jacobian_dot_against_finite_differences(leg):
+    """dJ/dt = d/dt J(q + t dq) at t = 0."""
+    rng = np.random.default_rng(7)
+    worst_fd, worst_cf = 0.0, 0.0
+    for _ in range(30):
+        q, dq = random_state(rng)
+        dJ = leg.jacobian_dot(q, dq)
+        dJ_fd = ddt(lambda t, q=q, dq=dq: leg.jacobian(q + t * dq), 1e-3)
+        worst_fd = max(worst_fd, np.abs(dJ - dJ_fd).max())
+        worst_cf = max(worst_cf, np.abs(dJ - planar_jacobian_dot(q, dq)).max())
+    print(f"\n[dJ/dt] vs finite differences {worst_fd:.1e}, vs closed form {worst_cf:.1e}")
+    assert worst_fd < 1e-9
+    assert worst_cf < 1e-13
+
+
+# ============================================================================ Property 1
+def test_property1_m_ea_symmetric_positive_definite(leg):
+    """M_ea (and M_x) symmetric positive definite; M_x^-1 = J M^-1 J^T (operational-space inertia)
+    from the closed-form M; DESIGN's eigenvalues at the Set 1 pose and sup over Set 3."""
+    rng = np.random.default_rng(8)
+    worst_sym, worst_inv, min_eig = 0.0, 0.0, math.inf
+    for _ in range(100):
+        q, dq = random_state(rng)
+        cd = leg.constrained_dynamics(q, dq)
+        M_x, M_ea = cd.cart.M_x, cd.M_ea
+        worst_sym = max(worst_sym, np.abs(M_ea - M_ea.T).max() / np.abs(M_ea).max())
+        J = planar_jacobian(q)
+        Lambda_inv = J @ np.linalg.solve(mass_matrix(q), J.T)
+        worst_inv = max(worst_inv, np.abs(M_x @ Lambda_inv - np.eye(3)).max())
+        np.linalg.cholesky(M_ea)  # raises unless positive definite
+        min_eig = min(min_eig, np.linalg.eigvalsh(M_ea).min())
+    print(
+        f"\n[Property 1] asym {worst_sym:.1e}, M_x J M^-1 J^T - I {worst_inv:.1e}, min eig {min_eig:.3f} kg"
+    )
+    assert worst_sym < 1e-12
+    assert worst_inv < 1e-10
+    assert min_eig > 0.0
+
+    q1 = leg.inverse_kinematics(np.array([-0.0499, 1.0869, -1.759]))
+    np.testing.assert_allclose(q1, [1.3258, 0.7562, -0.6993], atol=1e-4)
+    eig = np.linalg.eigvalsh(leg.constrained_dynamics(q1, np.zeros(3)).M_ea)
+    np.testing.assert_allclose(eig, [29.1, 34.7], atol=0.05)
+    t = np.linspace(0.0, 4.0, 401)
+    lam = []
+    for s in np.sin(np.pi * t / 2 - np.pi / 2):
+        x_e = np.array([-0.0499 + 0.01 * s, 1.0869 + 0.01 * s, -1.559 + 0.2 * s])
+        q = leg.inverse_kinematics(x_e)
+        lam.append(np.linalg.eigvalsh(leg.constrained_dynamics(q, np.zeros(3)).M_ea).max())
+    # DESIGN quotes sup lambda_max ~ 35.2 kg over Set 3 (used by the gain rules as an upper
+    # bound). Along the Set 3 path (x_h and x_ez in phase) the sup is 34.94 kg at t = 2 s; 35.24
+    # needs x_h at +0.01 m while x_ez = -1.759. So 35.2 is a valid, slightly conservative bound.
+    print(f"[Set 3] sup lambda_max(M_ea) = {max(lam):.4f} kg")
+    assert 34.0 < max(lam) <= 35.2
+
+
+# ============================================================================ Property 2
+def _cartesian_path_case(leg, x0, v):
+    """Along x_e(t) = x0 + v t: q(t) = IK(x_e(t)), dq = J^-1 v; return (M_x'(0), cd(0))."""
+
+    def state(t):
+        q = leg.inverse_kinematics(x0 + t * v)
+        return q, np.linalg.solve(leg.jacobian(q), v)
+
+    def M_x(t):
+        return leg.cartesian_dynamics(*state(t)).M_x
+
+    dM_x = ddt(M_x, 1e-4)
+    q, dq = state(0.0)
+    return dM_x, leg.constrained_dynamics(q, dq), q, dq
+
+
+def test_property2_cartesian_and_constrained_skew_symmetry(leg):
+    """Property 2 along Cartesian paths with all three components of x_e moving.
+
+    What is mathematically true: with M_x = J^-T M J^-1 and C_x = J^-T (C - M J^-1 dJ/dt) J^-1,
+    dM_x/dt - 2 C_x = J^-T (dM/dt - 2C) J^-1 + (A - A^T), A = J^-T M J^-1 dJ/dt J^-1, is skew for
+    the full 3x3 form. Its upper-left 2x2 block, dM_ea/dt - 2 C_ea, is then skew too, provided
+    C_ea is the block of C_x evaluated at the *full* velocity (x_ez's motion included) -- as the
+    code does. A C_ea evaluated with dx_ez dropped is *not* skew-compatible when x_ez moves: the
+    symmetric part of dM_ea/dt - 2 C_ea(dx_ez = 0) equals that of 2 C_ea(dx_ez only) =
+    d/dt M_ea along x_ez, which is non-zero. Both statements are checked.
+    """
+    rng = np.random.default_rng(9)
+    worst_full, worst_block, least_wrong = 0.0, 0.0, math.inf
+    for _ in range(20):
+        q0, _ = random_state(rng)
+        x0 = leg.back_pose(q0)
+        v = rng.uniform(-1.0, 1.0, 3)
+        v[2] = math.copysign(max(abs(v[2]), 0.3), v[2])  # x_ez surely moving
+        dM_x, cd, q, dq = _cartesian_path_case(leg, x0, v)
+        worst_full = max(worst_full, skew_defect(dM_x - 2.0 * cd.cart.C_x, dM_x))
+        dM_ea = dM_x[:2, :2]  # d/dt of the block = block of d/dt
+        worst_block = max(worst_block, skew_defect(dM_ea - 2.0 * cd.C_ea, dM_ea))
+        dq_no_z = np.linalg.solve(cd.cart.J, [v[0], v[1], 0.0])
+        C_ea_no_z = leg.constrained_dynamics(q, dq_no_z).C_ea
+        least_wrong = min(least_wrong, skew_defect(dM_ea - 2.0 * C_ea_no_z, dM_ea))
+    print(
+        f"\n[Property 2] 3x3 {worst_full:.1e}, 2x2 block {worst_block:.1e}, "
+        f"2x2 with dx_ez dropped >= {least_wrong:.2f}"
+    )
+    assert worst_full < 1e-8
+    assert worst_block < 1e-8
+    assert least_wrong > 1e-2
+
+
+# ============================================================================ Eq. (7) vs ABA
+@pytest.fixture(scope="module")
+def aba_model():
+    """A Pinocchio model built afresh from the URDF, gravity -y, damping zero (done by hand)."""
+    model = pin.buildModelFromUrdf(str(default_urdf_path()))
+    model.gravity.linear[:] = [0.0, -GRAVITY, 0.0]
+    model.damping[:] = 0.0
+    return model, model.createData()
+
+
+def _aba_discrepancy(leg, aba_model, seed: int = 10, n: int = 40) -> tuple[float, float]:
+    """Worst relative |ddx_ea(Eq. 7) - ddx_ea(ABA)| and worst |ddx_ez(ABA) - prescribed|.
+
+    tau_total = [0, tau_knee, tau_hip] + J^T [F_x, F_y, tau_ez] - B dq, ddq = ABA(q, dq, tau_total),
+    ddx_e = J ddq + dJ/dt dq with the closed-form J, dJ/dt.
+    """
+    model, data = aba_model
+    rng = np.random.default_rng(seed)
+    worst_a, worst_z = 0.0, 0.0
+    for _ in range(n):
+        q, dq = random_state(rng)
+        tau_act = rng.uniform(-150.0, 150.0, 2)
+        force_xy = rng.uniform(-50.0, 50.0, 2)
+        ddx_ez = rng.uniform(-3.0, 3.0)
+        ddx_ea, tau_ez = leg.constrained_acceleration(q, dq, tau_act, force_xy, ddx_ez)
+        J = planar_jacobian(q)
+        tau = np.r_[0.0, tau_act] + J.T @ np.r_[force_xy, tau_ez] - DAMPING @ dq
+        ddq = pin.aba(model, data, q, dq, tau)
+        ddx_e = J @ ddq + planar_jacobian_dot(q, dq) @ dq
+        worst_a = max(worst_a, np.abs(ddx_e[:2] - ddx_ea).max() / max(np.abs(ddx_e[:2]).max(), 1.0))
+        worst_z = max(worst_z, abs(ddx_e[2] - ddx_ez))
+    return worst_a, worst_z
+
+
+def test_constrained_form_equals_three_dof_forward_dynamics(leg, aba_model):
+    worst_a, worst_z = _aba_discrepancy(leg, aba_model)
+    print(f"\n[Eq. 7 vs ABA] ddx_ea rel {worst_a:.1e}, ddx_ez {worst_z:.1e} rad/s^2")
+    assert worst_a < 1e-9
+    assert worst_z < 1e-9
+
+
+def test_static_wearer_torque_is_the_weight_moment_about_the_ankle(leg):
+    """At rest with the cylinders holding (B_ea tau = G_ea), the passive ankle's balance makes
+    tau_ez = G_1 = g sum m_b x_b, the moment of the weights about the ankle (J's row 3 is [1,1,1]);
+    DESIGN: about -14.7 N m at the Set 1 pose."""
+    q = leg.inverse_kinematics(np.array([-0.0499, 1.0869, -1.759]))
+    cd = leg.constrained_dynamics(q, np.zeros(3))
+    tau_act = np.linalg.solve(cd.B_ea, cd.G_ea)
+    ddx_ea, tau_ez = leg.constrained_acceleration(q, np.zeros(3), tau_act, np.zeros(2), 0.0)
+    np.testing.assert_allclose(ddx_ea, 0.0, atol=1e-12)
+    assert tau_ez == pytest.approx(gravity_vector(q)[0], rel=1e-12)
+    assert tau_ez == pytest.approx(-14.7, abs=0.05)
+
+
+def _drop_dJ(monkeypatch):
+    orig = StanceLeg._kin
+
+    def broken(self, q, dq):
+        J, dJ = orig(self, q, dq)
+        return J, np.zeros_like(dJ)
+
+    monkeypatch.setattr(StanceLeg, "_kin", broken)
+
+
+def _drop_coriolis(monkeypatch):
+    orig = StanceLeg._joint_dynamics
+
+    def broken(self, q, dq):
+        M, C, G = orig(self, q, dq)
+        return M, np.zeros_like(C), G
+
+    monkeypatch.setattr(StanceLeg, "_joint_dynamics", broken)
+
+
+def _drop_damping(monkeypatch, leg):
+    monkeypatch.setattr(leg, "_B", np.zeros((3, 3)))
+
+
+@pytest.mark.parametrize(
+    "term",
+    [
+        # C_x = J^-T (C - M J^-1 dJ/dt) J^-1 loses -M J^-1 dJ/dt (dJ/dt := 0)
+        "M J^-1 dJ/dt in C_x",
+        # the joint-space Christoffel C (C := 0)
+        "joint-space C in C_x",
+        # B_x = J^-T B J^-1 (B := 0): the by-hand damping of the oracle must see it
+        "B_x",
+    ],
+)
+def test_aba_comparison_catches_a_broken_term(leg, aba_model, monkeypatch, term):
+    """The oracle test has teeth: drop one term of Eq. (3)/(7) and the ABA comparison fails."""
+    broken_leg = StanceLeg()
+    if term.startswith("M J^-1"):
+        _drop_dJ(monkeypatch)
+    elif term.startswith("joint-space"):
+        _drop_coriolis(monkeypatch)
+    else:
+        _drop_damping(monkeypatch, broken_leg)
+    worst_a, _ = _aba_discrepancy(broken_leg, aba_model)
+    print(f"\n[broken: {term}] ddx_ea rel discrepancy {worst_a:.2e}")
+    assert worst_a > 1e-2
+
+
+# ============================================================================ input checks
+def test_wrong_shapes_and_non_finite_inputs_are_rejected(leg):
+    q, dq = np.array([1.3, 0.8, -0.7]), np.zeros(3)
+    with pytest.raises(ShapeError, match=r"q must have shape \(3,\), got shape \(2,\)"):
+        leg.back_pose(np.zeros(2))
+    with pytest.raises(NonFiniteError, match=r"q must be finite.*nan"):
+        leg.jacobian([np.nan, 0.8, -0.7])
+    with pytest.raises(ShapeError, match=r"dq must have shape \(3,\)"):
+        leg.joint_dynamics(q, np.zeros((3, 1)))
+    with pytest.raises(ShapeError, match=r"force_xy must have shape \(2,\), got shape \(3,\)"):
+        leg.constrained_acceleration(q, dq, np.zeros(2), np.zeros(3), 0.0)
+    with pytest.raises(NonFiniteError, match=r"ddx_ez must be finite.*inf"):
+        leg.constrained_acceleration(q, dq, np.zeros(2), np.zeros(2), math.inf)
+    with pytest.raises(NonFiniteError, match=r"x_e must be finite"):
+        leg.inverse_kinematics([0.0, np.inf, -1.5])
+
+
+# ============================================================================ URDF validation
+def _variant(tmp_path: Path, name: str, old: str, new: str) -> Path:
+    text = default_urdf_path().read_text()
+    assert text.count(old) == 1, old
+    path = tmp_path / f"{name}.urdf"
+    path.write_text(text.replace(old, new))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("name", "old", "new", "problem"),
+    [
+        (
+            "missing_joint",
+            '<joint name="knee" type="revolute">',
+            '<joint name="knee_joint" type="revolute">',
+            r"missing joint 'knee'",
+        ),
+        (
+            "axis_y",
+            '<axis xyz="0 0 1"/>\n    <limit lower="0.02"',
+            '<axis xyz="0 1 0"/>\n    <limit lower="0.02"',
+            r"joint 'knee' must turn about \+z, its axis is \[0\.0, 1\.0, 0\.0\]",
+        ),
+        (
+            "prismatic",
+            '<joint name="hip" type="revolute">',
+            '<joint name="hip" type="prismatic">',
+            r"joint 'hip' must be revolute, it is 'prismatic'",
+        ),
+        (
+            "negative_mass",
+            '<mass value="3.5"/>',
+            '<mass value="-3.5"/>',
+            r"link 'thigh' has mass -3\.5 kg; allowed range \[0, inf\) kg",
+        ),
+        (
+            "rotated_origin",
+            '<origin xyz="0.43 0 0" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>\n    <limit lower="-2.6"',
+            '<origin xyz="0.43 0 0" rpy="0 0 0.3"/>\n    <axis xyz="0 0 1"/>\n    <limit lower="-2.6"',
+            r"joint 'hip' has a rotated origin",
+        ),
+    ],
+)
+def test_invalid_urdf_raises_model_error_naming_file_and_problem(tmp_path, name, old, new, problem):
+    path = _variant(tmp_path, name, old, new)
+    with pytest.raises(ModelError, match=re.escape(str(path)) + ": " + problem):
+        StanceLeg(path)
+
+
+@pytest.mark.parametrize("cut", [0.3, 0.4, 0.5, 0.6, 0.8, 0.97, "unclosed tag"])
+def test_malformed_urdf_is_reported_as_malformed(tmp_path, cut):
+    """A truncated file, or one with an unclosed tag, is not well-formed XML; the error must say
+    so, not blame a consequence of yourdfpy's lenient re-parse (e.g. a default knee axis)."""
+    text = default_urdf_path().read_text()
+    if cut == "unclosed tag":
+        bad = text.replace('<mass value="3.5"/>', '<mass value="3.5">')
+    else:
+        bad = text[: int(len(text) * cut)]
+    path = tmp_path / "malformed.urdf"
+    path.write_text(bad)
+    with pytest.raises(ET.ParseError):
+        ET.parse(path)  # the fixture really is malformed
+    with pytest.raises(ModelError, match=re.escape(str(path)) + r": malformed URDF"):
+        StanceLeg(path)
+
+
+def test_missing_urdf_file(tmp_path):
+    path = tmp_path / "nowhere.urdf"
+    with pytest.raises(ModelError, match=r"URDF file not found: " + re.escape(str(path))):
+        StanceLeg(path)
