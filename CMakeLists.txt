@@ -39,9 +39,8 @@ if(NOT _exodyn_nanobind_rc EQUAL 0 OR NOT EXISTS "${_exodyn_nanobind_dir}")
     "Install the build requirement `nanobind` (listed in pyproject.toml [build-system] "
     "requires), or build with build isolation.")
 endif()
-find_package(nanobind CONFIG REQUIRED PATHS "${_exodyn_nanobind_dir}" NO_DEFAULT_PATH)
 
-# --- Pinocchio (pip package `pin`, cmeel prefix) ---------------------------------------------
+# --- cmeel prefix of the `pin` wheel (Pinocchio, Boost, ...) ---------------------------------
 execute_process(
   COMMAND "${Python_EXECUTABLE}" -m cmeel cmake
   OUTPUT_VARIABLE _exodyn_cmeel_prefix
@@ -59,15 +58,31 @@ endif()
 string(REPLACE ":" ";" _exodyn_cmeel_prefix "${_exodyn_cmeel_prefix}")
 message(STATUS "exodyn: cmeel prefix: ${_exodyn_cmeel_prefix}")
 
-# A reused build directory (editable/dev builds) may hold *_DIR cache entries that point into a
-# build environment that no longer exists; drop those so find_package searches again.
-foreach(_pkg pinocchio Eigen3 urdfdom_headers urdfdom console_bridge tinyxml2 Boost coal
-             assimp octomap qhull)
-  if(DEFINED CACHE{${_pkg}_DIR} AND NOT EXISTS "${${_pkg}_DIR}")
-    unset(${_pkg}_DIR CACHE)
+# A reused build directory (editable installs keep one) may hold cache entries (pinocchio_DIR,
+# Boost_*, nanobind_DIR, ...) that point into an earlier build environment, e.g. a deleted
+# isolated-build overlay. When the cmeel prefix or nanobind location changes, drop every cache
+# entry that refers to the old location so that find_package searches again.
+get_cmake_property(_exodyn_cache_vars CACHE_VARIABLES)
+foreach(_loc_var _exodyn_cmeel_prefix _exodyn_nanobind_dir)
+  set(_old "${EXODYN_LAST_${_loc_var}}")
+  if(_old AND NOT _old STREQUAL "${${_loc_var}}")
+    message(STATUS "exodyn: build environment changed (${_old} -> ${${_loc_var}}), "
+                   "dropping stale cache entries")
+    foreach(_old_path IN LISTS _old)
+      foreach(_v IN LISTS _exodyn_cache_vars)
+        string(FIND "${${_v}}" "${_old_path}" _pos)
+        if(NOT _pos EQUAL -1 AND NOT _v MATCHES "^EXODYN_LAST_")
+          unset(${_v} CACHE)
+        endif()
+      endforeach()
+    endforeach()
   endif()
+  set(EXODYN_LAST_${_loc_var} "${${_loc_var}}" CACHE INTERNAL "")
 endforeach()
 
+find_package(nanobind CONFIG REQUIRED PATHS "${_exodyn_nanobind_dir}" NO_DEFAULT_PATH)
+
+# --- Pinocchio (pip package `pin`) ------------------------------------------------------------
 list(PREPEND CMAKE_PREFIX_PATH ${_exodyn_cmeel_prefix})
 set(Boost_NO_WARN_NEW_VERSIONS ON)  # CMake 3.25 does not know Boost 1.90: harmless warning
 
@@ -94,7 +109,7 @@ if(NOT pinocchio_FOUND)
     "exodyn: Pinocchio 4.1.0 CMake config (pinocchioConfig.cmake) not found or unusable under "
     "the cmeel prefix (${_exodyn_cmeel_prefix}). The build needs the pip packages "
     "pin==4.1.0 (exactly this version), cmeel-eigen and cmeel-urdfdom-headers, plus a C++17 "
-    "compiler with OpenMP. See the CMake warning above for the underlying cause.")
+    "compiler with OpenMP. The find_package output above names the underlying cause.")
 endif()
 message(STATUS "exodyn: Pinocchio ${pinocchio_VERSION} from ${pinocchio_DIR}")
 
@@ -107,6 +122,14 @@ target_compile_definitions(_native PRIVATE
   EXODYN_PINOCCHIO_CMAKE_VERSION="${pinocchio_VERSION}")
 # Installed as site-packages/exodyn/_native*.so; the pin wheel's libraries live in
 # site-packages/cmeel.prefix/lib.
-set_target_properties(_native PROPERTIES
-  INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib")
+set(_exodyn_rpath "$ORIGIN/../cmeel.prefix/lib")
+if(SKBUILD_STATE STREQUAL "editable")
+  # Editable rebuild mode (-Ceditable.rebuild=true) loads the module from the build tree, where
+  # $ORIGIN/../cmeel.prefix does not exist: fall back to the (non-isolated, stable) build
+  # environment's prefix. exodyn/__init__.py importing pinocchio first also covers this.
+  foreach(_p IN LISTS _exodyn_cmeel_prefix)
+    list(APPEND _exodyn_rpath "${_p}/lib")
+  endforeach()
+endif()
+set_target_properties(_native PROPERTIES INSTALL_RPATH "${_exodyn_rpath}")
 install(TARGETS _native LIBRARY DESTINATION exodyn)
