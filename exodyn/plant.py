@@ -167,6 +167,11 @@ class Plant:
         (DESIGN section 6). The cylinder torques make ddx_ea = 0 at t0."""
         hp = self.hydraulics
         p2 = hp.supply_pressure / 2.0 if rod_pressure is None else float(rod_pressure)
+        if not (hp.tank_pressure <= p2 <= hp.supply_pressure):
+            raise ParameterError(
+                f"rod_pressure = {p2:.6g} Pa is out of range; allowed "
+                f"[{hp.tank_pressure:g}, {hp.supply_pressure:g}] Pa (tank to supply)"
+            )
         xh, _, _ = self.human.evaluate(t0)
         xz, _, ddxz = self.posture.evaluate(t0)
         x_e = np.array([xh[0], xh[1], xz[0]])
