@@ -16,6 +16,12 @@ if(NOT EXODYN_BUILD_NATIVE)
   return()
 endif()
 
+# Persistent build dirs (editable installs use build/editable-*/ in the source tree) must never
+# be committed: make git ignore the whole build directory.
+if(NOT EXISTS "${CMAKE_BINARY_DIR}/.gitignore")
+  file(WRITE "${CMAKE_BINARY_DIR}/.gitignore" "# created by exodyn's CMakeLists.txt\n*\n")
+endif()
+
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_CXX_EXTENSIONS OFF)
