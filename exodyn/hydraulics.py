@@ -106,6 +106,11 @@ def load_hydraulic_params(path: str | Path | None = None) -> HydraulicParams:
     knee = from_mapping(CylinderMount, data["knee"], str(p), "knee")
     hip = from_mapping(CylinderMount, data["hip"], str(p), "hip")
     main = dict(data["hydraulics"])
+    for key in ("knee", "hip"):  # fields of HydraulicParams, but set only by their own tables
+        if key in main:
+            raise ParameterError(
+                f"{p}: unknown key 'hydraulics.{key}'; the {key} mount is the table [{key}]"
+            )
     params = from_mapping(HydraulicParams, main, str(p), "hydraulics")
     return HydraulicParams(**{**_fields(params), "knee": knee, "hip": hip})
 
