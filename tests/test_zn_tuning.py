@@ -1,0 +1,175 @@
+"""Tests of the Ziegler-Nichols tuning of C1 (arc.zn_tuning): the peak/growth-rate estimator and
+the ZN formulas on synthetic signals with known rate and period, the bracket-and-bisect search
+on a synthetic sigma(k), the stored [c1] gains against the stored Ku/Tu, and a short run of the
+plant experiment (no full search here: that is `python -m arc.zn_tuning`, minutes)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from arc.gains import load_design_inputs
+from arc.middle_level import PIDGains
+from arc.zn_tuning import (
+    ZN_PID_FACTORS,
+    StepRun,
+    find_extrema,
+    find_ultimate_gain,
+    oscillation_metrics,
+    zn_pid,
+)
+from exodyn.errors import ParameterError
+
+
+def ringing(sigma: float, period: float, duration: float = 0.3, h: float = 5e-5, **kw: float):
+    """c + A exp(sigma t) sin(2 pi t / T + phi), sampled every h (the plant's RK4 step)."""
+    t = np.arange(0.0, duration + h / 2, h)
+    c, a, phi = kw.get("offset", 3e-6), kw.get("amplitude", 10e-6), kw.get("phase", -1.2)
+    return t, c + a * np.exp(sigma * t) * np.sin(2 * np.pi * t / period + phi)
+
+
+# ---------------------------------------------------------------------- estimator
+def test_extremum_of_a_parabola_is_its_vertex_exactly():
+    h = 1e-3
+    t = np.arange(0.0, 0.01, h)
+    t0 = 0.00437  # between samples
+    t_e, y_e = find_extrema(t, 2.0 - 5e3 * (t - t0) ** 2)
+    assert t_e.size == 1
+    assert t_e[0] == pytest.approx(t0, abs=1e-15)
+    assert y_e[0] == pytest.approx(2.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("sigma", [-8.0, -1.0, 0.0, 0.5, 6.0])
+@pytest.mark.parametrize("period", [0.018537, 0.05173])  # not multiples of h: peaks off-grid
+def test_growth_rate_and_period_of_a_synthetic_ringing(sigma, period):
+    t, y = ringing(sigma, period)
+    osc = oscillation_metrics(t, y)
+    # exact for this signal up to the parabolic refinement of the peaks (T / h = 370+ samples)
+    assert osc.growth_rate == pytest.approx(sigma, abs=1e-6)
+    assert osc.period == pytest.approx(period, rel=1e-6)
+    assert osc.ratio_per_cycle == pytest.approx(math.exp(sigma * period), rel=1e-6)
+    assert osc.n_extrema == len(osc.amplitudes) + 1
+
+
+def test_estimator_ignores_the_offset_and_the_amplitude():
+    t, y1 = ringing(-2.0, 0.0185, offset=0.0, amplitude=1e-6)
+    _, y2 = ringing(-2.0, 0.0185, offset=5e-3, amplitude=4e-5)
+    s1 = oscillation_metrics(t, y1).growth_rate
+    s2 = oscillation_metrics(t, y2).growth_rate
+    assert s1 == pytest.approx(s2, abs=1e-6)
+
+
+def test_estimator_on_the_1ms_controller_samples():
+    # coarse sampling (18 samples a period): the parabolic refinement still gets sigma and T
+    t, y = ringing(1.5, 0.018537, h=1e-3)
+    osc = oscillation_metrics(t, y)
+    assert osc.growth_rate == pytest.approx(1.5, abs=1e-3)
+    assert osc.period == pytest.approx(0.018537, rel=1e-4)
+
+
+def test_fast_ripple_riding_on_the_oscillation_is_not_counted_as_peaks():
+    t, y = ringing(-3.0, 0.018537)
+    # 1 % at 17x the frequency: its slope is 17 % of the main one, so it makes extra extrema
+    ripple = 0.1e-6 * np.sin(2 * np.pi * t / 0.0011)
+    osc = oscillation_metrics(t, y + ripple)
+    assert osc.period == pytest.approx(0.018537, rel=2e-3)
+    assert osc.growth_rate == pytest.approx(-3.0, abs=0.2)
+
+
+def test_too_few_peaks_is_an_error_naming_the_count():
+    t, y = ringing(0.0, 0.1, duration=0.2)
+    with pytest.raises(ParameterError, match="extrema"):
+        oscillation_metrics(t, y)
+
+
+# ---------------------------------------------------------------------- ZN formulas
+def test_classic_zn_pid_values():
+    Ku, Tu = 2.9e6, 0.0185
+    kp, ki, kd = zn_pid(Ku, Tu)
+    assert ZN_PID_FACTORS == (0.6, 1.2, 0.075)
+    assert kp == pytest.approx(0.6 * Ku, rel=1e-15)
+    assert ki == pytest.approx(1.2 * Ku / Tu, rel=1e-15)
+    assert kd == pytest.approx(0.075 * Ku * Tu, rel=1e-15)
+    # the textbook form: Ti = Tu / 2, Td = Tu / 8
+    assert kp / ki == pytest.approx(Tu / 2, rel=1e-14)
+    assert kd / kp == pytest.approx(Tu / 8, rel=1e-14)
+    # DESIGN's placeholder numbers for Ku = 2.9e6, Tu = 18.5 ms
+    assert (kp, ki, kd) == pytest.approx((1.74e6, 1.88e8, 4.02e3), rel=2e-3)
+
+
+@pytest.mark.parametrize("Ku, Tu", [(0.0, 0.02), (1e6, 0.0), (-1.0, 0.02), (math.nan, 0.02)])
+def test_zn_pid_rejects_non_positive_inputs(Ku, Tu):
+    with pytest.raises(ParameterError):
+        zn_pid(Ku, Tu)
+
+
+# ---------------------------------------------------------------------- the search
+class FakeExperiment:
+    """sigma(k) = a log(k / Ku) (negative below Ku), ringing at Tu: the search's exact oracle."""
+
+    substeps = 20
+
+    def __init__(self, Ku: float, Tu: float, a: float = 5.0) -> None:
+        self.Ku, self.Tu, self.a = Ku, Tu, a
+        self.calls: list[float] = []
+
+    def sigma(self, k: float) -> float:
+        return self.a * math.log(k / self.Ku)
+
+    def run(self, axis: str, k: float, duration: float = 0.3) -> StepRun:
+        t, y = ringing(self.sigma(k), self.Tu, duration)
+        err = np.column_stack([y, np.zeros_like(y)] if axis == "x" else [np.zeros_like(y), y])
+        return StepRun(axis, k, t, err, 1.0, "complete")
+
+    def growth_rate(self, axis: str, k: float, duration: float = 0.3):
+        self.calls.append(k)
+        return self.sigma(k), _Dummy()
+
+
+class _Dummy:
+    status, u_cmd_max, wall_time = "complete", 1.0, 0.0
+
+
+@pytest.mark.parametrize("k0", [5e5, 1e7])
+def test_bracket_and_bisect_find_the_ultimate_gain_and_period(k0):
+    fake = FakeExperiment(Ku=2.87e6, Tu=0.0184)
+    res = find_ultimate_gain("y", k0=k0, rel_tol=0.01, experiment=fake)
+    lo, hi = res.bracket
+    assert lo < 2.87e6 < hi and hi / lo <= 1.01
+    # sigma is linear in log k here, so the interpolation inside the bracket is exact
+    assert res.Ku == pytest.approx(2.87e6, rel=1e-9)
+    assert res.Tu == pytest.approx(0.0184, rel=1e-5)
+    assert res.gains == pytest.approx(zn_pid(2.87e6, 0.0184), rel=1e-5)
+    assert len(fake.calls) < 15
+
+
+# ---------------------------------------------------------------------- the stored gains
+def test_stored_c1_gains_are_zn_of_the_stored_ultimate_gain_and_period():
+    c1 = load_design_inputs()["c1"]
+    for i in range(2):
+        kp, ki, kd = zn_pid(c1["Ku"][i], c1["Tu"][i])
+        assert c1["Kp"][i] == pytest.approx(kp, rel=1e-3)
+        assert c1["Ki"][i] == pytest.approx(ki, rel=1e-3)
+        assert c1["Kd"][i] == pytest.approx(kd, rel=1e-3)
+    assert c1["Vf"] == [100.0, 100.0]  # the paper's velocity feed-forward
+    # the measured values are in the range DESIGN section 5 expects on this plant
+    assert all(2.5e6 < k < 3.3e6 for k in c1["Ku"])
+    assert all(0.016 < t < 0.021 for t in c1["Tu"])
+    PIDGains(Kp=tuple(c1["Kp"]), Ki=tuple(c1["Ki"]), Kd=tuple(c1["Kd"]), Vf=tuple(c1["Vf"]))
+
+
+# ---------------------------------------------------------------------- the plant experiment
+def test_experiment_holds_the_leg_and_applies_the_step():
+    from arc.zn_tuning import ZNExperiment
+
+    exp = ZNExperiment(substeps=10)
+    still = ZNExperiment(step=0.0, substeps=10)
+    r0 = still.run("x", 2.0e6, duration=0.01)
+    assert r0.status == "complete"
+    assert np.max(np.abs(r0.error)) < 1e-9  # G_ea(q0) holds the leg: no drop at t = 0
+    r = exp.run("y", 2.0e6, duration=0.01)
+    assert r.error[0, 1] == pytest.approx(-10e-6, rel=1e-9)  # the 10 µm step at t = 0+
+    assert r.error[0, 0] == pytest.approx(0.0, abs=1e-15)
+    assert r.error[-1, 1] > -10e-6  # moving towards x_m
