@@ -118,6 +118,8 @@ if(NOT pinocchio_FOUND)
     "compiler with OpenMP. The find_package output above names the underlying cause.")
 endif()
 message(STATUS "exodyn: Pinocchio ${pinocchio_VERSION} from ${pinocchio_DIR}")
+# Set to 2 by [tool.scikit-build.env] in pyproject.toml (each Pinocchio TU needs ~2.5 GB).
+message(STATUS "exodyn: CMAKE_BUILD_PARALLEL_LEVEL=$ENV{CMAKE_BUILD_PARALLEL_LEVEL}")
 
 # --- the extension ---------------------------------------------------------------------------
 # NOMINSIZE: nanobind defaults to -Os for the module; the Pinocchio numerics want -O3.
