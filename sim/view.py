@@ -39,7 +39,7 @@ import os
 import sys
 import time
 import webbrowser
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -66,6 +66,7 @@ __all__ = [
     "close_live",
     "decode_html_commands",
     "live_visualizer",
+    "start_server",
     "view_live",
     "view_result",
     "write_html",
@@ -748,14 +749,93 @@ def _as_result(folder_or_result: SimulationResult | str | os.PathLike[str]) -> S
 
 _LIVE: meshcat.Visualizer | None = None
 
+# meshcat's server (meshcat.servers.zmqserver) binds ZeroMQ to 127.0.0.1 but its web server
+# (tornado's Application.listen without an address) to every interface; this runs it with the
+# web server on 127.0.0.1 too.
+_SERVER_SCRIPT = """
+import sys
+import tornado.web
+_listen = tornado.web.Application.listen
+def _loopback_listen(self, port, address=None, **kwargs):
+    return _listen(self, port, "127.0.0.1", **kwargs)
+tornado.web.Application.listen = _loopback_listen
+from meshcat.servers import zmqserver
+sys.argv = ["meshcat-server"]
+zmqserver.main()
+"""
+
+
+def start_server(timeout: float = 30.0) -> meshcat.Visualizer:
+    """Start a Meshcat server on 127.0.0.1 only and return a visualizer connected to it.
+
+    The server is a subprocess (meshcat's ``meshcat.servers.zmqserver``, with its web server
+    bound to 127.0.0.1 instead of every interface): ZeroMQ on tcp://127.0.0.1:6000 or the next
+    free port, the page on http://127.0.0.1:7000/static/ or the next free port. Stop it with
+    ``_close(vis)`` (:func:`close_live` for the shared one); it is killed at exit too.
+    """
+    import select
+    import subprocess
+    import tempfile
+
+    stderr = tempfile.TemporaryFile()
+    env = dict(os.environ)
+    meshcat_root = str(Path(meshcat.__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (meshcat_root, env.get("PYTHONPATH")) if p)
+    proc = subprocess.Popen(
+        [sys.executable, "-u", "-c", _SERVER_SCRIPT],
+        bufsize=0,  # unbuffered: select() then sees every line that readline() has not read
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=stderr,
+        env=env,
+        start_new_session=True,  # not stopped by a Ctrl-C meant for the caller
+    )
+    atexit.register(_kill, proc)
+    urls: dict[str, str] = {}
+    deadline = time.monotonic() + timeout
+    assert proc.stdout is not None
+    while len(urls) < 2:
+        remaining = deadline - time.monotonic()
+        ready = (
+            select.select([proc.stdout], [], [], max(remaining, 0.0))[0] if remaining > 0 else []
+        )
+        line = proc.stdout.readline().decode("utf-8", "replace").strip() if ready else ""
+        if "=" in line and line.split("=", 1)[0] in ("zmq_url", "web_url"):
+            key, value = line.split("=", 1)
+            urls[key] = value
+        elif not ready or (not line and proc.poll() is not None):
+            _kill(proc)
+            stderr.seek(0)
+            message = stderr.read().decode("utf-8", "replace")[-2000:]
+            raise RuntimeError(
+                "the Meshcat server did not start"
+                + (" in time" if not ready else f" (exit code {proc.returncode})")
+                + (f":\n{message}" if message else "")
+            )
+    stderr.close()
+    if not (
+        urls["zmq_url"].startswith("tcp://127.0.0.1:")
+        and urls["web_url"].startswith("http://127.0.0.1:")
+    ):
+        _kill(proc)
+        raise RuntimeError(f"the Meshcat server is not on loopback: {urls}; not serving the view")
+    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL; view_live does
+        vis = meshcat.Visualizer(zmq_url=urls["zmq_url"])
+    vis.window.server_proc = proc
+    return vis
+
+
+def _kill(proc: Any) -> None:
+    if proc.poll() is None:
+        proc.kill()
+    proc.wait(timeout=10)
+    if proc.stdout is not None:
+        proc.stdout.close()
+
 
 def live_visualizer() -> meshcat.Visualizer:
-    """The shared live Meshcat visualizer, starting its server on 127.0.0.1 on first use.
-
-    The server (a subprocess: ``python -m meshcat.servers.zmqserver``) listens on loopback only
-    (ZeroMQ on tcp://127.0.0.1:6000 or the next free port, the web page on
-    http://127.0.0.1:7000/static/ or the next free port) and stops with :func:`close_live` or
-    when this Python process exits.
+    """The shared live Meshcat visualizer, starting its server (:func:`start_server`, on
+    127.0.0.1 only) on first use; it stops with :func:`close_live` or when the process exits.
     """
     global _LIVE
     if _LIVE is not None:
@@ -764,20 +844,8 @@ def live_visualizer() -> meshcat.Visualizer:
             return _LIVE
         _close(_LIVE)
         _LIVE = None
-    with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL; we print ours
-        vis = meshcat.Visualizer()
-    window = vis.window
-    if not (
-        window.zmq_url.startswith("tcp://127.0.0.1:")
-        and window.web_url.startswith("http://127.0.0.1:")
-    ):
-        _close(vis)
-        raise RuntimeError(
-            f"the Meshcat server did not bind to loopback (zmq {window.zmq_url}, web "
-            f"{window.web_url}); refusing to serve the view"
-        )
-    _LIVE = vis
-    return vis
+    _LIVE = start_server()
+    return _LIVE
 
 
 def _close(vis: meshcat.Visualizer) -> None:
@@ -788,12 +856,9 @@ def _close(vis: meshcat.Visualizer) -> None:
         socket.close(linger=0)
     proc = getattr(window, "server_proc", None)
     if proc is not None:
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait(timeout=10)
-        for stream in (proc.stdout, proc.stderr):
-            if stream is not None:
-                stream.close()
+        _kill(proc)
+        if proc.stderr is not None:
+            proc.stderr.close()
 
 
 def close_live() -> None:
