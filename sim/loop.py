@@ -140,12 +140,14 @@ def _measure(
     out = plant.outputs(t, x)
     q, dq, F, p1, p2 = out.q, out.dq, out.force_xy, out.p1, out.p2
     if rng is not None:
+        # one draw of 12 standard normals per sample: [F (2), q (3), dq (3), P1 (2), P2 (2)]
         n = sc.noise
-        F = F + n.force * rng.standard_normal(2)
-        q = q + n.position * rng.standard_normal(3)
-        dq = dq + n.velocity * rng.standard_normal(3)
-        p1 = p1 + n.pressure * rng.standard_normal(2)
-        p2 = p2 + n.pressure * rng.standard_normal(2)
+        w = rng.standard_normal(12)
+        F = F + n.force * w[0:2]
+        q = q + n.position * w[2:5]
+        dq = dq + n.velocity * w[5:8]
+        p1 = p1 + n.pressure * w[8:10]
+        p2 = p2 + n.pressure * w[10:12]
     return Measurement(t, F, out.tau_ez, q, dq, p1, p2), out
 
 
