@@ -30,6 +30,9 @@ __all__ = [
     "ControllerGains",
     "default_gains",
     "load_design_inputs",
+    "workspace_from_scenario",
+    "rule_inputs_for_leg",
+    "tune_gains_for_leg",
 ]
 
 _GAINS_FILE = Path(__file__).parent / "params" / "gains.toml"
@@ -118,17 +121,9 @@ def default_gains(
     d = load_design_inputs(design_path)
     rule = d["rule"]
     bounds = leg_bounds(leg, workspace)
-    kf_max = 1.0 / min(interface.stiffness)
-    g = tune_gains(
-        bandwidth=tuple(rule["bandwidth"]),
-        damping=tuple(rule["damping"]),
-        m_ea_max=bounds["m_ea_max"],
-        kf_max=kf_max,
-        beta_ratio=rule["beta_ratio"],
-        phi3_min=rule["phi3_min"],
-        yf_min=rule["yf_min"],
-        phi4_min=rule["phi4_min"],
-    )
+    inputs = rule_inputs_for_leg(leg, interface, workspace, design_path)
+    kf_max = inputs["kf_max"]
+    g = tune_gains(**inputs)
     high = HighLevelGains(K1=(g.K1, g.K1), Gamma1=(0.0, 0.0, g.Gamma1, g.Gamma1))
     fc1 = d["farc_c1"]
     high_c1 = HighLevelGains(
@@ -151,3 +146,55 @@ def default_gains(
         **{k: float(getattr(g, k)) for k in ("K1", "K2", "K3", "K4", "Gamma1", "Gamma2", "Gamma3")},
     }
     return ControllerGains(high, high_c1, float(d["observer"]["bandwidth"]), arc, pid, low, info)
+
+
+def workspace_from_scenario(scenario: object, samples: int = 801, margin: float = 0.0) -> Workspace:
+    """The box of back poses a scenario visits: x_h(t) and x_ezd(t) sampled over its duration.
+
+    ``scenario`` is a :class:`sim.scenario.Scenario` (anything with ``human``, ``posture`` and
+    ``duration``); ``margin`` (m) widens the position box on each side.
+    """
+    t = np.linspace(0.0, float(scenario.duration), samples)  # type: ignore[attr-defined]
+    xh = np.array([scenario.human.evaluate(tk)[0] for tk in t])  # type: ignore[attr-defined]
+    xz = np.array([scenario.posture.evaluate(tk)[0][0] for tk in t])  # type: ignore[attr-defined]
+    return Workspace(
+        x=(float(xh[:, 0].min()) - margin, float(xh[:, 0].max()) + margin),
+        y=(float(xh[:, 1].min()) - margin, float(xh[:, 1].max()) + margin),
+        posture=(float(xz.min()), float(xz.max())),
+    )
+
+
+def rule_inputs_for_leg(
+    leg: StanceLeg,
+    interface: InterfaceParams,
+    workspace: Workspace = PAPER_WORKSPACE,
+    design_path: str | Path | None = None,
+) -> dict:
+    """The inputs of :func:`arc.tune_gains` for this leg (the second entry point of Eq. 34).
+
+    ``m_ea_max`` = sup lambda_max(M_ea) over the workspace (from the leg model),
+    ``kf_max`` = sup lambda_max(K_f) = 1/min(K); the rest from ``gains.toml`` [rule].
+    """
+    rule = load_design_inputs(design_path)["rule"]
+    return {
+        "bandwidth": tuple(float(v) for v in rule["bandwidth"]),
+        "damping": tuple(float(v) for v in rule["damping"]),
+        "m_ea_max": leg_bounds(leg, workspace)["m_ea_max"],
+        "kf_max": 1.0 / min(interface.stiffness),
+        "beta_ratio": float(rule["beta_ratio"]),
+        "phi3_min": float(rule["phi3_min"]),
+        "yf_min": float(rule["yf_min"]),
+        "phi4_min": float(rule["phi4_min"]),
+    }
+
+
+def tune_gains_for_leg(
+    leg: StanceLeg,
+    interface: InterfaceParams,
+    workspace: Workspace = PAPER_WORKSPACE,
+    design_path: str | Path | None = None,
+):
+    """Eq. (34) with the bounds computed from the leg model over ``workspace``."""
+    from .tuning import tune_gains
+
+    return tune_gains(**rule_inputs_for_leg(leg, interface, workspace, design_path))
