@@ -50,6 +50,7 @@ import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
 import umsgpack
+import zmq
 from meshcat.servers.tree import SceneTree, find_node, walk
 
 from exodyn.errors import ModelError, ParameterError
@@ -64,6 +65,7 @@ __all__ = [
     "LegScene",
     "SceneFrame",
     "close_live",
+    "close_server",
     "decode_html_commands",
     "live_visualizer",
     "start_server",
@@ -94,6 +96,7 @@ _BAR_PEAK = 0.20  # m, longest torque bar (peak |tau_ez|)
 _REFERENCE = 0.10  # m, the length the legend quotes ("10 cm = ...")
 _FOV = 30.0  # deg, vertical field of view of the camera
 _ASPECT = 4.0 / 3.0  # width / height of the window the view is framed for
+_SERVER_TIMEOUT_MS = 15000  # a live server that takes longer to answer a command is gone
 _EPS_SCALE = 1e-9  # scale of an object drawn with zero size (a zero scale is singular)
 
 
@@ -771,7 +774,7 @@ def start_server(timeout: float = 30.0) -> meshcat.Visualizer:
     The server is a subprocess (meshcat's ``meshcat.servers.zmqserver``, with its web server
     bound to 127.0.0.1 instead of every interface): ZeroMQ on tcp://127.0.0.1:6000 or the next
     free port, the page on http://127.0.0.1:7000/static/ or the next free port. Stop it with
-    ``_close(vis)`` (:func:`close_live` for the shared one); it is killed at exit too.
+    :func:`close_server` (:func:`close_live` for the shared one); it is killed at exit too.
     """
     import select
     import subprocess
@@ -822,6 +825,8 @@ def start_server(timeout: float = 30.0) -> meshcat.Visualizer:
     with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints its URL; view_live does
         vis = meshcat.Visualizer(zmq_url=urls["zmq_url"])
     vis.window.server_proc = proc
+    # a server that stops answering makes a command fail (zmq.Again) instead of hanging
+    vis.window.zmq_socket.setsockopt(zmq.RCVTIMEO, _SERVER_TIMEOUT_MS)
     return vis
 
 
@@ -842,13 +847,13 @@ def live_visualizer() -> meshcat.Visualizer:
         proc = getattr(_LIVE.window, "server_proc", None)
         if proc is not None and proc.poll() is None:
             return _LIVE
-        _close(_LIVE)
+        close_server(_LIVE)
         _LIVE = None
     _LIVE = start_server()
     return _LIVE
 
 
-def _close(vis: meshcat.Visualizer) -> None:
+def close_server(vis: meshcat.Visualizer) -> None:
     """Close the ZeroMQ socket and stop the server process if this visualizer started it."""
     window = vis.window
     socket = getattr(window, "zmq_socket", None)
@@ -865,7 +870,7 @@ def close_live() -> None:
     """Stop the shared live Meshcat server started by :func:`view_live` (if any)."""
     global _LIVE
     if _LIVE is not None:
-        _close(_LIVE)
+        close_server(_LIVE)
         _LIVE = None
 
 
@@ -910,8 +915,9 @@ def view_live(
         fps: Frames sent per wall-clock second.
         vis: Draw into this visualizer instead of the shared one (it is left open).
         wait_for_browser: Block until a browser has connected before playing.
-        replay: After playing, load the run as a Meshcat animation for browsers that connect
-            later (the view then returns to the first frame).
+        replay: After playing, load the run as a Meshcat animation (paused; the view stays at
+            the last frame) that can be replayed under Open Controls > Animations, also by
+            browsers that connect later.
 
     Returns:
         The visualizer drawn into.
@@ -931,7 +937,23 @@ def view_live(
         print(f"  {line}")
     if run.truncated:
         print(f"  q is not finite after t = {run.t_end:.6g} s: the view stops there")
+    try:
+        _play_live(vis, run, url, speed, fps, open_browser, wait_for_browser, replay)
+    except zmq.Again as exc:
+        raise RuntimeError(f"the Meshcat server of {url} stopped answering") from exc
+    return vis
 
+
+def _play_live(
+    vis: meshcat.Visualizer,
+    run: _Run,
+    url: str,
+    speed: float,
+    fps: float,
+    open_browser: bool,
+    wait_for_browser: bool,
+    replay: bool,
+) -> None:
     scene = run.scene
     vis[ROOT].delete()
     scene.draw_static(vis, center=run.center, distance=run.camera_distance())
@@ -960,7 +982,13 @@ def view_live(
             print(f"exodyn view: no display to open a browser on; open {url} yourself")
     if wait_for_browser:
         print("exodyn view: waiting for a browser to connect ...")
-        vis.wait()
+        socket = vis.window.zmq_socket
+        timeout = socket.getsockopt(zmq.RCVTIMEO)
+        socket.setsockopt(zmq.RCVTIMEO, -1)  # as long as it takes
+        try:
+            vis.wait()
+        finally:
+            socket.setsockopt(zmq.RCVTIMEO, timeout)
 
     duration = run.t_end - run.t0
     period = 1.0 / fps
@@ -984,7 +1012,6 @@ def view_live(
         f"exodyn view: played {duration:.3g} s of simulated time at x{speed:g}; the scene "
         f"stays at {url} until the process exits"
     )
-    return vis
 
 
 def _short_legend(scene: LegScene) -> list[str]:
@@ -1172,7 +1199,8 @@ def write_html(
     The file embeds Meshcat's three.js viewer and the scene with its animation (frames at
     ``fps`` per simulated second, interpolated from the 1 kHz log); it plays at ``speed``
     (change it, pause and scrub under Open Controls > Animations) and shows the time and the
-    legend. About 0.1 MB per simulated second at 40 fps plus 0.85 MB for the viewer.
+    legend. About 0.05 MB per simulated second at 40 fps plus 0.9 MB for the viewer
+    (1.8 MB for a 20 s run).
 
     Returns:
         The path written.

@@ -22,6 +22,7 @@ import meshcat
 import numpy as np
 import pytest
 import umsgpack
+import zmq
 
 from exodyn import Cylinder, load_hydraulic_params, load_leg
 from exodyn.config import as_plain_dict
@@ -506,7 +507,7 @@ def meshcat_server():
     try:
         yield vis
     finally:
-        view._close(vis)
+        view.close_server(vis)
         assert proc.poll() is not None, "the Meshcat server is still running"
 
 
@@ -582,3 +583,16 @@ def test_live_shared_server_starts_and_stops(result, monkeypatch, capsys):
         view.close_live()
     assert proc.poll() is not None, "close_live left the Meshcat server running"
     assert view._LIVE is None
+
+
+def test_live_view_fails_instead_of_hanging_when_the_server_is_gone(result):
+    vis = view.start_server()
+    try:
+        vis.window.zmq_socket.setsockopt(zmq.RCVTIMEO, 500)
+        view._kill(vis.window.server_proc)
+        start = time.perf_counter()
+        with pytest.raises(RuntimeError, match="stopped answering"):
+            view.view_live(result, speed=4.0, vis=vis)
+        assert time.perf_counter() - start < 10.0
+    finally:
+        view.close_server(vis)
