@@ -33,11 +33,13 @@ class Measurement(NamedTuple):
 
 def check_measurement(m: Measurement) -> None:
     """Raise :class:`NonFiniteError` naming the first non-finite measured quantity."""
+    if not np.isfinite(m.t):
+        raise NonFiniteError(f"measurement t = {m.t} s is not finite")
     for name in ("force_xy", "q", "dq", "p1", "p2"):
         arr = np.asarray(getattr(m, name), dtype=float)
         if not np.all(np.isfinite(arr)):
             raise NonFiniteError(
                 f"measurement {name} = {arr.tolist()} at t = {m.t} s is not finite"
             )
-    if not (np.isfinite(m.tau_ez) and np.isfinite(m.t)):
+    if not np.isfinite(m.tau_ez):
         raise NonFiniteError(f"measurement tau_ez = {m.tau_ez} at t = {m.t} s is not finite")
