@@ -72,8 +72,12 @@ class MotionARCGains:
                 f"Gamma2 needs {len(THETA_Q_NAMES)} rates {THETA_Q_NAMES}, got {len(self.Gamma2)}"
             )
         _positive("Gamma2", self.Gamma2, allow_zero=True)
-        if not self.beta_scale >= 1.0:
-            raise ParameterError(f"beta_scale = {self.beta_scale} must be >= 1")
+        if not (np.isfinite(self.beta_scale) and self.beta_scale >= 1.0):
+            raise ParameterError(f"beta_scale = {self.beta_scale} must be >= 1 (finite)")
+        for name, unit in (("beta_abs", ""), ("damping_max", " N m s/rad"), ("delta_max", " N")):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ParameterError(f"{name} = {v}{unit} must be > 0 (finite)")
 
 
 @dataclass(frozen=True)
