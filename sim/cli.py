@@ -514,6 +514,7 @@ class _StagedFolder:
 
 
 def _write_json(path: Path, value: Any) -> None:
+    """Write ``value`` as indented UTF-8 JSON."""
     path.write_text(json.dumps(value, indent=2, ensure_ascii=False) + "\n", encoding="utf-8")
 
 
@@ -522,12 +523,12 @@ def _run_record(kind: str, args: argparse.Namespace, outcomes: Sequence[RunOutco
     settings = {
         key: (str(value) if isinstance(value, Path) else value)
         for key, value in vars(args).items()
-        if key not in ("handler", "command")
+        if key not in ("handler", "command", "argv")
     }
     return {
         "format": f"exodyn-{kind}",
         "format_version": 1,
-        "command": ["exodyn", *sys.argv[1:]] if sys.argv else ["exodyn", kind],
+        "command": ["exodyn", *getattr(args, "argv", [kind])],
         "settings": settings,
         "created": datetime.now(UTC).isoformat(timespec="seconds"),
         "saved_with": software_versions(),
@@ -550,10 +551,12 @@ def _run_record(kind: str, args: argparse.Namespace, outcomes: Sequence[RunOutco
 
 
 def _error(prog: str, message: str) -> None:
+    """Print ``prog: error: message`` on stderr (argparse's style)."""
     print(f"{prog}: error: {message}", file=sys.stderr)
 
 
 def _note(prog: str, message: str) -> None:
+    """Print ``prog: message`` on stderr."""
     print(f"{prog}: {message}", file=sys.stderr)
 
 
@@ -601,6 +604,7 @@ def _load_view() -> Any:
 
 
 def _simulate_command(args: argparse.Namespace) -> int:
+    """``exodyn simulate``: check every output first, run, print the table, save and draw."""
     prog = "exodyn simulate"
     duration = _check_duration(args.scenario, args.duration)
     if args.out is not None:
@@ -785,6 +789,7 @@ def _save_runs(outcomes: Sequence[RunOutcome], folder: Path) -> None:
 
 
 def _labelled(outcomes: Sequence[RunOutcome]) -> dict[str, SimulationResult]:
+    """The runs with a result, by the paper's controller label."""
     return {
         report.controller_label(o.spec.controller): o.result
         for o in outcomes
@@ -793,6 +798,7 @@ def _labelled(outcomes: Sequence[RunOutcome]) -> dict[str, SimulationResult]:
 
 
 def _compare_command(args: argparse.Namespace) -> int:
+    """``exodyn compare``: run the controller sets on one scenario, print and write the table."""
     prog = "exodyn compare"
     _check_duration(args.scenario, args.duration)
     if args.out is not None:
@@ -809,11 +815,14 @@ def _compare_command(args: argparse.Namespace) -> int:
         staged = _StagedFolder(args.out)
         try:
             out = staged.path
-            paper = report.PAPER_TABLE_TEXT.get(name) if args.interface == "paper" else None
+            # The paper's numbers go beside ours only for its own sets and interface.
+            paper = (
+                report.PAPER_TABLE_TEXT.get(args.scenario) if args.interface == "paper" else None
+            )
             markdown = report.format_markdown_table(metrics, paper_text=paper)
             if paper is not None:
                 markdown += (
-                    f"\n\n'paper': Table {report.TABLE_NUMBERS[name]} of the paper "
+                    f"\n\n'paper': Table {report.TABLE_NUMBERS[args.scenario]} of the paper "
                     f"(T = 10 s, K = 1 N/m).\n"
                 )
             (out / "table.md").write_text(markdown.rstrip("\n") + "\n", encoding="utf-8")
@@ -835,6 +844,7 @@ def _compare_command(args: argparse.Namespace) -> int:
 
 
 def _paper_command(args: argparse.Namespace) -> int:
+    """``exodyn paper``: Sets 1-4 x the paper's controller sets into one folder with report.md."""
     prog = "exodyn paper"
     check_output_folder(args.out, args.force, RUN_MARKER)
     specs = [
@@ -951,6 +961,7 @@ def _paper_command(args: argparse.Namespace) -> int:
 
 
 def _system_exit_code(exc: SystemExit) -> int:
+    """The exit code argparse asked for (``--help``/``--version``: 0, a bad option: 2)."""
     code = exc.code
     if code is None:
         return EXIT_OK
@@ -973,6 +984,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 def _main(argv: Sequence[str] | None) -> int:
+    """:func:`main` without the broken-pipe guard."""
     arguments = list(sys.argv[1:] if argv is None else argv)
     if arguments and arguments[0] == "tune":
         from arc.tuning import tune_command
@@ -990,6 +1002,7 @@ def _main(argv: Sequence[str] | None) -> int:
         parser.print_usage(sys.stderr)
         _error("exodyn", "choose a command: simulate, compare, paper or tune")
         return EXIT_USAGE
+    args.argv = arguments
     prog = f"exodyn {args.command}"
     try:
         return args.handler(args)

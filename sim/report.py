@@ -158,6 +158,7 @@ _PAPER_ROWS: dict[str, dict[str, dict[str, tuple[str, str, str, str]]]] = {
 
 
 def _freeze(rows: dict) -> Mapping:
+    """``_PAPER_ROWS`` re-nested as set -> controller -> axis -> key, read-only."""
     return MappingProxyType(
         {
             set_name: MappingProxyType(
@@ -393,6 +394,7 @@ def ranking_holds(
 
 
 def _verdict(holds: bool | None) -> str:
+    """Words for a :func:`ranking_holds` answer."""
     return {True: "holds", False: "does not hold", None: "cannot be checked (missing runs)"}[holds]
 
 
@@ -569,6 +571,7 @@ def closed_form_prediction(result: SimulationResult) -> dict[str, dict[str, floa
 def _ratio_table(
     metrics: Mapping[str, Any], paper: Mapping[str, Any] | None, reference: str
 ) -> list[str]:
+    """Markdown lines of the L2[F] ratios to ``reference``, ours beside the paper's."""
     ours = l2_ratios(metrics, reference=reference)
     theirs = l2_ratios(paper, reference=reference) if paper is not None else None
     others = [c for c in PAPER_CONTROLLER_ORDER if c != reference and (c in metrics)]
@@ -596,6 +599,7 @@ def _ratio_table(
 def _closed_form_lines(
     metrics: Mapping[str, Any], predictions: Mapping[str, Any] | None
 ) -> list[str]:
+    """Markdown bullets comparing the simulated C2/C3 L2[F] with the closed forms."""
     if not predictions:
         return []
     lines = []
