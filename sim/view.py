@@ -606,11 +606,12 @@ def _hydraulics_from(params: Mapping[str, Any] | None) -> HydraulicParams:
         return load_hydraulic_params()
     names = {f.name for f in fields(HydraulicParams)}
     unknown = set(params) - names
-    if unknown:
-        raise ParameterError(
-            f"parameters['plant']['hydraulics'] has unknown entries {sorted(unknown)}"
+    if unknown:  # a run saved by another version: draw with what this version knows
+        print(
+            f"exodyn view: ignoring unknown hydraulics parameters {sorted(unknown)}",
+            file=sys.stderr,
         )
-    values = {k: v for k, v in params.items() if k not in ("knee", "hip")}
+    values = {k: v for k, v in params.items() if k in names and k not in ("knee", "hip")}
     for joint in ("knee", "hip"):
         if joint in params:
             values[joint] = CylinderMount(**params[joint])
