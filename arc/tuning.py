@@ -342,12 +342,20 @@ def _merged_defaults(defaults: Mapping[str, object] | None) -> dict[str, object]
     return merged
 
 
-def _build_parser(defaults: Mapping[str, object]) -> argparse.ArgumentParser:
+def _build_parser(
+    defaults: Mapping[str, object], source: str | None = None
+) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="exodyn tune",
         description=(
             "Controller gains K1..K4 and adaptation rates Gamma1..Gamma3 from the gain rule of "
-            "Eq. (34) (Sec. 3.6). Defaults: the paper's worked example (Sec. 4.1)."
+            "Eq. (34) (Sec. 3.6). Defaults: "
+            + (
+                source
+                or "the paper's worked example (Sec. 4.1); with --leg [--scenario NAME|FILE] "
+                "[--interface paper|cuff] the bounds come from this leg's model"
+            )
+            + "."
         ),
     )
 
@@ -397,7 +405,10 @@ def _build_parser(defaults: Mapping[str, object]) -> argparse.ArgumentParser:
 
 
 def tune_command(
-    argv: list[str] | None = None, *, defaults: Mapping[str, object] | None = None
+    argv: list[str] | None = None,
+    *,
+    defaults: Mapping[str, object] | None = None,
+    defaults_source: str | None = None,
 ) -> int:
     """Command-line handler of ``exodyn tune``: print the gains of Eq. (34).
 
@@ -413,7 +424,7 @@ def tune_command(
     """
     try:
         merged = _merged_defaults(defaults)
-        parser = _build_parser(merged)
+        parser = _build_parser(merged, defaults_source)
     except (ParameterError, TypeError, ValueError) as exc:
         print(f"exodyn tune: error: bad defaults: {exc}", file=sys.stderr)
         return 2

@@ -983,16 +983,58 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_FAILED
 
 
+def _tune_command(arguments: list[str]) -> int:
+    """``exodyn tune [--leg [--scenario NAME|FILE] [--interface paper|cuff]] [rule options]``.
+
+    Without ``--leg`` the defaults are the paper's worked example (Sec. 4.1); with it, the
+    bounds come from this leg's model over the scenario's workspace (the second entry point of
+    the rule, :func:`arc.gains.rule_inputs_for_leg`) and the interface preset's stiffness.
+    """
+    from arc.tuning import tune_command
+
+    pre = argparse.ArgumentParser(prog="exodyn tune", add_help=False)
+    pre.add_argument("--leg", action="store_true")
+    pre.add_argument("--scenario", type=scenario_arg, default=None)
+    pre.add_argument("--interface", choices=INTERFACE_PRESETS, default="paper")
+    try:
+        known, rest = pre.parse_known_args(arguments)
+    except SystemExit as exc:
+        return _system_exit_code(exc)
+    defaults = None
+    source = None
+    if known.leg or known.scenario is not None:
+        from arc.gains import PAPER_WORKSPACE, rule_inputs_for_leg, workspace_from_scenario
+        from exodyn import load_interface_params, load_leg
+
+        try:
+            workspace = (
+                workspace_from_scenario(load_scenario(known.scenario))
+                if known.scenario is not None
+                else PAPER_WORKSPACE
+            )
+            defaults = rule_inputs_for_leg(
+                load_leg(), load_interface_params(known.interface), workspace
+            )
+        except ExodynError as exc:
+            _error("exodyn tune", str(exc))
+            return EXIT_USAGE
+        where = f"scenario {known.scenario}" if known.scenario else "the paper's Sets 1-4"
+        source = (
+            f"this leg's sup lambda_max(M_ea) = {defaults['m_ea_max']:.4g} kg over the workspace "
+            f"of {where}, K from the '{known.interface}' interface, design inputs from "
+            "arc/params/gains.toml"
+        )
+    try:
+        return tune_command(rest, defaults=defaults, defaults_source=source)
+    except SystemExit as exc:
+        return _system_exit_code(exc)
+
+
 def _main(argv: Sequence[str] | None) -> int:
     """:func:`main` without the broken-pipe guard."""
     arguments = list(sys.argv[1:] if argv is None else argv)
     if arguments and arguments[0] == "tune":
-        from arc.tuning import tune_command
-
-        try:
-            return tune_command(arguments[1:])
-        except SystemExit as exc:
-            return _system_exit_code(exc)
+        return _tune_command(arguments[1:])
     parser = build_parser()
     try:
         args = parser.parse_args(arguments)

@@ -1,0 +1,51 @@
+"""`exodyn tune --leg`: the gain rule of Eq. (34) fed with this leg's bounds."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from arc.gains import PAPER_WORKSPACE, leg_bounds, workspace_from_scenario
+from exodyn import load_leg
+from sim.cli import main
+from sim.scenario import load_scenario
+
+
+def _json(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict:
+    assert main(argv) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_leg_bounds_enter_the_paper_arithmetic(capsys: pytest.CaptureFixture[str]) -> None:
+    m = leg_bounds(load_leg(), PAPER_WORKSPACE)["m_ea_max"]
+    g = _json(capsys, ["tune", "--leg", "--json"])
+    # Section 4.1's arithmetic with this leg's bound in place of the paper's 56 kg
+    assert g["K3"] == pytest.approx(2 * 1.414 * 60 * m, rel=1e-12)
+    assert g["Gamma2"] == pytest.approx(60**2 * m / 1.0, rel=1e-12)
+    assert g["K1"] == pytest.approx(20.0) and g["Gamma1"] == pytest.approx(100.0)
+    assert 35.0 < m < 35.6  # DESIGN section 2: about 35.2 kg over Set 3
+
+
+def test_cuff_interface_scales_the_high_level_by_one_over_k(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    g = _json(capsys, ["tune", "--leg", "--interface", "cuff", "--json"])
+    assert g["K1"] == pytest.approx(20.0 / 1e4) and g["Gamma1"] == pytest.approx(100.0 / 1e4)
+    assert g["K4"] == pytest.approx(100.0)
+
+
+def test_scenario_workspace_is_the_box_the_scenario_visits(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    ws = workspace_from_scenario(load_scenario("set1"))
+    assert ws.posture == (-1.759, -1.759)
+    assert ws.x == pytest.approx((-0.0599, -0.0399)) and ws.y == pytest.approx((1.0769, 1.0969))
+    m = leg_bounds(load_leg(), ws)["m_ea_max"]
+    g = _json(capsys, ["tune", "--scenario", "set1", "--json"])
+    assert g["K3"] == pytest.approx(2 * 1.414 * 60 * m, rel=1e-12)
+
+
+def test_unknown_scenario_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["tune", "--scenario", "nope"]) == 2
+    assert "nope" in capsys.readouterr().err
