@@ -124,7 +124,14 @@ message(STATUS "exodyn: CMAKE_BUILD_PARALLEL_LEVEL=$ENV{CMAKE_BUILD_PARALLEL_LEV
 # --- the extension ---------------------------------------------------------------------------
 # NOMINSIZE: nanobind defaults to -Os for the module; the Pinocchio numerics want -O3.
 nanobind_add_module(_native NB_STATIC NOMINSIZE
-  native/exodyn_native.cpp)
+  native/exodyn_native.cpp
+  native/exodyn_core.hpp)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  # Warnings-free with -Wall -Wextra (Pinocchio/Eigen/nanobind headers are not ours). The
+  # floating-point semantics stay IEEE (no -ffast-math, no FMA contraction): the native backend
+  # must reproduce the Python reference's arithmetic (docs/native_backend.md).
+  target_compile_options(_native PRIVATE -Wall -Wextra -ffp-contract=off)
+endif()
 target_link_libraries(_native PRIVATE pinocchio::pinocchio_default pinocchio::pinocchio_parsers)
 target_compile_definitions(_native PRIVATE
   EXODYN_PINOCCHIO_CMAKE_VERSION="${pinocchio_VERSION}")

@@ -296,18 +296,23 @@ def simulate(
     controller: str = "farc-c2-l1",
     interface: str | InterfaceParams = "paper",
     duration: float | None = None,
-    backend: str = "python",
+    backend: str | None = None,
     integrator: str = "rk4",
     progress: Callable[[int, int], None] | None = None,
     **setup_kwargs: object,
 ) -> SimulationResult:
-    """Run one scenario with one controller set and return the result."""
+    """Run one scenario with one controller set and return the result.
+
+    ``backend``: ``"python"`` (the reference), ``"native"`` (the compiled loop, same result) or
+    None for :func:`sim.backends.default_backend` (native when it is built)."""
+    from .backends import default_backend, run_backend
+
+    if backend is None:
+        backend = default_backend()
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if duration is not None:
         sc = sc.with_duration(duration)
     setup = build_setup(sc, controller, interface, **setup_kwargs)  # type: ignore[arg-type]
     if backend == "python":
         return run_python(setup, integrator=integrator, progress=progress)
-    from .backends import run_backend
-
-    return run_backend(backend, setup, progress=progress)
+    return run_backend(backend, setup, progress=progress, integrator=integrator)
