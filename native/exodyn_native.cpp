@@ -1089,6 +1089,8 @@ class Simulator {
     try {
       f();
     } catch (const StepFailure &e) {
+      if (e.kind == "parameter")  // an initial estimate outside its bounds: ValueError
+        throw std::invalid_argument("exodyn._native: " + e.kind + ": " + e.message);
       throw std::runtime_error("exodyn._native: " + e.kind + ": " + e.message);
     }
   }

@@ -253,6 +253,12 @@ def native_config(setup, x0: np.ndarray | None = None) -> dict:
     )
     if x0 is None:
         x0 = plant.initial_state(0.0)
+    # What run_python does before its loop, so that a bad start (an initial estimate outside
+    # its bounds, ...) raises the reference's own error here.
+    from .loop import _measure
+
+    rng = np.random.default_rng(sc.noise.seed) if sc.noise.active else None
+    ctrl.initialise(_measure(plant, 0.0, np.asarray(x0, dtype=float), rng, sc)[0])
     noise = noise_samples(sc, n_steps)
     n = sc.noise
     return {

@@ -57,6 +57,7 @@ from exodyn.errors import (  # noqa: E402
     ParameterError,
     SimulationError,
 )
+from exodyn.interface import InterfaceParams  # noqa: E402
 from exodyn.leg import LegParams, load_leg  # noqa: E402
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory  # noqa: E402
 from sim import backends  # noqa: E402
@@ -260,6 +261,17 @@ def test_failure_reports_map_to_the_reference_exceptions():
         sim.check_state(0.25, x)
 
 
+def test_bad_start_raises_the_reference_error():
+    # 1/K = 1e-7 m/N is below the compliance bounds of theta_F: ControllerSet.initialise fails
+    stiff = InterfaceParams(stiffness=(1e7, 1e7))
+    sc = scenario("set1", 0.01)
+    with pytest.raises(ParameterError) as ref:
+        run_python(build_setup(sc, "farc-c2-l1", interface=stiff))
+    with pytest.raises(ParameterError) as nat:
+        backends.run_native(build_setup(sc, "farc-c2-l1", interface=stiff))
+    assert "theta_F[0]" in str(ref.value) and str(nat.value) == str(ref.value)
+
+
 # ------------------------------------------------------------------------------ pieces
 @pytest.mark.parametrize("set_name", SETS)
 def test_plant_derivatives_at_random_states(set_name):
@@ -450,12 +462,15 @@ def test_progress_and_interrupt():
 @pytest.mark.skipif(os.name != "posix", reason="needs SIGINT to the own process")
 def test_ctrl_c_during_one_native_call():
     setup = build_setup(load_scenario("set1").with_duration(60.0), "farc-c2-l1")
+    # Python's own Ctrl-C handler (another test or library may have replaced it)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(1.0, os.kill, args=(os.getpid(), signal.SIGINT))
     timer.start()
     try:
         result = backends.run_native(setup)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
     assert result.status == "interrupted"
     n = len(result.signals["t"])
     assert 0 < n < 60001
