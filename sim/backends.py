@@ -380,7 +380,14 @@ def run_native(
         error = _failure_exception(setup, report)
         status, message = "diverged", str(error)
     elif report["status"] == "error":
-        raise _failure_exception(setup, report)
+        cause = _failure_exception(setup, report)
+        if isinstance(cause, ParameterError):
+            raise cause
+        # as run_python: a non-finite signal or an unreachable pose inside the loop is a
+        # divergence that keeps the partial result
+        error = SimulationError(f"t = {float(report['t']):.6f} s: {type(cause).__name__}: {cause}")
+        error.__cause__ = cause
+        status, message = "diverged", str(error)
     logs = {k: logs[k] for k in SIGNAL_NAMES}
     result = _make_result(setup, logs, "native", status, message, wall, "rk4")
     if error is not None:

@@ -199,8 +199,9 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--backend",
         choices=BACKENDS,
-        default="python",
-        help="simulation backend (default: python, the reference)",
+        default=None,
+        help="simulation backend: native (the C++ step loop) or python (the reference) "
+        "(default: native when it is built, else python; python with --integrator radau)",
     )
     parser.add_argument(
         "--integrator",
@@ -1040,6 +1041,10 @@ def _main(argv: Sequence[str] | None) -> int:
         args = parser.parse_args(arguments)
     except SystemExit as exc:
         return _system_exit_code(exc)
+    if getattr(args, "backend", "unset") is None:
+        from .backends import default_backend
+
+        args.backend = "python" if args.integrator == "radau" else default_backend()
     if getattr(args, "handler", None) is None:
         parser.print_usage(sys.stderr)
         _error("exodyn", "choose a command: simulate, compare, paper or tune")

@@ -24,7 +24,7 @@ from arc.base import Measurement
 from arc.controller_set import ControllerSet
 from arc.gains import ControllerGains, default_gains
 from exodyn.config import as_plain_dict
-from exodyn.errors import ParameterError, SimulationError
+from exodyn.errors import KinematicsError, NonFiniteError, ParameterError, SimulationError
 from exodyn.hydraulics import HydraulicParams, load_hydraulic_params
 from exodyn.interface import InterfaceParams, load_interface_params
 from exodyn.leg import StanceLeg, load_leg
@@ -217,6 +217,12 @@ def run_python(
                 progress(k + 1, n_steps)
     except SimulationError as exc:
         status, message, error = "diverged", str(exc), exc
+    except (NonFiniteError, KinematicsError) as exc:
+        # a non-finite signal or a pose out of reach inside the loop is a divergence too: keep
+        # what was computed (the exception's class and message are kept as the cause)
+        error = SimulationError(f"t = {t:.6f} s: {type(exc).__name__}: {exc}")
+        error.__cause__ = exc
+        status, message = "diverged", str(error)
     except KeyboardInterrupt:
         status, message = (
             "interrupted",

@@ -33,7 +33,7 @@ MIN_EXPECTED_WALL_TIME: float = 1.0
 #: Rough wall time per simulated second, by backend, s/s (the Python reference step costs about
 #: 10-30 s per simulated second). A backend not listed here is assumed slow enough for a bar;
 #: the display delay still hides the bar of a run that ends quickly.
-WALL_TIME_PER_SIMULATED_SECOND: dict[str, float] = {"python": 10.0}
+WALL_TIME_PER_SIMULATED_SECOND: dict[str, float] = {"python": 10.0, "native": 0.25}
 
 
 def expected_wall_time(duration: float, backend: str = "python") -> float:
