@@ -1,0 +1,145 @@
+"""Scenarios: the packaged Sets 1-4, user scenarios (sinusoids or CSV samples), validation."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exodyn.errors import ParameterError
+from sim.scenario import SCENARIO_NAMES, load_scenario
+
+SET1 = """
+name = "mine"
+duration = 2.0
+[human]
+offset = [-0.0499, 1.0869]
+amplitude = [[0.01, 0.01]]
+omega = [1.5707963267948966]
+phase = [-1.5707963267948966]
+[posture]
+offset = [-1.759]
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "s.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+def test_packaged_sets_follow_design_section_6() -> None:
+    w = math.pi / 2
+    for name in SCENARIO_NAMES:
+        sc = load_scenario(name)
+        assert sc.duration == 10.0 and sc.dt == 1e-3 and sc.substeps == 20
+        for t in (0.0, 0.37, 3.1):
+            xh = sc.human.evaluate(t)[0]
+            expected = np.array([-0.0499, 1.0869]) + 0.01 * math.sin(w * t - w)
+            assert np.allclose(xh, expected, rtol=0, atol=1e-15)
+    assert load_scenario("set1").posture.evaluate(1.3)[0][0] == -1.759
+    s3 = load_scenario("set3").posture
+    for t in (0.0, 0.7, 2.2):
+        pos, vel, acc = s3.evaluate(t)
+        assert pos[0] == pytest.approx(-1.559 + 0.2 * math.sin(w * t - w), abs=1e-15)
+        assert vel[0] == pytest.approx(0.2 * w * math.cos(w * t - w), abs=1e-15)
+        assert acc[0] == pytest.approx(-0.2 * w * w * math.sin(w * t - w), abs=1e-15)
+    assert load_scenario("set2").plant_overrides == {"added_payload_mass": 2.72}
+    assert load_scenario("set4").interface_damping == (0.07, 0.07)
+
+
+def test_sinusoid_derivatives_match_finite_differences() -> None:
+    tr = load_scenario("set3").human
+    h = 1e-6
+    for t in (0.3, 1.9):
+        pos, vel, acc = tr.evaluate(t)
+        fd_v = (tr.evaluate(t + h)[0] - tr.evaluate(t - h)[0]) / (2 * h)
+        fd_a = (tr.evaluate(t + h)[1] - tr.evaluate(t - h)[1]) / (2 * h)
+        assert np.allclose(vel, fd_v, atol=1e-9) and np.allclose(acc, fd_a, atol=1e-8)
+
+
+def test_csv_human_trajectory_interpolates_its_samples(tmp_path: Path) -> None:
+    t = np.linspace(0.0, 4.0, 401)
+    x = -0.05 + 0.01 * np.sin(1.3 * t)
+    y = 1.08 + 0.005 * np.cos(0.7 * t)
+    np.savetxt(
+        tmp_path / "human.csv",
+        np.column_stack([t, x, y]),
+        delimiter=",",
+        header="t,x,y",
+        comments="",
+    )
+    p = _write(
+        tmp_path,
+        SET1.replace(
+            "[human]\noffset = [-0.0499, 1.0869]\namplitude = [[0.01, 0.01]]\n"
+            "omega = [1.5707963267948966]\nphase = [-1.5707963267948966]",
+            '[human]\ncsv = "human.csv"\ncolumns = ["x", "y"]',
+        ),
+    )
+    sc = load_scenario(p)
+    for k in (0, 57, 200, 400):
+        assert np.allclose(sc.human.evaluate(t[k])[0], [x[k], y[k]], atol=1e-15)
+    # between samples the natural cubic spline follows the smooth signal closely
+    pos, vel, _ = sc.human.evaluate(1.2345)
+    assert pos[0] == pytest.approx(-0.05 + 0.01 * math.sin(1.3 * 1.2345), abs=1e-9)
+    assert vel[0] == pytest.approx(0.013 * math.cos(1.3 * 1.2345), abs=1e-6)
+    # held at the end with zero derivatives
+    end = sc.human.evaluate(10.0)
+    assert np.allclose(end[0], [x[-1], y[-1]]) and not end[1].any()
+
+
+@pytest.mark.parametrize(
+    ("old", "new"),
+    [
+        ("duration = 2.0", "duration = -1.0"),
+        ("duration = 2.0", 'duration = "long"'),
+        ("[posture]", "[postures]"),
+        ("offset = [-1.759]", "offset = [-1.759, 0.0]"),
+        ("omega = [1.5707963267948966]", "omega = [-1.0]"),
+        ("[posture]", "[noise]\nforce = -1.0\n[posture]"),
+        ("[posture]", "[noise]\nseed = 1.5\n[posture]"),
+        ("[posture]", "[plant]\nadded_payload_mass = -2.0\n[posture]"),
+        ("[posture]", "[plant]\npayload = 2.0\n[posture]"),
+        ("[posture]", "[sampling]\nsubsteps = 0\n[posture]"),
+        ("[posture]", "[interface]\ndamping = [0.07]\n[posture]"),
+        ("[posture]", "[[payload_change]]\ntime = 1.0\n[posture]"),
+        ("[posture]", "colour = 1\n[posture]"),
+    ],
+)
+def test_validation_errors_name_the_file_and_key(tmp_path: Path, old: str, new: str) -> None:
+    p = _write(tmp_path, SET1.replace(old, new, 1))
+    with pytest.raises(ParameterError) as info:
+        load_scenario(p)
+    msg = str(info.value)
+    assert str(p) in msg
+    key = {
+        "duration": "duration",
+        "[postures]": "postures",
+        "offset": "offset",
+        "omega": "omega",
+        "force": "force",
+        "seed": "seed",
+        "added_payload_mass": "added_payload_mass",
+        "payload =": "payload",
+        "substeps": "substeps",
+        "damping": "damping",
+        "payload_change": "payload_change",
+        "colour": "colour",
+    }
+    assert any(k in new and v in msg for k, v in key.items()), msg
+
+
+def test_missing_csv_and_unknown_scenario(tmp_path: Path) -> None:
+    p = _write(
+        tmp_path,
+        SET1.replace(
+            "[posture]\noffset = [-1.759]", '[posture]\ncsv = "nope.csv"\ncolumns = ["z"]'
+        ),
+    )
+    with pytest.raises(ParameterError, match="nope.csv"):
+        load_scenario(p)
+    with pytest.raises(ParameterError, match="set1, set2, set3, set4"):
+        load_scenario("set9")
