@@ -322,7 +322,45 @@ def build_parser() -> argparse.ArgumentParser:
         help="print the gains of the rule of Eq. (34) (exodyn tune --help for its options)",
         add_help=False,
     )
+
+    p = sub.add_parser(
+        "view",
+        help="show a saved result in 3-D: a live Meshcat scene, or a self-contained HTML replay",
+        description="Replay a saved result (a folder written by --out) in 3-D: --html FILE "
+        "writes one self-contained HTML file that plays offline; without it a Meshcat server "
+        "on 127.0.0.1 plays the run live (open the printed URL).",
+    )
+    p.add_argument("result", type=Path, metavar="RESULT_DIR", help="a saved result folder")
+    p.add_argument("--html", type=Path, metavar="FILE", default=None, help="write an HTML replay")
+    p.add_argument(
+        "--speed", type=float, default=1.0, metavar="X", help="replay speed (default: 1, real time)"
+    )
+    p.add_argument("--open", action="store_true", help="open a browser on the live scene")
+    p.add_argument("--force", action="store_true", help="replace an existing HTML file")
+    p.set_defaults(handler=_view_command)
     return parser
+
+
+def _view_command(args: argparse.Namespace) -> int:
+    """``exodyn view RESULT_DIR [--html FILE]``: the 3-D view of a saved result."""
+    view = _load_view()
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise UsageError(f"--speed must be > 0, got {args.speed}")
+    if not (args.result / "meta.json").is_file():
+        raise UsageError(f"{args.result} is not a saved exodyn result (no meta.json there)")
+    result = SimulationResult.load(args.result)
+    if args.html is not None:
+        _check_output_file(args.html, args.force)
+        view.write_html(result, args.html, speed=args.speed)
+        print(f"3-D replay: {args.html}")
+        return 0
+    view.view_live(result, speed=args.speed, open_browser=args.open)
+    if sys.stdin is not None and sys.stdin.isatty():
+        try:
+            input("exodyn view: press Enter to close the 3-D view ")
+        except (EOFError, KeyboardInterrupt):
+            print(file=sys.stderr)
+    return 0
 
 
 # --------------------------------------------------------------------------------------------
