@@ -165,3 +165,17 @@ def test_a_readme_without_the_two_commands_fails_clearly(tmp_path, monkeypatch):
     assert second == [["pip", "install", ".[test]"], ["pytest"]]
     with pytest.raises(pytest.fail.Exception, match="does not run `exodyn simulate`"):
         test_first_command_installs_and_runs_exodyn_simulate(tmp_path)
+
+
+def test_python_example_runs(tmp_path, monkeypatch):
+    """The README's "From Python" example runs as written (in a scratch folder)."""
+    import re
+
+    text = README.read_text()
+    match = re.search(r"From Python:\n\n```python\n(.*?)```", text, re.S)
+    assert match, "README.md lost its 'From Python' example"
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(match.group(1), "README.md", "exec"), namespace)
+    assert (tmp_path / "runs" / "one" / "metrics.json").is_file()
+    assert namespace["result"].metrics().x.l2 > 0
