@@ -87,6 +87,10 @@ struct Trajectory {
   VecX breaks;
   MatXR c0, c1, c2;
   VecX first, last;
+  // scratch (per-harmonic sin/cos) and the one-entry cache of evaluate_cached
+  mutable VecX hs_, hwv_, hwa_, cache_;
+  mutable double cache_t_ = 0.0;
+  mutable bool cache_valid_ = false;
 
   // scipy.interpolate._ppoly.evaluate_poly1 with dx = 0 (the derivative PPolys carry their own
   // coefficients): res = sum_kp c[K-1-kp] * s^kp, s^kp by repeated multiplication.
@@ -102,6 +106,22 @@ struct Trajectory {
     return res;
   }
 
+  // evaluate() at the last time asked for again returns the stored values (RK4 evaluates the
+  // two midpoint stages at the same t): bit-identical, evaluate() is a pure function of t.
+  void evaluate_cached(double t, double *pos, double *vel, double *acc) const {
+    if (!(cache_valid_ && t == cache_t_)) {
+      if (cache_.size() != 3 * dim) cache_.resize(3 * dim);
+      evaluate(t, cache_.data(), cache_.data() + dim, cache_.data() + 2 * dim);
+      cache_t_ = t;
+      cache_valid_ = true;
+    }
+    for (int d = 0; d < dim; ++d) {
+      pos[d] = cache_[d];
+      vel[d] = cache_[dim + d];
+      acc[d] = cache_[2 * dim + d];
+    }
+  }
+
   void evaluate(double t, double *pos, double *vel, double *acc) const {
     if (!sampled) {  // SinusoidTrajectory.evaluate
       const Eigen::Index n = omega.size();
@@ -113,13 +133,25 @@ struct Trajectory {
         }
         return;
       }
+      // sin/cos of each harmonic once for all dimensions (the same values the reference's
+      // per-dimension expression uses)
+      if (hs_.size() != n) {
+        hs_.resize(n);
+        hwv_.resize(n);
+        hwa_.resize(n);
+      }
+      double *hs = hs_.data(), *hwv = hwv_.data(), *hwa = hwa_.data();
+      for (Eigen::Index k = 0; k < n; ++k) {
+        const double arg = omega[k] * t + phase[k];
+        const double s = std::sin(arg), c = std::cos(arg);
+        hs[k] = s;
+        hwv[k] = omega[k] * c;
+        hwa[k] = -(omega[k] * omega[k] * s);
+      }
       for (int d = 0; d < dim; ++d) {
         double sp = 0.0, sv = 0.0, sa = 0.0;
         for (Eigen::Index k = 0; k < n; ++k) {
-          const double arg = omega[k] * t + phase[k];
-          const double s = std::sin(arg), c = std::cos(arg);
-          const double wv = omega[k] * c;
-          const double wa = -(omega[k] * omega[k] * s);
+          const double s = hs[k], wv = hwv[k], wa = hwa[k];
           if (k == 0) {
             sp = s * amplitude(k, d);
             sv = wv * amplitude(k, d);
@@ -194,7 +226,9 @@ struct Cylinder {
   HydParams hp;
 
   double length(double q) const { return std::sqrt(a2b2 - 2.0 * ab * std::cos(q + phi0)); }
-  double moment_arm(double q) const { return ab * std::sin(q + phi0) / length(q); }
+  double moment_arm(double q) const { return moment_arm(q, length(q)); }
+  // with length(q) already at hand (the same value: bit-identical)
+  double moment_arm(double q, double len) const { return ab * std::sin(q + phi0) / len; }
   double piston_position(double q) const { return length(q) - l_ret; }
   void volumes(double x_l, double &v1, double &v2) const {
     v1 = hp.vdead + A1 * x_l;

@@ -11,6 +11,7 @@
 // L1, projection). Every function mirrors its Python reference (named in the comments) operation
 // by operation; docs/native_backend.md lists what cannot be bit-identical and why.
 
+#include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
@@ -30,6 +31,7 @@
 #include <nanobind/stl/tuple.h>
 
 #include <array>
+#include <chrono>
 #include <cmath>
 #include <memory>
 #include <stdexcept>
@@ -53,6 +55,14 @@ using Matrix6x = Data::Matrix6x;
 
 // Gravity convention of the exodyn leg models: the sagittal plane is x-y, y points up.
 inline const Eigen::Vector3d kGravity(0.0, -9.81, 0.0);
+
+// crba through libpinocchio_default's explicit instantiation, crba<Eigen::Ref<const VectorXd>>:
+// the generic crba<VectorXd> would instantiate impl::crbaLocalConvention here, in this TU.
+using CRef = Eigen::Ref<const Vector>;
+inline const Eigen::MatrixXd &crba_local(const Model &model, Data &data, const CRef &q) {
+  return pinocchio::crba<double, 0, pinocchio::JointCollectionDefaultTpl, CRef>(
+      model, data, q, pinocchio::Convention::LOCAL);
+}
 
 pinocchio::Model load_urdf_model(const std::string &urdf_path) {
   pinocchio::Model model;
@@ -81,7 +91,7 @@ std::tuple<Matrix, Matrix, Vector> joint_space_dynamics(const std::string &urdf_
   }
   pinocchio::Data data(model);
 
-  pinocchio::crba(model, data, q);
+  crba_local(model, data, q);
   // C++ crba fills only the upper triangle of data.M; the Python binding returns it symmetric.
   Matrix M = data.M;
   M.triangularView<Eigen::StrictlyLower>() = data.M.transpose();
@@ -95,21 +105,89 @@ std::tuple<Matrix, Matrix, Vector> joint_space_dynamics(const std::string &urdf_
 // Small linear algebra in the shape of the NumPy calls (np.linalg.solve / inv: LU with partial
 // pivoting, as LAPACK's dgesv).
 // ---------------------------------------------------------------------------------------------
-template <typename M, typename V>
-V lu_solve(const M &A, const V &b) {
-  return Eigen::PartialPivLU<M>(A).solve(b);
-}
-inline Mat3 inv3(const Mat3 &A) { return Eigen::PartialPivLU<Mat3>(A).inverse(); }
+// Written out for the fixed 2x2 and 3x3 sizes (Eigen's PartialPivLU is generic code, about twice
+// as slow here): row pivoting on the first
+// entry of largest magnitude (LAPACK's idamax), L unit lower, the trailing update a_ij -= l_ik
+// u_kj, substitutions in dgetrs's column order. Like dgesv and Eigen, no singularity check (the
+// inverse kinematics rejects a singular J before any solve).
+template <int N>
+struct SmallLU {
+  Eigen::Matrix<double, N, N> a;
+  std::array<int, N> perm{};  // row i of P A is row perm[i] of A
 
-// joint dynamics on any model/data: StanceLeg._joint_dynamics, ConstrainedRegressor._expr
-void joint_dynamics(const Model &model, Data &data, const Vec3 &q, const Vec3 &dq, Mat3 &M,
-                    Mat3 &C, Vec3 &G) {
-  const Vector qx = q, vx = dq;
-  pinocchio::crba(model, data, qx, pinocchio::Convention::LOCAL);
-  const Mat3 Mu = data.M;
-  // np.triu(M) + np.triu(M, 1).T: the upper triangle mirrored
+  explicit SmallLU(const Eigen::Matrix<double, N, N> &A) : a(A) {
+    for (int i = 0; i < N; ++i) perm[static_cast<size_t>(i)] = i;
+    for (int k = 0; k < N; ++k) {
+      int p = k;
+      double best = std::fabs(a(k, k));
+      for (int i = k + 1; i < N; ++i) {
+        const double v = std::fabs(a(i, k));
+        if (v > best) {
+          best = v;
+          p = i;
+        }
+      }
+      if (p != k) {
+        a.row(k).swap(a.row(p));
+        std::swap(perm[static_cast<size_t>(k)], perm[static_cast<size_t>(p)]);
+      }
+      const double pivot = a(k, k);
+      for (int i = k + 1; i < N; ++i) {
+        a(i, k) /= pivot;
+        for (int j = k + 1; j < N; ++j) a(i, j) -= a(i, k) * a(k, j);
+      }
+    }
+  }
+
+  Eigen::Matrix<double, N, 1> solve(const Eigen::Matrix<double, N, 1> &b) const {
+    Eigen::Matrix<double, N, 1> x;
+    for (int i = 0; i < N; ++i) x[i] = b[perm[static_cast<size_t>(i)]];
+    for (int j = 0; j < N; ++j)
+      for (int i = j + 1; i < N; ++i) x[i] -= a(i, j) * x[j];
+    for (int j = N - 1; j >= 0; --j) {
+      x[j] /= a(j, j);
+      for (int i = 0; i < j; ++i) x[i] -= a(i, j) * x[j];
+    }
+    return x;
+  }
+};
+
+template <int N>
+Eigen::Matrix<double, N, 1> lu_solve(const Eigen::Matrix<double, N, N> &A,
+                                     const Eigen::Matrix<double, N, 1> &b) {
+  return SmallLU<N>(A).solve(b);
+}
+// np.linalg.inv of a 3x3: Eigen's fixed-size inverse (cofactors over the determinant), an
+// order of magnitude cheaper than an LU inverse; it differs from LAPACK's by ulps (cond(J) is
+// small on the leg's workspace).
+inline Mat3 inv3(const Mat3 &A) { return A.inverse(); }
+
+// Pinocchio's algorithms are explicitly instantiated for Eigen::Ref<const VectorXd>, so q and
+// v are handed over as VectorXd; these per-object buffers avoid a heap allocation per call.
+struct PinArgs {
+  Vector q = Vector::Zero(3), v = Vector::Zero(3);
+  void set(const Vec3 &q3) { q = q3; }
+  void set(const Vec3 &q3, const Vec3 &v3) {
+    q = q3;
+    v = v3;
+  }
+};
+
+// M with its lower triangle filled from the upper one (np.triu(M) + np.triu(M, 1).T)
+inline Mat3 symmetric_upper(const Eigen::MatrixXd &Mu) {
+  Mat3 M;
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j) M(i, j) = (j >= i) ? Mu(i, j) : Mu(j, i);
+  return M;
+}
+
+// joint dynamics on any model/data: StanceLeg._joint_dynamics, ConstrainedRegressor._expr
+void joint_dynamics(const Model &model, Data &data, PinArgs &args, const Vec3 &q, const Vec3 &dq,
+                    Mat3 &M, Mat3 &C, Vec3 &G) {
+  args.set(q, dq);
+  const Vector &qx = args.q, &vx = args.v;
+  crba_local(model, data, qx);
+  M = symmetric_upper(data.M);
   C = pinocchio::computeCoriolisMatrix(model, data, qx, vx);
   G = pinocchio::computeGeneralizedGravity(model, data, qx);
 }
@@ -175,8 +253,15 @@ class Leg {
   // StanceLeg._ik (analytic, knee branch q2 > 0); throws a "kinematics" failure
   Vec3 ik(const Vec3 &x_e) const {
     const double th3 = x_e[2] + kPi - angle_offset;
-    const double hx = x_e[0] - l3 * std::cos(th3);
-    const double hy = x_e[1] - l3 * std::sin(th3);
+    // cos/sin of the back angle: it is the posture's, the same for every RK4 stage of a
+    // constant posture and for the two midpoint stages otherwise (same input, same values)
+    if (!(th3 == ik_th3_)) {
+      ik_cos3_ = std::cos(th3);
+      ik_sin3_ = std::sin(th3);
+      ik_th3_ = th3;
+    }
+    const double hx = x_e[0] - l3 * ik_cos3_;
+    const double hy = x_e[1] - l3 * ik_sin3_;
     const double r2 = hx * hx + hy * hy;
     const double r = std::sqrt(r2);
     const double reach_max = l1 + l2, reach_min = std::fabs(l1 - l2);
@@ -215,35 +300,35 @@ class Leg {
     return J;
   }
 
-  // StanceLeg.jacobian: computeJointJacobians + updateFramePlacements + getFrameJacobian
+  // StanceLeg.jacobian: computeJointJacobians + getFrameJacobian. (Python also calls
+  // updateFramePlacements; getFrameJacobian recomputes the frame's placement itself, with the
+  // same product oMi * placement, so skipping it changes no bit.) Leaves data.oMi and data.J
+  // at q, which constrained_acc relies on.
   Mat3 jacobian(const Vec3 &q) {
-    const Vector qx = q;
-    pinocchio::computeJointJacobians(model, data, qx);
-    pinocchio::updateFramePlacements(model, data);
-    Matrix6x J6 = Matrix6x::Zero(6, model.nv);
-    pinocchio::getFrameJacobian(model, data, frame_id, pinocchio::LOCAL_WORLD_ALIGNED, J6);
-    return rows015(J6);
+    args_.set(q);
+    pinocchio::computeJointJacobians(model, data, args_.q);
+    pinocchio::getFrameJacobian(model, data, frame_id, pinocchio::LOCAL_WORLD_ALIGNED, J6_);
+    return rows015(J6_);
   }
 
-  // StanceLeg._kin: computeJointJacobiansTimeVariation + updateFramePlacements + J, dJ
+  // StanceLeg._kin: computeJointJacobiansTimeVariation + J, dJ (updateFramePlacements skipped as
+  // above: bit-identical)
   void kin(const Vec3 &q, const Vec3 &dq, Mat3 &J, Mat3 &dJ) {
-    const Vector qx = q, vx = dq;
-    pinocchio::computeJointJacobiansTimeVariation(model, data, qx, vx);
-    pinocchio::updateFramePlacements(model, data);
-    Matrix6x J6 = Matrix6x::Zero(6, model.nv);
-    pinocchio::getFrameJacobian(model, data, frame_id, pinocchio::LOCAL_WORLD_ALIGNED, J6);
-    Matrix6x dJ6 = Matrix6x::Zero(6, model.nv);
+    args_.set(q, dq);
+    pinocchio::computeJointJacobiansTimeVariation(model, data, args_.q, args_.v);
+    pinocchio::getFrameJacobian(model, data, frame_id, pinocchio::LOCAL_WORLD_ALIGNED, J6_);
     pinocchio::getFrameJacobianTimeVariation(model, data, frame_id,
-                                             pinocchio::LOCAL_WORLD_ALIGNED, dJ6);
-    J = rows015(J6);
-    dJ = rows015(dJ6);
+                                             pinocchio::LOCAL_WORLD_ALIGNED, dJ6_);
+    J = rows015(J6_);
+    dJ = rows015(dJ6_);
   }
 
-  // StanceLeg.back_pose
+  // StanceLeg.back_pose: framesForwardKinematics = forwardKinematics + updateFramePlacements;
+  // only the contact frame is needed (updateFramePlacement: the same product, bit-identical)
   Vec3 back_pose(const Vec3 &q) {
-    const Vector qx = q;
-    pinocchio::framesForwardKinematics(model, data, qx);
-    const Eigen::Vector3d p = data.oMf[frame_id].translation();
+    args_.set(q);
+    pinocchio::forwardKinematics(model, data, args_.q);
+    const Eigen::Vector3d p = pinocchio::updateFramePlacement(model, data, frame_id).translation();
     const double qsum = q[0] + q[1] + q[2];
     return Vec3(p[0], p[1], qsum + angle_offset - kPi);
   }
@@ -253,11 +338,11 @@ class Leg {
     Vec3 G_x;
   };
 
-  // StanceLeg._cartesian
+  // StanceLeg._cartesian (the Eq. 3 projection with the full Coriolis matrix and dJ/dt)
   Cartesian cartesian(const Vec3 &q, const Vec3 &dq) {
     Mat3 M, C;
     Vec3 G;
-    joint_dynamics(model, data, q, dq, M, C, G);
+    joint_dynamics(model, data, args_, q, dq, M, C, G);
     Cartesian cd;
     Mat3 dJ;
     kin(q, dq, cd.J, dJ);
@@ -277,9 +362,57 @@ class Leg {
     return cd;
   }
 
-  // StanceLeg._constrained_acc
-  void constrained_acc(const Vec3 &q, const Vec3 &dq, const Vec2 &tau_act, const Vec2 &force_xy,
-                       double ddx_ez, Vec2 &ddx_ea, double &tau_ez) {
+  // The Pinocchio calls of one plant derivative after jacobian(q) (the "floor"): the mass
+  // matrix (crba), the nonlinear effects nle = C(q, dq) dq + G(q) (nonLinearEffects: one RNEA
+  // pass with ddq = 0) and the drift dJ/dt dq of the contact frame (its classical
+  // acceleration at ddq = 0). The RNEA pass leaves the joint velocities data.v and the
+  // accelerations with gravity, data.a_gf = a - iXo g (a_gf[0] = -g); the drift acceleration
+  // of the hip joint is a = a_gf + oMi^-1 g, with data.oMi from jacobian(q) (crba and
+  // nonLinearEffects leave it alone). Requires jacobian(q) with the same q just before.
+  void dynamics_terms(const Vec3 &q, const Vec3 &dq, Mat3 &M, Vec3 &nle, Vec3 &drift) {
+    args_.set(q, dq);
+    crba_local(model, data, args_.q);
+    M = symmetric_upper(data.M);
+    nle = pinocchio::nonLinearEffects(model, data, args_.q, args_.v);
+    data.a[hip] = data.a_gf[hip] + data.oMi[hip].actInv(model.gravity);
+    const pinocchio::Motion acc = pinocchio::getFrameClassicalAcceleration(
+        model, data, frame_id, pinocchio::LOCAL_WORLD_ALIGNED);
+    drift = Vec3(acc.linear()[0], acc.linear()[1], acc.angular()[2]);
+  }
+
+  // StanceLeg._constrained_acc (Eq. 7), after jacobian(q) = J at the same q, Ji = J^-1. The same
+  // equations in a cheaper order than the reference: with dx_e = J dq,
+  //   (C_x + B_x) dx_e + G_x = J^-T (C dq + B dq + G - M J^-1 dJ/dt dq) = J^-T (nle + B dq
+  //   - M J^-1 drift),
+  // so one RNEA pass and the frame's drift replace the Coriolis matrix, the gravity pass and
+  // the Jacobian time-variation pass. Mathematically identical; it differs from the
+  // reference's rounding by ulps (tests/test_native.py bounds, docs/benchmarks.md).
+  void constrained_acc(const Vec3 &q, const Vec3 &dq, const Mat3 &Ji, const Vec2 &tau_act,
+                       const Vec2 &force_xy, double ddx_ez, Vec2 &ddx_ea, double &tau_ez) {
+    Mat3 M;
+    Vec3 nle, drift;
+    dynamics_terms(q, dq, M, nle, drift);
+    const Mat3 JiT = Ji.transpose();
+    const Mat3 JiT_M = JiT * M;
+    const Mat3 M_x = JiT_M * Ji;
+    const Vec3 Ji_drift = Ji * drift;
+    const Vec3 M_Ji_drift = M * Ji_drift;
+    const Vec3 w = nle + damping.cwiseProduct(dq) - M_Ji_drift;
+    const Vec3 h = JiT * w;
+    const Vec3 gen = JiT.rightCols<2>() * tau_act;
+    Vec2 rhs;
+    for (int i = 0; i < 2; ++i) rhs[i] = gen[i] + force_xy[i] - h[i] - M_x(i, 2) * ddx_ez;
+    const Mat2 Ma = M_x.topLeftCorner<2, 2>();
+    ddx_ea = lu_solve(Ma, rhs);
+    const double dot = M_x(2, 0) * ddx_ea[0] + M_x(2, 1) * ddx_ea[1];
+    tau_ez = dot + M_x(2, 2) * ddx_ez + h[2] - gen[2];
+  }
+
+  // The reference's own order (StanceLeg._constrained_acc through _cartesian: Coriolis matrix,
+  // gravity, Jacobian time variation); kept for the benchmarks' side-by-side timing.
+  void constrained_acc_reference(const Vec3 &q, const Vec3 &dq, const Vec2 &tau_act,
+                                 const Vec2 &force_xy, double ddx_ez, Vec2 &ddx_ea,
+                                 double &tau_ez) {
     const Cartesian cd = cartesian(q, dq);
     const Vec3 dx_e = cd.J * dq;
     const Mat3 JiT = cd.J_inv.transpose();
@@ -295,11 +428,51 @@ class Leg {
     tau_ez = dot + M(2, 2) * ddx_ez + h[2] - gen[2];
   }
 
+  // Just the Pinocchio calls of one plant derivative, in its order (the benchmarks' floor):
+  // jacobian(q)'s two calls, then dynamics_terms' four (crba, nonLinearEffects, the drift
+  // fix-up, the frame's classical acceleration), without the 3x3 algebra around them.
+  double floor_calls(const Vec3 &q, const Vec3 &dq) {
+    args_.set(q, dq);
+    pinocchio::computeJointJacobians(model, data, args_.q);
+    pinocchio::getFrameJacobian(model, data, frame_id, pinocchio::LOCAL_WORLD_ALIGNED, J6_);
+    crba_local(model, data, args_.q);
+    pinocchio::nonLinearEffects(model, data, args_.q, args_.v);
+    data.a[hip] = data.a_gf[hip] + data.oMi[hip].actInv(model.gravity);
+    const pinocchio::Motion acc = pinocchio::getFrameClassicalAcceleration(
+        model, data, frame_id, pinocchio::LOCAL_WORLD_ALIGNED);
+    return J6_(0, 0) + data.M(0, 0) + data.nle[0] + acc.linear()[0];
+  }
+
+  // The Pinocchio calls one derivative of the Python reference makes (Plant._evaluate:
+  // StanceLeg.jacobian, then _constrained_acc -> _cartesian -> _joint_dynamics and _kin),
+  // updateFramePlacements included: for the benchmarks' side-by-side floors.
+  double floor_calls_reference(const Vec3 &q, const Vec3 &dq) {
+    args_.set(q, dq);
+    pinocchio::computeJointJacobians(model, data, args_.q);
+    pinocchio::updateFramePlacements(model, data);
+    pinocchio::getFrameJacobian(model, data, frame_id, pinocchio::LOCAL_WORLD_ALIGNED, J6_);
+    crba_local(model, data, args_.q);
+    pinocchio::computeCoriolisMatrix(model, data, args_.q, args_.v);
+    pinocchio::computeGeneralizedGravity(model, data, args_.q);
+    pinocchio::computeJointJacobiansTimeVariation(model, data, args_.q, args_.v);
+    pinocchio::updateFramePlacements(model, data);
+    pinocchio::getFrameJacobian(model, data, frame_id, pinocchio::LOCAL_WORLD_ALIGNED, J6_);
+    pinocchio::getFrameJacobianTimeVariation(model, data, frame_id,
+                                             pinocchio::LOCAL_WORLD_ALIGNED, dJ6_);
+    return J6_(0, 0) + dJ6_(0, 0) + data.M(0, 0) + data.C(0, 0) + data.g[0];
+  }
+
   // StanceLeg._constrained(q, 0).G_ea
   Vec2 gravity_ea(const Vec3 &q) {
     const Cartesian cd = cartesian(q, Vec3::Zero());
     return cd.G_x.head<2>();
   }
+
+ private:
+  PinArgs args_;
+  Matrix6x J6_ = Matrix6x::Zero(6, 3), dJ6_ = Matrix6x::Zero(6, 3);
+  mutable double ik_th3_ = std::numeric_limits<double>::quiet_NaN(), ik_cos3_ = 0.0,
+                 ik_sin3_ = 0.0;
 };
 
 // ---------------------------------------------------------------------------------------------
@@ -324,13 +497,15 @@ class Plant {
   std::array<Cylinder, 2> cyl;
   Vec2 K = Vec2::Zero(), Bhm = Vec2::Zero();
   Trajectory human, posture;
+  // benchmarks only (Simulator.time_pieces): the Eq. (7) solve in the reference's order
+  bool reference_order = false;
 
   // Plant._evaluate
   void evaluate(double t, const Vec10 &x, const Vec2 &u, Vec10 &dstate, PlantOutputs *out) {
     double xz, dxz, ddxz;
-    posture.evaluate(t, &xz, &dxz, &ddxz);
+    posture.evaluate_cached(t, &xz, &dxz, &ddxz);
     double xh[2], dxh[2], ah[2];
-    human.evaluate(t, xh, dxh, ah);
+    human.evaluate_cached(t, xh, dxh, ah);
     const Vec3 x_e(x[2], x[3], xz);
     const Vec3 dx_e(x[4], x[5], dxz);
     const Vec3 q = leg->ik(x_e);
@@ -342,8 +517,10 @@ class Plant {
     for (int i = 0; i < 2; ++i) {
       const Cylinder &c = cyl[static_cast<size_t>(i)];
       const double qi = q[i + 1], dqi = dq[i + 1];
-      const double arm = c.moment_arm(qi);
-      const double xl = c.length(qi) - c.l_ret;
+      // Cylinder.moment_arm and .length evaluate the same length(qi): computed once here
+      const double len = c.length(qi);
+      const double arm = c.moment_arm(qi, len);
+      const double xl = len - c.l_ret;
       const double dxl = arm * dqi;
       const double p1 = x[6 + i], p2 = x[8 + i];
       double dp1, dp2;
@@ -356,7 +533,10 @@ class Plant {
     }
     Vec2 ddx_ea;
     double tau_ez;
-    leg->constrained_acc(q, dq, tau, F, ddxz, ddx_ea, tau_ez);
+    if (reference_order)
+      leg->constrained_acc_reference(q, dq, tau, F, ddxz, ddx_ea, tau_ez);
+    else
+      leg->constrained_acc(q, dq, inv3(J), tau, F, ddxz, ddx_ea, tau_ez);
     dstate[0] = F[0];
     dstate[1] = F[1];
     dstate[2] = x[4];
@@ -498,6 +678,7 @@ class Regressor {
   std::vector<Model> models;
   std::vector<Data> datas;
   Data data0;
+  PinArgs args_;
 
   explicit Regressor(Leg *leg_) : leg(leg_) {
     const Model &model = leg->model;
@@ -515,11 +696,11 @@ class Regressor {
   }
 
   // ConstrainedRegressor._expr with dx_ez = ddx_ez = 0
-  static Vec2 expr(const Model &model, Data &data, const Vec3 &q, const Vec3 &dq, const Mat3 &Ji,
-                   const Mat3 &dJ, const Vec2 &dx_r, const Vec2 &ddx_r) {
+  Vec2 expr(const Model &model, Data &data, const Vec3 &q, const Vec3 &dq, const Mat3 &Ji,
+            const Mat3 &dJ, const Vec2 &dx_r, const Vec2 &ddx_r) {
     Mat3 M, C;
     Vec3 G;
-    joint_dynamics(model, data, q, dq, M, C, G);
+    joint_dynamics(model, data, args_, q, dq, M, C, G);
     const Mat3 JiT = Ji.transpose();
     const Mat3 JiT_M = JiT * M;
     const Mat3 M_x = JiT_M * Ji;
@@ -1005,6 +1186,165 @@ class Simulator {
     return s;
   }
 
+  // --- timing, for benchmarks/ -------------------------------------------------------------
+  // Seconds per call of each piece of one plant derivative, measured here with
+  // std::chrono::steady_clock over n calls that cycle through the K given (t, state, u)
+  // (benchmarks/__main__.py calls it several times and keeps the minimum). The pieces run on
+  // the current plant leg; q and dq come from the state as in Plant._evaluate.
+  nb::dict time_pieces(const VecX &times, const MatXR &states, const MatXR &inputs, long n) {
+    const Eigen::Index K = times.size();
+    if (K < 1 || states.rows() != K || states.cols() != 10 || inputs.rows() != K ||
+        inputs.cols() != 2 || n < 1)
+      throw std::invalid_argument("exodyn._native.Simulator.time_pieces: need times (K,), states "
+                                  "(K, 10), u (K, 2) with K >= 1 and n >= 1");
+    Leg &leg = *plant_.leg;
+    std::vector<Vec3> qs, dqs, xes;
+    std::vector<Mat3> Js;
+    std::vector<Vec10> xs;
+    std::vector<Vec2> us;
+    call_guarded([&] {
+      for (Eigen::Index k = 0; k < K; ++k) {
+        double xz, dxz, ddxz;
+        plant_.posture.evaluate(times[k], &xz, &dxz, &ddxz);
+        const Vec10 x = states.row(k).transpose();
+        const Vec3 x_e(x[2], x[3], xz), dx_e(x[4], x[5], dxz);
+        const Vec3 q = leg.ik(x_e);
+        const Mat3 J = leg.jacobian(q);
+        xes.push_back(x_e);
+        qs.push_back(q);
+        Js.push_back(J);
+        dqs.push_back(lu_solve(J, dx_e));
+        xs.push_back(x);
+        us.push_back(inputs.row(k).transpose());
+      }
+    });
+    const Vec2 tau_act(60.0, -40.0), force(1.0, -1.0);
+    double sink = 0.0;
+    std::vector<std::pair<const char *, double>> times_s;  // filled without the GIL
+    auto timeit = [&](const char *name, auto &&f) {
+      const auto t0 = std::chrono::steady_clock::now();
+      for (long i = 0; i < n; ++i) f(static_cast<size_t>(i % K));
+      const auto t1 = std::chrono::steady_clock::now();
+      times_s.emplace_back(name, std::chrono::duration<double>(t1 - t0).count() /
+                                     static_cast<double>(n));
+    };
+    const Model &model = leg.model;
+    Data &data = leg.data;
+    PinArgs a;
+    {
+      nb::gil_scoped_release release;
+      try {
+        timeit("ik", [&](size_t k) { sink += leg.ik(xes[k])[0]; });
+        timeit("crba", [&](size_t k) {
+          a.set(qs[k]);
+          sink += crba_local(model, data, a.q)(0, 0);
+        });
+        timeit("coriolis", [&](size_t k) {
+          a.set(qs[k], dqs[k]);
+          sink += pinocchio::computeCoriolisMatrix(model, data, a.q, a.v)(0, 0);
+        });
+        timeit("gravity", [&](size_t k) {
+          a.set(qs[k]);
+          sink += pinocchio::computeGeneralizedGravity(model, data, a.q)[0];
+        });
+        timeit("nle", [&](size_t k) {
+          a.set(qs[k], dqs[k]);
+          sink += pinocchio::nonLinearEffects(model, data, a.q, a.v)[0];
+        });
+        timeit("jacobian", [&](size_t k) { sink += leg.jacobian(qs[k])(0, 0); });
+        timeit("jacobian_dot", [&](size_t k) {
+          Mat3 J, dJ;
+          leg.kin(qs[k], dqs[k], J, dJ);
+          sink += dJ(0, 0);
+        });
+        timeit("floor", [&](size_t k) { sink += leg.floor_calls(qs[k], dqs[k]); });
+        timeit("floor_reference",
+               [&](size_t k) { sink += leg.floor_calls_reference(qs[k], dqs[k]); });
+        timeit("projection", [&](size_t k) { sink += leg.cartesian(qs[k], dqs[k]).M_x(0, 0); });
+        timeit("constrained_acc", [&](size_t k) {
+          Vec2 dd;
+          double tz;
+          leg.constrained_acc(qs[k], dqs[k], inv3(leg.jacobian(qs[k])), tau_act, force, 0.0, dd,
+                              tz);
+          sink += tz;
+        });
+        timeit("constrained_acc_reference", [&](size_t k) {
+          Vec2 dd;
+          double tz;
+          leg.constrained_acc_reference(qs[k], dqs[k], tau_act, force, 0.0, dd, tz);
+          sink += tz;
+        });
+        timeit("derivative", [&](size_t k) {
+          Vec10 d;
+          plant_.evaluate(times[static_cast<Eigen::Index>(k)], xs[k], us[k], d, nullptr);
+          sink += d[4];
+        });
+        plant_.reference_order = true;
+        timeit("derivative_reference", [&](size_t k) {
+          Vec10 d;
+          plant_.evaluate(times[static_cast<Eigen::Index>(k)], xs[k], us[k], d, nullptr);
+          sink += d[4];
+        });
+        plant_.reference_order = false;
+        if (ctrl_.middle.regressor) {
+          Regressor &reg = *ctrl_.middle.regressor;
+          timeit("regressor", [&](size_t k) {
+            Mat3 J, dJ;
+            ctrl_.leg->kin(qs[k], dqs[k], J, dJ);
+            Vec2 f0;
+            Eigen::Matrix<double, 2, 4> Y;
+            Eigen::Matrix<double, 2, 3> Y_B;
+            const Vec3 dx_e = J * dqs[k];
+            reg.evaluate(qs[k], dqs[k], dx_e.head<2>(), Vec2(0.1, -0.1), J, dJ, f0, Y, Y_B);
+            sink += f0[0];
+          });
+        }
+      } catch (const StepFailure &e) {
+        plant_.reference_order = false;
+        throw std::runtime_error("exodyn._native: " + e.kind + ": " + e.message);
+      }
+    }
+    nb::dict r;
+    for (const auto &[name, sec] : times_s) r[name] = sec;
+    r["n"] = n;
+    r["sink"] = sink;
+    return r;
+  }
+
+  // Seconds per ControllerSet.step over recorded measurements: each of `passes` passes
+  // re-initialises the controller on row 0 (not timed) and steps through rows 1..K-1 (timed).
+  // Row layout: t, force_xy (2), tau_ez, q (3), dq (3), p1 (2), p2 (2). Rewinds (reset())
+  // afterwards.
+  double time_controller(const MatXR &meas, long passes) {
+    if (meas.rows() < 2 || meas.cols() != 14 || passes < 1)
+      throw std::invalid_argument("exodyn._native.Simulator.time_controller: need measurements "
+                                  "(K >= 2, 14) and passes >= 1");
+    auto row = [&](Eigen::Index k) {
+      const auto m = meas.row(k);
+      return Measurement{m[0], Vec2(m[1], m[2]), m[3], Vec3(m[4], m[5], m[6]),
+                         Vec3(m[7], m[8], m[9]), Vec2(m[10], m[11]), Vec2(m[12], m[13])};
+    };
+    std::vector<Measurement> ms;
+    for (Eigen::Index k = 0; k < meas.rows(); ++k) ms.push_back(row(k));
+    double total = 0.0;
+    long steps = 0;
+    {
+      nb::gil_scoped_release release;
+      call_guarded([&] {
+        for (long p = 0; p < passes; ++p) {
+          ctrl_.initialise(ms[0]);
+          const auto t0 = std::chrono::steady_clock::now();
+          for (size_t k = 1; k < ms.size(); ++k) ctrl_.step(ms[k]);
+          const auto t1 = std::chrono::steady_clock::now();
+          total += std::chrono::duration<double>(t1 - t0).count();
+          steps += static_cast<long>(ms.size()) - 1;
+        }
+      });
+    }
+    reset();
+    return total / static_cast<double>(steps);
+  }
+
   // --- the closed loop -------------------------------------------------------------------
   // Start a run: state x0, payload changes rewound, first measurement (noise row 0),
   // controller initialised, logs cleared.
@@ -1293,6 +1633,67 @@ VecX projection_step_py(const VecX &theta, const VecX &tau, double dt, const Vec
   return out;
 }
 
+// Seconds per call of Pinocchio's rigid-body algorithms on any URDF model (built as
+// pinocchio.buildModelFromUrdf does: no free-flyer, the URDF's gravity), measured here with
+// std::chrono over n calls at (q, v, tau); `frame` names the frame of computeFrameJacobian
+// (LOCAL_WORLD_ALIGNED). For the benchmarks' scaling with the degrees of freedom.
+nb::dict time_rigid_body(const std::string &urdf_path, const Vector &q, const Vector &v,
+                         const Vector &tau, const std::string &frame, long n) {
+  pinocchio::Model model;
+  try {
+    pinocchio::urdf::buildModel(urdf_path, model);
+  } catch (const std::exception &e) {
+    throw std::invalid_argument("exodyn._native: cannot build a Pinocchio model from URDF '" +
+                                urdf_path + "': " + e.what());
+  }
+  if (q.size() != model.nq || v.size() != model.nv || tau.size() != model.nv || n < 1)
+    throw std::invalid_argument("exodyn._native.time_rigid_body: q needs nq = " +
+                                std::to_string(model.nq) + ", v and tau nv = " +
+                                std::to_string(model.nv) + " entries, n >= 1");
+  if (!model.existFrame(frame))
+    throw std::invalid_argument("exodyn._native.time_rigid_body: no frame '" + frame + "'");
+  const pinocchio::FrameIndex fid = model.getFrameId(frame);
+  pinocchio::Data data(model);
+  Matrix6x J6 = Matrix6x::Zero(6, model.nv);
+  double sink = 0.0;
+  std::vector<std::pair<const char *, double>> times_s;  // filled without the GIL
+  auto timeit = [&](const char *name, auto &&f) {
+    f();  // warm-up
+    const auto t0 = std::chrono::steady_clock::now();
+    for (long i = 0; i < n; ++i) f();
+    const auto t1 = std::chrono::steady_clock::now();
+    times_s.emplace_back(name, std::chrono::duration<double>(t1 - t0).count() /
+                                   static_cast<double>(n));
+  };
+  {
+    nb::gil_scoped_release release;
+    timeit("crba", [&] { sink += crba_local(model, data, q)(0, 0); });
+    timeit("nle", [&] { sink += pinocchio::nonLinearEffects(model, data, q, v)[0]; });
+    timeit("gravity", [&] { sink += pinocchio::computeGeneralizedGravity(model, data, q)[0]; });
+    timeit("coriolis", [&] { sink += pinocchio::computeCoriolisMatrix(model, data, q, v)(0, 0); });
+    // aba's generic wrapper would instantiate the algorithm in this TU (+1.3 GB to compile);
+    // with Eigen::Ref arguments it is libpinocchio_default's explicit instantiation.
+    const CRef qr(q), vr(v), taur(tau);
+    timeit("aba", [&] {
+      sink += pinocchio::aba<double, 0, pinocchio::JointCollectionDefaultTpl, CRef, CRef, CRef>(
+          model, data, qr, vr, taur, pinocchio::Convention::LOCAL)[0];
+    });
+    timeit("frame_jacobian", [&] {
+      pinocchio::computeFrameJacobian(model, data, q, fid, pinocchio::LOCAL_WORLD_ALIGNED, J6);
+      sink += J6(0, 0);
+    });
+  }
+  nb::dict r;
+  for (const auto &[name, sec] : times_s) r[name] = sec;
+  r["nq"] = static_cast<long>(model.nq);
+  r["nv"] = static_cast<long>(model.nv);
+  r["njoints"] = static_cast<long>(model.njoints);
+  r["nframes"] = static_cast<long>(model.nframes);
+  r["n"] = n;
+  r["sink"] = sink;
+  return r;
+}
+
 nb::dict build_info() {
   nb::dict info;
   info["pinocchio_version"] = PINOCCHIO_VERSION;  // headers compiled against
@@ -1323,7 +1724,7 @@ nb::dict build_info() {
 #else
   info["fma"] = false;
 #endif
-  info["simulator_api"] = 1;
+  info["simulator_api"] = 2;  // 2: time_pieces, time_controller, time_rigid_body
   return info;
 }
 
@@ -1338,6 +1739,13 @@ NB_MODULE(_native, m) {
         "Joint-space dynamics of the URDF model at (q, v), gravity (0, -9.81, 0).\n\n"
         "Returns (M, C, G): the symmetric mass matrix (crba), the Coriolis matrix\n"
         "(computeCoriolisMatrix) and the generalized gravity (computeGeneralizedGravity).");
+
+  m.def("time_rigid_body", &exodyn::time_rigid_body, "urdf_path"_a, "q"_a, "v"_a, "tau"_a,
+        "frame"_a, "n"_a,
+        "Seconds per call (measured in C++, std::chrono, n calls) of crba, nonLinearEffects,\n"
+        "computeGeneralizedGravity, computeCoriolisMatrix, aba and computeFrameJacobian(frame,\n"
+        "LOCAL_WORLD_ALIGNED) on the URDF's model (no free-flyer), with nq, nv, njoints,\n"
+        "nframes. For benchmarks/ (scaling with the degrees of freedom).");
 
   m.def("build_info", &exodyn::build_info,
         "Versions the extension was compiled against (pinocchio_version, ...).");
@@ -1372,6 +1780,18 @@ NB_MODULE(_native, m) {
            "status (running, complete, diverged, error, interrupted), iterations, n_logged,\n"
            "periods, changes_applied (payload changes done) and, after a failure, kind, name,\n"
            "message, t, index, values.")
+      .def("time_pieces", &Simulator::time_pieces, "t"_a, "states"_a, "u"_a, "n"_a,
+           "Seconds per call (measured in C++, std::chrono, n calls cycling through the K\n"
+           "given t (K,), states (K, 10), u (K, 2)) of the pieces of one plant derivative:\n"
+           "ik, crba, coriolis, gravity, nle, jacobian, jacobian_dot, floor (just the Pinocchio\n"
+           "calls one derivative makes), floor_reference (those of the Python reference's\n"
+           "derivative), projection (Eq. 3 from M, C, G, J, dJ/dt),\n"
+           "constrained_acc, constrained_acc_reference, derivative, derivative_reference (the\n"
+           "Eq. 7 solve in the Python reference's order) and regressor (C2/C3). For benchmarks/.")
+      .def("time_controller", &Simulator::time_controller, "measurements"_a, "passes"_a,
+           "Seconds per ControllerSet.step (C++ timing) over recorded measurements (K, 14):\n"
+           "t, force_xy, tau_ez, q, dq, p1, p2; each pass re-initialises on row 0. Rewinds\n"
+           "the simulator afterwards. For benchmarks/.")
       .def("logs", &Simulator::logs, "The logged signals so far (sim.loop.SIGNAL_NAMES).")
       .def("state", &Simulator::state, "The current plant state (10,).")
       .def_prop_ro("n_steps", &Simulator::n_steps);
