@@ -9,7 +9,11 @@
 // (rigid body through Pinocchio, constraint projection, hydraulics, interface), the RK4
 // substeps, and the controllers of arc/ (FARC/FSMC, observer, C1, C2/C3 with the regressor,
 // L1, projection). Every function mirrors its Python reference (named in the comments) operation
-// by operation; docs/native_backend.md lists what cannot be bit-identical and why.
+// by operation; docs/native_backend.md lists what cannot be bit-identical and why. One
+// deliberate exception, for speed: the plant's Eq. (7) solve (Leg::constrained_acc) uses the
+// same equations with fewer Pinocchio passes (RNEA and the contact frame's drift instead of the
+// Coriolis matrix, gravity and dJ/dt); docs/benchmarks.md. The timing API of benchmarks/:
+// Simulator.time_pieces / time_controller ("timing" section of Simulator) and time_rigid_body.
 
 #include <pinocchio/algorithm/aba.hpp>
 #include <pinocchio/algorithm/crba.hpp>
@@ -105,11 +109,11 @@ std::tuple<Matrix, Matrix, Vector> joint_space_dynamics(const std::string &urdf_
 // Small linear algebra in the shape of the NumPy calls (np.linalg.solve / inv: LU with partial
 // pivoting, as LAPACK's dgesv).
 // ---------------------------------------------------------------------------------------------
-// Written out for the fixed 2x2 and 3x3 sizes (Eigen's PartialPivLU is generic code, about twice
-// as slow here): row pivoting on the first
-// entry of largest magnitude (LAPACK's idamax), L unit lower, the trailing update a_ij -= l_ik
-// u_kj, substitutions in dgetrs's column order. Like dgesv and Eigen, no singularity check (the
-// inverse kinematics rejects a singular J before any solve).
+// Written out for the fixed 2x2 and 3x3 sizes (Eigen's PartialPivLU is generic code, about
+// twice as slow here): row pivoting on the first entry of largest magnitude (LAPACK's idamax),
+// L unit lower, the trailing update a_ij -= l_ik u_kj, substitutions in dgetrs's column order.
+// Like dgesv and Eigen, no singularity check (the inverse kinematics rejects a singular J
+// before any solve).
 template <int N>
 struct SmallLU {
   Eigen::Matrix<double, N, N> a;
