@@ -347,7 +347,7 @@ def update_readme(path: Path, results: dict) -> None:
 README_INTRO = """## Benchmarks
 
 ```bash
-python -m benchmarks            # ~6 min (one full 20 s Python run); --quick: ~30 s, 2 s runs
+python -m benchmarks            # ~4 min (one full 20 s Python run); --quick: ~30 s, 2 s runs
 python -m benchmarks --readme   # the same, and refresh the tables below
 ```
 

@@ -564,7 +564,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--quick",
         action="store_true",
-        help="about a minute: 2 s full runs (native and Python), fewer repeats",
+        help="about half a minute: 2 s full runs (native and Python), fewer repeats",
     )
     ap.add_argument(
         "--out",
