@@ -260,11 +260,7 @@ class ZNExperiment:
                 u_max = max(u_max, float(np.max(np.abs(low.u_cmd))))
                 for j in range(sub):
                     tj = t + j * h
-                    k1 = plant._evaluate(tj, x, u)[0]
-                    k2 = plant._evaluate(tj + 0.5 * h, x + 0.5 * h * k1, u)[0]
-                    k3 = plant._evaluate(tj + 0.5 * h, x + 0.5 * h * k2, u)[0]
-                    k4 = plant._evaluate(tj + h, x + h * k3, u)[0]
-                    x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                    x = plant.rk4_step(tj, x, u, h)
                     ts.append(tj + h)
                     errs.append(x[2:4] - x_m)
                 plant.check_state(t + dt, x, s.pressure_margin)

@@ -147,6 +147,17 @@ class Plant:
         )
         return dstate, out
 
+    def rk4_step(self, t: float, x: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
+        """One classical RK4 step of length h (s) from state x at time t with u held (ZOH).
+
+        No input checks: this is the step loop's hot path (``x`` is the loop's own state).
+        """
+        k1 = self._evaluate(t, x, u)[0]
+        k2 = self._evaluate(t + 0.5 * h, x + 0.5 * h * k1, u)[0]
+        k3 = self._evaluate(t + 0.5 * h, x + 0.5 * h * k2, u)[0]
+        k4 = self._evaluate(t + h, x + h * k3, u)[0]
+        return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
     def derivatives(self, t: float, state: np.ndarray, u: np.ndarray) -> np.ndarray:
         """d(state)/dt at time t (s) for valve commands u = [u_knee, u_hip] (V); see module doc."""
         state = as_vector(state, STATE_SIZE, "state")

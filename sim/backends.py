@@ -243,14 +243,7 @@ def native_config(setup, x0: np.ndarray | None = None) -> dict:
     plant = setup.plant
     dt = sc.dt
     n_steps = int(round(sc.duration / dt))
-    ctrl = ControllerSet(
-        setup.controller,
-        setup.nominal_leg,
-        setup.nominal_hydraulics,
-        setup.interface,
-        setup.gains,
-        dt,
-    )
+    ctrl = setup.controller_set()
     if x0 is None:
         x0 = plant.initial_state(0.0)
     # What run_python does before its loop, so that a bad start (an initial estimate outside

@@ -35,18 +35,8 @@ from .scenario import Scenario, load_scenario
 
 __all__ = ["Setup", "build_setup", "simulate", "run_python", "SIGNAL_NAMES"]
 
-SIGNAL_NAMES = (
-    "t",
-    "x_h",
-    "x_e",
-    "F_hm",
-    "tau_ez",
-    "q",
-    "dq",
-    "P1",
-    "P2",
-    "F_L",
-    "u",
+#: Signals the controller set reports (ControllerSet.signals()), logged as they are.
+CONTROLLER_SIGNALS = (
     "u_cmd",
     "theta_F",
     "theta_q",
@@ -59,6 +49,20 @@ SIGNAL_NAMES = (
     "dx_m",
     "tau_actd",
     "F_Ld",
+)
+SIGNAL_NAMES = (
+    "t",
+    "x_h",
+    "x_e",
+    "F_hm",
+    "tau_ez",
+    "q",
+    "dq",
+    "P1",
+    "P2",
+    "F_L",
+    "u",
+    *CONTROLLER_SIGNALS,
     "x_L",
 )
 
@@ -76,6 +80,17 @@ class Setup:
     gains: ControllerGains
     payload_legs: tuple[tuple[float, StanceLeg], ...]
     pressure_margin: float = 1.0e6
+
+    def controller_set(self) -> ControllerSet:
+        """A fresh controller set for this setup (nominal model, gains, sampling time)."""
+        return ControllerSet(
+            self.controller,
+            self.nominal_leg,
+            self.nominal_hydraulics,
+            self.interface,
+            self.gains,
+            self.scenario.dt,
+        )
 
     def parameters(self) -> dict:
         p = self.plant
@@ -163,14 +178,7 @@ def run_python(
     plant = setup.plant
     dt, sub = sc.dt, sc.substeps
     n_steps = int(round(sc.duration / dt))
-    ctrl = ControllerSet(
-        setup.controller,
-        setup.nominal_leg,
-        setup.nominal_hydraulics,
-        setup.interface,
-        setup.gains,
-        dt,
-    )
+    ctrl = setup.controller_set()
     rng = np.random.default_rng(sc.noise.seed) if sc.noise.active else None
     x = plant.initial_state(0.0)
     m, out = _measure(plant, 0.0, x, rng, sc)
@@ -193,12 +201,7 @@ def run_python(
                 break
             if integrator == "rk4":
                 for j in range(sub):
-                    tj = t + j * h
-                    k1 = plant._evaluate(tj, x, u)[0]
-                    k2 = plant._evaluate(tj + 0.5 * h, x + 0.5 * h * k1, u)[0]
-                    k3 = plant._evaluate(tj + 0.5 * h, x + 0.5 * h * k2, u)[0]
-                    k4 = plant._evaluate(tj + h, x + h * k3, u)[0]
-                    x = x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+                    x = plant.rk4_step(t + j * h, x, u, h)
             else:
                 from scipy.integrate import solve_ivp
 
@@ -250,20 +253,7 @@ def _log(logs: dict[str, list], t: float, out: object, u: np.ndarray, ctrl: Cont
     logs["F_L"].append(out.cylinder_force)
     logs["x_L"].append(out.piston_position)
     logs["u"].append(u.copy())
-    for key in (
-        "u_cmd",
-        "theta_F",
-        "theta_q",
-        "theta_u",
-        "z1a",
-        "z2",
-        "z3",
-        "z4",
-        "x_m",
-        "dx_m",
-        "tau_actd",
-        "F_Ld",
-    ):
+    for key in CONTROLLER_SIGNALS:
         logs[key].append(s[key])
 
 
