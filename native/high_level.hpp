@@ -1,0 +1,46 @@
+// exodyn native backend: the force-intent high level FARC/FSMC (arc/high_level.py).
+
+#pragma once
+
+#include "base.hpp"
+#include "projection.hpp"
+
+namespace exodyn {
+
+// arc/high_level.py ForceIntentController
+struct HighLevel {
+  Vec2 K1 = Vec2::Zero(), kf0 = Vec2::Zero();
+  double dt = 1e-3, delta_range = 0.2, cb_lo = 0.0, cb_hi = 0.0;
+  Vec4 rate = Vec4::Zero();
+  Projection proj;
+  Vec4 theta = Vec4::Zero();
+  Vec2 x1a = Vec2::Zero(), x_m = Vec2::Zero(), z1a = Vec2::Zero(), F_prev = Vec2::Zero();
+
+  Vec2 law() const { return theta.segment<2>(2) + K1.cwiseProduct(z1a); }
+
+  Vec2 initialise(const Vec2 &force_xy, const Vec2 &x_ea) {
+    theta = Vec4(kf0[0], kf0[1], x_ea[0], x_ea[1]);
+    proj.lower = Vec4(cb_lo, cb_lo, x_ea[0] - delta_range, x_ea[1] - delta_range);
+    proj.upper = Vec4(cb_hi, cb_hi, x_ea[0] + delta_range, x_ea[1] + delta_range);
+    proj.rate = rate;
+    check_within(theta.data(), proj.lower.data(), proj.upper.data(), 4, "theta_F");
+    x1a.setZero();
+    F_prev = force_xy;
+    z1a = x1a;
+    x_m = law();
+    return x_m;
+  }
+
+  Vec2 step(const Vec2 &F) {
+    const double c = 0.5 * dt;
+    x1a = x1a + c * (F + F_prev);
+    F_prev = F;
+    z1a = x1a;
+    x_m = law();
+    const Vec4 tau(0.0, 0.0, z1a[0], z1a[1]);
+    theta = proj.step(theta, tau, dt);
+    return x_m;
+  }
+};
+
+}  // namespace exodyn

@@ -1,0 +1,21 @@
+// exodyn native backend: the Eigen types shared by every header, and the constants.
+
+#pragma once
+
+#include <Eigen/Core>
+
+namespace exodyn {
+
+using Vec2 = Eigen::Vector2d;
+using Vec3 = Eigen::Vector3d;
+using Vec4 = Eigen::Vector4d;
+using Mat2 = Eigen::Matrix2d;
+using Mat3 = Eigen::Matrix3d;
+using VecX = Eigen::VectorXd;
+using MatX = Eigen::MatrixXd;
+using MatXR = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+using Vec10 = Eigen::Matrix<double, 10, 1>;
+
+constexpr double kPi = 3.141592653589793;  // math.pi
+
+}  // namespace exodyn
