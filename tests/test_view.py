@@ -132,7 +132,7 @@ def test_mounts_are_fixed_to_their_links():
     scene = view.LegScene()
     h = load_hydraulic_params()
     for q in (Q0, Q0 + 0.3, np.array([1.0, 2.0, -1.0])):
-        scene._fk(q)
+        scene.forward_kinematics(q)
         joints = {n: scene.data.oMi[scene.model.getJointId(n)].translation for n in ("knee", "hip")}
         below = {"knee": scene.data.oMi[1].translation, "hip": joints["knee"]}
         for name, (a, b) in scene.mount_points(q).items():
@@ -175,7 +175,7 @@ def test_scales_are_chosen_from_the_peaks():
     scene = view.LegScene(force_peak=1.35e-4, torque_peak=5.0)
     # the peak is drawn at most _ARROW_PEAK long, with a 1-2-5 reference
     assert scene.force_reference == pytest.approx(1e-4)
-    assert 1.35e-4 * scene.force_scale <= view._ARROW_PEAK
+    assert 1.35e-4 * scene.force_scale <= view.scene._ARROW_PEAK
     assert scene.torque_reference == pytest.approx(5.0)
     assert any("10 cm = 0.0001 N" in line for line in scene.legend())
     blank = view.LegScene()
@@ -582,14 +582,14 @@ def test_live_shared_server_starts_and_stops(result, monkeypatch, capsys):
     finally:
         view.close_live()
     assert proc.poll() is not None, "close_live left the Meshcat server running"
-    assert view._LIVE is None
+    assert view.server._LIVE is None
 
 
 def test_live_view_fails_instead_of_hanging_when_the_server_is_gone(result):
     vis = view.start_server()
     try:
         vis.window.zmq_socket.setsockopt(zmq.RCVTIMEO, 500)
-        view._kill(vis.window.server_proc)
+        view.server._kill(vis.window.server_proc)
         start = time.perf_counter()
         with pytest.raises(RuntimeError, match="stopped answering"):
             view.view_live(result, speed=4.0, vis=vis)

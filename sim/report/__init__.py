@@ -1,0 +1,88 @@
+r"""Tables, ratios, rankings and the reproduction report of the paper's Section 4.
+
+Everything here works on plain metrics dicts, so it can be tested without running a
+simulation. A *metrics dict* of one scenario maps a controller-set name to the public part of
+:meth:`sim.metrics.Metrics.as_dict`::
+
+    {"farc-c2-l1": {"x": {"max": ..., "final": ..., "l2": ..., "u_max": ...}, "y": {...}},
+     "fsmc-c3-l1": {...}, ...}                                    # N, N, N, V
+
+:data:`PAPER_TABLES` holds the paper's Tables 1-4 in that shape, and :data:`PAPER_TABLE_TEXT`
+the same numbers as printed in the paper (``"5.8e-3"`` keeps its two significant digits).
+
+The closed-form predictions (DESIGN section 6): with ideal sensors and fast inner loops the
+back follows the inferred intent, :math:`x_e = x_m`, and the high level alone sets the force.
+The high level integrates the force, :math:`\dot x_m = K_1 F + \Gamma_1 \int F\,dt` (FARC,
+with the adapted offset rate :math:`\Gamma_1`) or :math:`\dot x_m = K_1 F` (FSMC), so with the
+interface :math:`F = (K + B s)(x_h - x_e)` per axis
+
+.. math::
+
+    F_\mathrm{FARC} = \frac{(K + B s) s^2}{(1 + B K_1) s^2 + (K K_1 + B \Gamma_1) s
+        + K \Gamma_1} x_h, \qquad
+    F_\mathrm{FSMC} = \frac{(K + B s) s}{(1 + B K_1) s + K K_1} x_h,
+
+which for :math:`B = 0` (Sets 1-3) are DESIGN's :math:`K s^2 x_h / (s^2 + K K_1 s + K\Gamma_1)`
+and :math:`K s x_h / (s + K K_1)`; the damper of Set 4 enters through :math:`B`.
+"""
+
+from __future__ import annotations
+
+from .closed_forms import (
+    closed_form_force,
+    closed_form_prediction,
+    closed_form_statistics,
+    high_level_gains,
+)
+from .figures import plot_set_figure
+from .paper_numbers import (
+    AXES,
+    EXPECTED_RANKING,
+    FIGURE_NUMBERS,
+    FORCE_KEYS,
+    PAPER_CONTROLLER_ORDER,
+    PAPER_SETS,
+    PAPER_TABLE_TEXT,
+    PAPER_TABLES,
+    REFERENCE_CONTROLLER,
+    TABLE_NUMBERS,
+    controller_label,
+)
+from .rankings import (
+    final_equals_peak_count,
+    l2_ratios,
+    ranking,
+    ranking_holds,
+    ranking_sentence,
+)
+from .reproduction import paper_report
+from .tables import format_csv_table, format_markdown_table, format_text_table, format_value
+
+__all__ = [
+    "AXES",
+    "FORCE_KEYS",
+    "PAPER_SETS",
+    "PAPER_CONTROLLER_ORDER",
+    "EXPECTED_RANKING",
+    "REFERENCE_CONTROLLER",
+    "TABLE_NUMBERS",
+    "FIGURE_NUMBERS",
+    "PAPER_TABLE_TEXT",
+    "PAPER_TABLES",
+    "controller_label",
+    "format_value",
+    "format_text_table",
+    "format_markdown_table",
+    "format_csv_table",
+    "l2_ratios",
+    "ranking",
+    "ranking_holds",
+    "ranking_sentence",
+    "final_equals_peak_count",
+    "high_level_gains",
+    "closed_form_force",
+    "closed_form_statistics",
+    "closed_form_prediction",
+    "paper_report",
+    "plot_set_figure",
+]
