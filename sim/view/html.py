@@ -28,6 +28,7 @@ __all__ = [
 
 #: Frame rate of the HTML replay (frames per second of simulated time).
 HTML_FPS = 40.0
+
 _VIEWER_JS = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
 
 

@@ -37,7 +37,9 @@ __all__ = [
 #: ("child" or "parent" of the joint): the link below the joint, so the knee cylinder lies
 #: along the shank and the hip cylinder along the thigh.
 CYLINDER_JOINTS: dict[str, str] = {"knee": "parent", "hip": "parent"}
+
 ROOT = "exodyn"  # every object of the scene lives under /meshcat/exodyn
+
 _FORCE_COLOR = 0xD62728
 _TARGET_COLOR = 0x2CA02C
 _TORQUE_COLOR = 0x9467BD
