@@ -28,10 +28,8 @@ over a scenario's workspace is a separate entry point, to be added next to this 
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import sys
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -48,7 +46,6 @@ __all__ = [
     "tune_gains",
     "format_table",
     "to_json",
-    "tune_command",
 ]
 
 #: Inputs of the paper's worked example (Sec. 4.1): omega_d = (10, 60, 500) rad/s,
@@ -316,131 +313,3 @@ def format_table(gains: GainSet) -> str:
 def to_json(gains: GainSet, indent: int | None = 2) -> str:
     """JSON text of :meth:`GainSet.as_dict`."""
     return json.dumps(gains.as_dict(), indent=indent)
-
-
-# --- command line: ``exodyn tune`` ---------------------------------------------------------
-
-
-def _positive_arg(text: str) -> float:
-    """argparse type: a finite float > 0."""
-    try:
-        number = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
-    if not math.isfinite(number) or number <= 0.0:
-        raise argparse.ArgumentTypeError(f"must be > 0 and finite, got {text!r}")
-    return number
-
-
-def _merged_defaults(defaults: Mapping[str, object] | None) -> dict[str, object]:
-    merged = dict(PAPER_INPUTS)
-    for key, value in (defaults or {}).items():
-        if key not in PAPER_INPUTS:
-            known = ", ".join(PAPER_INPUTS)
-            raise ParameterError(f"unknown default {key!r} for 'exodyn tune'; known: {known}")
-        merged[key] = value
-    return merged
-
-
-def _build_parser(
-    defaults: Mapping[str, object], source: str | None = None
-) -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="exodyn tune",
-        description=(
-            "Controller gains K1..K4 and adaptation rates Gamma1..Gamma3 from the gain rule of "
-            "Eq. (34) (Sec. 3.6). Defaults: "
-            + (
-                source
-                or "the paper's worked example (Sec. 4.1); with --leg [--scenario NAME|FILE] "
-                "[--interface paper|cuff] the bounds come from this leg's model"
-            )
-            + "."
-        ),
-    )
-
-    def fmt(value: object) -> str:
-        if isinstance(value, str | bytes):
-            return str(value)
-        try:
-            return " ".join(f"{float(v):g}" for v in value)  # type: ignore[union-attr]
-        except TypeError:
-            return f"{float(value):g}"  # type: ignore[arg-type]
-
-    parser.add_argument(
-        "--bandwidth",
-        nargs=3,
-        type=_positive_arg,
-        metavar=("W1", "W2", "W3"),
-        default=list(defaults["bandwidth"]),  # type: ignore[call-overload]
-        help=f"outer, middle, inner loop bandwidths, rad/s (default: {fmt(defaults['bandwidth'])})",
-    )
-    parser.add_argument(
-        "--damping",
-        nargs=3,
-        type=_positive_arg,
-        metavar=("X1", "X2", "X3"),
-        default=list(defaults["damping"]),  # type: ignore[call-overload]
-        help=f"damping ratios of the three loops (default: {fmt(defaults['damping'])})",
-    )
-    scalar_help = {
-        "m_ea_max": "sup lambda_max(M_ea), kg",
-        "kf_max": "sup lambda_max(K_f), m/N",
-        "beta_ratio": "beta_e / beta_emin",
-        "phi3_min": "lower bound of lambda_min(phi_3^T phi_3)",
-        "yf_min": "lower bound of lambda_min(Y_thetaF Y_thetaF^T)",
-        "phi4_min": "lower bound of lambda_min(phi_4^T phi_4)",
-    }
-    for name, text in scalar_help.items():
-        parser.add_argument(
-            "--" + name.replace("_", "-"),
-            dest=name,
-            type=_positive_arg,
-            metavar="VALUE",
-            default=defaults[name],
-            help=f"{text} (default: {fmt(defaults[name])})",
-        )
-    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    return parser
-
-
-def tune_command(
-    argv: list[str] | None = None,
-    *,
-    defaults: Mapping[str, object] | None = None,
-    defaults_source: str | None = None,
-) -> int:
-    """Command-line handler of ``exodyn tune``: print the gains of Eq. (34).
-
-    Args:
-        argv: arguments after ``tune`` (``sys.argv[1:]`` if None).
-        defaults: values that replace the paper's inputs (:data:`PAPER_INPUTS`) as the
-            defaults of the options, keyed like the arguments of :func:`tune_gains`; the hook
-            for bounds derived from the leg model.
-
-    Returns:
-        0 on success, 2 if ``defaults`` holds a bad value (argparse exits with 2 on bad
-        options). Ordering warnings go to stderr, with the numbers.
-    """
-    try:
-        merged = _merged_defaults(defaults)
-        parser = _build_parser(merged, defaults_source)
-    except (ParameterError, TypeError, ValueError) as exc:
-        print(f"exodyn tune: error: bad defaults: {exc}", file=sys.stderr)
-        return 2
-    args = parser.parse_args(argv)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", GainRuleWarning)
-            gains = tune_gains(
-                bandwidth=args.bandwidth,
-                damping=args.damping,
-                **{name: getattr(args, name) for name in _SCALAR_INPUTS},
-            )
-    except ParameterError as exc:
-        print(f"exodyn tune: error: {exc}", file=sys.stderr)
-        return 2
-    print(to_json(gains) if args.json else format_table(gains))
-    for message in gains.warnings:
-        print(f"warning: {message}", file=sys.stderr)
-    return 0

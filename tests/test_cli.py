@@ -12,6 +12,7 @@ import io
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -98,6 +99,16 @@ def test_no_command_is_a_usage_error(capsys):
     code, _, err = run(capsys)
     assert code == cli.EXIT_USAGE
     assert_one_line_error(err, "choose a command")
+
+
+def test_no_command_lists_every_command(capsys):
+    _, _, err = run(capsys)
+    line = next(line for line in err.splitlines() if "error:" in line)
+    assert line == "exodyn: error: choose a command: simulate, compare, paper, tune or view"
+    code, out, _ = run(capsys, "--help")
+    assert code == cli.EXIT_OK
+    for command in ("simulate", "compare", "paper", "tune", "view"):
+        assert re.search(rf"^\s+{command}\s", out, re.MULTILINE), (command, out)
 
 
 def test_unknown_controller_lists_the_valid_names(capsys):
@@ -189,6 +200,27 @@ def test_tune_is_delegated(capsys):
     assert code == cli.EXIT_USAGE
 
 
+def test_tune_help_shows_all_its_options(capsys):
+    code, out, _ = run(capsys, "tune", "--help")
+    assert code == cli.EXIT_OK
+    for option in (
+        "--leg",
+        "--scenario",
+        "--interface",
+        "--bandwidth",
+        "--damping",
+        "--m-ea-max",
+        "--kf-max",
+        "--beta-ratio",
+        "--phi3-min",
+        "--yf-min",
+        "--phi4-min",
+        "--json",
+    ):
+        assert re.search(rf"^\s+{option}\b", out, re.MULTILINE), (option, out)
+    assert "(default: 10 60 500)" in " ".join(out.split())  # the paper's example, Sec. 4.1
+
+
 def test_missing_view_module_is_a_clear_error(capsys, monkeypatch, tmp_path):
     monkeypatch.setitem(sys.modules, "sim.view", None)  # import sim.view now fails
     code, _, err = run(capsys, "simulate", "--html", str(tmp_path / "r.html"))
@@ -234,7 +266,7 @@ def test_diverged_run_saves_the_partial_result_and_exits_1(capsys, monkeypatch, 
         error.result = partial
         raise error
 
-    monkeypatch.setattr(cli, "simulate", diverging)
+    monkeypatch.setattr(cli.runs, "simulate", diverging)
     out_dir = tmp_path / "run"
     code, out, err = run(capsys, "simulate", "--out", str(out_dir), "--quiet")
     assert code == cli.EXIT_FAILED
@@ -245,7 +277,9 @@ def test_diverged_run_saves_the_partial_result_and_exits_1(capsys, monkeypatch, 
 
 
 def test_interrupted_run_is_saved_and_exits_130(capsys, monkeypatch, tmp_path):
-    monkeypatch.setattr(cli, "simulate", lambda *a, **k: synthetic_result(status="interrupted"))
+    monkeypatch.setattr(
+        cli.runs, "simulate", lambda *a, **k: synthetic_result(status="interrupted")
+    )
     out_dir = tmp_path / "run"
     code, out, err = run(capsys, "simulate", "--out", str(out_dir), "--quiet")
     assert code == cli.EXIT_INTERRUPTED
@@ -262,7 +296,7 @@ def test_interrupted_compare_keeps_the_finished_runs(capsys, monkeypatch, tmp_pa
             controller=controller, status="interrupted" if len(calls) == 2 else "complete"
         )
 
-    monkeypatch.setattr(cli, "simulate", fake)
+    monkeypatch.setattr(cli.runs, "simulate", fake)
     out_dir = tmp_path / "cmp"
     code, _, _ = run(capsys, "compare", "--out", str(out_dir), "--quiet")
     assert code == cli.EXIT_INTERRUPTED

@@ -16,10 +16,10 @@ from arc.tuning import (
     GainRuleWarning,
     format_table,
     to_json,
-    tune_command,
     tune_gains,
 )
 from exodyn.errors import ParameterError
+from sim.cli.tune import tune_command
 
 # Sec. 4.1, as printed in the paper (K3 rounded there to 4 significant digits).
 PAPER_GAINS = {

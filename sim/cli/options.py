@@ -1,0 +1,202 @@
+"""Argument types of ``exodyn`` and the options several commands share, each defined once.
+
+argparse turns an :class:`argparse.ArgumentTypeError` into ``argument --x: message`` (exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from arc.controller_set import CONTROLLER_NAMES, parse_controller_name
+from exodyn.errors import ExodynError, ParameterError
+from exodyn.interface import INTERFACE_PRESETS
+
+from .. import report
+from ..scenario import SCENARIO_NAMES, load_scenario
+from .errors import UsageError
+
+__all__ = [
+    "BACKENDS",
+    "INTEGRATORS",
+    "add_interface_option",
+    "add_run_options",
+    "add_scenario_option",
+    "check_duration",
+    "controller_arg",
+    "controller_list_arg",
+    "duration_arg",
+    "jobs_arg",
+    "positive_arg",
+    "scenario_arg",
+    "set_list_arg",
+]
+
+BACKENDS: tuple[str, ...] = ("python", "native")
+INTEGRATORS: tuple[str, ...] = ("rk4", "radau")
+
+
+# --------------------------------------------------------------------------------------------
+# Argument types
+# --------------------------------------------------------------------------------------------
+
+
+def duration_arg(text: str) -> float:
+    """A simulated duration in s: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"invalid duration {text!r}: expected a number of seconds > 0"
+        ) from None
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(
+            f"invalid duration {text!r}: expected a finite number of seconds > 0"
+        )
+    return value
+
+
+def controller_arg(text: str) -> str:
+    """A controller-set name (``farc-c2-l1``); an unknown one lists the valid names."""
+    try:
+        return "-".join(parse_controller_name(text))
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def controller_list_arg(text: str) -> tuple[str, ...]:
+    """A comma-separated list of controller-set names, without repeats."""
+    names: list[str] = []
+    for part in text.split(","):
+        if not part.strip():
+            continue
+        name = controller_arg(part.strip())
+        if name not in names:
+            names.append(name)
+    if not names:
+        raise argparse.ArgumentTypeError(
+            f"expected one or more controller names separated by commas; valid names: "
+            f"{', '.join(CONTROLLER_NAMES)}"
+        )
+    return tuple(names)
+
+
+def scenario_arg(text: str) -> str:
+    """A packaged scenario name (set1..set4) or a scenario TOML file, loaded to validate it."""
+    try:
+        load_scenario(text)
+    except ExodynError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def set_list_arg(text: str) -> tuple[str, ...]:
+    """A comma-separated list of the paper's sets (set1..set4), in table order."""
+    names = {part.strip().lower() for part in text.split(",") if part.strip()}
+    unknown = sorted(names - set(report.PAPER_SETS))
+    if unknown or not names:
+        raise argparse.ArgumentTypeError(
+            f"unknown set(s) {', '.join(unknown) or repr(text)}; valid: "
+            f"{', '.join(report.PAPER_SETS)}"
+        )
+    return tuple(s for s in report.PAPER_SETS if s in names)
+
+
+def jobs_arg(text: str) -> int:
+    """A number of worker processes: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(
+            f"invalid number of jobs {text!r}: expected an integer >= 1"
+        )
+    return value
+
+
+def positive_arg(text: str) -> float:
+    """A finite float > 0."""
+    try:
+        number = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number > 0, got {text!r}") from None
+    if not math.isfinite(number) or number <= 0.0:
+        raise argparse.ArgumentTypeError(f"must be > 0 and finite, got {text!r}")
+    return number
+
+
+def check_duration(scenario: str, duration: float | None) -> float:
+    """The duration a run of ``scenario`` will have; at least one control period."""
+    sc = load_scenario(scenario)
+    value = sc.duration if duration is None else duration
+    if int(round(value / sc.dt)) < 1:
+        raise UsageError(
+            f"argument --duration: {value:g} s is shorter than one control period "
+            f"({sc.dt:g} s) of scenario {sc.name}; give at least {sc.dt:g} s"
+        )
+    return value
+
+
+# --------------------------------------------------------------------------------------------
+# Shared options
+# --------------------------------------------------------------------------------------------
+
+
+def add_scenario_option(
+    parser: argparse.ArgumentParser, default: str | None = "set1", help: str | None = None
+) -> None:
+    """``--scenario NAME|FILE``: a packaged scenario or a scenario TOML file."""
+    parser.add_argument(
+        "--scenario",
+        type=scenario_arg,
+        default=default,
+        metavar="NAME|FILE",
+        help=help
+        or f"packaged scenario ({', '.join(SCENARIO_NAMES)}) or a scenario TOML file "
+        f"(default: {default})",
+    )
+
+
+def add_interface_option(parser: argparse.ArgumentParser) -> None:
+    """``--interface paper|cuff``: the interface stiffness preset."""
+    parser.add_argument(
+        "--interface",
+        choices=INTERFACE_PRESETS,
+        default="paper",
+        help="interface stiffness preset: paper (K = 1 N/m, the paper's magnitudes) or cuff "
+        "(K = 1e4 N/m) (default: paper)",
+    )
+
+
+def add_run_options(parser: argparse.ArgumentParser) -> None:
+    """Options shared by simulate, compare and paper."""
+    parser.add_argument(
+        "--duration",
+        type=duration_arg,
+        metavar="S",
+        help="simulated duration in s (default: the scenario's, 10 s for the paper's sets)",
+    )
+    add_interface_option(parser)
+    parser.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default=None,
+        help="simulation backend: native (the C++ step loop) or python (the reference) "
+        "(default: native when it is built, else python; python with --integrator radau)",
+    )
+    parser.add_argument(
+        "--integrator",
+        choices=INTEGRATORS,
+        default="rk4",
+        help="plant integrator: fixed-step rk4, or radau (scipy solve_ivp, tight tolerances, "
+        "slow) to bound the discretisation error (default: rk4)",
+    )
+    parser.add_argument(
+        "--force",
+        action="store_true",
+        help="replace an existing output folder (only one that holds earlier exodyn output)",
+    )
+    parser.add_argument(
+        "--quiet", action="store_true", help="no progress bar and no per-run messages"
+    )

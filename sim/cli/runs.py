@@ -1,0 +1,264 @@
+"""Runs of the command line: what one run needs (:class:`RunSpec`), what came of it
+(:class:`RunOutcome`), :func:`run_one`, and several runs one after the other or in worker
+processes (``compare``, ``paper``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import signal
+import sys
+from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed, wait
+from dataclasses import dataclass
+from typing import Any
+
+from exodyn.errors import (
+    BackendUnavailableError,
+    ExodynError,
+    NonFiniteError,
+    SimulationError,
+)
+
+from .. import report
+from ..loop import simulate
+from ..progress import DISPLAY_DELAY, progress_bar
+from ..result import SimulationResult
+from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, UsageError, note
+from .options import check_duration
+
+__all__ = [
+    "RunOutcome",
+    "RunSpec",
+    "exit_code",
+    "metrics_dict",
+    "run_all",
+    "run_one",
+    "summary",
+]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What one run needs; picklable, so it can go to a worker process."""
+
+    scenario: str
+    controller: str
+    interface: str = "paper"
+    duration: float | None = None
+    backend: str = "python"
+    integrator: str = "rk4"
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What came of one run.
+
+    Attributes:
+        spec: The run.
+        result: The (possibly partial) result; None when the run produced none.
+        status: ``complete``, ``diverged``, ``interrupted`` or ``error`` (the run could not be
+            set up: a bad parameter or an unavailable backend; ``message`` says why).
+        message: The reason for a status other than ``complete``.
+    """
+
+    spec: RunSpec
+    result: SimulationResult | None
+    status: str
+    message: str = ""
+
+
+def run_one(spec: RunSpec, progress: Callable[[int, int], None] | None = None) -> RunOutcome:
+    """Run ``spec`` and report what happened, never raising for a failed run.
+
+    A :class:`~exodyn.errors.SimulationError` gives status ``diverged`` with the partial result
+    it carries, a Ctrl-C status ``interrupted`` (with the loop's partial result, or none if it
+    came before the loop started), any other exodyn error status ``error``.
+    """
+    try:
+        result = simulate(
+            spec.scenario,
+            spec.controller,
+            spec.interface,
+            spec.duration,
+            backend=spec.backend,
+            integrator=spec.integrator,
+            progress=progress,
+        )
+    except SimulationError as exc:
+        return RunOutcome(spec, getattr(exc, "result", None), "diverged", str(exc))
+    except NonFiniteError as exc:
+        return RunOutcome(spec, None, "diverged", str(exc))
+    except BackendUnavailableError as exc:
+        return RunOutcome(spec, None, "error", str(exc))
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith("sim.backends"):
+            return RunOutcome(
+                spec,
+                None,
+                "error",
+                f"backend {spec.backend!r} is not available: this installation has no "
+                f"backend module (sim.backends); use --backend python",
+            )
+        raise
+    except ExodynError as exc:
+        return RunOutcome(spec, None, "error", str(exc))
+    except KeyboardInterrupt:
+        return RunOutcome(spec, None, "interrupted", "interrupted by the user before the run")
+    return RunOutcome(spec, result, result.status, str(result.meta.get("message", "")))
+
+
+def _ignore_sigint() -> None:
+    """Worker initialiser: ignore Ctrl-C outside a run (it is handled inside :func:`run_one`)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_in_worker(spec: RunSpec) -> RunOutcome:
+    """:func:`run_one` in a worker process: Ctrl-C interrupts the run, as in the main process."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return run_one(spec)
+    except KeyboardInterrupt:
+        return RunOutcome(spec, None, "interrupted", "interrupted by the user")
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def metrics_dict(result: SimulationResult | None) -> dict[str, Any] | None:
+    """The public part of the metrics, ``{"x": {...}, "y": {...}}``, or None if unavailable."""
+    if result is None:
+        return None
+    try:
+        metrics = result.metrics().as_dict()
+    except ExodynError:
+        return None
+    return {axis: metrics[axis] for axis in report.AXES}
+
+
+def summary(outcome: RunOutcome, wall: float | None = None) -> str:
+    """One line about a finished run."""
+    spec = outcome.spec
+    text = f"{spec.scenario} {spec.controller}: {outcome.status}"
+    metrics = metrics_dict(outcome.result)
+    if metrics is not None:
+        text += (
+            f", L2[F] x {report.format_value(metrics['x']['l2'])} "
+            f"y {report.format_value(metrics['y']['l2'])} N"
+        )
+    if outcome.result is not None:
+        wall = outcome.result.meta.get("wall_time", wall)
+    if isinstance(wall, int | float):
+        text += f" ({wall:.1f} s)"
+    if outcome.status not in ("complete",) and outcome.message:
+        text += f": {outcome.message}"
+    return text
+
+
+def _run_sequentially(
+    specs: Sequence[RunSpec], args: argparse.Namespace, prog: str
+) -> tuple[list[RunOutcome], bool]:
+    """Run ``specs`` one after the other, with a bar per run; stop at an interrupt or at an
+    error that would repeat (a bad parameter, an unavailable backend: :class:`UsageError`).
+
+    Returns:
+        The outcomes so far and whether the user interrupted.
+    """
+    outcomes: list[RunOutcome] = []
+    for i, spec in enumerate(specs):
+        duration = check_duration(spec.scenario, spec.duration)
+        bar = progress_bar(
+            f"{spec.scenario} {spec.controller} ({i + 1}/{len(specs)})",
+            duration=duration,
+            backend=spec.backend,
+            quiet=args.quiet,
+            leave=False,
+        )
+        with bar:
+            outcome = run_one(spec, bar)
+        outcomes.append(outcome)
+        if outcome.status == "error":
+            raise UsageError(outcome.message)
+        if not args.quiet or outcome.status != "complete":
+            note(prog, summary(outcome))
+        if outcome.status == "interrupted":
+            return outcomes, True
+    return outcomes, False
+
+
+def _run_in_parallel(
+    specs: Sequence[RunSpec], args: argparse.Namespace, prog: str, jobs: int
+) -> tuple[list[RunOutcome], bool]:
+    """Run ``specs`` in ``jobs`` worker processes (spawned), with one bar over the runs.
+
+    A Ctrl-C from the terminal reaches the workers too: each running simulation stops with a
+    partial result, which is collected; runs not started are cancelled.
+
+    Returns:
+        The outcomes in the order of ``specs`` (runs cancelled by a Ctrl-C are missing) and
+        whether the user interrupted.
+    """
+    from tqdm import tqdm
+
+    outcomes: dict[RunSpec, RunOutcome] = {}
+    context = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_ignore_sigint)
+    futures: dict[Future[RunOutcome], RunSpec] = {}
+    interrupted = False
+    bar = tqdm(
+        total=len(specs),
+        desc=f"{prog} ({jobs} jobs)",
+        unit="run",
+        disable=args.quiet,
+        delay=DISPLAY_DELAY,
+    )
+    try:
+        futures = {pool.submit(_run_in_worker, spec): spec for spec in specs}
+        for future in as_completed(futures):
+            outcome = future.result()
+            outcomes[outcome.spec] = outcome
+            bar.update(1)
+            if not args.quiet or outcome.status != "complete":
+                bar.write(f"{prog}: {summary(outcome)}", file=sys.stderr)
+    except KeyboardInterrupt:
+        interrupted = True
+        for future in futures:
+            future.cancel()
+        try:
+            running = [f for f in futures if not f.cancelled()]
+            wait(running)
+            for future in running:
+                if future.exception() is None:
+                    outcome = future.result()
+                    outcomes.setdefault(outcome.spec, outcome)
+        except KeyboardInterrupt:
+            pass
+    finally:
+        bar.close()
+        pool.shutdown(wait=not interrupted, cancel_futures=True)
+    ordered = [outcomes[spec] for spec in specs if spec in outcomes]
+    errors = [o for o in ordered if o.status == "error"]
+    if errors:
+        raise UsageError(errors[0].message)
+    return ordered, interrupted
+
+
+def run_all(
+    specs: Sequence[RunSpec], args: argparse.Namespace, prog: str, jobs: int = 1
+) -> tuple[list[RunOutcome], bool]:
+    """Run ``specs``, in ``jobs`` processes when > 1; see :func:`_run_sequentially`."""
+    if jobs > 1 and len(specs) > 1:
+        for spec in specs:
+            check_duration(spec.scenario, spec.duration)
+        return _run_in_parallel(specs, args, prog, min(jobs, len(specs)))
+    return _run_sequentially(specs, args, prog)
+
+
+def exit_code(outcomes: Sequence[RunOutcome], interrupted: bool = False) -> int:
+    """130 if interrupted, 1 if a run did not complete, else 0."""
+    statuses = {o.status for o in outcomes}
+    if interrupted or "interrupted" in statuses:
+        return EXIT_INTERRUPTED
+    if statuses - {"complete"}:
+        return EXIT_FAILED
+    return EXIT_OK

@@ -1,0 +1,132 @@
+"""``exodyn simulate``: one run (default: Set 1, FARC + C2 + L1, the paper's interface).
+
+Prints the metrics table; ``--out DIR`` saves the result (see :mod:`sim.result`), ``--plot`` draws
+it, ``--view`` and ``--html FILE`` show it in 3-D.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from arc.controller_set import CONTROLLER_NAMES
+from exodyn.errors import ExodynError
+
+from .. import report
+from ..progress import progress_bar
+from .errors import UsageError, error, note
+from .options import add_run_options, add_scenario_option, check_duration, controller_arg
+from .output import check_output_file, check_output_folder
+from .runs import RunSpec, exit_code, run_one
+from .view import load_view
+
+__all__ = ["DEFAULT_PLOT_FILE", "add_parser", "simulate_command"]
+
+#: Where ``simulate --plot`` draws when no ``--out`` folder is given.
+DEFAULT_PLOT_FILE = "exodyn_result.png"
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``simulate`` command to the subparsers ``sub``."""
+    p = sub.add_parser(
+        "simulate",
+        help="run one scenario with one controller set and print its metrics",
+        description="Run one scenario with one controller set and print the paper's metrics "
+        "table (default: Set 1 with FARC + C2 + L1).",
+    )
+    add_scenario_option(p)
+    p.add_argument(
+        "--controller",
+        type=controller_arg,
+        default="farc-c2-l1",
+        metavar="NAME",
+        help=f"controller set, one of {', '.join(CONTROLLER_NAMES)} (default: farc-c2-l1)",
+    )
+    add_run_options(p)
+    p.add_argument(
+        "--out", type=Path, metavar="DIR", help="save the result (signals, metrics.json, ...) there"
+    )
+    p.add_argument(
+        "--plot",
+        action="store_true",
+        help=f"draw the run: DIR/result.png with --out, else ./{DEFAULT_PLOT_FILE}",
+    )
+    p.add_argument("--view", action="store_true", help="replay the run in the 3-D viewer")
+    p.add_argument(
+        "--html", type=Path, metavar="FILE", help="write a self-contained 3-D replay (HTML)"
+    )
+    p.set_defaults(handler=simulate_command)
+
+
+def simulate_command(args: argparse.Namespace) -> int:
+    """``exodyn simulate``: check every output first, run, print the table, save and draw."""
+    prog = "exodyn simulate"
+    duration = check_duration(args.scenario, args.duration)
+    if args.out is not None:
+        check_output_folder(args.out, args.force, "meta.json")
+    plot_path = None
+    if args.plot:
+        plot_path = args.out / "result.png" if args.out is not None else Path(DEFAULT_PLOT_FILE)
+        if args.out is None:
+            check_output_file(plot_path, args.force)
+    view = None
+    if args.view or args.html is not None:
+        view = load_view()
+        for name in ("view_live",) * args.view + ("write_html",) * (args.html is not None):
+            if not hasattr(view, name):
+                raise UsageError(f"the 3-D view module sim.view has no function {name}()")
+        if args.html is not None:
+            check_output_file(args.html, args.force)
+
+    spec = RunSpec(
+        args.scenario, args.controller, args.interface, args.duration, args.backend, args.integrator
+    )
+    if not args.quiet:
+        note(
+            prog,
+            f"{args.scenario}, {report.controller_label(args.controller)}, interface "
+            f"{args.interface}, T = {duration:g} s, backend {args.backend}",
+        )
+    bar = progress_bar(
+        f"{args.scenario} {args.controller}",
+        duration=duration,
+        backend=args.backend,
+        quiet=args.quiet,
+    )
+    with bar:
+        outcome = run_one(spec, bar)
+    if outcome.status == "error":
+        raise UsageError(outcome.message)
+    result = outcome.result
+
+    if result is not None:
+        try:
+            print(result.metrics().table())
+        except ExodynError as exc:
+            note(prog, f"no metrics for this run: {exc}")
+        if args.out is not None:
+            result.save(args.out, force=args.force)
+            print(f"saved to {args.out}")
+        if plot_path is not None:
+            result.plot(plot_path)
+            print(f"plot: {plot_path}")
+        if view is not None and args.html is not None:
+            view.write_html(result, args.html)
+            print(f"3-D replay: {args.html}")
+        if view is not None and args.view:
+            view.view_live(result, open_browser=True)
+            if sys.stdin is not None and sys.stdin.isatty():
+                # The scene is served by this process: keep it up until the user is done.
+                try:
+                    input("exodyn simulate: press Enter to close the 3-D view ")
+                except (EOFError, KeyboardInterrupt):
+                    print(file=sys.stderr)
+
+    if outcome.status == "diverged":
+        saved = " (partial result saved)" if result is not None and args.out else ""
+        error(prog, f"the run diverged: {outcome.message}{saved}")
+    elif outcome.status == "interrupted":
+        saved = " (partial result saved)" if result is not None and args.out else ""
+        note(prog, f"{outcome.message}{saved}")
+    return exit_code([outcome])
