@@ -92,6 +92,11 @@ class ForceTrackingController:
         self.u_cmd = np.zeros(2)
         self.u = np.zeros(2)
 
+    @property
+    def alpha(self) -> float:
+        """Pole of the filtered derivative of F_Ld, exp(-omega_f t_s) (dimensionless)."""
+        return self._alpha
+
     def initialise(self, tau_actd: np.ndarray, q: np.ndarray) -> None:
         arms = np.array([c.moment_arm(q[i + 1]) for i, c in enumerate(self.cylinders)])
         self._F_Ld_prev = tau_actd / arms

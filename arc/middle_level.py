@@ -138,7 +138,7 @@ class ARCMotionController:
 
         With ``commit=False`` the internal state (estimates, logged errors) is left unchanged."""
         leg = self.leg
-        J, dJ = leg._kin(q, dq)
+        J, dJ = leg.jacobian_and_rate_unchecked(q, dq)
         pose = leg.back_pose(q)
         x2a = pose[:2]
         x3a = (J @ dq)[:2]

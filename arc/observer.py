@@ -158,6 +158,22 @@ class DifferentialObserver:
         return self._hold
 
     @property
+    def transition(self) -> np.ndarray:
+        """Phi = e^{A t_s} (3x3, read-only): xi_{k+1} = Phi xi_k + input terms."""
+        return self._transition
+
+    @property
+    def input_gain(self) -> np.ndarray:
+        """G0 = int_0^ts e^{A s} ds B (3,, read-only): multiplies the input held over a period."""
+        return self._input_gain
+
+    @property
+    def slope_gain(self) -> np.ndarray:
+        """G1 / t_s (3,, read-only), G1 = int_0^ts e^{A s} (t_s - s) ds B: multiplies
+        x_k - x_{k-1} with the first-order hold."""
+        return self._slope_gain
+
+    @property
     def state(self) -> np.ndarray:
         """Copy of the state, shape (3, dim): rows xi1 (m), xi2 (m/s), xi3 (m/s²)."""
         return self._state.copy()

@@ -75,7 +75,7 @@ class ConstrainedRegressor:
         """
         leg = self.leg
         if J is None or dJ is None:
-            J, dJ = leg._kin(q, dq)
+            J, dJ = leg.jacobian_and_rate_unchecked(q, dq)
         Ji = np.linalg.inv(J)
         base = self._expr(leg.model, self._data0, q, dq, Ji, dJ, dx_r, ddx_r, 0.0, 0.0)
         Y = np.empty((2, len(BETA_INDICES)))

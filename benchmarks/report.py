@@ -9,47 +9,57 @@ README_END = "<!-- benchmarks:end -->"
 
 #: (key, label, Python reference, native) of the pieces table, in order.
 PIECES = (
-    ("ik", "inverse kinematics (analytic)", "`StanceLeg._ik`", "`Leg::ik`"),
+    (
+        "ik",
+        "inverse kinematics (analytic)",
+        "`StanceLeg.inverse_kinematics_unchecked`",
+        "`Leg::ik`",
+    ),
     ("crba", "M: `crba`", "`pin.crba`", "`crba`"),
     ("coriolis", "C: `computeCoriolisMatrix`", "binding", "C++"),
     ("gravity", "G: `computeGeneralizedGravity`", "binding", "C++"),
     ("nle", "C dq + G: `nonLinearEffects`", "binding", "C++"),
     ("jacobian", "J: joint Jacobians + frame Jacobian", "`StanceLeg.jacobian`", "`Leg::jacobian`"),
-    ("jacobian_dot", "J and dJ/dt (time-variation pass)", "`StanceLeg._kin`", "`Leg::kin`"),
+    (
+        "jacobian_dot",
+        "J and dJ/dt (time-variation pass)",
+        "`StanceLeg.jacobian_and_rate_unchecked`",
+        "`Leg::kin`",
+    ),
     (
         "projection",
         "constrained projection, Eq. 3/7 (M_x, C_x, G_x, B_x, B_ea)",
-        "`StanceLeg._constrained`",
+        "`StanceLeg.constrained_dynamics_unchecked`",
         "`Leg::cartesian`",
     ),
     (
         "constrained_acc_reference",
         "Eq. 7 solved (ddx_ea, tau_ez), reference order",
-        "`StanceLeg._constrained_acc`",
+        "`StanceLeg.constrained_acceleration_unchecked`",
         "`constrained_acc_reference`",
     ),
     (
         "constrained_acc",
         "Eq. 7 solved, native order (J, M, nle, drift)",
-        "`StanceLeg._constrained_acc`",
+        "`StanceLeg.constrained_acceleration_unchecked`",
         "`Leg::constrained_acc`",
     ),
     (
         "derivative_reference",
         "one plant derivative, reference order",
-        "`Plant._evaluate`",
+        "`Plant.evaluate_unchecked`",
         "`Plant::evaluate`",
     ),
     (
         "derivative",
         "one plant derivative (what the native loop runs)",
-        "`Plant._evaluate`",
+        "`Plant.evaluate_unchecked`",
         "`Plant::evaluate`",
     ),
     (
         "derivative_via_python",
         "one plant derivative called from Python (nanobind)",
-        "`Plant._evaluate`",
+        "`Plant.evaluate_unchecked`",
         "`Simulator.derivatives`",
     ),
     (

@@ -224,7 +224,7 @@ def measure_pieces(native, plan: Plan) -> dict:
     for t, x in zip(ts, xs, strict=True):
         xz, dxz, _ = plant.posture.evaluate(t)
         x_e, dx_e = np.array([x[2], x[3], xz[0]]), np.array([x[4], x[5], dxz[0]])
-        q = leg._ik(x_e)
+        q = leg.inverse_kinematics_unchecked(x_e)
         qs.append(q)
         dqs.append(np.linalg.solve(leg.jacobian(q), dx_e))
         xes.append(x_e)
@@ -255,21 +255,21 @@ def measure_pieces(native, plan: Plan) -> dict:
         return reg.evaluate(q, dq, dx_r, np.array([0.1, -0.1]))
 
     python_pieces: dict[str, tuple[Callable, list[tuple]]] = {
-        "ik": (leg._ik, [(x,) for x in xes]),
+        "ik": (leg.inverse_kinematics_unchecked, [(x,) for x in xes]),
         "crba": (lambda q, dq: pin.crba(model, data, q), qd),
         "coriolis": (lambda q, dq: pin.computeCoriolisMatrix(model, data, q, dq), qd),
         "gravity": (lambda q, dq: pin.computeGeneralizedGravity(model, data, q), qd),
         "nle": (lambda q, dq: pin.nonLinearEffects(model, data, q, dq), qd),
         "jacobian": (lambda q, dq: leg.jacobian(q), qd),
-        "jacobian_dot": (leg._kin, qd),
+        "jacobian_dot": (leg.jacobian_and_rate_unchecked, qd),
         "floor": (floor_native_calls, qd),
         "floor_reference": (floor_reference, qd),
-        "projection": (leg._constrained, qd),
+        "projection": (leg.constrained_dynamics_unchecked, qd),
         "constrained_acc_reference": (
-            lambda q, dq: leg._constrained_acc(q, dq, tau_act, force, 0.0),
+            lambda q, dq: leg.constrained_acceleration_unchecked(q, dq, tau_act, force, 0.0),
             qd,
         ),
-        "derivative_reference": (plant._evaluate, list(zip(ts, xs, us, strict=True))),
+        "derivative_reference": (plant.evaluate_unchecked, list(zip(ts, xs, us, strict=True))),
         "regressor": (regressor, qd),
     }
     via = list(zip(ts, xs, us, strict=True))

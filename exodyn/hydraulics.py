@@ -183,6 +183,16 @@ class Cylinder:
                 "the stroke is too long for the mount geometry"
             )
 
+    @property
+    def ab(self) -> float:
+        """a b of the mount triangle, m² (the constant the length l(q) is computed with)."""
+        return self._ab
+
+    @property
+    def a2b2(self) -> float:
+        """a² + b² of the mount triangle, m² (the constant the length l(q) is computed with)."""
+        return self._a2b2
+
     def length(self, q: float) -> float:
         """l(q) = sqrt(a² + b² - 2ab cos(q + phi0)), m."""
         return math.sqrt(self._a2b2 - 2.0 * self._ab * math.cos(q + self.mount.phi0))

@@ -179,9 +179,11 @@ class StanceLeg:
     def inverse_kinematics(self, x_e: np.ndarray) -> np.ndarray:
         """q = invkine(x_e), analytic, knee branch q2 > 0 (DESIGN section 1)."""
         x_e = as_vector(x_e, 3, "x_e")
-        return self._ik(x_e)
+        return self.inverse_kinematics_unchecked(x_e)
 
-    def _ik(self, x_e: np.ndarray) -> np.ndarray:
+    def inverse_kinematics_unchecked(self, x_e: np.ndarray) -> np.ndarray:
+        """:meth:`inverse_kinematics` without the argument check (``x_e`` a float array of
+        shape (3,)): the plant's hot path. Raises :class:`KinematicsError` out of reach."""
         l1, l2, l3 = self.link_lengths
         th3 = x_e[2] + math.pi - self._angle_offset
         hx = x_e[0] - l3 * math.cos(th3)
@@ -225,6 +227,13 @@ class StanceLeg:
         G = pin.computeGeneralizedGravity(self.model, self.data, q).copy()
         return M, C, G
 
+    def jacobian_and_rate_unchecked(
+        self, q: np.ndarray, dq: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(J, dJ/dt) of :meth:`jacobian` and :meth:`jacobian_dot` in one Pinocchio pass, without
+        the argument checks (float arrays (3,)); Eq. (2)."""
+        return self._kin(q, dq)
+
     def _kin(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         pin.computeJointJacobiansTimeVariation(self.model, self.data, q, dq)
         pin.updateFramePlacements(self.model, self.data)
@@ -257,9 +266,10 @@ class StanceLeg:
         """The 2-DOF partition of Eq. (7): M_ea, C_ea, G_ea, B_xea, B_ea (DESIGN section 4)."""
         q = as_vector(q, 3, "q")
         dq = as_vector(dq, 3, "dq")
-        return self._constrained(q, dq)
+        return self.constrained_dynamics_unchecked(q, dq)
 
-    def _constrained(self, q: np.ndarray, dq: np.ndarray) -> ConstrainedDynamics:
+    def constrained_dynamics_unchecked(self, q: np.ndarray, dq: np.ndarray) -> ConstrainedDynamics:
+        """:meth:`constrained_dynamics` without the argument checks (float arrays (3,))."""
         cd = self._cartesian(q, dq)
         JiT = cd.J_inv.T
         return ConstrainedDynamics(
@@ -285,9 +295,9 @@ class StanceLeg:
         tau_act = as_vector(tau_act, 2, "tau_act")
         force_xy = as_vector(force_xy, 2, "force_xy")
         ddx_ez = float(as_vector([ddx_ez], 1, "ddx_ez")[0])
-        return self._constrained_acc(q, dq, tau_act, force_xy, ddx_ez)
+        return self.constrained_acceleration_unchecked(q, dq, tau_act, force_xy, ddx_ez)
 
-    def _constrained_acc(
+    def constrained_acceleration_unchecked(
         self,
         q: np.ndarray,
         dq: np.ndarray,
@@ -295,6 +305,8 @@ class StanceLeg:
         force_xy: np.ndarray,
         ddx_ez: float,
     ) -> tuple[np.ndarray, float]:
+        """:meth:`constrained_acceleration` without the argument checks (q, dq float arrays
+        (3,), tau_act and force_xy (2,), ddx_ez a float): the plant's hot path."""
         cd = self._cartesian(q, dq)
         dx_e = cd.J @ dq
         JiT = cd.J_inv.T
@@ -310,7 +322,7 @@ class StanceLeg:
         """(q, dq) from the Cartesian back state: q = invkine(x_e), dq = J^-1 dx_e (Eq. 2)."""
         x_e = as_vector(x_e, 3, "x_e")
         dx_e = as_vector(dx_e, 3, "dx_e")
-        q = self._ik(x_e)
+        q = self.inverse_kinematics_unchecked(x_e)
         J = self.jacobian(q)
         return q, np.linalg.solve(J, dx_e)
 

@@ -106,7 +106,7 @@ class Plant:
         xh, dxh, _ = self.human.evaluate(t)
         x_e = np.array([x[2], x[3], xz[0]])
         dx_e = np.array([x[4], x[5], dxz[0]])
-        q = leg._ik(x_e)
+        q = leg.inverse_kinematics_unchecked(x_e)
         J = leg.jacobian(q)
         dq = np.linalg.solve(J, dx_e)
         F = self._K * (xh - x_e[:2]) + self._Bhm * (dxh - dx_e[:2])
@@ -126,7 +126,7 @@ class Plant:
             FL[i] = cyl.A1 * p1 - cyl.A2 * p2
             tau[i] = FL[i] * arm
             xL[i] = xl
-        ddx_ea, tau_ez = leg._constrained_acc(q, dq, tau, F, float(ddxz[0]))
+        ddx_ea, tau_ez = leg.constrained_acceleration_unchecked(q, dq, tau, F, float(ddxz[0]))
         dstate[0:2] = F
         dstate[2:4] = x[4:6]
         dstate[4:6] = ddx_ea
@@ -158,6 +158,22 @@ class Plant:
         k4 = self._evaluate(t + h, x + h * k3, u)[0]
         return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
+    def derivatives_unchecked(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """:meth:`derivatives` without the input checks (``x`` a float array of shape (10,),
+        ``u`` of shape (2,)): the hot path of integrators that own their state."""
+        return self._evaluate(t, x, u)[0]
+
+    def evaluate_unchecked(
+        self, t: float, x: np.ndarray, u: np.ndarray
+    ) -> tuple[np.ndarray, PlantOutputs]:
+        """(d(state)/dt, outputs) at (t, x, u) in one evaluation, without input checks."""
+        return self._evaluate(t, x, u)
+
+    def with_leg(self, leg: StanceLeg) -> Plant:
+        """A new plant with the same hydraulics, interface and trajectories and another leg
+        (e.g. after a payload change); this plant is not changed."""
+        return Plant(leg, self.hydraulics, self.interface, self.human, self.posture)
+
     def derivatives(self, t: float, state: np.ndarray, u: np.ndarray) -> np.ndarray:
         """d(state)/dt at time t (s) for valve commands u = [u_knee, u_hip] (V); see module doc."""
         state = as_vector(state, STATE_SIZE, "state")
@@ -187,7 +203,7 @@ class Plant:
         xz, _, ddxz = self.posture.evaluate(t0)
         x_e = np.array([xh[0], xh[1], xz[0]])
         q = self.leg.inverse_kinematics(x_e)
-        cd = self.leg._constrained(q, np.zeros(3))
+        cd = self.leg.constrained_dynamics_unchecked(q, np.zeros(3))
         M = cd.cart.M_x
         # B_ea tau = G_ea + M_az ddx_ez (at rest, F = 0, ddx_ea = 0), Eq. (7)
         tau = np.linalg.solve(cd.B_ea, cd.G_ea + M[:2, 2] * ddxz[0])
@@ -224,7 +240,7 @@ class Plant:
                 )
         xz, _, _ = self.posture.evaluate(t)
         try:
-            q = self.leg._ik(np.array([state[2], state[3], xz[0]]))
+            q = self.leg.inverse_kinematics_unchecked(np.array([state[2], state[3], xz[0]]))
         except Exception as exc:
             raise SimulationError(f"t = {t:.6f} s: back pose left the workspace: {exc}") from exc
         for i, cyl in enumerate(self.cylinders):

@@ -64,6 +64,12 @@ class SinusoidTrajectory(Trajectory):
         object.__setattr__(self, "_arr", (off, amp, om, ph))
         object.__setattr__(self, "dim", off.size)
 
+    @property
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(offset (dim,), amplitude (n, dim), omega (n,) rad/s, phase (n,) rad) as float
+        arrays, the form :meth:`evaluate` computes with."""
+        return self._arr
+
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         off, amp, om, ph = self._arr
         if om.size == 0:
@@ -132,6 +138,22 @@ class SampledTrajectory(Trajectory):
             if col not in names:
                 raise ParameterError(f"{p}: missing column '{col}'; found {list(names)}")
         return cls(data["t"], np.column_stack([data[c] for c in columns]), source=str(p))
+
+    @property
+    def times(self) -> np.ndarray:
+        """Sample times (s), shape (n,)."""
+        return self._t
+
+    @property
+    def values(self) -> np.ndarray:
+        """Sample values, shape (n, dim)."""
+        return self._v
+
+    @property
+    def splines(self) -> tuple[object, object, object]:
+        """The natural cubic spline of the samples and its first and second derivatives
+        (scipy piecewise polynomials: breakpoints ``x``, coefficients ``c``)."""
+        return self._spline, self._d1, self._d2
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if t <= self._t[0] or t >= self._t[-1]:

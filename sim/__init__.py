@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .loop import SIGNAL_NAMES, Setup, build_setup, run_python, simulate
+from .loop import SIGNAL_NAMES, Setup, build_setup, run, run_python, simulate
 from .metrics import AxisMetrics, Metrics, compute_metrics
 from .result import SimulationResult
 from .scenario import SCENARIO_NAMES, NoiseSpec, PayloadChange, Scenario, load_scenario
@@ -20,6 +20,7 @@ __all__ = [
     "build_setup",
     "compute_metrics",
     "load_scenario",
+    "run",
     "run_python",
     "simulate",
 ]

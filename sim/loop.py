@@ -33,7 +33,16 @@ from exodyn.plant import Plant
 from .result import SimulationResult
 from .scenario import Scenario, load_scenario
 
-__all__ = ["Setup", "build_setup", "simulate", "run_python", "SIGNAL_NAMES"]
+__all__ = [
+    "Setup",
+    "build_setup",
+    "simulate",
+    "run",
+    "run_python",
+    "measure",
+    "make_result",
+    "SIGNAL_NAMES",
+]
 
 #: Signals the controller set reports (ControllerSet.signals()), logged as they are.
 CONTROLLER_SIGNALS = (
@@ -67,9 +76,13 @@ SIGNAL_NAMES = (
 )
 
 
-@dataclass
+@dataclass(frozen=True)
 class Setup:
-    """Everything one run needs: the true plant(s), the controllers' nominal model, gains."""
+    """Everything one run needs: the true plant(s), the controllers' nominal model, gains.
+
+    Running a setup never changes it (nor its plant): the payload changes are a schedule that
+    each run applies to its own current plant (:meth:`~exodyn.plant.Plant.with_leg`), so the
+    same setup run twice, with either backend, gives the same result."""
 
     scenario: Scenario
     controller: str
@@ -92,12 +105,15 @@ class Setup:
             self.scenario.dt,
         )
 
-    def parameters(self) -> dict:
+    def parameters(self, plant_leg: StanceLeg | None = None) -> dict:
+        """The parameters a result records; ``plant_leg`` is the plant leg the run ended with
+        (after its payload changes; default the setup's own)."""
         p = self.plant
+        leg = p.leg if plant_leg is None else plant_leg
         return {
             "plant": {
-                "leg": as_plain_dict(p.leg.params),
-                "urdf": str(p.leg.urdf_path),
+                "leg": as_plain_dict(leg.params),
+                "urdf": str(leg.urdf_path),
                 "hydraulics": as_plain_dict(p.hydraulics),
                 "interface": as_plain_dict(p.interface),
             },
@@ -149,9 +165,11 @@ def build_setup(
     return Setup(sc, controller, plant, nominal_leg, nominal_h, itf, g, payload_legs)
 
 
-def _measure(
+def measure(
     plant: Plant, t: float, x: np.ndarray, rng: np.random.Generator | None, sc: Scenario
 ) -> tuple[Measurement, object]:
+    """The controller's measurement of the plant at (t, x) and the plant's outputs; with
+    ``rng``, the sensor noise of the scenario added (one draw per sample, order below)."""
     out = plant.outputs(t, x)
     q, dq, F, p1, p2 = out.q, out.dq, out.force_xy, out.p1, out.p2
     if rng is not None:
@@ -181,7 +199,7 @@ def run_python(
     ctrl = setup.controller_set()
     rng = np.random.default_rng(sc.noise.seed) if sc.noise.active else None
     x = plant.initial_state(0.0)
-    m, out = _measure(plant, 0.0, x, rng, sc)
+    m, out = measure(plant, 0.0, x, rng, sc)
     ctrl.initialise(m)
     logs: dict[str, list] = {k: [] for k in SIGNAL_NAMES}
     status, message, error = "complete", "", None
@@ -192,9 +210,9 @@ def run_python(
         for k in range(n_steps + 1):
             t = k * dt
             while changes and t >= changes[0][0] - 1e-12:
-                plant.leg = changes.pop(0)[1]
+                plant = plant.with_leg(changes.pop(0)[1])
             if k > 0:
-                m, out = _measure(plant, t, x, rng, sc)
+                m, out = measure(plant, t, x, rng, sc)
             u = ctrl.step(m)
             _log(logs, t, out, u, ctrl)
             if k == n_steps:
@@ -207,7 +225,7 @@ def run_python(
 
                 scale = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1.0, 1.0, 1.0, 1.0])
                 sol = solve_ivp(
-                    lambda tt, xx, u=u: plant._evaluate(tt, xx, u)[0],
+                    lambda tt, xx, u=u, plant=plant: plant.derivatives_unchecked(tt, xx, u),
                     (t, t + dt),
                     x,
                     method="Radau",
@@ -232,7 +250,7 @@ def run_python(
             f"interrupted by the user at t = {len(logs['t']) * dt:.3f} s",
         )
     wall = _time.perf_counter() - wall0
-    result = _make_result(setup, logs, "python", status, message, wall, integrator)
+    result = make_result(setup, logs, "python", status, message, wall, integrator, plant.leg)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
         raise error
@@ -257,9 +275,19 @@ def _log(logs: dict[str, list], t: float, out: object, u: np.ndarray, ctrl: Cont
         logs[key].append(s[key])
 
 
-def _make_result(
-    setup: Setup, logs: dict, backend: str, status: str, message: str, wall: float, integrator: str
+def make_result(
+    setup: Setup,
+    logs: dict,
+    backend: str,
+    status: str,
+    message: str,
+    wall: float,
+    integrator: str,
+    plant_leg: StanceLeg | None = None,
 ) -> SimulationResult:
+    """The result of a run from its logs (one list per signal name, one entry per sample),
+    for every backend; ``plant_leg`` is the plant leg the run ended with (its parameters are
+    recorded, see :meth:`Setup.parameters`)."""
     signals = {}
     for k, v in logs.items():
         arr = np.asarray(v, dtype=float)
@@ -280,7 +308,7 @@ def _make_result(
     return SimulationResult(
         signals=signals,
         scenario={**sc.definition, "name": sc.name, "duration": sc.duration, "source": sc.source},
-        parameters=setup.parameters(),
+        parameters=setup.parameters(plant_leg),
         controller=setup.controller,
         backend=backend,
         meta=meta,
@@ -299,16 +327,26 @@ def simulate(
 ) -> SimulationResult:
     """Run one scenario with one controller set and return the result.
 
-    ``backend``: ``"python"`` (the reference), ``"native"`` (the compiled loop, same result) or
-    None for :func:`sim.backends.default_backend` (native when it is built)."""
-    from .backends import default_backend, run_backend
-
-    if backend is None:
-        backend = default_backend()
+    ``backend``: ``"python"`` (the reference), ``"native"`` (the compiled loop, same result),
+    another registered name (:mod:`sim.backends`) or None for
+    :func:`sim.backends.default_backend` (native when it is built)."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if duration is not None:
         sc = sc.with_duration(duration)
     setup = build_setup(sc, controller, interface, **setup_kwargs)  # type: ignore[arg-type]
-    if backend == "python":
-        return run_python(setup, integrator=integrator, progress=progress)
-    return run_backend(backend, setup, progress=progress, integrator=integrator)
+    return run(setup, backend=backend, integrator=integrator, progress=progress)
+
+
+def run(
+    setup: Setup,
+    backend: str | None = None,
+    integrator: str = "rk4",
+    progress: Callable[[int, int], None] | None = None,
+) -> SimulationResult:
+    """Run a built setup with the backend ``backend`` (a name registered in
+    :mod:`sim.backends`, None for the default). The setup is not changed: running it again
+    gives the same result."""
+    from .backends import default_backend, run_backend
+
+    name = default_backend() if backend is None else backend
+    return run_backend(name, setup, progress=progress, integrator=integrator)

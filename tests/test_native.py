@@ -88,8 +88,7 @@ def scenario(name: str, duration: float, substeps: int = 2, **changes):
 
 
 def both(sc, controller: str, **kw):
-    """(python result, native result) from two independent setups (run_python swaps
-    ``setup.plant.leg`` at payload changes)."""
+    """(python result, native result) from two independent setups."""
     ref = run_python(build_setup(sc, controller, **kw))
     nat = backends.run_native(build_setup(sc, controller, **kw))
     return ref, nat
@@ -246,7 +245,7 @@ def test_failure_reports_map_to_the_reference_exceptions():
         "values": np.array([np.nan, 1.0]),
         "message": "",
     }
-    mapped = backends._failure_exception(setup, report)
+    mapped = backends.failure_exception(setup, report)
     assert isinstance(mapped, NonFiniteError) and str(mapped) == str(ref.value)
     sim = _native.Simulator(backends.native_config(setup))
     with pytest.raises(RuntimeError, match="measurement force_xy"):
@@ -256,7 +255,7 @@ def test_failure_reports_map_to_the_reference_exceptions():
     with pytest.raises(SimulationError) as ref_state:
         setup.plant.check_state(0.25, x)
     report = {"kind": "state", "t": 0.25, "values": x, "message": "", "index": -1, "name": ""}
-    assert str(backends._failure_exception(setup, report)) == str(ref_state.value)
+    assert str(backends.failure_exception(setup, report)) == str(ref_state.value)
     with pytest.raises(RuntimeError, match="pressure P1_hip"):
         sim.check_state(0.25, x)
 

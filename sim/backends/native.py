@@ -1,15 +1,16 @@
-"""Registry of the simulation backends: ``python`` (the reference, :func:`sim.loop.run_python`)
-and ``native`` (the compiled step loop of ``exodyn._native``, C++/Pinocchio).
+"""The ``native`` backend: the compiled step loop of ``exodyn._native`` (C++/Pinocchio).
 
-Both take the same :class:`~sim.loop.Setup` and return the same
-:class:`~sim.result.SimulationResult` (same signal names and shapes, same scenario and
-parameters, same status and messages); only ``result.backend`` and the wall time differ. The
-native loop mirrors the Python reference operation by operation; ``tests/test_native.py``
-checks every logged signal against the reference and docs/native_backend.md states the bounds.
+It takes the same :class:`~sim.loop.Setup` as the reference (:mod:`sim.backends.python`) and
+returns the same :class:`~sim.result.SimulationResult` (same signal names and shapes, same
+scenario and parameters, same status and messages); only ``result.backend`` and the wall time
+differ. The native loop mirrors the Python reference operation by operation;
+``tests/test_native.py`` checks every logged signal against the reference and
+docs/native_backend.md states the bounds.
 
 Python stays the orchestrator: it builds the plant, the gains and the initial state, draws the
 sensor noise (one ``standard_normal(12)`` per sample, precomputed here with the same generator),
-and passes them to ``exodyn._native.Simulator`` as one config dict (:func:`native_config`).
+and passes them to ``exodyn._native.Simulator`` as one config dict (:func:`native_config`),
+built from the public description of each object (their parameters and read-only properties).
 """
 
 from __future__ import annotations
@@ -32,22 +33,19 @@ from exodyn.hydraulics import Cylinder, HydraulicParams
 from exodyn.leg import StanceLeg
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 
-from .result import SimulationResult
-from .scenario import Scenario
+from ..loop import SIGNAL_NAMES, Setup, make_result, measure
+from ..result import SimulationResult
+from ..scenario import Scenario
 
 __all__ = [
-    "BACKENDS",
-    "available_backends",
-    "native_available",
-    "default_backend",
+    "PROGRESS_CHUNK",
+    "failure_exception",
     "load_native",
+    "native_available",
     "native_config",
     "noise_samples",
-    "run_backend",
+    "run_native",
 ]
-
-#: Every backend name, available or not.
-BACKENDS: tuple[str, ...] = ("python", "native")
 
 #: Loop iterations per call into the native loop when a progress callback is given (0.25 s of
 #: simulated time at t_s = 1 ms); without one the whole run is one call (Ctrl-C is still
@@ -68,18 +66,18 @@ def load_native():
     try:
         import pinocchio  # noqa: F401  (loads libpinocchio_default.so first)
 
-        _native = importlib.import_module("exodyn._native")
+        native = importlib.import_module("exodyn._native")
     except ImportError as exc:
         raise BackendUnavailableError(
             f"the native backend is not available: importing exodyn._native failed ({exc}); "
             + _BUILD_HINT
         ) from exc
-    if not hasattr(_native, "Simulator"):
+    if not hasattr(native, "Simulator"):
         raise BackendUnavailableError(
             "the native backend is not available: exodyn._native was built from older sources "
             "(it has no Simulator, only the stage-1 functions); rebuild it: " + _BUILD_HINT
         )
-    return _native
+    return native
 
 
 def native_available() -> tuple[bool, str]:
@@ -89,16 +87,6 @@ def native_available() -> tuple[bool, str]:
     except BackendUnavailableError as exc:
         return False, str(exc)
     return True, ""
-
-
-def available_backends() -> tuple[str, ...]:
-    """The backends that can run here (``python`` always, ``native`` when it is built)."""
-    return ("python", "native") if native_available()[0] else ("python",)
-
-
-def default_backend() -> str:
-    """``"native"`` when the extension is importable, else ``"python"``."""
-    return "native" if native_available()[0] else "python"
 
 
 # ------------------------------------------------------------------------------ config
@@ -138,8 +126,8 @@ def _cylinder_config(cyl: Cylinder) -> dict:
         "A2": cyl.A2,
         "A1sq": cyl.A1**2,
         "A2sq": cyl.A2**2,
-        "ab": cyl._ab,
-        "a2b2": cyl._a2b2,
+        "ab": cyl.ab,
+        "a2b2": cyl.a2b2,
         "phi0": cyl.mount.phi0,
         "l_retracted": cyl.l_retracted,
     }
@@ -147,7 +135,7 @@ def _cylinder_config(cyl: Cylinder) -> dict:
 
 def _trajectory_config(traj: Trajectory, what: str) -> dict:
     if isinstance(traj, SinusoidTrajectory):
-        off, amp, om, ph = traj._arr
+        off, amp, om, ph = traj.arrays
         return {
             "kind": "sinusoids",
             "offset": _f(off),
@@ -158,15 +146,15 @@ def _trajectory_config(traj: Trajectory, what: str) -> dict:
     if isinstance(traj, SampledTrajectory):
         # scipy's PPoly of the natural cubic spline and of its derivatives: breakpoints x and
         # coefficients c (k, m, dim), flattened to (k, m * dim)
-        sp, d1, d2 = traj._spline, traj._d1, traj._d2
+        sp, d1, d2 = traj.splines
         return {
             "kind": "ppoly",
             "breaks": _f(sp.x),
             "c0": _f(sp.c).reshape(sp.c.shape[0], -1),
             "c1": _f(d1.c).reshape(d1.c.shape[0], -1),
             "c2": _f(d2.c).reshape(d2.c.shape[0], -1),
-            "first": _f(traj._v[0]),
-            "last": _f(traj._v[-1]),
+            "first": _f(traj.values[0]),
+            "last": _f(traj.values[-1]),
         }
     raise ParameterError(
         f"the native backend runs sinusoid and sampled (CSV) trajectories; the {what} "
@@ -202,9 +190,9 @@ def _controller_config(ctrl: ControllerSet) -> dict:
             "rate": _f(hg.Gamma1) if ctrl.high.adaptive else np.zeros(4),
         },
         "observer": {
-            "transition": _f(obs._transition),
-            "input_gain": _f(obs._input_gain),
-            "slope_gain": _f(obs._slope_gain),
+            "transition": _f(obs.transition),
+            "input_gain": _f(obs.input_gain),
+            "slope_gain": _f(obs.slope_gain),
         },
     }
     mid = ctrl.middle
@@ -228,13 +216,13 @@ def _controller_config(ctrl: ControllerSet) -> dict:
         "lower": _f(low.proj.lower),
         "upper": _f(low.proj.upper),
         "rate": _f(low.proj.rate),
-        "alpha": float(low._alpha),
+        "alpha": float(low.alpha),
         "beta_min": float(low.beta_min),
     }
     return cfg
 
 
-def native_config(setup, x0: np.ndarray | None = None) -> dict:
+def native_config(setup: Setup, x0: np.ndarray | None = None) -> dict:
     """The config dict of ``exodyn._native.Simulator`` for a :class:`~sim.loop.Setup`: the
     same legs (URDF + parameters), hydraulics, interface, trajectories, gains, initial state
     and noise that :func:`sim.loop.run_python` uses. ``x0`` defaults to
@@ -248,10 +236,8 @@ def native_config(setup, x0: np.ndarray | None = None) -> dict:
         x0 = plant.initial_state(0.0)
     # What run_python does before its loop, so that a bad start (an initial estimate outside
     # its bounds, ...) raises the reference's own error here.
-    from .loop import _measure
-
     rng = np.random.default_rng(sc.noise.seed) if sc.noise.active else None
-    ctrl.initialise(_measure(plant, 0.0, np.asarray(x0, dtype=float), rng, sc)[0])
+    ctrl.initialise(measure(plant, 0.0, np.asarray(x0, dtype=float), rng, sc)[0])
     noise = noise_samples(sc, n_steps)
     n = sc.noise
     return {
@@ -262,7 +248,10 @@ def native_config(setup, x0: np.ndarray | None = None) -> dict:
         ],
         "plant_hydraulics": _hydraulics_config(plant.hydraulics),
         "plant_cylinders": [_cylinder_config(c) for c in plant.cylinders],
-        "interface": {"stiffness": _f(plant._K), "damping": _f(plant._Bhm)},
+        "interface": {
+            "stiffness": _f(plant.interface.stiffness),
+            "damping": _f(plant.interface.damping),
+        },
         "human": _trajectory_config(plant.human, "human"),
         "posture": _trajectory_config(plant.posture, "posture"),
         "dt": float(dt),
@@ -280,7 +269,7 @@ def native_config(setup, x0: np.ndarray | None = None) -> dict:
 
 
 # ------------------------------------------------------------------------------ running
-def _failure_exception(setup, report: dict) -> Exception:
+def failure_exception(setup: Setup, report: dict) -> Exception:
     """The exception the Python reference raises for the failure the native loop reported.
 
     The reference check is re-run on the reported values so that the message is identical;
@@ -296,7 +285,7 @@ def _failure_exception(setup, report: dict) -> Exception:
         return SimulationError(report["message"])
     if kind == "kinematics":
         try:
-            setup.plant.leg._ik(values)
+            setup.plant.leg.inverse_kinematics_unchecked(values)
         except KinematicsError as exc:
             return exc
         return KinematicsError(report["message"])
@@ -324,14 +313,12 @@ def _failure_exception(setup, report: dict) -> Exception:
 
 
 def run_native(
-    setup,
+    setup: Setup,
     progress: Callable[[int, int], None] | None = None,
     integrator: str = "rk4",
 ) -> SimulationResult:
     """Run the closed loop in C++ (``exodyn._native.Simulator``); same result as
     :func:`sim.loop.run_python` (``backend="native"``)."""
-    from .loop import SIGNAL_NAMES, _make_result
-
     if integrator != "rk4":
         raise ParameterError(
             f"the native backend integrates with fixed-step RK4 only, got integrator="
@@ -361,19 +348,18 @@ def run_native(
         status = "interrupted"
     wall = _time.perf_counter() - wall0
     applied = int(sim.run(0)["changes_applied"])
-    if applied:
-        # run_python swaps setup.plant.leg in place at each payload change, so its result's
-        # parameters (and any later use of the setup) see the last leg put in: do the same.
-        setup.plant.leg = setup.payload_legs[applied - 1][1]
+    # the result records the plant leg the run ended with, as the reference does (the setup
+    # itself is not changed)
+    final_leg = setup.payload_legs[applied - 1][1] if applied else setup.plant.leg
     logs = sim.logs()
     n_logged = len(logs["t"])
     if status == "interrupted":
         message = f"interrupted by the user at t = {n_logged * dt:.3f} s"
     elif report["status"] == "diverged":
-        error = _failure_exception(setup, report)
+        error = failure_exception(setup, report)
         status, message = "diverged", str(error)
     elif report["status"] == "error":
-        cause = _failure_exception(setup, report)
+        cause = failure_exception(setup, report)
         if isinstance(cause, ParameterError):
             raise cause
         # as run_python: a non-finite signal or an unreachable pose inside the loop is a
@@ -382,24 +368,8 @@ def run_native(
         error.__cause__ = cause
         status, message = "diverged", str(error)
     logs = {k: logs[k] for k in SIGNAL_NAMES}
-    result = _make_result(setup, logs, "native", status, message, wall, "rk4")
+    result = make_result(setup, logs, "native", status, message, wall, "rk4", final_leg)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
         raise error
     return result
-
-
-def run_backend(
-    name: str,
-    setup,
-    progress: Callable[[int, int], None] | None = None,
-    integrator: str = "rk4",
-) -> SimulationResult:
-    """Run ``setup`` with the backend ``name`` (``python`` or ``native``)."""
-    if name == "python":
-        from .loop import run_python
-
-        return run_python(setup, integrator=integrator, progress=progress)
-    if name == "native":
-        return run_native(setup, progress=progress, integrator=integrator)
-    raise ParameterError(f"unknown backend {name!r}; available: {', '.join(BACKENDS)}")
