@@ -45,6 +45,7 @@ __all__ = [
     "native_config",
     "noise_samples",
     "register",
+    "unregister",
     "run_backend",
     "run_native",
 ]
@@ -80,6 +81,12 @@ def register(
     backend = Backend(name, run, available or (lambda: (True, "")), int(priority))
     _REGISTRY[name] = backend
     return backend
+
+
+def unregister(name: str) -> None:
+    """Remove the backend ``name`` (:class:`ParameterError` if it is not registered)."""
+    get_backend(name)
+    del _REGISTRY[name]
 
 
 def backend_names() -> tuple[str, ...]:
