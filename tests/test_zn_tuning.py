@@ -1,7 +1,7 @@
 """Tests of the Ziegler-Nichols tuning of C1 (arc.zn_tuning): the peak/growth-rate estimator and
 the ZN formulas on synthetic signals with known rate and period, the bracket-and-bisect search
 on a synthetic sigma(k), the stored [c1] gains against the stored Ku/Tu, and a short run of the
-plant experiment (no full search here: that is `python -m arc.zn_tuning`, minutes)."""
+plant experiment (no full search here: that is `python -m sim.zn_experiment`, minutes)."""
 
 from __future__ import annotations
 
@@ -162,7 +162,7 @@ def test_stored_c1_gains_are_zn_of_the_stored_ultimate_gain_and_period():
 
 # ---------------------------------------------------------------------- the plant experiment
 def test_experiment_holds_the_leg_and_applies_the_step():
-    from arc.zn_tuning import ZNExperiment
+    from sim.zn_experiment import ZNExperiment
 
     exp = ZNExperiment(substeps=10)
     still = ZNExperiment(step=0.0, substeps=10)
@@ -173,3 +173,47 @@ def test_experiment_holds_the_leg_and_applies_the_step():
     assert r.error[0, 1] == pytest.approx(-10e-6, rel=1e-9)  # the 10 µm step at t = 0+
     assert r.error[0, 0] == pytest.approx(0.0, abs=1e-15)
     assert r.error[-1, 1] > -10e-6  # moving towards x_m
+
+
+def test_experiment_does_not_change_the_setup_it_is_given():
+    from sim.loop import build_setup
+    from sim.zn_experiment import ZNExperiment
+
+    setup = build_setup("set1", "farc-c1-l1")
+    human, before = setup.plant.human, setup.parameters()
+    t = np.linspace(0.0, 2.0, 9)
+    path = np.array([human.evaluate(ti)[0] for ti in t])
+    exp = ZNExperiment(substeps=10, setup=setup)
+    r = exp.run("y", 2.0e6, duration=0.005)
+    assert r.status == "complete"
+    assert setup.plant.human is human and setup.parameters() == before
+    np.testing.assert_array_equal(np.array([human.evaluate(ti)[0] for ti in t]), path)
+    # the experiment's own plant holds the human at x_h(0); the setup's moves (Set 1 sways)
+    held = np.array([exp.plant.human.evaluate(ti)[0] for ti in t])
+    np.testing.assert_array_equal(held, np.repeat(path[:1], t.size, axis=0))
+    assert np.ptp(path, axis=0).max() > 1e-3
+
+
+def test_search_needs_an_experiment():
+    with pytest.raises(ParameterError, match="needs an experiment"):
+        find_ultimate_gain("x")
+
+
+def test_arc_imports_nothing_from_sim():
+    import ast
+    from pathlib import Path
+
+    import arc
+
+    offenders = []
+    for path in sorted(Path(arc.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            offenders += [
+                f"{path.name}: {n}" for n in names if n.split(".")[0] in ("sim", "benchmarks")
+            ]
+    assert not offenders, offenders
