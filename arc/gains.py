@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exodyn.config import read_toml
+from exodyn.config import from_mapping, param, read_toml, validate_instance
 from exodyn.errors import KinematicsError, ParameterError
 from exodyn.interface import InterfaceParams
 from exodyn.leg import StanceLeg
@@ -30,6 +30,12 @@ __all__ = [
     "ControllerGains",
     "default_gains",
     "load_design_inputs",
+    "DESIGN_TABLES",
+    "RuleInputs",
+    "ObserverInputs",
+    "FarcC1Inputs",
+    "C1Inputs",
+    "L1Inputs",
     "workspace_from_scenario",
     "rule_inputs_for_leg",
     "tune_gains_for_leg",
@@ -71,14 +77,94 @@ def leg_bounds(
     return {"m_ea_max": lam_max, "m_ea_min": lam_min}
 
 
+@dataclass(frozen=True)
+class RuleInputs:
+    """[rule] of gains.toml: the design inputs of the gain rule, Eq. (34)."""
+
+    bandwidth: tuple[float, float, float] = param(
+        lo=0.0, hi=1e6, lo_open=True, unit="rad/s", size=3
+    )
+    damping: tuple[float, float, float] = param(lo=0.0, hi=100.0, lo_open=True, size=3)
+    beta_ratio: float = param(lo=1.0, hi=1e6, lo_open=True)
+    phi4_min: float = param(lo=0.0, hi=1e12, lo_open=True)
+    phi3_min: float = param(lo=0.0, hi=1e12, lo_open=True)
+    yf_min: float = param(lo=0.0, hi=1e12, lo_open=True)
+
+    def __post_init__(self) -> None:
+        validate_instance(self, "RuleInputs")
+
+
+@dataclass(frozen=True)
+class ObserverInputs:
+    """[observer] of gains.toml: omega_o of the output differential observer."""
+
+    bandwidth: float = param(lo=0.0, hi=1e6, lo_open=True, unit="rad/s")
+
+    def __post_init__(self) -> None:
+        validate_instance(self, "ObserverInputs")
+
+
+@dataclass(frozen=True)
+class FarcC1Inputs:
+    """[farc_c1] of gains.toml: the paper's high-level gains for C1 at K = 1 N/m."""
+
+    K1: tuple[float, float] = param(lo=0.0, hi=1e9, size=2)
+    Gamma1: tuple[float, float, float, float] = param(lo=0.0, hi=1e12, size=4)
+
+    def __post_init__(self) -> None:
+        validate_instance(self, "FarcC1Inputs")
+
+
+@dataclass(frozen=True)
+class C1Inputs:
+    """[c1] of gains.toml: the measured ultimate gain and period and C1's gains, Eq. (35)."""
+
+    Ku: tuple[float, float] = param(lo=0.0, hi=1e12, lo_open=True, unit="N/m", size=2)
+    Tu: tuple[float, float] = param(lo=0.0, hi=10.0, lo_open=True, unit="s", size=2)
+    Kp: tuple[float, float] = param(lo=0.0, hi=1e12, lo_open=True, unit="N/m", size=2)
+    Ki: tuple[float, float] = param(lo=0.0, hi=1e15, unit="N/(m s)", size=2)
+    Kd: tuple[float, float] = param(lo=0.0, hi=1e9, unit="N s/m", size=2)
+    Vf: tuple[float, float] = param(lo=0.0, hi=1e9, unit="N s/m", size=2)
+
+    def __post_init__(self) -> None:
+        validate_instance(self, "C1Inputs")
+
+
+@dataclass(frozen=True)
+class L1Inputs:
+    """[l1] of gains.toml: the bandwidth of L1's filtered derivative of F_Ld."""
+
+    derivative_bandwidth: float = param(lo=0.0, hi=1e6, lo_open=True, unit="rad/s")
+
+    def __post_init__(self) -> None:
+        validate_instance(self, "L1Inputs")
+
+
+#: The tables of gains.toml and the dataclass each is validated by.
+DESIGN_TABLES: dict[str, type] = {
+    "rule": RuleInputs,
+    "observer": ObserverInputs,
+    "farc_c1": FarcC1Inputs,
+    "c1": C1Inputs,
+    "l1": L1Inputs,
+}
+
+
 def load_design_inputs(path: str | Path | None = None) -> dict:
-    """The design inputs of ``gains.toml`` (validated by the dataclasses that use them)."""
+    """The design inputs of ``gains.toml`` as read, every table checked first by
+    :func:`exodyn.config.from_mapping` against its dataclass (:data:`DESIGN_TABLES`): an
+    unknown or missing table or key, a wrong type or a value out of range raises
+    :class:`ParameterError` naming the file, the key and the allowed range."""
     p = Path(path) if path is not None else _GAINS_FILE
     data = read_toml(p)
-    allowed = {"rule", "observer", "farc_c1", "c1", "l1"}
+    allowed = set(DESIGN_TABLES)
     extra = set(data) - allowed
     if extra:
         raise ParameterError(f"{p}: unknown table(s) {sorted(extra)}; allowed: {sorted(allowed)}")
+    for name, cls in DESIGN_TABLES.items():
+        if name not in data:
+            raise ParameterError(f"{p}: missing table [{name}]")
+        from_mapping(cls, data[name], str(p), name)
     return data
 
 
