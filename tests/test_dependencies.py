@@ -1,4 +1,5 @@
-"""Every third-party module the packages import is a declared dependency (pyproject.toml)."""
+"""Every third-party module the packages import (or the scripts they run import) is a declared
+dependency (pyproject.toml)."""
 
 from __future__ import annotations
 
@@ -26,11 +27,26 @@ def _declared() -> dict[str, str]:
     return out
 
 
+def _trees(path: Path) -> list[ast.AST]:
+    """The module, and the Python scripts it runs in a subprocess (``*_SCRIPT`` strings)."""
+    tree = ast.parse(path.read_text())
+    out = [tree]
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Assign)
+            and isinstance(node.value, ast.Constant)
+            and isinstance(node.value.value, str)
+            and any(isinstance(t, ast.Name) and t.id.endswith("_SCRIPT") for t in node.targets)
+        ):
+            out.append(ast.parse(node.value.value))
+    return out
+
+
 def _imported() -> dict[str, str]:
     found: dict[str, str] = {}
     for pkg in sorted(OWN):
         for path in sorted((ROOT / pkg).rglob("*.py")):
-            for node in ast.walk(ast.parse(path.read_text())):
+            for node in (n for tree in _trees(path) for n in ast.walk(tree)):
                 if isinstance(node, ast.Import):
                     names = [a.name for a in node.names]
                 elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
