@@ -16,7 +16,7 @@ namespace exodyn {
 // reference raises (it re-runs the reference check on the reported values to get the identical
 // message; `message` is the C++ fallback).
 //   kind "state":       Plant.check_state failed at time t for the state `values` (10)
-//   kind "kinematics":  StanceLeg._ik failed for x_e = `values` (3) (inside an RK4 stage)
+//   kind "kinematics":  StanceLeg.inverse_kinematics_unchecked failed for x_e = `values` (3) (inside an RK4 stage)
 //   kind "measurement": check_measurement: `name` ("t", "force_xy", ..., "tau_ez") not finite
 //   kind "observer":    DifferentialObserver.update: the sample `values` is not finite
 //   kind "tau":         Projection.step: tau[index] = values[0] is not finite

@@ -166,7 +166,7 @@ class Leg {
     angle_offset = std::atan2(R(1, 0), R(0, 0));
   }
 
-  // StanceLeg._ik (analytic, knee branch q2 > 0); throws a "kinematics" failure
+  // StanceLeg.inverse_kinematics_unchecked (analytic, knee branch q2 > 0); throws a "kinematics" failure
   Vec3 ik(const Vec3 &x_e) const {
     const double th3 = x_e[2] + kPi - angle_offset;
     // cos/sin of the back angle: it is the posture's, the same for every RK4 stage of a
@@ -296,7 +296,7 @@ class Leg {
     drift = Vec3(acc.linear()[0], acc.linear()[1], acc.angular()[2]);
   }
 
-  // StanceLeg._constrained_acc (Eq. 7), after jacobian(q) = J at the same q, Ji = J^-1. The same
+  // StanceLeg.constrained_acceleration_unchecked (Eq. 7), after jacobian(q) = J at the same q, Ji = J^-1. The same
   // equations in a cheaper order than the reference: with dx_e = J dq,
   //   (C_x + B_x) dx_e + G_x = J^-T (C dq + B dq + G - M J^-1 dJ/dt dq) = J^-T (nle + B dq
   //   - M J^-1 drift),
@@ -324,7 +324,7 @@ class Leg {
     tau_ez = dot + M_x(2, 2) * ddx_ez + h[2] - gen[2];
   }
 
-  // The reference's own order (StanceLeg._constrained_acc through _cartesian: Coriolis matrix,
+  // The reference's own order (StanceLeg.constrained_acceleration_unchecked through _cartesian: Coriolis matrix,
   // gravity, Jacobian time variation); kept for the benchmarks' side-by-side timing.
   void constrained_acc_reference(const Vec3 &q, const Vec3 &dq, const Vec2 &tau_act,
                                  const Vec2 &force_xy, double ddx_ez, Vec2 &ddx_ea,
@@ -360,7 +360,7 @@ class Leg {
   }
 
   // The Pinocchio calls one derivative of the Python reference makes (Plant._evaluate:
-  // StanceLeg.jacobian, then _constrained_acc -> _cartesian -> _joint_dynamics and _kin),
+  // StanceLeg.jacobian, then constrained_acceleration_unchecked -> _cartesian -> _joint_dynamics and _kin),
   // updateFramePlacements included: for the benchmarks' side-by-side floors.
   double floor_calls_reference(const Vec3 &q, const Vec3 &dq) {
     args_.set(q, dq);

@@ -317,7 +317,7 @@ class Simulator {
     cols_ = {1, 2, 3, 2, 1, 3, 3, 2, 2, 2, 2, 2, 4, nq, 4, 2, 2, 2, 2, 2, 2, 2, 2, 2};
   }
 
-  // sim/loop.py _measure
+  // sim/loop.py measure
   void measure(double t) {
     Vec10 d;
     plant_.evaluate(t, x_, Vec2::Zero(), d, &out_);
