@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from .checks import as_vector
+from .checks import as_vector, inertia_problem
 from .config import from_mapping, param, read_toml, validate_instance
 from .errors import KinematicsError, ModelError, ParameterError
 
@@ -28,26 +28,52 @@ __all__ = [
     "load_leg",
     "load_leg_params",
     "default_urdf_path",
+    "leg_urdf_path",
+    "LEG_NAMES",
+    "SINGULAR_SIN_Q2",
     "JOINT_NAMES",
     "CONTACT_FRAME",
 ]
 
 JOINT_NAMES = ("ankle", "knee", "hip")
 CONTACT_FRAME = "back_contact"
+#: The packaged leg models (urdf/NAME.urdf): the default leg of docs/design.md §2 and a taller
+#: leg with a heavier back frame (urdf/tall_leg.urdf, its numbers in the file's header).
+LEG_NAMES = ("stance_leg", "tall_leg")
+#: |sin q2| below which the knee counts as straight (or fully folded) and J as singular
+#: (det J = l1 l2 sin q2, docs/design.md §1); the inverse kinematics uses the same bound.
+SINGULAR_SIN_Q2 = 1e-6
 _PKG = Path(__file__).parent
 _PARAMS_DIR = _PKG / "params"
 
 
-def default_urdf_path() -> Path:
-    """The packaged default leg model (installed copy first, then the source checkout)."""
-    for cand in (
-        _PKG / "_data" / "urdf" / "stance_leg.urdf",
-        _PKG.parent / "urdf" / "stance_leg.urdf",
-    ):
+def _packaged_urdf(name: str) -> Path:
+    for cand in (_PKG / "_data" / "urdf" / f"{name}.urdf", _PKG.parent / "urdf" / f"{name}.urdf"):
         if cand.is_file():
             return cand
     raise ModelError(
-        "the packaged URDF stance_leg.urdf was not found (looked in exodyn/_data/urdf and urdf/)"
+        f"the packaged URDF {name}.urdf was not found (looked in exodyn/_data/urdf and urdf/)"
+    )
+
+
+def default_urdf_path() -> Path:
+    """The packaged default leg model (installed copy first, then the source checkout)."""
+    return _packaged_urdf("stance_leg")
+
+
+def leg_urdf_path(name_or_file: str | Path) -> Path:
+    """Resolve a packaged leg name (:data:`LEG_NAMES`) or the path of a URDF file of one's own.
+
+    A name wins over a file of the same name in the working directory; anything else must be
+    an existing file (its content is validated when the leg is loaded)."""
+    s = str(name_or_file)
+    if s in LEG_NAMES:
+        return _packaged_urdf(s)
+    p = Path(name_or_file)
+    if p.is_file():
+        return p
+    raise ModelError(
+        f"unknown leg '{s}': not a packaged leg ({', '.join(LEG_NAMES)}) nor an existing URDF file"
     )
 
 
@@ -114,7 +140,14 @@ class StanceLeg:
     """
 
     def __init__(self, urdf: str | Path | None = None, params: LegParams | None = None) -> None:
-        self.urdf_path = Path(urdf) if urdf is not None else default_urdf_path()
+        """``urdf``: a URDF file of one's own, a packaged leg name (:data:`LEG_NAMES`) or None
+        for the default leg; ``params``: :class:`LegParams` (None: the packaged leg.toml)."""
+        if urdf is None:
+            self.urdf_path = default_urdf_path()
+        elif str(urdf) in LEG_NAMES:
+            self.urdf_path = leg_urdf_path(urdf)
+        else:
+            self.urdf_path = Path(urdf)
         self.params = params if params is not None else load_leg_params()
         geometry = _validate_urdf(self.urdf_path)
         self.link_lengths: tuple[float, float, float] = geometry
@@ -200,7 +233,7 @@ class StanceLeg:
         c2 = min(1.0, max(-1.0, c2))
         q2 = math.acos(c2)
         s2 = math.sin(q2)
-        if s2 < 1e-6:
+        if s2 < SINGULAR_SIN_Q2:
             raise KinematicsError(
                 f"back pose x_e = {np.array2string(x_e, precision=6)} needs a straight (or fully "
                 f"folded) knee, q2 = {q2:.3e} rad: the Jacobian is singular (det J = l1 l2 sin q2)"
@@ -231,10 +264,30 @@ class StanceLeg:
         self, q: np.ndarray, dq: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         """(J, dJ/dt) of :meth:`jacobian` and :meth:`jacobian_dot` in one Pinocchio pass, without
-        the argument checks (float arrays (3,)); Eq. (2)."""
+        the argument checks (float arrays (3,)); Eq. (2). Like :meth:`jacobians` it raises the
+        KinematicsError of a singular pose (:meth:`check_regular`), since its callers invert J."""
         return self._kin(q, dq)
 
+    def jacobians(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J, dJ/dt) at (q, dq) for a caller that inverts J (Eq. 2-3): raises the
+        :class:`KinematicsError` of the inverse kinematics if the knee is straight (or fully
+        folded), |sin q2| < :data:`SINGULAR_SIN_Q2`, where det J = l1 l2 sin q2 vanishes."""
+        q = as_vector(q, 3, "q")
+        dq = as_vector(dq, 3, "dq")
+        return self._kin(q, dq)
+
+    def check_regular(self, q: np.ndarray) -> None:
+        """Raise :class:`KinematicsError` if J(q) is singular: det J = l1 l2 sin q2 = 0, a
+        straight (or fully folded) knee (docs/design.md §1), |sin q2| < SINGULAR_SIN_Q2."""
+        if abs(math.sin(q[1])) < SINGULAR_SIN_Q2:
+            raise KinematicsError(
+                f"joint angles q = {np.array2string(np.asarray(q), precision=6)} have a straight "
+                f"(or fully folded) knee, q2 = {q[1]:.3e} rad: the Jacobian is singular "
+                "(det J = l1 l2 sin q2)"
+            )
+
     def _kin(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self.check_regular(q)
         pin.computeJointJacobiansTimeVariation(self.model, self.data, q, dq)
         pin.updateFramePlacements(self.model, self.data)
         rf = pin.LOCAL_WORLD_ALIGNED
@@ -346,7 +399,15 @@ class StanceLeg:
 def load_leg(
     urdf: str | Path | None = None, params: LegParams | str | Path | None = None
 ) -> StanceLeg:
-    """Load a stance leg: ``urdf`` path (default packaged) and ``params`` (LegParams or TOML path)."""
+    """Load a stance leg, the public way to use a leg of one's own.
+
+    ``urdf``: the path of a URDF file (validated: joints, chain, geometry and the physical
+    consistency of every mass and inertia, errors are :class:`ModelError` naming the file, the
+    link and the value), a packaged leg name (:data:`LEG_NAMES`) or None for the default leg.
+    ``params``: :class:`LegParams`, the path of a TOML file with a ``[leg]`` table, or None for
+    the packaged ``leg.toml`` (gravity, joint damping, added payload; the damping given there
+    replaces the URDF's ``<dynamics damping>``).
+    """
     if params is None or isinstance(params, str | Path):
         params = load_leg_params(params)
     elif not isinstance(params, LegParams):
@@ -367,9 +428,12 @@ def _validate_urdf(path: Path) -> tuple[float, float, float]:
     # yourdfpy re-parses broken XML leniently (lxml recover mode) and would then report a
     # consequence (a missing joint, a default axis) instead of the malformed file: parse strictly.
     try:
-        ET.parse(path)
+        tree = ET.parse(path)
     except ET.ParseError as exc:
         raise ModelError(f"{path}: malformed URDF (not well-formed XML): {exc}") from exc
+    # urdfdom (behind Pinocchio) reads a NaN mass as 0 and accepts any inertia: check the
+    # numbers of the file itself before any parser interprets them.
+    _check_physical_numbers(path, tree.getroot())
     try:
         robot = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
     except Exception as exc:
@@ -395,11 +459,6 @@ def _validate_urdf(path: Path) -> tuple[float, float, float]:
         )
     if CONTACT_FRAME not in robot.link_map:
         raise ModelError(f"{path}: missing link '{CONTACT_FRAME}' (the back contact frame)")
-    for name, link in robot.link_map.items():
-        if link.inertial is not None and link.inertial.mass is not None and link.inertial.mass < 0:
-            raise ModelError(
-                f"{path}: link '{name}' has mass {link.inertial.mass} kg; allowed range [0, inf) kg"
-            )
     # chain: ankle -> knee -> hip -> ... -> back_contact, planar along the link x axes
     chain = [joints["ankle"], joints["knee"], joints["hip"]]
     if chain[1].parent != chain[0].child or chain[2].parent != chain[1].child:
@@ -439,3 +498,79 @@ def _validate_urdf(path: Path) -> tuple[float, float, float]:
             f"{path}: the back contact frame must not be rotated relative to the back link"
         )
     return float(l1_vec[0]), float(l2_vec[0]), float(l3_vec[0])
+
+
+_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _floats(path: Path, where: str, text: str | None, count: int) -> list[float]:
+    """``count`` numbers (NaN and inf included) from an attribute's text, or a ModelError."""
+    if text is None:
+        raise ModelError(f"{path}: {where} is missing")
+    try:
+        values = [float(v) for v in text.split()]
+    except ValueError:
+        raise ModelError(f"{path}: {where} = '{text}' is not a number") from None
+    if len(values) != count:
+        raise ModelError(f"{path}: {where} = '{text}' must hold {count} number(s)")
+    return values
+
+
+def _check_origin(path: Path, where: str, origin: object) -> None:
+    if origin is None:
+        return
+    for key, unit in (("xyz", "m"), ("rpy", "rad")):
+        text = origin.get(key)  # type: ignore[attr-defined]
+        if text is not None and not all(map(math.isfinite, _floats(path, where, text, 3))):
+            raise ModelError(f"{path}: {where} {key} = '{text}' {unit} is not finite")
+
+
+def _check_physical_numbers(path: Path, root: object) -> None:
+    """Every link's mass (finite, >= 0) and inertia (finite, >= 0 on the diagonal, positive
+    semi-definite, triangle inequality: exodyn.checks.inertia_problem) and every origin
+    (finite), read from the XML itself."""
+    for joint in root.iter("joint"):  # type: ignore[attr-defined]
+        _check_origin(path, f"joint '{joint.get('name')}' origin", joint.find("origin"))
+    for link in root.iter("link"):  # type: ignore[attr-defined]
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = f"link '{link.get('name')}'"
+        _check_origin(path, f"{where} inertial origin", inertial.find("origin"))
+        mass_el = inertial.find("mass")
+        if mass_el is not None:
+            (mass,) = _floats(path, f"{where} mass value", mass_el.get("value"), 1)
+            if not math.isfinite(mass):
+                raise ModelError(
+                    f"{path}: {where} has mass {mass} kg; a mass must be finite, "
+                    "allowed range [0, inf) kg"
+                )
+            if mass < 0.0:
+                raise ModelError(f"{path}: {where} has mass {mass:g} kg; allowed range [0, inf) kg")
+        inertia_el = inertial.find("inertia")
+        if inertia_el is None:
+            continue
+        v = {}
+        for key in _INERTIA_KEYS:
+            (v[key],) = _floats(path, f"{where} inertia {key}", inertia_el.get(key), 1)
+            if not math.isfinite(v[key]):
+                raise ModelError(
+                    f"{path}: {where} has inertia {key} = {v[key]} kg m^2; an inertia must be "
+                    "finite"
+                )
+        for key in ("ixx", "iyy", "izz"):
+            if v[key] < 0.0:
+                raise ModelError(
+                    f"{path}: {where} has a negative inertia {key} = {v[key]:g} kg m^2; a "
+                    "moment of inertia is >= 0"
+                )
+        matrix = np.array(
+            [
+                [v["ixx"], v["ixy"], v["ixz"]],
+                [v["ixy"], v["iyy"], v["iyz"]],
+                [v["ixz"], v["iyz"], v["izz"]],
+            ]
+        )
+        problem = inertia_problem(matrix)
+        if problem is not None:
+            raise ModelError(f"{path}: {where} has an inertia that {problem}")
