@@ -3,13 +3,21 @@
 Every quantity is checked against an oracle that does not go through the code under test:
 
 * M, C, G: a closed-form Lagrangian of the planar three-link chain written here from the
-  numbers of DESIGN section 2 (not read from the URDF), C from its Christoffel symbols.
+  numbers of each packaged leg (docs/design.md §2 for the default leg, the header of
+  urdf/tall_leg.urdf for the tall one; typed in, not read from the URDF), C from its
+  Christoffel symbols. Every physics check runs on both legs (fixture ``spec``/``leg``), so
+  nothing in the model may be hard-wired to the default leg's lengths or masses.
 * back_pose: yourdfpy's forward kinematics of the same URDF; J and dJ/dt: finite differences
   and the closed-form planar Jacobian.
 * Properties 1 and 2 of Eq. (7): eigenvalues, and dM/dt from finite differences along a path.
 * The constrained form (Eq. 7) against 3-DOF forward dynamics by Pinocchio's ABA (a different
   algorithm from the CRBA behind M), with the wearer's torque tau_ez applied through J^T; and a
   deliberately broken term must make that comparison fail.
+* A singular pose (straight or fully folded knee, det J = l1 l2 sin q2 = 0) raises the
+  KinematicsError of the inverse kinematics from every form that inverts J.
+* A URDF that parses but is physically wrong (non-finite or negative mass, non-finite,
+  negative, indefinite or non-rigid inertia, non-finite origin) is refused with a ModelError
+  naming the file, the link and the value; Pinocchio's parser would accept (some of) them.
 
 Run with ``pytest -s`` to see the measured worst errors.
 """
@@ -19,6 +27,7 @@ from __future__ import annotations
 import math
 import re
 import xml.etree.ElementTree as ET
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,52 +36,88 @@ import pytest
 import yourdfpy
 
 from exodyn.errors import KinematicsError, ModelError, NonFiniteError, ShapeError
-from exodyn.leg import StanceLeg, default_urdf_path
+from exodyn.leg import SINGULAR_SIN_Q2, StanceLeg, default_urdf_path, load_leg
 
-# --- DESIGN section 2, typed in here so that the oracle does not depend on the URDF -----------
-LENGTHS = (0.43, 0.43, 0.30)  # shank, thigh, back frame (hip to back contact), m
-MASSES = (2.5, 3.5, 8.0)  # kg
-COM = (0.215, 0.215, 0.15)  # centre of mass from the proximal joint, m
-IZZ = (2.5 * 0.43**2 / 12.0, 3.5 * 0.43**2 / 12.0, 0.06)  # about the COM, kg m^2
-PAYLOAD = 20.0  # kg, point mass at the back contact
+
+# --- the numbers of each leg, typed in here so that the oracle does not depend on the URDF ----
+@dataclass(frozen=True)
+class LegNumbers:
+    """A planar three-link leg with a point payload at the back contact (SI units)."""
+
+    name: str  # packaged leg name (urdf/NAME.urdf)
+    lengths: tuple[float, float, float]  # shank, thigh, back frame (hip to back contact), m
+    masses: tuple[float, float, float]  # kg
+    com: tuple[float, float, float]  # centre of mass from the proximal joint, m
+    izz: tuple[float, float, float]  # about the COM, kg m^2
+    payload: float  # kg, point mass at the back contact
+    pose: tuple[float, float, float]  # a reference back pose of its scenario (m, m, rad)
+
+    @property
+    def lumped(self) -> tuple[np.ndarray, np.ndarray]:
+        """Mass-length products of the chain in absolute angles.
+
+        Kinetic energy T = 1/2 dth^T [H_ij cos(th_i - th_j)] dth, potential V = g sum_i h_i
+        sin th_i, from the COM velocities of the three links and of the payload.
+        """
+        (l1, l2, l3), (m1, m2, m3), (c1, c2, c3), (i1, i2, i3) = (
+            self.lengths,
+            self.masses,
+            self.com,
+            self.izz,
+        )
+        mp = self.payload
+        H = np.empty((3, 3))
+        H[0, 0] = m1 * c1**2 + (m2 + m3 + mp) * l1**2 + i1
+        H[1, 1] = m2 * c2**2 + (m3 + mp) * l2**2 + i2
+        H[2, 2] = m3 * c3**2 + mp * l3**2 + i3
+        H[0, 1] = H[1, 0] = (m2 * c2 + (m3 + mp) * l2) * l1
+        H[0, 2] = H[2, 0] = (m3 * c3 + mp * l3) * l1
+        H[1, 2] = H[2, 1] = (m3 * c3 + mp * l3) * l2
+        h = np.array([m1 * c1 + (m2 + m3 + mp) * l1, m2 * c2 + (m3 + mp) * l2, m3 * c3 + mp * l3])
+        return H, h
+
+
+LEGS = {
+    # docs/design.md §2 (the default leg); pose: Set 1 at t = 2 s ... its offset
+    "stance_leg": LegNumbers(
+        name="stance_leg",
+        lengths=(0.43, 0.43, 0.30),
+        masses=(2.5, 3.5, 8.0),
+        com=(0.215, 0.215, 0.15),
+        izz=(2.5 * 0.43**2 / 12.0, 3.5 * 0.43**2 / 12.0, 0.06),
+        payload=20.0,
+        pose=(-0.0499, 1.0869, -1.759),
+    ),
+    # urdf/tall_leg.urdf's header; pose: the offset of sim/scenarios/tall_set1.toml
+    "tall_leg": LegNumbers(
+        name="tall_leg",
+        lengths=(0.50, 0.48, 0.35),
+        masses=(3.0, 4.2, 12.0),
+        com=(0.25, 0.24, 0.175),
+        izz=(3.0 * 0.50**2 / 12.0, 4.2 * 0.48**2 / 12.0, 12.0 * 0.35**2 / 12.0),
+        payload=20.0,
+        pose=(-0.0480, 1.2475, -1.759),
+    ),
+}
+DEFAULT = LEGS["stance_leg"]
 GRAVITY = 9.81  # m/s^2 along -y
-DAMPING = np.diag([0.5, 1.0, 1.0])  # N m s/rad
-SUM = np.tril(np.ones((3, 3)))  # absolute link angles th = SUM q (DESIGN section 1)
+DAMPING = np.diag([0.5, 1.0, 1.0])  # N m s/rad, both legs (exodyn/params/leg.toml)
+SUM = np.tril(np.ones((3, 3)))  # absolute link angles th = SUM q (docs/design.md §1)
 
 
 # ============================================================================ closed-form oracle
-def _lumped() -> tuple[np.ndarray, np.ndarray]:
-    """Mass-length products of the chain in absolute angles.
-
-    Kinetic energy T = 1/2 dth^T [H_ij cos(th_i - th_j)] dth, potential V = g sum_i h_i sin th_i,
-    from the COM velocities of the three links and of the payload (DESIGN section 2).
-    """
-    (l1, l2, l3), (m1, m2, m3), (c1, c2, c3), (i1, i2, i3) = LENGTHS, MASSES, COM, IZZ
-    mp = PAYLOAD
-    H = np.empty((3, 3))
-    H[0, 0] = m1 * c1**2 + (m2 + m3 + mp) * l1**2 + i1
-    H[1, 1] = m2 * c2**2 + (m3 + mp) * l2**2 + i2
-    H[2, 2] = m3 * c3**2 + mp * l3**2 + i3
-    H[0, 1] = H[1, 0] = (m2 * c2 + (m3 + mp) * l2) * l1
-    H[0, 2] = H[2, 0] = (m3 * c3 + mp * l3) * l1
-    H[1, 2] = H[2, 1] = (m3 * c3 + mp * l3) * l2
-    h = np.array([m1 * c1 + (m2 + m3 + mp) * l1, m2 * c2 + (m3 + mp) * l2, m3 * c3 + mp * l3])
-    return H, h
-
-
-H_LUMPED, H_GRAV = _lumped()
-
-
-def mass_matrix(q: np.ndarray) -> np.ndarray:
+def mass_matrix(spec: LegNumbers, q: np.ndarray) -> np.ndarray:
     """Closed-form M(q) = SUM^T [H_ij cos(th_i - th_j)] SUM (works for complex q too)."""
+    H, _ = spec.lumped
     th = SUM @ q
-    return SUM.T @ (H_LUMPED * np.cos(th[:, None] - th[None, :])) @ SUM
+    return SUM.T @ (H * np.cos(th[:, None] - th[None, :])) @ SUM
 
 
-def mass_matrix_gradient(q: np.ndarray) -> np.ndarray:
+def mass_matrix_gradient(spec: LegNumbers, q: np.ndarray) -> np.ndarray:
     """D[k] = dM/dq_k, by hand: d(H_ij cos(th_i - th_j))/dth_n = -H_ij sin(th_i - th_j)(d_in - d_jn)."""
+    H, _ = spec.lumped
     th = SUM @ q
-    S = -H_LUMPED * np.sin(th[:, None] - th[None, :])
+    S = -H * np.sin(th[:, None] - th[None, :])
     D = np.zeros((3, 3, 3))
     for k in range(3):
         d_abs = np.zeros((3, 3))
@@ -83,9 +128,9 @@ def mass_matrix_gradient(q: np.ndarray) -> np.ndarray:
     return D
 
 
-def coriolis_matrix(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+def coriolis_matrix(spec: LegNumbers, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     """Christoffel C_ij = sum_k 1/2 (dM_ij/dq_k + dM_ik/dq_j - dM_jk/dq_i) dq_k."""
-    D = mass_matrix_gradient(q)  # D[k, i, j] = dM_ij / dq_k
+    D = mass_matrix_gradient(spec, q)  # D[k, i, j] = dM_ij / dq_k
     return 0.5 * (
         np.einsum("kij,k->ij", D, dq)
         + np.einsum("jik,k->ij", D, dq)
@@ -93,32 +138,27 @@ def coriolis_matrix(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     )
 
 
-def gravity_vector(q: np.ndarray) -> np.ndarray:
+def gravity_vector(spec: LegNumbers, q: np.ndarray) -> np.ndarray:
     """G = dV/dq = SUM^T g h_i cos th_i."""
-    return SUM.T @ (GRAVITY * H_GRAV * np.cos(SUM @ q))
+    return SUM.T @ (GRAVITY * spec.lumped[1] * np.cos(SUM @ q))
 
 
-def potential(q: np.ndarray) -> float:
-    return float(GRAVITY * H_GRAV @ np.sin(SUM @ q))
+def potential(spec: LegNumbers, q: np.ndarray) -> float:
+    return float(GRAVITY * spec.lumped[1] @ np.sin(SUM @ q))
 
 
-def back_position(q: np.ndarray) -> np.ndarray:
-    th = SUM @ q
-    return np.array([LENGTHS @ np.cos(th), LENGTHS @ np.sin(th)])
-
-
-def planar_jacobian(q: np.ndarray) -> np.ndarray:
+def planar_jacobian(spec: LegNumbers, q: np.ndarray) -> np.ndarray:
     """J[:, k] = [-sum_{i>=k} l_i sin th_i, sum_{i>=k} l_i cos th_i, 1]."""
     th = SUM @ q
-    ls, lc = np.multiply(LENGTHS, np.sin(th)), np.multiply(LENGTHS, np.cos(th))
+    ls, lc = np.multiply(spec.lengths, np.sin(th)), np.multiply(spec.lengths, np.cos(th))
     tail = SUM.T  # tail[k, i] = 1 for i >= k
     return np.vstack([-(tail @ ls), tail @ lc, np.ones(3)])
 
 
-def planar_jacobian_dot(q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+def planar_jacobian_dot(spec: LegNumbers, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
     th, dth = SUM @ q, SUM @ dq
-    lc = np.multiply(LENGTHS, np.cos(th)) * dth
-    ls = np.multiply(LENGTHS, np.sin(th)) * dth
+    lc = np.multiply(spec.lengths, np.cos(th)) * dth
+    ls = np.multiply(spec.lengths, np.sin(th)) * dth
     return np.vstack([-(SUM.T @ lc), -(SUM.T @ ls), np.zeros(3)])
 
 
@@ -133,42 +173,57 @@ def skew_defect(A: np.ndarray, scale: np.ndarray) -> float:
 
 
 def random_state(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """A stance configuration (joint limits of the URDF, knee well away from straight)."""
+    """A stance configuration (joint limits of both URDFs, knee well away from straight)."""
     q = np.array([rng.uniform(0.2, 2.9), rng.uniform(0.3, 2.4), rng.uniform(-2.6, 1.2)])
     return q, rng.uniform(-2.0, 2.0, 3)
 
 
+@pytest.fixture(scope="module", params=list(LEGS), ids=list(LEGS))
+def spec(request) -> LegNumbers:
+    return LEGS[request.param]
+
+
 @pytest.fixture(scope="module")
-def leg() -> StanceLeg:
+def leg(spec) -> StanceLeg:
+    """The packaged leg of ``spec``, loaded by its name through the public entry point."""
+    return load_leg(spec.name)
+
+
+@pytest.fixture(scope="module")
+def default_leg() -> StanceLeg:
     return StanceLeg()
 
 
 # ============================================================================ the oracle itself
-def test_oracle_gradient_matches_complex_step():
+def test_oracle_gradient_matches_complex_step(spec):
     """The hand-derived dM/dq (behind the Christoffel C) equals the complex-step derivative of the
     closed-form M, which is exact to rounding (no subtraction)."""
     rng = np.random.default_rng(1)
     worst = 0.0
     for _ in range(20):
         q = rng.uniform(-3.0, 3.0, 3)
-        D = mass_matrix_gradient(q)
+        D = mass_matrix_gradient(spec, q)
         for k in range(3):
             step = np.zeros(3, dtype=complex)
             step[k] = 1e-30j
-            cs = mass_matrix(q + step).imag / 1e-30
+            cs = mass_matrix(spec, q + step).imag / 1e-30
             worst = max(worst, np.abs(D[k] - cs).max())
-    print(f"\n[oracle] hand dM/dq vs complex step: {worst:.2e}")
+    print(f"\n[oracle, {spec.name}] hand dM/dq vs complex step: {worst:.2e}")
     assert worst < 1e-13
 
 
 # ============================================================================ M, C, G
-def test_joint_dynamics_equals_closed_form_lagrangian(leg):
+def test_joint_dynamics_equals_closed_form_lagrangian(spec, leg):
     rng = np.random.default_rng(2)
     worst = {"M": 0.0, "C": 0.0, "Cdq": 0.0, "G": 0.0, "T": 0.0, "V": 0.0}
     for _ in range(50):
         q, dq = rng.uniform(-3.0, 3.0, 3), rng.uniform(-3.0, 3.0, 3)
         M, C, G = leg.joint_dynamics(q, dq)
-        Mo, Co, Go = mass_matrix(q), coriolis_matrix(q, dq), gravity_vector(q)
+        Mo, Co, Go = (
+            mass_matrix(spec, q),
+            coriolis_matrix(spec, q, dq),
+            gravity_vector(spec, q),
+        )
         worst["M"] = max(worst["M"], np.abs(M - Mo).max() / np.abs(Mo).max())
         # Pinocchio's C is the Christoffel one: equal entry by entry, not only C dq
         worst["C"] = max(worst["C"], np.abs(C - Co).max() / max(np.abs(Co).max(), 1.0))
@@ -178,9 +233,24 @@ def test_joint_dynamics_equals_closed_form_lagrangian(leg):
         worst["G"] = max(worst["G"], np.abs(G - Go).max() / np.abs(Go).max())
         T = leg.kinetic_energy(q, dq)
         worst["T"] = max(worst["T"], abs(T - 0.5 * dq @ Mo @ dq) / T)
-        worst["V"] = max(worst["V"], abs(leg.potential_energy(q) - potential(q)) / GRAVITY)
-    print("\n[M,C,G vs Lagrangian] " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items()))
+        worst["V"] = max(worst["V"], abs(leg.potential_energy(q) - potential(spec, q)) / GRAVITY)
+    print(
+        f"\n[M,C,G vs Lagrangian, {spec.name}] "
+        + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
+    )
     assert max(worst.values()) < 1e-10
+
+
+def test_the_two_legs_differ(spec):
+    """The parametrised checks compare two different legs: their closed-form inertias differ by
+    far more than any tolerance used here (a leg silently loaded as the default would fail)."""
+    q = np.array(spec.pose)  # any configuration
+    other = LEGS["tall_leg" if spec.name == "stance_leg" else "stance_leg"]
+    rel = (
+        np.abs(mass_matrix(spec, q) - mass_matrix(other, q)).max()
+        / np.abs(mass_matrix(spec, q)).max()
+    )
+    assert rel > 0.1
 
 
 def test_joint_space_mdot_minus_2c_is_skew(leg):
@@ -199,7 +269,7 @@ def test_joint_space_mdot_minus_2c_is_skew(leg):
 
 # ============================================================================ kinematics
 def test_back_pose_equals_yourdfpy_forward_kinematics(leg):
-    robot = yourdfpy.URDF.load(str(default_urdf_path()), load_meshes=False)
+    robot = yourdfpy.URDF.load(str(leg.urdf_path), load_meshes=False)
     rng = np.random.default_rng(4)
     worst_pos, worst_ang = 0.0, 0.0
     for _ in range(50):
@@ -208,7 +278,7 @@ def test_back_pose_equals_yourdfpy_forward_kinematics(leg):
         T = robot.get_transform(frame_to="back_contact")
         x_e = leg.back_pose(q)
         worst_pos = max(worst_pos, np.abs(x_e[:2] - T[:2, 3]).max())
-        # x_ez = th3 - pi (DESIGN section 1), th3 the angle of the back link's x axis, mod 2 pi
+        # x_ez = th3 - pi (docs/design.md §1), th3 the angle of the back link's x axis, mod 2 pi
         diff = x_e[2] - (math.atan2(T[1, 0], T[0, 0]) - math.pi)
         worst_ang = max(worst_ang, abs(math.remainder(diff, 2.0 * math.pi)))
         assert x_e[2] == pytest.approx(q.sum() - math.pi, abs=1e-14)  # continuous, not wrapped
@@ -217,16 +287,15 @@ def test_back_pose_equals_yourdfpy_forward_kinematics(leg):
     assert worst_ang < 1e-12
 
 
-def test_inverse_kinematics_inverts_forward_kinematics(leg):
+def test_inverse_kinematics_inverts_forward_kinematics(spec, leg):
     rng = np.random.default_rng(5)
     worst, n = 0.0, 0
+    l1, l2, _ = spec.lengths
     while n < 200:
         q = np.array([rng.uniform(0.2, 2.9), rng.uniform(0.1, 2.5), rng.uniform(-2.6, 1.2)])
         # the IK measures the ankle-to-hip direction with atan2, i.e. in (-pi, pi]: for the hip
         # above the ankle (a standing leg) that is the continuous angle q1 + angle(knee triangle)
-        hip_dir = q[0] + math.atan2(
-            LENGTHS[1] * math.sin(q[1]), LENGTHS[0] + LENGTHS[1] * math.cos(q[1])
-        )
+        hip_dir = q[0] + math.atan2(l2 * math.sin(q[1]), l1 + l2 * math.cos(q[1]))
         if not 0.0 < hip_dir < math.pi:
             continue
         n += 1
@@ -237,7 +306,7 @@ def test_inverse_kinematics_inverts_forward_kinematics(leg):
 
 def test_inverse_kinematics_below_the_ankle_returns_the_same_pose(leg):
     """With the hip direction past pi, atan2 wraps: IK gives q1 - 2 pi, q3 + 2 pi, the same pose."""
-    q = np.array([2.8, 2.0, -0.5])  # hip direction 2.8 + 1.0 > pi
+    q = np.array([2.8, 2.0, -0.5])  # hip direction 2.8 + 1.0 > pi for both legs
     q_ik = leg.inverse_kinematics(leg.back_pose(q))
     np.testing.assert_allclose(q_ik, q + [-2.0 * math.pi, 0.0, 2.0 * math.pi], atol=1e-12)
     np.testing.assert_allclose(leg.back_pose(q_ik), leg.back_pose(q), atol=1e-12)
@@ -249,9 +318,12 @@ def _numbers_after(prefix: str, message: str) -> np.ndarray:
     return np.array([float(v) for v in m.group(1).split()])
 
 
-def test_unreachable_pose_raises_with_pose_and_reach(leg):
-    x_e = np.array([0.05, 1.5, -math.pi / 2])  # hip at 1.2 m from the ankle, reach 0.86 m
-    with pytest.raises(KinematicsError, match=r"unreachable.*reach is \[0\.0+, 0\.860*\] m") as ei:
+def test_unreachable_pose_raises_with_pose_and_reach(spec, leg):
+    # hip at 1.5 - l3 m above the ankle (1.2 m default, 1.15 m tall), beyond l1 + l2
+    x_e = np.array([0.05, 1.5, -math.pi / 2])
+    l1, l2, _ = spec.lengths
+    reach = rf"reach is \[{abs(l1 - l2):.6f}, {l1 + l2:.6f}\] m"
+    with pytest.raises(KinematicsError, match=r"unreachable.*" + reach) as ei:
         leg.inverse_kinematics(x_e)
     np.testing.assert_allclose(_numbers_after("x_e =", str(ei.value)), x_e, atol=1e-6)
 
@@ -263,7 +335,7 @@ def test_straight_knee_raises_with_pose(leg):
     np.testing.assert_allclose(_numbers_after("x_e =", str(ei.value)), x_e, atol=1e-6)
 
 
-def test_jacobian_against_finite_differences_and_closed_form(leg):
+def test_jacobian_against_finite_differences_and_closed_form(spec, leg):
     rng = np.random.default_rng(6)
     worst_fd, worst_cf = 0.0, 0.0
     for _ in range(30):
@@ -273,18 +345,18 @@ def test_jacobian_against_finite_differences_and_closed_form(leg):
             [ddt(lambda t, e=e, q=q: leg.back_pose(q + t * e), 1e-3) for e in np.eye(3)]
         )
         worst_fd = max(worst_fd, np.abs(J - J_fd).max())
-        worst_cf = max(worst_cf, np.abs(J - planar_jacobian(q)).max())
+        worst_cf = max(worst_cf, np.abs(J - planar_jacobian(spec, q)).max())
         np.testing.assert_array_equal(J[2], [1.0, 1.0, 1.0])
         assert np.linalg.det(J) == pytest.approx(
-            LENGTHS[0] * LENGTHS[1] * math.sin(q[1]), abs=1e-14
+            spec.lengths[0] * spec.lengths[1] * math.sin(q[1]), abs=1e-14
         )
     print(f"\n[J] vs finite differences {worst_fd:.1e}, vs closed form {worst_cf:.1e}")
     assert worst_fd < 1e-10
     assert worst_cf < 1e-14
 
 
-def test_jacobian_dot_against_finite_differences(leg):
-    """dJ/dt = d/dt J(q + t dq) at t = 0."""
+def test_jacobian_dot_against_finite_differences(spec, leg):
+    """dJ/dt = d/dt J(q + t dq) at t = 0; the checked pair of jacobians() is the same."""
     rng = np.random.default_rng(7)
     worst_fd, worst_cf = 0.0, 0.0
     for _ in range(30):
@@ -292,16 +364,78 @@ def test_jacobian_dot_against_finite_differences(leg):
         dJ = leg.jacobian_dot(q, dq)
         dJ_fd = ddt(lambda t, q=q, dq=dq: leg.jacobian(q + t * dq), 1e-3)
         worst_fd = max(worst_fd, np.abs(dJ - dJ_fd).max())
-        worst_cf = max(worst_cf, np.abs(dJ - planar_jacobian_dot(q, dq)).max())
+        worst_cf = max(worst_cf, np.abs(dJ - planar_jacobian_dot(spec, q, dq)).max())
+        J2, dJ2 = leg.jacobians(q, dq)
+        np.testing.assert_array_equal(J2, leg.jacobian(q))
+        np.testing.assert_array_equal(dJ2, dJ)
     print(f"\n[dJ/dt] vs finite differences {worst_fd:.1e}, vs closed form {worst_cf:.1e}")
     assert worst_fd < 1e-9
     assert worst_cf < 1e-13
 
 
+# ============================================================================ singular poses
+SINGULAR_Q = [
+    pytest.param(np.array([1.2, 0.0, -0.4]), id="straight knee q2=0"),
+    pytest.param(np.array([1.2, 5e-7, -0.4]), id="q2=5e-7"),
+    pytest.param(np.array([1.2, -5e-7, -0.4]), id="q2=-5e-7"),
+    pytest.param(np.array([0.3, math.pi, 2.0]), id="fully folded q2=pi"),
+]
+STRAIGHT = r"straight .*knee.*singular"
+
+
+@pytest.mark.parametrize("q", SINGULAR_Q)
+def test_constrained_form_at_a_singular_pose_raises_the_kinematics_error(leg, q):
+    """det J = l1 l2 sin q2 = 0: Eq. (3)/(7) need J^-1, so every form that inverts J raises the
+    KinematicsError of the inverse kinematics (same class, same wording) naming q, instead of
+    numpy's LinAlgError or a huge finite answer."""
+    dq = np.array([0.1, -0.2, 0.3])
+    calls = {
+        "constrained_acceleration": lambda: leg.constrained_acceleration(
+            q, dq, np.array([10.0, -5.0]), np.zeros(2), 0.0
+        ),
+        "constrained_dynamics": lambda: leg.constrained_dynamics(q, dq),
+        "cartesian_dynamics": lambda: leg.cartesian_dynamics(q, dq),
+        "jacobians": lambda: leg.jacobians(q, dq),
+    }
+    for name, call in calls.items():
+        with pytest.raises(KinematicsError, match=STRAIGHT) as ei:
+            call()
+        assert not isinstance(ei.value, np.linalg.LinAlgError), name
+        np.testing.assert_allclose(_numbers_after("q =", str(ei.value)), q, atol=1e-6)
+    # the pose itself is fine: the forward kinematics and J (singular) are still defined
+    J = leg.jacobian(q)
+    assert abs(np.linalg.det(J)) < 1e-6
+    leg.back_pose(q)
+
+
+def test_singular_bound_is_the_inverse_kinematics_bound(leg):
+    """Just outside the bound both the IK and Eq. (7) work; the bound is the same number."""
+    assert SINGULAR_SIN_Q2 == 1e-6
+    q = np.array([1.2, 2e-6, -0.4])
+    ddx, _ = leg.constrained_acceleration(q, np.zeros(3), np.zeros(2), np.zeros(2), 0.0)
+    assert np.all(np.isfinite(ddx))
+    np.testing.assert_allclose(leg.inverse_kinematics(leg.back_pose(q)), q, atol=1e-6)
+
+
+@pytest.mark.parametrize("adaptive", [True, False], ids=["C2", "C3"])
+def test_motion_controller_at_a_singular_pose_raises_the_kinematics_error(leg, adaptive):
+    """The ARC middle level (C2/C3) maps forces through J^-T: at a straight knee it raises the
+    same KinematicsError, not LinAlgError."""
+    from arc.gains import default_gains
+    from arc.middle_level import ARCMotionController
+    from exodyn.interface import load_interface_params
+
+    gains = default_gains(StanceLeg(), load_interface_params("paper")).arc
+    ctrl = ARCMotionController(leg, gains, 1e-3, adaptive=adaptive)
+    q = np.array([1.2, 0.0, -0.4])
+    with pytest.raises(KinematicsError, match=STRAIGHT):
+        ctrl.step(q, np.zeros(3), leg.back_pose(q)[:2], np.zeros(2), np.zeros(2))
+
+
 # ============================================================================ Property 1
-def test_property1_m_ea_symmetric_positive_definite(leg):
+def test_property1_m_ea_symmetric_positive_definite(spec, leg):
     """M_ea (and M_x) symmetric positive definite; M_x^-1 = J M^-1 J^T (operational-space inertia)
-    from the closed-form M; DESIGN's eigenvalues at the Set 1 pose and sup over Set 3."""
+    from the closed-form M."""
     rng = np.random.default_rng(8)
     worst_sym, worst_inv, min_eig = 0.0, 0.0, math.inf
     for _ in range(100):
@@ -309,18 +443,23 @@ def test_property1_m_ea_symmetric_positive_definite(leg):
         cd = leg.constrained_dynamics(q, dq)
         M_x, M_ea = cd.cart.M_x, cd.M_ea
         worst_sym = max(worst_sym, np.abs(M_ea - M_ea.T).max() / np.abs(M_ea).max())
-        J = planar_jacobian(q)
-        Lambda_inv = J @ np.linalg.solve(mass_matrix(q), J.T)
+        J = planar_jacobian(spec, q)
+        Lambda_inv = J @ np.linalg.solve(mass_matrix(spec, q), J.T)
         worst_inv = max(worst_inv, np.abs(M_x @ Lambda_inv - np.eye(3)).max())
         np.linalg.cholesky(M_ea)  # raises unless positive definite
         min_eig = min(min_eig, np.linalg.eigvalsh(M_ea).min())
     print(
-        f"\n[Property 1] asym {worst_sym:.1e}, M_x J M^-1 J^T - I {worst_inv:.1e}, min eig {min_eig:.3f} kg"
+        f"\n[Property 1, {spec.name}] asym {worst_sym:.1e}, M_x J M^-1 J^T - I {worst_inv:.1e}, "
+        f"min eig {min_eig:.3f} kg"
     )
     assert worst_sym < 1e-12
     assert worst_inv < 1e-10
     assert min_eig > 0.0
 
+
+def test_default_leg_design_numbers(default_leg):
+    """docs/design.md §2: the Set 1 pose, eig(M_ea) there and sup lambda_max over Set 3."""
+    leg = default_leg
     q1 = leg.inverse_kinematics(np.array([-0.0499, 1.0869, -1.759]))
     np.testing.assert_allclose(q1, [1.3258, 0.7562, -0.6993], atol=1e-4)
     eig = np.linalg.eigvalsh(leg.constrained_dynamics(q1, np.zeros(3)).M_ea)
@@ -331,9 +470,10 @@ def test_property1_m_ea_symmetric_positive_definite(leg):
         x_e = np.array([-0.0499 + 0.01 * s, 1.0869 + 0.01 * s, -1.559 + 0.2 * s])
         q = leg.inverse_kinematics(x_e)
         lam.append(np.linalg.eigvalsh(leg.constrained_dynamics(q, np.zeros(3)).M_ea).max())
-    # DESIGN quotes sup lambda_max ~ 35.2 kg over Set 3 (used by the gain rules as an upper
-    # bound). Along the Set 3 path (x_h and x_ez in phase) the sup is 34.94 kg at t = 2 s; 35.24
-    # needs x_h at +0.01 m while x_ez = -1.759. So 35.2 is a valid, slightly conservative bound.
+    # docs/design.md quotes sup lambda_max ~ 35.2 kg over Set 3 (used by the gain rules as an
+    # upper bound). Along the Set 3 path (x_h and x_ez in phase) the sup is 34.94 kg at t = 2 s;
+    # 35.24 needs x_h at +0.01 m while x_ez = -1.759. So 35.2 is a valid, slightly conservative
+    # bound.
     print(f"[Set 3] sup lambda_max(M_ea) = {max(lam):.4f} kg")
     assert 34.0 < max(lam) <= 35.2
 
@@ -390,15 +530,15 @@ def test_property2_cartesian_and_constrained_skew_symmetry(leg):
 
 # ============================================================================ Eq. (7) vs ABA
 @pytest.fixture(scope="module")
-def aba_model():
-    """A Pinocchio model built afresh from the URDF, gravity -y, damping zero (done by hand)."""
-    model = pin.buildModelFromUrdf(str(default_urdf_path()))
+def aba_model(leg):
+    """A Pinocchio model built afresh from the leg's URDF, gravity -y, damping zero (by hand)."""
+    model = pin.buildModelFromUrdf(str(leg.urdf_path))
     model.gravity.linear[:] = [0.0, -GRAVITY, 0.0]
     model.damping[:] = 0.0
     return model, model.createData()
 
 
-def _aba_discrepancy(leg, aba_model, seed: int = 10, n: int = 40) -> tuple[float, float]:
+def _aba_discrepancy(spec, leg, aba_model, seed: int = 10, n: int = 40) -> tuple[float, float]:
     """Worst relative |ddx_ea(Eq. 7) - ddx_ea(ABA)| and worst |ddx_ez(ABA) - prescribed|.
 
     tau_total = [0, tau_knee, tau_hip] + J^T [F_x, F_y, tau_ez] - B dq, ddq = ABA(q, dq, tau_total),
@@ -413,33 +553,34 @@ def _aba_discrepancy(leg, aba_model, seed: int = 10, n: int = 40) -> tuple[float
         force_xy = rng.uniform(-50.0, 50.0, 2)
         ddx_ez = rng.uniform(-3.0, 3.0)
         ddx_ea, tau_ez = leg.constrained_acceleration(q, dq, tau_act, force_xy, ddx_ez)
-        J = planar_jacobian(q)
+        J = planar_jacobian(spec, q)
         tau = np.r_[0.0, tau_act] + J.T @ np.r_[force_xy, tau_ez] - DAMPING @ dq
         ddq = pin.aba(model, data, q, dq, tau)
-        ddx_e = J @ ddq + planar_jacobian_dot(q, dq) @ dq
+        ddx_e = J @ ddq + planar_jacobian_dot(spec, q, dq) @ dq
         worst_a = max(worst_a, np.abs(ddx_e[:2] - ddx_ea).max() / max(np.abs(ddx_e[:2]).max(), 1.0))
         worst_z = max(worst_z, abs(ddx_e[2] - ddx_ez))
     return worst_a, worst_z
 
 
-def test_constrained_form_equals_three_dof_forward_dynamics(leg, aba_model):
-    worst_a, worst_z = _aba_discrepancy(leg, aba_model)
-    print(f"\n[Eq. 7 vs ABA] ddx_ea rel {worst_a:.1e}, ddx_ez {worst_z:.1e} rad/s^2")
+def test_constrained_form_equals_three_dof_forward_dynamics(spec, leg, aba_model):
+    worst_a, worst_z = _aba_discrepancy(spec, leg, aba_model)
+    print(f"\n[Eq. 7 vs ABA, {spec.name}] ddx_ea rel {worst_a:.1e}, ddx_ez {worst_z:.1e} rad/s^2")
     assert worst_a < 1e-9
     assert worst_z < 1e-9
 
 
-def test_static_wearer_torque_is_the_weight_moment_about_the_ankle(leg):
+def test_static_wearer_torque_is_the_weight_moment_about_the_ankle(spec, leg):
     """At rest with the cylinders holding (B_ea tau = G_ea), the passive ankle's balance makes
     tau_ez = G_1 = g sum m_b x_b, the moment of the weights about the ankle (J's row 3 is [1,1,1]);
-    DESIGN: about -14.7 N m at the Set 1 pose."""
-    q = leg.inverse_kinematics(np.array([-0.0499, 1.0869, -1.759]))
+    at each leg's reference pose (docs/design.md §2: about -14.7 N m at Set 1 for the default)."""
+    q = leg.inverse_kinematics(np.array(spec.pose))
     cd = leg.constrained_dynamics(q, np.zeros(3))
     tau_act = np.linalg.solve(cd.B_ea, cd.G_ea)
     ddx_ea, tau_ez = leg.constrained_acceleration(q, np.zeros(3), tau_act, np.zeros(2), 0.0)
     np.testing.assert_allclose(ddx_ea, 0.0, atol=1e-12)
-    assert tau_ez == pytest.approx(gravity_vector(q)[0], rel=1e-12)
-    assert tau_ez == pytest.approx(-14.7, abs=0.05)
+    assert tau_ez == pytest.approx(gravity_vector(spec, q)[0], rel=1e-12)
+    if spec is DEFAULT:
+        assert tau_ez == pytest.approx(-14.7, abs=0.05)
 
 
 def _drop_dJ(monkeypatch):
@@ -477,22 +618,23 @@ def _drop_damping(monkeypatch, leg):
         "B_x",
     ],
 )
-def test_aba_comparison_catches_a_broken_term(leg, aba_model, monkeypatch, term):
+def test_aba_comparison_catches_a_broken_term(spec, leg, aba_model, monkeypatch, term):
     """The oracle test has teeth: drop one term of Eq. (3)/(7) and the ABA comparison fails."""
-    broken_leg = StanceLeg()
+    broken_leg = StanceLeg(leg.urdf_path)
     if term.startswith("M J^-1"):
         _drop_dJ(monkeypatch)
     elif term.startswith("joint-space"):
         _drop_coriolis(monkeypatch)
     else:
         _drop_damping(monkeypatch, broken_leg)
-    worst_a, _ = _aba_discrepancy(broken_leg, aba_model)
-    print(f"\n[broken: {term}] ddx_ea rel discrepancy {worst_a:.2e}")
+    worst_a, _ = _aba_discrepancy(spec, broken_leg, aba_model)
+    print(f"\n[broken: {term}, {spec.name}] ddx_ea rel discrepancy {worst_a:.2e}")
     assert worst_a > 1e-2
 
 
 # ============================================================================ input checks
-def test_wrong_shapes_and_non_finite_inputs_are_rejected(leg):
+def test_wrong_shapes_and_non_finite_inputs_are_rejected(default_leg):
+    leg = default_leg
     q, dq = np.array([1.3, 0.8, -0.7]), np.zeros(3)
     with pytest.raises(ShapeError, match=r"q must have shape \(3,\), got shape \(2,\)"):
         leg.back_pose(np.zeros(2))
@@ -579,3 +721,122 @@ def test_missing_urdf_file(tmp_path):
     path = tmp_path / "nowhere.urdf"
     with pytest.raises(ModelError, match=r"URDF file not found: " + re.escape(str(path))):
         StanceLeg(path)
+
+
+# ============================================================================ physical URDF numbers
+THIGH_INERTIA = (
+    '<inertia ixx="0.0007" ixy="0" ixz="0" iyy="0.0539291666667" iyz="0" izz="0.0539291666667"/>'
+)
+
+
+@pytest.mark.parametrize(
+    ("name", "old", "new", "problem"),
+    [
+        (
+            "nan_mass",
+            '<mass value="3.5"/>',
+            '<mass value="nan"/>',
+            r"link 'thigh' has mass nan kg; a mass must be finite, allowed range \[0, inf\) kg",
+        ),
+        (
+            "inf_mass",
+            '<mass value="8.0"/>',
+            '<mass value="inf"/>',
+            r"link 'back' has mass inf kg; a mass must be finite",
+        ),
+        (
+            "text_mass",
+            '<mass value="3.5"/>',
+            '<mass value="heavy"/>',
+            r"link 'thigh' mass value = 'heavy' is not a number",
+        ),
+        (
+            "nan_inertia",
+            THIGH_INERTIA,
+            THIGH_INERTIA.replace('izz="0.0539291666667"', 'izz="NaN"'),
+            r"link 'thigh' has inertia izz = nan kg m\^2; an inertia must be finite",
+        ),
+        (
+            "negative_inertia",
+            THIGH_INERTIA,
+            THIGH_INERTIA.replace('izz="0.0539291666667"', 'izz="-0.05"'),
+            r"link 'thigh' has a negative inertia izz = -0\.05 kg m\^2",
+        ),
+        (
+            # positive diagonal, eigenvalues 0.0539 +- 0.1: indefinite
+            "indefinite_inertia",
+            THIGH_INERTIA,
+            THIGH_INERTIA.replace('iyz="0"', 'iyz="0.1"'),
+            r"link 'thigh' has an inertia that is not positive semi-definite: principal moments "
+            r"\[-0\.046\d* +0\.0007 +0\.1539\d*\] kg m\^2",
+        ),
+        (
+            # positive definite, but Izz > Ixx + Iyy: no mass distribution has it
+            "triangle_inertia",
+            THIGH_INERTIA,
+            THIGH_INERTIA.replace('iyy="0.0539291666667"', 'iyy="0.01"'),
+            r"link 'thigh' has an inertia that breaks the triangle inequality I3 <= I1 \+ I2",
+        ),
+        (
+            "nan_length",
+            '<origin xyz="0.43 0 0" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>\n    <limit lower="-2.6"',
+            '<origin xyz="nan 0 0" rpy="0 0 0"/>\n    <axis xyz="0 0 1"/>\n    <limit lower="-2.6"',
+            r"joint 'hip' origin xyz = 'nan 0 0' m is not finite",
+        ),
+        (
+            "inf_com",
+            '<origin xyz="0.15 0 0" rpy="0 0 0"/>\n      <mass value="8.0"/>',
+            '<origin xyz="inf 0 0" rpy="0 0 0"/>\n      <mass value="8.0"/>',
+            r"link 'back' inertial origin xyz = 'inf 0 0' m is not finite",
+        ),
+    ],
+)
+def test_physically_wrong_urdf_raises_model_error_naming_link_and_value(
+    tmp_path, name, old, new, problem
+):
+    path = _variant(tmp_path, name, old, new)
+    with pytest.raises(ModelError, match=re.escape(str(path)) + ": " + problem):
+        load_leg(path)
+
+
+def test_pinocchio_alone_would_turn_a_nan_mass_into_zero(tmp_path):
+    """Why the XML is read by exodyn itself: urdfdom (behind pin.buildModelFromUrdf) reports the
+    NaN on stderr and builds the model with a massless thigh."""
+    path = _variant(tmp_path, "nan_mass", '<mass value="3.5"/>', '<mass value="nan"/>')
+    model = pin.buildModelFromUrdf(str(path))
+    assert model.inertias[model.getJointId("knee")].mass == 0.0  # the thigh's body
+    with pytest.raises(ModelError, match=r"link 'thigh' has mass nan kg"):
+        StanceLeg(path)
+
+
+def test_point_mass_and_rod_inertias_are_physical():
+    """The boundary cases the packaged legs use pass the rigid-body check: a point mass (zero
+    inertia) and a thin rod (I1 ~ 0, I2 = I3: the triangle inequality with equality)."""
+    from exodyn.checks import inertia_problem
+
+    assert inertia_problem(np.zeros((3, 3))) is None
+    assert inertia_problem(np.diag([0.0, 0.0625, 0.0625])) is None
+    assert "triangle" in inertia_problem(np.diag([0.0, 0.0625, 0.07]))
+    assert "not symmetric" in inertia_problem(np.array([[1.0, 0.1, 0], [0, 1.0, 0], [0, 0, 1.0]]))
+
+
+# ============================================================================ a leg of one's own
+def test_a_users_urdf_loads_through_the_public_entry_point(tmp_path):
+    """load_leg(urdf=PATH, params=...) takes any file: a copy of the tall leg elsewhere gives the
+    same model as the packaged name, with the given parameters."""
+    from exodyn.leg import LEG_NAMES, LegParams, leg_urdf_path
+
+    assert LEG_NAMES == ("stance_leg", "tall_leg")
+    own = tmp_path / "my_leg.urdf"
+    own.write_text(leg_urdf_path("tall_leg").read_text())
+    params = LegParams(damping=(0.2, 0.4, 0.6))
+    mine = load_leg(urdf=own, params=params)
+    packaged = load_leg("tall_leg")
+    assert mine.urdf_path == own
+    assert mine.params == params
+    assert mine.link_lengths == packaged.link_lengths == LEGS["tall_leg"].lengths
+    q, dq = np.array([1.3, 0.8, -0.7]), np.array([0.1, 0.2, -0.3])
+    np.testing.assert_array_equal(mine.joint_dynamics(q, dq)[0], packaged.joint_dynamics(q, dq)[0])
+    np.testing.assert_array_equal(mine.damping, [0.2, 0.4, 0.6])
+    with pytest.raises(ModelError, match=r"unknown leg 'short_leg': not a packaged leg"):
+        leg_urdf_path("short_leg")
