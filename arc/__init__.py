@@ -14,7 +14,14 @@ from .controller_set import (
     ControllerSet,
     parse_controller_name,
 )
-from .gains import PAPER_WORKSPACE, ControllerGains, Workspace, default_gains, leg_bounds
+from .gains import (
+    PAPER_WORKSPACE,
+    ControllerGains,
+    Workspace,
+    default_gains,
+    gain_workspace,
+    leg_bounds,
+)
 from .high_level import ForceIntentController, HighLevelGains
 from .low_level import THETA_U_NAMES, ForceTrackingController, ForceTrackingGains
 from .middle_level import (
@@ -54,6 +61,7 @@ __all__ = [
     "Workspace",
     "default_gains",
     "format_table",
+    "gain_workspace",
     "leg_bounds",
     "parse_controller_name",
     "proj",

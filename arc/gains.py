@@ -1,14 +1,22 @@
 """Default gains of every controller, derived by the rule of Eq. (34) from this leg's bounds.
 
-The rule needs sup lambda_max(M_ea) over the workspace of the scenarios (Eq. 34 middle row) and
+The rule needs sup lambda_max(M_ea) over the workspace of the scenario (Eq. 34 middle row) and
 sup lambda_max(K_f) = 1/min(K) of the interface (Eq. 34 last row); :func:`leg_bounds` computes
-the first on the leg model. The other inputs (bandwidths, damping ratios, beta_e/beta_emin and
-the regressor bounds) are design inputs stored in ``arc/params/gains.toml``.
+the first on the leg model over a box of back poses. The other inputs (bandwidths, damping
+ratios, beta_e/beta_emin and the regressor bounds) are design inputs stored in
+``arc/params/gains.toml``.
+
+Which box (docs/gain_tuning.md, "Which workspace"): :func:`gain_workspace` samples the back
+poses a scenario's human trajectory and posture reach over its duration; if they lie inside
+:data:`PAPER_WORKSPACE` (the union of the paper's Sets 1-4) the box is that one, so that every
+scenario inside it shares the packaged gains; otherwise the box of the scenario's own poses,
+widened by :data:`WORKSPACE_MARGIN`.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +45,9 @@ __all__ = [
     "C1Inputs",
     "L1Inputs",
     "workspace_from_scenario",
+    "gain_workspace",
+    "WORKSPACE_MARGIN",
+    "WORKSPACE_SAMPLES",
     "rule_inputs_for_leg",
     "tune_gains_for_leg",
 ]
@@ -52,21 +63,53 @@ class Workspace:
     y: tuple[float, float]
     posture: tuple[float, float]
 
+    def contains(self, other: Workspace, tol: float = 1e-9) -> bool:
+        """True if ``other`` lies inside this box (each bound within ``tol``, m or rad)."""
+        return all(
+            lo - tol <= o_lo and o_hi <= hi + tol
+            for (lo, hi), (o_lo, o_hi) in (
+                (self.x, other.x),
+                (self.y, other.y),
+                (self.posture, other.posture),
+            )
+        )
+
+    def widened(self, margin: float, posture_margin: float = 0.0) -> Workspace:
+        """The box grown by ``margin`` (m) in x and y and ``posture_margin`` (rad) on each side."""
+        return Workspace(
+            x=(self.x[0] - margin, self.x[1] + margin),
+            y=(self.y[0] - margin, self.y[1] + margin),
+            posture=(self.posture[0] - posture_margin, self.posture[1] + posture_margin),
+        )
+
 
 # Union of the paper's Sets 1-4: x_h = (-0.0499, 1.0869) +- 0.01 m, x_ez in [-1.759, -1.359].
 PAPER_WORKSPACE = Workspace(x=(-0.0599, -0.0399), y=(1.0769, 1.0969), posture=(-1.759, -1.359))
+
+#: Position margin (m) added on each side of a scenario's own box of x_h(t) (docs/gain_tuning.md):
+#: the back contact x_e follows x_h only through the interaction-force loop, so it leaves the
+#: target's box by the tracking error. Measured (native backend, 10 s, both interfaces): worst
+#: |x_e - x_h| = 0.24 mm with FARC-C2-L1, 0.78 mm with FSMC-C3-L1, 9.1 mm with FARC-C1-L1 on
+#: Sets 1-4, and 0.24 mm with FARC-C2-L1 on tall_set1. 10 mm covers all of them; on the tall
+#: leg it raises sup lambda_max(M_ea) by 3 % over the bare box. The posture x_ez is prescribed
+#: (not a state), so it needs no margin.
+WORKSPACE_MARGIN = 0.01
+#: Samples of x_h(t) and x_ezd(t) over the scenario's duration (at least one per control period
+#: up to this many; a sinusoid's extreme is then missed by < 1e-7 m for the packaged ones).
+WORKSPACE_SAMPLES = 20001
 
 
 def leg_bounds(
     leg: StanceLeg, workspace: Workspace = PAPER_WORKSPACE, n: int = 7
 ) -> dict[str, float]:
-    """sup/inf of lambda(M_ea) over a grid of n³ poses of the workspace (kg)."""
+    """sup/inf of lambda(M_ea) over a grid of n points per axis of the workspace box (kg); an
+    axis whose bounds are equal (e.g. a constant posture) is sampled once."""
+
+    def axis(bounds: tuple[float, float]) -> np.ndarray:
+        return np.linspace(bounds[0], bounds[1], n if bounds[1] > bounds[0] else 1)
+
     lam_max, lam_min = 0.0, np.inf
-    for x, y, z in itertools.product(
-        np.linspace(*workspace.x, n),
-        np.linspace(*workspace.y, n),
-        np.linspace(*workspace.posture, n),
-    ):
+    for x, y, z in itertools.product(axis(workspace.x), axis(workspace.y), axis(workspace.posture)):
         try:
             q = leg.inverse_kinematics(np.array([x, y, z]))
         except KinematicsError as exc:
@@ -200,8 +243,10 @@ def default_gains(
     workspace: Workspace = PAPER_WORKSPACE,
     design_path: str | Path | None = None,
 ) -> ControllerGains:
-    """Gains by the rule of Eq. (34) with this leg's sup lambda_max(M_ea) and the interface's
-    sup lambda_max(K_f) = 1 / min(K); C1's by Ziegler-Nichols (stored), FARC-for-C1 the paper's."""
+    """Gains by the rule of Eq. (34) with this leg's sup lambda_max(M_ea) over ``workspace`` and
+    the interface's sup lambda_max(K_f) = 1 / min(K); C1's by Ziegler-Nichols (stored),
+    FARC-for-C1 the paper's. For a scenario pass ``workspace=gain_workspace(scenario)`` (what
+    :func:`sim.build_setup` does); the default is the paper's box."""
     from .tuning import tune_gains
 
     d = load_design_inputs(design_path)
@@ -238,16 +283,40 @@ def workspace_from_scenario(scenario: object, samples: int = 801, margin: float 
     """The box of back poses a scenario visits: x_h(t) and x_ezd(t) sampled over its duration.
 
     ``scenario`` is a :class:`sim.scenario.Scenario` (anything with ``human``, ``posture`` and
-    ``duration``); ``margin`` (m) widens the position box on each side.
+    ``duration``); ``samples`` instants from 0 to the duration; ``margin`` (m) widens the
+    position box on each side.
     """
     t = np.linspace(0.0, float(scenario.duration), samples)  # type: ignore[attr-defined]
     xh = np.array([scenario.human.evaluate(tk)[0] for tk in t])  # type: ignore[attr-defined]
     xz = np.array([scenario.posture.evaluate(tk)[0][0] for tk in t])  # type: ignore[attr-defined]
-    return Workspace(
-        x=(float(xh[:, 0].min()) - margin, float(xh[:, 0].max()) + margin),
-        y=(float(xh[:, 1].min()) - margin, float(xh[:, 1].max()) + margin),
+    box = Workspace(
+        x=(float(xh[:, 0].min()), float(xh[:, 0].max())),
+        y=(float(xh[:, 1].min()), float(xh[:, 1].max())),
         posture=(float(xz.min()), float(xz.max())),
     )
+    return box.widened(margin) if margin else box
+
+
+def gain_workspace(
+    scenario: object,
+    margin: float = WORKSPACE_MARGIN,
+    reference: Workspace = PAPER_WORKSPACE,
+) -> Workspace:
+    """The box over which the gain rule takes sup lambda_max(M_ea) for ``scenario``.
+
+    The scenario's own poses, x_h(t) and x_ezd(t) sampled densely over its duration (one sample
+    per control period ``scenario.dt``, at most :data:`WORKSPACE_SAMPLES`): if that box lies
+    inside ``reference`` (the paper's Sets 1-4) the result is ``reference`` itself, so every
+    scenario within the paper's workspace gets the packaged gains; otherwise it is the
+    scenario's own box widened by ``margin`` (m) in x and y (docs/gain_tuning.md).
+    """
+    duration = float(scenario.duration)  # type: ignore[attr-defined]
+    dt = float(getattr(scenario, "dt", 1e-3))
+    samples = int(min(WORKSPACE_SAMPLES, max(2, math.ceil(duration / dt) + 1)))
+    own = workspace_from_scenario(scenario, samples=samples)
+    if reference.contains(own):
+        return reference
+    return own.widened(margin)
 
 
 def rule_inputs_for_leg(
@@ -280,7 +349,8 @@ def tune_gains_for_leg(
     workspace: Workspace = PAPER_WORKSPACE,
     design_path: str | Path | None = None,
 ):
-    """Eq. (34) with the bounds computed from the leg model over ``workspace``."""
+    """Eq. (34) with the bounds computed from the leg model over ``workspace`` (for a scenario:
+    ``gain_workspace(scenario)``)."""
     from .tuning import tune_gains
 
     return tune_gains(**rule_inputs_for_leg(leg, interface, workspace, design_path))

@@ -16,13 +16,14 @@ from __future__ import annotations
 import time as _time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 import exodyn
 from arc.base import Measurement
 from arc.controller_set import ControllerSet
-from arc.gains import ControllerGains, default_gains
+from arc.gains import ControllerGains, default_gains, gain_workspace
 from exodyn.config import as_plain_dict
 from exodyn.errors import KinematicsError, NonFiniteError, ParameterError, SimulationError
 from exodyn.hydraulics import HydraulicParams, load_hydraulic_params
@@ -132,14 +133,22 @@ def build_setup(
     scenario: Scenario | str = "set1",
     controller: str = "farc-c2-l1",
     interface: str | InterfaceParams = "paper",
-    leg: StanceLeg | None = None,
+    leg: StanceLeg | str | Path | None = None,
     hydraulics: HydraulicParams | None = None,
     gains: ControllerGains | None = None,
 ) -> Setup:
     """Build the plant and the nominal model for a scenario (scenario differences applied to the
-    plant only)."""
+    plant only).
+
+    ``leg``: a :class:`StanceLeg`, a URDF path or a packaged leg name (loaded with the packaged
+    leg.toml), or None for the scenario's ``leg`` (the default leg if it names none).
+    ``gains``: None for the rule of Eq. (34) over the scenario's own workspace
+    (:func:`arc.gains.gain_workspace`; the paper's box, hence the packaged gains, for a
+    scenario inside it)."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    nominal_leg = leg if leg is not None else load_leg()
+    if leg is None:
+        leg = sc.leg
+    nominal_leg = leg if isinstance(leg, StanceLeg) else load_leg(leg)
     nominal_h = hydraulics if hydraulics is not None else load_hydraulic_params()
     itf = load_interface_params(interface) if isinstance(interface, str) else interface
     plant_itf = itf.with_damping(sc.interface_damping)
@@ -158,7 +167,7 @@ def build_setup(
         (ch.time, plant_leg.with_params(added_payload_mass=ch.added_payload_mass))
         for ch in sc.payload_changes
     )
-    g = gains if gains is not None else default_gains(nominal_leg, itf)
+    g = gains if gains is not None else default_gains(nominal_leg, itf, gain_workspace(sc))
     from arc.controller_set import parse_controller_name
 
     parse_controller_name(controller)

@@ -6,6 +6,8 @@ A scenario is a TOML file (the paper's Sets 1-4 ship with the package as ``set1`
 
     name = "mine"
     duration = 10.0                    # s
+    leg = "tall_leg"                   # optional: a packaged leg (stance_leg, tall_leg) or a
+                                       # URDF file, relative to this file (default: stance_leg)
     [human]                            # x_h(t): sum of sinusoids ...
     offset = [-0.0499, 1.0869]         # m
     amplitude = [[0.01, 0.01]]         # one row per term, m
@@ -42,7 +44,8 @@ from pathlib import Path
 from typing import Any
 
 from exodyn.config import read_toml
-from exodyn.errors import ParameterError
+from exodyn.errors import ModelError, ParameterError
+from exodyn.leg import LEG_NAMES, leg_urdf_path
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 
 __all__ = [
@@ -60,6 +63,7 @@ _TOP_KEYS = {
     "name",
     "description",
     "duration",
+    "leg",
     "human",
     "posture",
     "interface",
@@ -108,6 +112,8 @@ class Scenario:
     substeps: int
     source: str
     definition: dict = field(default_factory=dict)
+    #: The URDF of the leg the scenario is written for (key ``leg``), None for the default leg.
+    leg: str | None = None
 
     def with_duration(self, duration: float) -> Scenario:
         if not (math.isfinite(duration) and duration > 0):
@@ -200,6 +206,29 @@ def _trajectory(tab: Any, dim: int, where: str, base: Path) -> Trajectory:
     return SinusoidTrajectory(offset=off, amplitude=amp_t, omega=om_t, phase=ph_t)
 
 
+def _leg(value: Any, where: str, base: Path) -> str | None:
+    """The URDF path of the scenario's leg: a packaged name or a file relative to the scenario."""
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise ParameterError(
+            f"{where}: expected a packaged leg name ({', '.join(LEG_NAMES)}) or a URDF path, "
+            f"got {value!r}"
+        )
+    if value in LEG_NAMES:
+        return str(leg_urdf_path(value))
+    path = Path(value)
+    if not path.is_absolute():
+        path = base / path
+    try:
+        return str(leg_urdf_path(path))
+    except ModelError:
+        raise ParameterError(
+            f"{where} = {value!r}: not a packaged leg ({', '.join(LEG_NAMES)}) nor an existing "
+            f"file (looked for {path})"
+        ) from None
+
+
 def load_scenario(name_or_file: str | Path) -> Scenario:
     """Load and validate a scenario; every error names the file and the key."""
     path = scenario_path(name_or_file)
@@ -215,6 +244,7 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
     duration = _number(
         data.get("duration", 10.0), f"{src}: key 'duration'", lo=0.0, hi=1e5, lo_open=True
     )
+    leg = _leg(data.get("leg"), f"{src}: key 'leg'", path.parent)
     human = _trajectory(data["human"], 2, f"{src}: [human]", path.parent)
     posture = _trajectory(data["posture"], 1, f"{src}: [posture]", path.parent)
     itf = data.get("interface", {})
@@ -296,4 +326,5 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
         substeps=sub,
         source=src,
         definition=data,
+        leg=leg,
     )

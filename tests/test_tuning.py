@@ -1,15 +1,27 @@
-"""Tests of the gain rule of Eq. (34) against the paper's own arithmetic (Sec. 4.1)."""
+"""Tests of the gain rule of Eq. (34) against the paper's own arithmetic (Sec. 4.1), and of its
+bounds over a scenario's own workspace (today's packaged gains kept bit for bit; a finer grid
+and the scenario's path as oracles for another leg)."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import re
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from arc.gains import (
+    PAPER_WORKSPACE,
+    WORKSPACE_MARGIN,
+    default_gains,
+    gain_workspace,
+    leg_bounds,
+    workspace_from_scenario,
+)
 from arc.tuning import (
     MIN_BANDWIDTH_RATIO,
     PAPER_INPUTS,
@@ -19,7 +31,12 @@ from arc.tuning import (
     tune_gains,
 )
 from exodyn.errors import ParameterError
+from exodyn.interface import load_interface_params
+from exodyn.leg import leg_urdf_path, load_leg
+from exodyn.trajectory import SinusoidTrajectory
 from sim.cli.tune import tune_command
+from sim.loop import build_setup, simulate
+from sim.scenario import load_scenario
 
 # Sec. 4.1, as printed in the paper (K3 rounded there to 4 significant digits).
 PAPER_GAINS = {
@@ -252,3 +269,161 @@ def test_cli_rejects_bad_defaults_and_bad_options(capsys):
         tune_command(["--kf-max", "-1"])
     assert excinfo.value.code == 2
     assert "argument --kf-max: must be > 0 and finite, got '-1'" in capsys.readouterr().err
+
+
+# ============================================================================ scenario workspace
+# The gain rule's bounds over a scenario's own workspace (arc.gains.gain_workspace,
+# docs/gain_tuning.md "Which workspace"), checked against numbers that do not come from it.
+REPO = Path(__file__).resolve().parents[1]
+TALL_SET1 = REPO / "sim" / "scenarios" / "tall_set1.toml"
+
+# Today's packaged gains: printed by arc.gains.default_gains(load_leg(), interface) at commit
+# b4778fe (before the rule took the scenario's workspace into account; the paper's box
+# PAPER_WORKSPACE for every scenario), repr() of the floats. The packaged Sets 1-4 must keep them
+# bit for bit: the paper's Tables 1-4 are computed with them.
+TODAY_RULE = {
+    "m_ea_max": 35.45453102222593,
+    "m_ea_min": 29.084437363476713,
+    "K1": 20.0,
+    "K2": 60.0,
+    "K3": 6015.924823851295,
+    "K4": 100.0,
+    "Gamma1": 100.0,
+    "Gamma2": 127636.31168001334,
+    "Gamma3": 250000.0,
+}
+TODAY_KF_MAX = {"paper": 1.0, "cuff": 0.0001}
+TODAY_K1_CUFF, TODAY_GAMMA1_CUFF = 0.002, 0.01
+
+
+@pytest.mark.parametrize("interface", ["paper", "cuff"])
+@pytest.mark.parametrize("set_name", ["set1", "set2", "set3", "set4"])
+def test_packaged_sets_keep_todays_gains_bit_for_bit(set_name, interface):
+    setup = build_setup(set_name, interface=interface)
+    rule = setup.gains.rule
+    want = dict(TODAY_RULE, kf_max=TODAY_KF_MAX[interface])
+    if interface == "cuff":
+        want.update(K1=TODAY_K1_CUFF, Gamma1=TODAY_GAMMA1_CUFF)
+    assert rule == want  # exact float equality, every entry
+    assert setup.gains.arc.K3 == (TODAY_RULE["K3"],) * 2
+    assert setup.gains.arc.Gamma2[-2:] == (TODAY_RULE["Gamma2"],) * 2
+    # a shortened run of a packaged set stays inside the paper's box, so keeps them too
+    short = build_setup(load_scenario(set_name).with_duration(0.7), interface=interface)
+    assert short.gains == setup.gains
+
+
+def test_scenario_inside_the_paper_box_gets_the_paper_box():
+    for name in ("set1", "set2", "set3", "set4"):
+        assert gain_workspace(load_scenario(name)) is PAPER_WORKSPACE
+    # the union of the four sets' own boxes is the paper's box (to sampling precision)
+    boxes = [workspace_from_scenario(load_scenario(n), samples=10001) for n in ("set1", "set3")]
+    lo = [min(b.x[0] for b in boxes), min(b.y[0] for b in boxes), min(b.posture[0] for b in boxes)]
+    hi = [max(b.x[1] for b in boxes), max(b.y[1] for b in boxes), max(b.posture[1] for b in boxes)]
+    P = PAPER_WORKSPACE
+    np.testing.assert_allclose(lo, [P.x[0], P.y[0], P.posture[0]], atol=1e-12)
+    np.testing.assert_allclose(hi, [P.x[1], P.y[1], P.posture[1]], atol=1e-12)
+
+
+def test_tall_scenario_gets_gains_from_its_own_workspace():
+    """tall_set1: x_h = (-0.0480, 1.2475) + 0.01 sin(pi t/2 - pi/2) m, x_ez = -1.759 rad (typed
+    from the TOML): the box is x_h's range widened by the margin, outside the paper's box; the
+    rule's sup lambda_max(M_ea) is that of this leg over this box, checked on a finer grid."""
+    sc = load_scenario(TALL_SET1)
+    assert sc.leg == str(leg_urdf_path("tall_leg"))
+    ws = gain_workspace(sc)
+    m = WORKSPACE_MARGIN
+    assert m == 0.01
+    np.testing.assert_allclose(ws.x, (-0.0480 - 0.01 - m, -0.0480 + 0.01 + m), atol=1e-9)
+    np.testing.assert_allclose(ws.y, (1.2475 - 0.01 - m, 1.2475 + 0.01 + m), atol=1e-9)
+    assert ws.posture == (-1.759, -1.759)
+    assert not PAPER_WORKSPACE.contains(ws)
+
+    setup = build_setup(sc)
+    assert setup.nominal_leg.urdf_path == leg_urdf_path("tall_leg")
+    assert setup.plant.leg.urdf_path == leg_urdf_path("tall_leg")
+    rule = setup.gains.rule
+    # oracle: lambda_max(M_ea) on a 21 x 21 grid of the box (the rule uses 7 x 7)
+    tall = load_leg("tall_leg")
+    lam = [
+        np.linalg.eigvalsh(
+            tall.constrained_dynamics(tall.inverse_kinematics([x, y, -1.759]), np.zeros(3)).M_ea
+        )[-1]
+        for x in np.linspace(*ws.x, 21)
+        for y in np.linspace(*ws.y, 21)
+    ]
+    print(f"\n[tall_set1] sup lambda_max(M_ea): rule {rule['m_ea_max']:.6f}, grid {max(lam):.6f}")
+    assert rule["m_ea_max"] == pytest.approx(max(lam), rel=1e-4)
+    # ... and it is an upper bound of lambda_max along the scenario's own path
+    path = [
+        np.linalg.eigvalsh(
+            tall.constrained_dynamics(
+                tall.inverse_kinematics([*sc.human.evaluate(t)[0], -1.759]), np.zeros(3)
+            ).M_ea
+        )[-1]
+        for t in np.linspace(0.0, 4.0, 81)
+    ]
+    assert max(path) <= rule["m_ea_max"]
+    # Eq. (34) on that bound: K3 = 2 xi_d2 w_d2 m_ea_max, Gamma2 = w_d2^2 m_ea_max / phi3_min
+    assert rule["K3"] == pytest.approx(2 * 1.414 * 60 * rule["m_ea_max"], rel=1e-15)
+    assert rule["Gamma2"] == pytest.approx(60**2 * rule["m_ea_max"], rel=1e-15)
+    # the paper's box would have given this leg a bound 10 % too low
+    paper_box = leg_bounds(tall, PAPER_WORKSPACE)["m_ea_max"]
+    assert paper_box < 0.92 * rule["m_ea_max"]
+
+
+def _short_leg(tmp_path: Path) -> Path:
+    """The default leg scaled to shank 0.35, thigh 0.35, back 0.24 m: it cannot reach the paper's
+    box (the hip would be ~0.86 m from the ankle, reach 0.70 m)."""
+    text = leg_urdf_path("stance_leg").read_text()
+    for old, new in (
+        ('xyz="0.43 0 0"', 'xyz="0.35 0 0"'),
+        ('xyz="0.215 0 0"', 'xyz="0.175 0 0"'),
+        ('xyz="0.30 0 0"', 'xyz="0.24 0 0"'),
+        ('xyz="0.15 0 0"', 'xyz="0.12 0 0"'),
+    ):
+        assert old in text
+        text = text.replace(old, new)
+    path = tmp_path / "short_leg.urdf"
+    path.write_text(text)
+    return path
+
+
+def test_a_leg_that_reaches_its_scenario_but_not_the_paper_box(tmp_path):
+    urdf = _short_leg(tmp_path)
+    short = load_leg(urdf)
+    assert short.link_lengths == (0.35, 0.35, 0.24)
+    with pytest.raises(ParameterError, match=r"leaves the leg's reach: .*unreachable"):
+        default_gains(short, load_interface_params("paper"))  # the paper's box
+    # its own Set 1: the pose at the default leg's Set 1 joint angles
+    x0 = short.back_pose(np.array([1.3258, 0.7562, -0.6993]))
+    scenario = tmp_path / "short_set1.toml"
+    scenario.write_text(
+        f'name = "short_set1"\nduration = 10.0\nleg = "short_leg.urdf"\n'
+        f"[human]\noffset = [{x0[0]:.4f}, {x0[1]:.4f}]\namplitude = [[0.01, 0.01]]\n"
+        f"omega = [1.5707963267948966]\nphase = [-1.5707963267948966]\n"
+        f"[posture]\noffset = [-1.759]\n"
+    )
+    sc = load_scenario(scenario).with_duration(0.2)
+    setup = build_setup(sc)  # the scenario's leg (a path relative to it) and its workspace
+    assert setup.nominal_leg.urdf_path == urdf
+    assert setup.gains.rule["m_ea_max"] == leg_bounds(short, gain_workspace(sc))["m_ea_max"]
+    result = simulate(sc)  # the default backend (native when built)
+    assert result.meta["status"] == "complete"
+    assert result.parameters["plant"]["urdf"] == str(urdf)
+
+
+def test_gain_workspace_follows_the_sampled_extremes():
+    """A human target whose extreme falls between samples of a coarse grid: the dense sampling
+    (one per control period) finds it to < 1e-8 m."""
+    sc = load_scenario(TALL_SET1)
+    sc = dataclasses.replace(
+        sc,
+        human=SinusoidTrajectory(
+            offset=(-0.048, 1.2475), amplitude=((0.02, 0.0),), omega=(3.0,), phase=(0.1,)
+        ),
+    ).with_duration(1.3)
+    ws = gain_workspace(sc, margin=0.0)
+    # x_h = -0.048 + 0.02 sin(3 t + 0.1) on [0, 1.3]: max at t = (pi/2 - 0.1)/3, min at t = 1.3
+    assert ws.x[1] == pytest.approx(-0.048 + 0.02, abs=1e-8)
+    assert ws.x[0] == pytest.approx(-0.048 + 0.02 * math.sin(3 * 1.3 + 0.1), abs=1e-12)
+    assert ws.y == (1.2475, 1.2475)
