@@ -840,3 +840,68 @@ def test_a_users_urdf_loads_through_the_public_entry_point(tmp_path):
     np.testing.assert_array_equal(mine.damping, [0.2, 0.4, 0.6])
     with pytest.raises(ModelError, match=r"unknown leg 'short_leg': not a packaged leg"):
         leg_urdf_path("short_leg")
+
+
+# ============================================================================ a leg named by a scenario
+def _scenario(tmp_path: Path, leg_line: str) -> Path:
+    path = tmp_path / "scenario.toml"
+    path.write_text(
+        f"{leg_line}\n[human]\noffset = [-0.0499, 1.0869]\n[posture]\noffset = [-1.759]\n"
+    )
+    return path
+
+
+def test_scenario_leg_key_names_a_packaged_leg_or_a_file(tmp_path):
+    from exodyn.leg import leg_urdf_path
+    from sim.loop import build_setup
+    from sim.scenario import load_scenario
+
+    assert load_scenario("set1").leg is None  # the paper's sets: the default leg
+    sc = load_scenario(_scenario(tmp_path, 'leg = "tall_leg"'))
+    assert sc.leg == str(leg_urdf_path("tall_leg"))
+    sub = tmp_path / "legs"
+    sub.mkdir()
+    (sub / "mine.urdf").write_text(leg_urdf_path("tall_leg").read_text())
+    sc = load_scenario(_scenario(tmp_path, 'leg = "legs/mine.urdf"'))  # relative to the file
+    assert sc.leg == str(sub / "mine.urdf")
+    assert build_setup(sc).nominal_leg.urdf_path == sub / "mine.urdf"
+    # an explicit leg wins over the scenario's
+    assert build_setup(sc, leg="stance_leg").nominal_leg.urdf_path == default_urdf_path()
+    assert build_setup("set1", leg=StanceLeg("tall_leg")).plant.leg.link_lengths == (
+        0.50,
+        0.48,
+        0.35,
+    )
+
+
+@pytest.mark.parametrize(
+    ("line", "problem"),
+    [
+        (
+            "leg = 3",
+            r"key 'leg': expected a packaged leg name \(stance_leg, tall_leg\) or a URDF path, got 3",
+        ),
+        ('leg = ""', r"key 'leg': expected a packaged leg name"),
+        (
+            'leg = "long_leg"',
+            r"key 'leg' = 'long_leg': not a packaged leg \(stance_leg, tall_leg\) nor an existing file",
+        ),
+    ],
+)
+def test_scenario_leg_key_is_validated_naming_file_and_key(tmp_path, line, problem):
+    from exodyn.errors import ParameterError
+    from sim.scenario import load_scenario
+
+    path = _scenario(tmp_path, line)
+    with pytest.raises(ParameterError, match=re.escape(str(path)) + ": " + problem):
+        load_scenario(path)
+
+
+def test_a_physically_wrong_leg_named_by_a_scenario_is_refused(tmp_path):
+    from sim.loop import build_setup
+    from sim.scenario import load_scenario
+
+    bad = _variant(tmp_path, "nan_mass", '<mass value="8.0"/>', '<mass value="nan"/>')
+    sc = load_scenario(_scenario(tmp_path, f'leg = "{bad.name}"'))
+    with pytest.raises(ModelError, match=re.escape(str(bad)) + r": link 'back' has mass nan kg"):
+        build_setup(sc)

@@ -25,7 +25,7 @@ from scipy.integrate import solve_ivp
 from exodyn.errors import NonFiniteError, ParameterError, ShapeError, SimulationError
 from exodyn.hydraulics import load_hydraulic_params, orifice_flows
 from exodyn.interface import load_interface_params
-from exodyn.leg import StanceLeg
+from exodyn.leg import StanceLeg, load_leg
 from exodyn.plant import STATE_SIZE, Plant
 from exodyn.trajectory import SinusoidTrajectory
 
@@ -44,8 +44,32 @@ GROUPS = {
 }
 
 
+# Each packaged leg with the human target of its Set 1 at t = 0 (held fixed here): the default
+# leg's sim/scenarios/set1.toml and the tall leg's sim/scenarios/tall_set1.toml. Every physics
+# check below runs on both (nothing in the plant may be hard-wired to the default leg).
+LEG_CASES = {
+    "stance_leg": X_H0,
+    "tall_leg": (-0.0480 - 0.01, 1.2475 - 0.01),
+}
+
+
+@pytest.fixture(scope="module", params=list(LEG_CASES), ids=list(LEG_CASES))
+def leg_case(request) -> tuple[StanceLeg, tuple[float, float]]:
+    return load_leg(request.param), LEG_CASES[request.param]
+
+
 @pytest.fixture(scope="module")
-def leg() -> StanceLeg:
+def leg(leg_case) -> StanceLeg:
+    return leg_case[0]
+
+
+@pytest.fixture(scope="module")
+def x_h0(leg_case) -> tuple[float, float]:
+    return leg_case[1]
+
+
+@pytest.fixture(scope="module")
+def default_leg() -> StanceLeg:
     return StanceLeg()
 
 
@@ -54,8 +78,8 @@ def hydraulics():
     return load_hydraulic_params()
 
 
-def make_plant(leg, hydraulics, preset: str, posture, human=None) -> Plant:
-    human = SinusoidTrajectory(offset=X_H0) if human is None else human
+def make_plant(leg, hydraulics, preset: str, posture, human=None, x_h0=X_H0) -> Plant:
+    human = SinusoidTrajectory(offset=x_h0) if human is None else human
     return Plant(leg, hydraulics, load_interface_params(preset), human, posture)
 
 
@@ -71,24 +95,24 @@ def ddt(f, x: float, h: float) -> float:
 
 
 # ============================================================================ assembly
-def test_initial_state_is_static_equilibrium(leg, hydraulics):
+def test_initial_state_is_static_equilibrium(leg, x_h0, hydraulics):
     """At rest at x_e = [x_h, x_ezd], zero force, P2 = Ps/2: every derivative vanishes."""
     for posture in (SET1_POSTURE, SET3_POSTURE):
-        plant = make_plant(leg, hydraulics, "paper", posture)
+        plant = make_plant(leg, hydraulics, "paper", posture, x_h0=x_h0)
         x0 = plant.initial_state()
-        np.testing.assert_array_equal(x0[2:4], X_H0)
+        np.testing.assert_array_equal(x0[2:4], x_h0)
         np.testing.assert_array_equal(x0[8:10], hydraulics.supply_pressure / 2.0)
         d = plant.derivatives(0.0, x0, np.zeros(2))
         np.testing.assert_allclose(d[:6], 0.0, atol=1e-12)
         np.testing.assert_allclose(d[6:], 0.0, atol=1e-6)  # Pa/s, of pressures ~5e6 Pa
 
 
-def test_derivatives_assemble_eq12_from_their_parts(leg, hydraulics):
+def test_derivatives_assemble_eq12_from_their_parts(leg, x_h0, hydraulics):
     """d(state)/dt against a hand assembly: F = K (x_h - x_e) + B_hm (dx_h - dx_e), torque
     F_L dl/dq with dl/dq by finite differences, the chamber ODEs of DESIGN section 3 and the
     constrained acceleration of Eq. (7)."""
     human = SinusoidTrajectory(
-        offset=X_H0, amplitude=((0.01, 0.01),), omega=(math.pi / 2,), phase=(-math.pi / 2,)
+        offset=x_h0, amplitude=((0.01, 0.01),), omega=(math.pi / 2,), phase=(-math.pi / 2,)
     )
     plant = make_plant(leg, hydraulics, "cuff", SET3_POSTURE, human)
     K = np.array(plant.interface.stiffness)
@@ -168,11 +192,11 @@ def _chamber_volumes(plant: Plant, t: float, s: np.ndarray) -> np.ndarray:
         ("moving posture (Set 3), paper", "paper", SET3_POSTURE),
     ],
 )
-def test_power_balance_of_the_passive_plant(leg, hydraulics, case, preset, posture):
+def test_power_balance_of_the_passive_plant(leg, x_h0, hydraulics, case, preset, posture):
     """Valves closed (u = 0), human target fixed: over 1 s,
     Delta(T + V_g + 1/2 K |x_h - x_e|^2 + E_fluid) = -int dq^T B dq dt + int tau_ez dx_ez dt,
     to 1e-6 relative of the sum of the magnitudes of the terms."""
-    plant = make_plant(leg, hydraulics, preset, posture)
+    plant = make_plant(leg, hydraulics, preset, posture, x_h0=x_h0)
     x0 = displaced_start(plant)
     u = np.zeros(2)
 
@@ -237,8 +261,8 @@ def _rk4(f, x0: np.ndarray, dt: float, n: int) -> np.ndarray:
 #          P1 4.0e-13/2.3e-12, P2 4.0e-13/4.2e-12
 # Asserted: 1e-9 relative to the peak excursion (7x the worst figure).
 @pytest.mark.parametrize(("case", "posture"), [("Set 1", SET1_POSTURE), ("Set 3", SET3_POSTURE)])
-def test_rk4_agrees_with_radau(leg, hydraulics, case, posture):
-    plant = make_plant(leg, hydraulics, "paper", posture)
+def test_rk4_agrees_with_radau(leg, x_h0, hydraulics, case, posture):
+    plant = make_plant(leg, hydraulics, "paper", posture, x_h0=x_h0)
     x0 = displaced_start(plant)
     u = np.zeros(2)
 
@@ -274,8 +298,8 @@ def test_rk4_agrees_with_radau(leg, hydraulics, case, posture):
 
 # ============================================================================ bad input
 @pytest.fixture(scope="module")
-def plant(leg, hydraulics) -> Plant:
-    return make_plant(leg, hydraulics, "paper", SET1_POSTURE)
+def plant(default_leg, hydraulics) -> Plant:
+    return make_plant(default_leg, hydraulics, "paper", SET1_POSTURE)
 
 
 def test_derivatives_reject_bad_shapes_and_non_finite(plant):
@@ -308,7 +332,8 @@ def test_check_state_pressure_above_supply(plant):
         plant.check_state(0.25, x, pressure_margin=0.0)
 
 
-def test_check_state_piston_outside_stroke(plant, leg):
+def test_check_state_piston_outside_stroke(plant, default_leg):
+    leg = default_leg
     th3 = -1.759 + math.pi  # x_ez of Set 1 plus pi
     q = np.array([0.8, 2.1, th3 - 0.8 - 2.1])  # knee far past its retracted end
     knee = plant.cylinders[0]
@@ -344,7 +369,8 @@ def test_initial_state_rejects_rod_pressure_outside_tank_to_supply(plant, rod_pr
         plant.initial_state(rod_pressure=rod_pressure)
 
 
-def test_plant_rejects_trajectories_of_the_wrong_dimension(leg, hydraulics):
+def test_plant_rejects_trajectories_of_the_wrong_dimension(default_leg, hydraulics):
+    leg = default_leg
     itf = load_interface_params("paper")
     with pytest.raises(
         ParameterError, match=r"human trajectory must be 2-dimensional \(x, y\), got 1"
@@ -354,3 +380,57 @@ def test_plant_rejects_trajectories_of_the_wrong_dimension(leg, hydraulics):
         Plant(
             leg, hydraulics, itf, SinusoidTrajectory(offset=X_H0), SinusoidTrajectory(offset=X_H0)
         )
+
+
+# ============================================================================ a leg of one's own
+# Signals compared on the scale of the quantities they are differences of (z2 = x_2a - x_m,
+# z3 = x_3a - dx_r, z4 = F_L - F_Ld), as in tests/test_native.py: their absolute difference is
+# set by the rounding of the operands.
+_OPERANDS = {
+    "z2": lambda s: s["x_e"][:, :2],
+    "z3": lambda s: s["dx_m"],
+    "z4": lambda s: s["F_L"],
+}
+
+
+def test_tall_leg_from_a_users_file_runs_alike_on_both_backends(tmp_path):
+    """sim.simulate(..., leg=PATH) with a URDF of one's own (a copy of the tall leg outside the
+    package) and its scenario, 1 s (2 RK4 substeps per period, as tests/test_native.py): the
+    native loop builds its model from that file and equals the Python reference to 1e-9 of
+    each signal's peak. A native side that fell back to the default leg would differ by ~10 %
+    (the two legs' inertias differ by that much, tests/test_leg.py)."""
+    import dataclasses
+    from pathlib import Path
+
+    from exodyn.leg import leg_urdf_path
+    from sim.backends import native_available
+    from sim.loop import simulate
+    from sim.scenario import load_scenario
+
+    if not native_available()[0]:
+        pytest.skip(native_available()[1])
+    own = tmp_path / "my_tall_leg.urdf"
+    own.write_text(leg_urdf_path("tall_leg").read_text())
+    path = Path(__file__).resolve().parents[1] / "sim" / "scenarios" / "tall_set1.toml"
+    sc = dataclasses.replace(load_scenario(path), substeps=2)
+    runs = {b: simulate(sc, duration=1.0, backend=b, leg=own) for b in ("python", "native")}
+    ref, nat = runs["python"], runs["native"]
+    assert ref.meta["status"] == nat.meta["status"] == "complete"
+    assert ref.parameters == nat.parameters
+    assert ref.parameters["plant"]["urdf"] == str(own)
+    worst = {}
+    for name, a in ref.signals.items():
+        b = nat.signals[name]
+        assert a.shape == b.shape
+        if a.size == 0:
+            continue
+        scale = float(np.max(np.abs(a)))
+        if name in _OPERANDS:
+            scale = max(scale, float(np.max(np.abs(_OPERANDS[name](ref.signals)))))
+        worst[name] = float(np.max(np.abs(a - b))) / max(scale, 1e-300)
+    print(
+        "\n[tall leg, native vs python, 1 s] " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
+    )
+    assert max(worst.values()) <= 1e-9
+    # the run used the tall leg: the back stayed at its own Set 1 (out of the default's box)
+    assert np.all(ref.signals["x_e"][:, 1] > 1.2)
