@@ -22,8 +22,10 @@ With diagonal gains of one common value each (and one common rate on the adapted
 each Gamma, the others 0) this gives the closed forms computed by :func:`tune_gains`; see
 ``docs/gain_tuning.md`` for the symbols, units and the worked example.
 
-The bounds (``m_ea_max`` ... ``phi4_min``) are inputs here. Computing them from the leg model
-over a scenario's workspace is a separate entry point, to be added next to this one.
+The bounds (``m_ea_max`` ... ``phi4_min``) are inputs here. The second entry point,
+:func:`arc.gains.tune_gains_for_leg` (and :func:`arc.gains.rule_inputs_for_leg`), computes
+``m_ea_max`` from a leg model over a box of back poses, which :func:`arc.gains.gain_workspace`
+derives from a scenario (docs/gain_tuning.md, "Which workspace").
 """
 
 from __future__ import annotations

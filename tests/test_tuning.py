@@ -366,7 +366,7 @@ def test_tall_scenario_gets_gains_from_its_own_workspace():
     # Eq. (34) on that bound: K3 = 2 xi_d2 w_d2 m_ea_max, Gamma2 = w_d2^2 m_ea_max / phi3_min
     assert rule["K3"] == pytest.approx(2 * 1.414 * 60 * rule["m_ea_max"], rel=1e-15)
     assert rule["Gamma2"] == pytest.approx(60**2 * rule["m_ea_max"], rel=1e-15)
-    # the paper's box would have given this leg a bound 10 % too low
+    # the paper's box would have given this leg a bound 11 % too low (37.32 vs 42.02 kg)
     paper_box = leg_bounds(tall, PAPER_WORKSPACE)["m_ea_max"]
     assert paper_box < 0.92 * rule["m_ea_max"]
 
