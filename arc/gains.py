@@ -103,20 +103,30 @@ def leg_bounds(
     leg: StanceLeg, workspace: Workspace = PAPER_WORKSPACE, n: int = 7
 ) -> dict[str, float]:
     """sup/inf of lambda(M_ea) over a grid of n points per axis of the workspace box (kg); an
-    axis whose bounds are equal (e.g. a constant posture) is sampled once."""
+    axis whose bounds are equal (e.g. a constant posture) is sampled once.
+
+    Grid poses the leg cannot take (out of reach, or a straight knee) are skipped: the back
+    cannot be there (a run that goes there stops with a KinematicsError). A box with no
+    reachable grid pose raises :class:`ParameterError` naming the first pose out of reach."""
 
     def axis(bounds: tuple[float, float]) -> np.ndarray:
         return np.linspace(bounds[0], bounds[1], n if bounds[1] > bounds[0] else 1)
 
     lam_max, lam_min = 0.0, np.inf
+    first_error: KinematicsError | None = None
     for x, y, z in itertools.product(axis(workspace.x), axis(workspace.y), axis(workspace.posture)):
         try:
             q = leg.inverse_kinematics(np.array([x, y, z]))
         except KinematicsError as exc:
-            raise ParameterError(f"workspace {workspace} leaves the leg's reach: {exc}") from exc
+            first_error = first_error or exc
+            continue
         ev = np.linalg.eigvalsh(leg.constrained_dynamics(q, np.zeros(3)).M_ea)
         lam_max = max(lam_max, float(ev[-1]))
         lam_min = min(lam_min, float(ev[0]))
+    if not math.isfinite(lam_min):
+        raise ParameterError(
+            f"workspace {workspace} leaves the leg's reach: {first_error}"
+        ) from first_error
     return {"m_ea_max": lam_max, "m_ea_min": lam_min}
 
 

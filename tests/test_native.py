@@ -197,8 +197,11 @@ def test_sampled_trajectory_matches_python():
 
 # ------------------------------------------------------------------------------ divergence
 def _diverge(sc, controller: str, run):
+    # the packaged gains (the paper's workspace): these postures leave that workspace, and the
+    # rule over their own one (up to the knee's singularity) would give 12x larger gains
+    gains = build_setup("set3", controller).gains
     with pytest.raises(SimulationError) as info:
-        run(build_setup(sc, controller))
+        run(build_setup(sc, controller, gains=gains))
     return info.value
 
 

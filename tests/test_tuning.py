@@ -17,6 +17,7 @@ import pytest
 from arc.gains import (
     PAPER_WORKSPACE,
     WORKSPACE_MARGIN,
+    Workspace,
     default_gains,
     gain_workspace,
     leg_bounds,
@@ -30,7 +31,7 @@ from arc.tuning import (
     to_json,
     tune_gains,
 )
-from exodyn.errors import ParameterError
+from exodyn.errors import KinematicsError, ParameterError
 from exodyn.interface import load_interface_params
 from exodyn.leg import leg_urdf_path, load_leg
 from exodyn.trajectory import SinusoidTrajectory
@@ -427,3 +428,29 @@ def test_gain_workspace_follows_the_sampled_extremes():
     assert ws.x[1] == pytest.approx(-0.048 + 0.02, abs=1e-8)
     assert ws.x[0] == pytest.approx(-0.048 + 0.02 * math.sin(3 * 1.3 + 0.1), abs=1e-12)
     assert ws.y == (1.2475, 1.2475)
+
+
+def test_grid_poses_out_of_reach_are_skipped_and_none_reachable_is_an_error():
+    """A box that pokes out of the default leg's reach (hip up to 0.863 m from the ankle, reach
+    0.86 m): the bound is the sup over the grid poses the leg can take, computed here by hand."""
+    leg = load_leg()
+    box = Workspace(x=(-0.0699, -0.0399), y=(1.0669, 1.0969), posture=(-1.559, -0.886))
+    lam, skipped = [], 0
+    for x in np.linspace(*box.x, 7):
+        for y in np.linspace(*box.y, 7):
+            for z in np.linspace(*box.posture, 7):
+                try:
+                    q = leg.inverse_kinematics([x, y, z])
+                except KinematicsError:
+                    skipped += 1
+                    continue
+                lam.append(np.linalg.eigvalsh(leg.constrained_dynamics(q, np.zeros(3)).M_ea)[-1])
+    assert skipped > 0 and lam
+    assert leg_bounds(leg, box)["m_ea_max"] == max(lam)
+    # near the straight knee lambda_max(M_ea) grows without bound: so does the rule's K3
+    assert max(lam) > 10 * TODAY_RULE["m_ea_max"]
+    far = Workspace(x=(0.5, 0.6), y=(1.5, 1.6), posture=(-1.6, -1.5))
+    with pytest.raises(
+        ParameterError, match=r"leaves the leg's reach: back pose x_e = .* unreachable"
+    ):
+        leg_bounds(leg, far)
