@@ -191,6 +191,7 @@ class PIDMotionController:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Return (tau_actd (N m), B_ea); ``commit=False`` leaves the integral unchanged."""
         leg = self.leg
+        leg.check_regular(q)  # a straight knee: the KinematicsError of the inverse kinematics
         J = leg.jacobian(q)
         x2a = leg.back_pose(q)[:2]
         x3a = (J @ dq)[:2]

@@ -32,8 +32,10 @@ from .leg import (
     CartesianDynamics,
     ConstrainedDynamics,
     LegParams,
+    LEG_NAMES,
     StanceLeg,
     default_urdf_path,
+    leg_urdf_path,
     load_leg,
     load_leg_params,
 )
@@ -77,6 +79,8 @@ __all__ = [
     "load_interface_params",
     "load_leg",
     "load_leg_params",
+    "leg_urdf_path",
+    "LEG_NAMES",
     "orifice_flows",
     "signed_root",
 ]

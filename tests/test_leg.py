@@ -905,3 +905,20 @@ def test_a_physically_wrong_leg_named_by_a_scenario_is_refused(tmp_path):
     sc = load_scenario(_scenario(tmp_path, f'leg = "{bad.name}"'))
     with pytest.raises(ModelError, match=re.escape(str(bad)) + r": link 'back' has mass nan kg"):
         build_setup(sc)
+
+
+def test_pid_motion_controller_at_a_singular_pose_raises_the_kinematics_error(leg):
+    """C1 (Eq. 35) maps its force through B_ea = (J^-T)[0:2, 1:3]: at a straight knee it raises
+    the KinematicsError of the inverse kinematics instead of numpy's inverse of a singular J
+    (which returns huge finite numbers or LinAlgError)."""
+    from arc.gains import default_gains
+    from arc.middle_level import PIDMotionController
+    from exodyn.interface import load_interface_params
+
+    gains = default_gains(StanceLeg(), load_interface_params("paper")).pid
+    ctrl = PIDMotionController(leg, gains, 1e-3)
+    q_ok = np.array([1.2, 0.8, -0.6])
+    ctrl.initialise(q_ok, np.zeros(3))
+    q = np.array([1.2, 0.0, -0.4])
+    with pytest.raises(KinematicsError, match=STRAIGHT):
+        ctrl.step(q, np.zeros(3), leg.back_pose(q)[:2], np.zeros(2), np.zeros(2))
