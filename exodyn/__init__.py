@@ -29,10 +29,10 @@ from .hydraulics import (
 )
 from .interface import InterfaceParams, interaction_force, load_interface_params
 from .leg import (
+    LEG_NAMES,
     CartesianDynamics,
     ConstrainedDynamics,
     LegParams,
-    LEG_NAMES,
     StanceLeg,
     default_urdf_path,
     leg_urdf_path,
