@@ -1,0 +1,161 @@
+"""Gains files: the design inputs of the rule of Eq. (34), saved and loaded.
+
+A gains file has the format of the packaged ``arc/params/gains.toml``: the tables ``[rule]``
+(bandwidths omega_d1..3 in rad/s, damping ratios xi_d1..3, beta_e/beta_emin, the regressor
+bounds), ``[observer]``, ``[farc_c1]``, ``[c1]`` and ``[l1]``. It stores the rule's *inputs*,
+never the gains themselves: :func:`load_gains` turns them into every gain of a controller set by
+:func:`arc.gains.default_gains` with this leg's sup lambda_max(M_ea) and the interface's
+sup lambda_max(K_f), so a file written for one leg or interface stays valid on another and every
+gain keeps the structure of Eq. (34) (docs/design.md §9).
+
+:func:`save_gains` writes such a file (what ``exodyn optimise`` writes as ``gains.toml``);
+:func:`design_inputs` reads and checks one; :func:`with_rule` replaces the rule's bandwidths and
+damping ratios in a set of design inputs.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import tempfile
+import warnings
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from exodyn.errors import ParameterError
+from exodyn.interface import InterfaceParams, load_interface_params
+from exodyn.leg import StanceLeg, load_leg
+from exodyn.toml_writer import dumps
+
+from .gains import PAPER_WORKSPACE, ControllerGains, Workspace, default_gains, load_design_inputs
+from .tuning import GainRuleWarning, tune_gains
+
+__all__ = [
+    "DEFAULT_GAINS_FILE",
+    "design_inputs",
+    "with_rule",
+    "check_design_inputs",
+    "save_gains",
+    "load_gains",
+    "gains_from_design",
+]
+
+#: The packaged design inputs (the rule's defaults).
+DEFAULT_GAINS_FILE = Path(__file__).parent / "params" / "gains.toml"
+
+_REQUIRED = {
+    "rule": ("bandwidth", "damping", "beta_ratio", "phi4_min", "phi3_min", "yf_min"),
+    "observer": ("bandwidth",),
+    "farc_c1": ("K1", "Gamma1"),
+    "c1": ("Kp", "Ki", "Kd", "Vf"),
+    "l1": ("derivative_bandwidth",),
+}
+
+
+def check_design_inputs(design: Mapping[str, Any], source: str = "<design inputs>") -> None:
+    """Check that ``design`` has every table and key of a gains file and that the rule of
+    Eq. (34) accepts its inputs (positive, finite; the message names the key)."""
+    for table, keys in _REQUIRED.items():
+        tab = design.get(table)
+        if not isinstance(tab, Mapping):
+            raise ParameterError(f"{source}: missing table [{table}]")
+        missing = [k for k in keys if k not in tab]
+        if missing:
+            raise ParameterError(f"{source}: [{table}] is missing key(s) {missing}")
+    rule = design["rule"]
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", GainRuleWarning)
+            tune_gains(
+                bandwidth=rule["bandwidth"],
+                damping=rule["damping"],
+                m_ea_max=1.0,
+                kf_max=1.0,
+                beta_ratio=rule["beta_ratio"],
+                phi3_min=rule["phi3_min"],
+                yf_min=rule["yf_min"],
+                phi4_min=rule["phi4_min"],
+            )
+    except ParameterError as exc:
+        raise ParameterError(f"{source}: [rule] {exc}") from exc
+    if not rule["beta_ratio"] >= 1.0:
+        raise ParameterError(
+            f"{source}: [rule].beta_ratio = {rule['beta_ratio']!r} is out of range; allowed [1, inf)"
+        )
+
+
+def design_inputs(path: str | Path | None = None) -> dict[str, Any]:
+    """The design inputs of a gains file (the packaged one when ``path`` is None), checked."""
+    p = Path(path) if path is not None else DEFAULT_GAINS_FILE
+    data = load_design_inputs(p)
+    check_design_inputs(data, str(p))
+    return data
+
+
+def with_rule(
+    design: Mapping[str, Any],
+    bandwidth: Sequence[float] | None = None,
+    damping: Sequence[float] | None = None,
+) -> dict[str, Any]:
+    """A copy of ``design`` with the rule's bandwidths (rad/s) and/or damping ratios replaced."""
+    out = copy.deepcopy(dict(design))
+    out["rule"] = dict(out["rule"])
+    if bandwidth is not None:
+        out["rule"]["bandwidth"] = [float(v) for v in bandwidth]
+    if damping is not None:
+        out["rule"]["damping"] = [float(v) for v in damping]
+    return out
+
+
+def save_gains(path: str | Path, design: Mapping[str, Any], header: str = "") -> Path:
+    """Write the design inputs ``design`` as a gains file (atomically) and return its path.
+
+    ``header``: comment lines written at the top (e.g. how the values were found)."""
+    check_design_inputs(design, str(path))
+    p = Path(path)
+    text = dumps(design, header)
+    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent if str(p.parent) else ".")
+    with os.fdopen(fd, "w") as fh:
+        fh.write(text)
+    os.replace(tmp, p)
+    return p
+
+
+def gains_from_design(
+    design: Mapping[str, Any],
+    leg: StanceLeg | None = None,
+    interface: str | InterfaceParams = "paper",
+    workspace: Workspace = PAPER_WORKSPACE,
+) -> ControllerGains:
+    """Every gain of a controller set from design inputs held in memory (Eq. 34)."""
+    check_design_inputs(design)
+    fd, tmp = tempfile.mkstemp(prefix="exodyn-gains-", suffix=".toml")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(dumps(design))
+        return load_gains(tmp, leg, interface, workspace)
+    finally:
+        os.unlink(tmp)
+
+
+def load_gains(
+    path: str | Path,
+    leg: StanceLeg | None = None,
+    interface: str | InterfaceParams = "paper",
+    workspace: Workspace = PAPER_WORKSPACE,
+) -> ControllerGains:
+    """Every gain of a controller set from a gains file, by the rule of Eq. (34).
+
+    Args:
+        path: A gains file (the format of ``arc/params/gains.toml``).
+        leg: The controllers' nominal leg (the packaged leg when None); sets sup lambda_max(M_ea).
+        interface: Interface preset or parameters; sets sup lambda_max(K_f) = 1/min(K), m/N.
+        workspace: Box of back poses over which sup lambda_max(M_ea) is taken.
+    """
+    design_inputs(path)
+    leg = leg if leg is not None else load_leg()
+    itf = load_interface_params(interface) if isinstance(interface, str) else interface
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", GainRuleWarning)
+        return default_gains(leg, itf, workspace, design_path=path)
