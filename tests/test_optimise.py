@@ -1,0 +1,159 @@
+"""Gain optimisation (sim.optimise) and gains files (arc.gains_file, exodyn.toml_writer).
+
+Runs use the native backend and 0.3 s horizons."""
+
+from __future__ import annotations
+
+import math
+import tomllib
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from arc.gains import default_gains
+from arc.gains_file import design_inputs, gains_from_design, load_gains, save_gains, with_rule
+from exodyn.errors import ParameterError
+from exodyn.interface import load_interface_params
+from exodyn.leg import load_leg
+from exodyn.toml_writer import dumps
+from sim import optimise as opt
+from sim.backends import native_available
+
+native = pytest.mark.skipif(not native_available()[0], reason="native backend not built")
+
+
+def test_toml_round_trip_is_exact():
+    data = {
+        "name": 'a "quoted" name',
+        "x": 0.1 + 0.2,
+        "n": 3,
+        "flag": True,
+        "v": [1e-300, -2.5, 7e8],
+        "m": [[0.01, 0.02]],
+        "plant": {"bulk_modulus": 5e8, "dotted.key": 1.0},
+        "payload_change": [
+            {"time": 1.0, "added_payload_mass": 2.0},
+            {"time": 2.0, "added_payload_mass": 3.0},
+        ],
+    }
+    assert tomllib.loads(dumps(data, header="line one\nline two")) == data
+    with pytest.raises(ParameterError, match=r"x = nan: TOML parameter files hold finite numbers"):
+        dumps({"x": math.nan})
+
+
+def test_gains_file_round_trip_and_the_rule(tmp_path):
+    base = design_inputs()
+    d = with_rule(base, bandwidth=[12.0, 70.0, 400.0], damping=[0.9, 1.2, 0.8])
+    path = save_gains(tmp_path / "gains.toml", d, "found by a test")
+    assert design_inputs(path) == d
+    leg, itf = load_leg(), load_interface_params("cuff")
+    g = load_gains(path, leg, itf)
+    kf = 1.0 / min(itf.stiffness)
+    m = g.rule["m_ea_max"]
+    # Eq. (34): K1 = 2 xi1 w1 kf, Gamma1 = w1² kf, K3 = 2 xi2 w2 M, Gamma2 = w2² M, K4 = 2 xi3 w3 / 10
+    assert g.high.K1 == pytest.approx((2 * 0.9 * 12.0 * kf,) * 2, rel=1e-14)
+    assert g.high.Gamma1[2:] == pytest.approx((144.0 * kf,) * 2, rel=1e-14)
+    assert g.arc.K2 == (70.0, 70.0) and g.arc.K3 == pytest.approx((2 * 1.2 * 70.0 * m,) * 2)
+    assert g.arc.Gamma2[-1] == pytest.approx(70.0**2 * m)
+    assert g.low.K4 == pytest.approx((2 * 0.8 * 400.0 / 10.0,) * 2) and g.low.Gamma3[-1] == 400.0**2
+    assert gains_from_design(d, leg, itf) == g
+    assert load_gains(tmp_path / "gains.toml", leg, "paper") != g  # the interface enters
+    packaged = load_gains(_packaged(), leg, itf)
+    assert packaged == default_gains(leg, itf)
+
+
+def _packaged():
+    from arc.gains_file import DEFAULT_GAINS_FILE
+
+    return DEFAULT_GAINS_FILE
+
+
+def test_bad_gains_files_are_refused(tmp_path):
+    bad = with_rule(design_inputs(), bandwidth=[10.0, -60.0, 500.0])
+    with pytest.raises(
+        ParameterError, match=r"gains.toml: \[rule\] bandwidth\[1\] \(w2, rad/s\) must be > 0"
+    ):
+        save_gains(tmp_path / "gains.toml", bad)
+    p = tmp_path / "partial.toml"
+    p.write_text("[rule]\nbandwidth = [1.0, 2.0, 3.0]\n")
+    with pytest.raises(ParameterError, match=r"partial.toml: \[rule\] is missing key\(s\)"):
+        load_gains(p)
+
+
+def test_candidate_cost_arithmetic():
+    ref = {"a": (2.0, 4.0), "b": (1.0, 1.0)}
+    rows = [
+        {
+            "scenario": "a",
+            "status": "complete",
+            "saturated": False,
+            "message": "",
+            "l2_x": 1.0,
+            "l2_y": 4.0,
+        },
+        {
+            "scenario": "b",
+            "status": "complete",
+            "saturated": False,
+            "message": "",
+            "l2_x": 3.0,
+            "l2_y": 1.0,
+        },
+    ]
+    # ((0.5 + 1) / 2 + (3 + 1) / 2) / 2 = 1.375
+    assert opt.candidate_cost(rows, ref) == (1.375, "complete", "")
+    sat = [rows[0], {**rows[1], "saturated": True}]
+    cost, status, msg = opt.candidate_cost(sat, ref)
+    assert (cost, status) == (1.375 + opt.SATURATED_PENALTY, "saturated") and "b" in msg
+    div = [rows[0], {**rows[1], "status": "diverged", "message": "t = 0.1 s: pressure"}]
+    assert opt.candidate_cost(div, ref)[:2] == (opt.DIVERGED_COST, "diverged")
+
+
+def test_arguments_are_checked(tmp_path):
+    with pytest.raises(ParameterError, match=r"budget = 1 must be an integer >= 2"):
+        opt.optimise(["set1"], "farc-c2-l1", 1, tmp_path / "o")
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "x").write_text("")
+    with pytest.raises(ParameterError, match="is not empty"):
+        opt.optimise(["set1"], "farc-c2-l1", 4, tmp_path / "full")
+    with pytest.raises(ParameterError, match="unknown scenario 'set9'"):
+        opt.optimise(["set9"], "farc-c2-l1", 4, tmp_path / "o")
+
+
+@native
+def test_tiny_optimisation_writes_gains_that_load_and_run(tmp_path):
+    from sim import simulate
+
+    kw = dict(duration=0.3, workers=1, seed=4, backend="native", quiet=True, popsize=3)
+    r = opt.optimise(["set1", "set2"], "fsmc-c3-l1", 6, tmp_path / "a", **kw)
+    h = r.history
+    assert len(h) == 7 and list(h["kind"]) == ["rule"] + ["cma-es"] * 6
+    assert h["cost"].iloc[0] == 1.0 and r.rule_cost == 1.0  # the rule against itself
+    assert r.best_cost == h["cost"].min() and r.best_cost <= 1.0
+    assert (h["best_so_far"].diff().dropna() <= 0).all()
+    # every candidate stays in the search box around the packaged inputs
+    rule = design_inputs()["rule"]
+    x0 = np.array([*rule["bandwidth"], *rule["damping"]])
+    v = h[list(opt.DESIGN_NAMES)].to_numpy()
+    assert np.all(v <= x0 * np.array(opt.BOX_FACTORS) * (1 + 1e-12))
+    assert np.all(v >= x0 / np.array(opt.BOX_FACTORS) * (1 - 1e-12))
+    for f in ("gains.toml", "history.csv", "convergence.png"):
+        assert (tmp_path / "a" / f).is_file()
+    pd.testing.assert_frame_equal(
+        pd.read_csv(tmp_path / "a" / "history.csv", keep_default_na=False), h, check_dtype=False
+    )
+    gains = load_gains(tmp_path / "a" / "gains.toml")
+    assert r.best_inputs["w_d1"] == pytest.approx(gains.high.K1[0] / (2 * r.best_inputs["xi_d1"]))
+    # the best candidate's cost is reproduced by running the saved gains
+    costs = []
+    for s in ("set1", "set2"):
+        run = simulate(s, "fsmc-c3-l1", "paper", 0.3, backend="native", gains=gains)
+        assert run.status == "complete"
+        m = run.metrics()
+        ref = r.reference[s]
+        costs.append(0.5 * (m.x.l2 / ref[0] + m.y.l2 / ref[1]))
+    assert np.mean(costs) == pytest.approx(r.best_cost, rel=1e-12)
+    # seeded: a second search repeats the first exactly
+    again = opt.optimise(["set1", "set2"], "fsmc-c3-l1", 6, tmp_path / "b", **kw)
+    pd.testing.assert_frame_equal(again.history, h, check_exact=True)

@@ -1,0 +1,335 @@
+"""Sweeps (sim.sweep, sim.engine, sim.crossover): spec checks, reproducibility on 1 worker, 2
+workers and a scheduler address, resume, and the frequency crossover against the closed form.
+
+Runs use the native backend and horizons of 2.2 s or less."""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from exodyn.errors import ParameterError
+from sim import crossover, sweep
+from sim.backends import native_available
+from sim.report import closed_form_force
+
+native = pytest.mark.skipif(not native_available()[0], reason="native backend not built")
+
+# Frequencies around the closed-form crossover sqrt(K Gamma1 / 2) = 7.07 rad/s (1.125 Hz).
+# FARC's double pole at -10 1/s: 1 s settles the start transient to (1 + 10) e^-10 = 5e-4;
+# 1.2 s more hold a whole period (1.14 s) of the slowest motion, so the peak after 1 s is the
+# steady amplitude.
+SMALL = {
+    "scenario": "set1",
+    "controllers": ["farc-c2-l1", "fsmc-c3-l1"],
+    "interface": "paper",
+    "duration": 2.2,
+    "metrics_from": 1.0,
+    "backend": "native",
+    "grid": {"human": {"omega": {"geomspace": [5.5, 9.0, 3]}}},
+    "summary": {
+        "crossover": {
+            "parameter": "human.omega",
+            "metric": ["max_x", "max_y"],
+            "controllers": ["farc-c2-l1", "fsmc-c3-l1"],
+        }
+    },
+}
+
+
+def _spec(**changes):
+    if "grid" in changes:
+        changes.setdefault("summary", None)
+    data = {**SMALL, **changes}
+    return sweep.load_spec({k: v for k, v in data.items() if v is not None})
+
+
+def _same(a: pd.DataFrame, b: pd.DataFrame) -> None:
+    pd.testing.assert_frame_equal(
+        a.drop(columns=["wall_time"]).reset_index(drop=True),
+        b.drop(columns=["wall_time"]).reset_index(drop=True),
+        check_exact=True,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Paths and spec checks (no run)
+# ---------------------------------------------------------------------------------------------
+
+
+def test_paths_index_and_broadcast():
+    assert sweep.parse_path("human.amplitude[0][1]") == ["human", "amplitude", 0, 1]
+    d = {"human": {"amplitude": [[0.01, 0.01]], "omega": [1.0]}}
+    sweep.set_path(d, "human.omega", 3.0)
+    sweep.set_path(d, "human.amplitude[0][1]", 0.02)
+    sweep.set_path(d, "plant.bulk_modulus", 5e8)
+    assert d == {
+        "human": {"amplitude": [[0.01, 0.02]], "omega": [3.0]},
+        "plant": {"bulk_modulus": 5e8},
+    }
+    with pytest.raises(ParameterError, match=r"human.omega\[3\].*index \[3\] is out of range"):
+        sweep.set_path(d, "human.omega[3]", 1.0)
+    with pytest.raises(ParameterError, match="empty name"):
+        sweep.parse_path("human..omega")
+
+
+def test_unknown_path_is_refused_naming_path_and_allowed_keys(tmp_path):
+    spec = _spec(grid={"plant.bulk_modulu": [7e8]})
+    with pytest.raises(ParameterError, match=r"plant.bulk_modulu.*unknown key.*bulk_modulus"):
+        sweep.run_sweep(spec, tmp_path / "out", workers=1, quiet=True)
+    assert not (tmp_path / "out").exists()  # refused before any run
+
+
+def test_out_of_range_value_is_refused_with_the_range(tmp_path):
+    spec = _spec(grid={"plant.bulk_modulus": [7e8, -1.0]})
+    with pytest.raises(
+        ParameterError,
+        match=r"plant.bulk_modulus = -1.0.*bulk_modulus = -1.0 is out of range; allowed \(0, 1e\+11\]",
+    ):
+        sweep.expand_points(spec)
+    spec = _spec(grid={}, random={"n": 4, "plant.added_payload_mass": {"normal": [0.0, 5.0]}})
+    with pytest.raises(ParameterError, match=r"added_payload_mass = -.* allowed \[0, 1000\]"):
+        sweep.expand_points(spec)
+
+
+def test_gain_paths_are_checked():
+    with pytest.raises(
+        ParameterError, match=r"gains.high.K9: unknown gain 'K9'.*allowed: K1, Gamma1"
+    ):
+        sweep.expand_points(_spec(grid={"gains.high.K9": [1.0]}))
+    with pytest.raises(ParameterError, match=r"gains.low.K4 = -1.0: K4\[0\] = -1.0 must be > 0"):
+        sweep.expand_points(_spec(grid={"gains.low.K4": [-1.0]}))
+    with pytest.raises(ParameterError, match=r"design.rule.bandwidth\[0\].*w1.*> 0"):
+        sweep.expand_points(_spec(grid={"design.rule.bandwidth[0]": [0.0]}))
+    points = sweep.expand_points(_spec(grid={"gains.high.K1": [10.0, 20.0]}))
+    assert [p.gains for p in points] == [{"high.K1": 10.0}, {"high.K1": 20.0}]
+
+
+def test_gain_override_replaces_the_field():
+    from arc.gains import default_gains
+    from exodyn.interface import load_interface_params
+    from exodyn.leg import load_leg
+
+    g = default_gains(load_leg(), load_interface_params("paper"))
+    h = sweep.apply_gain_overrides(
+        g, {"high.K1": 7.0, "low.K4[1]": 55.0, "observer_bandwidth": 250}
+    )
+    assert h.high.K1 == (7.0, 7.0) and h.low.K4 == (g.low.K4[0], 55.0)
+    assert h.observer_bandwidth == 250.0 and h.arc == g.arc and h.high.Gamma1 == g.high.Gamma1
+
+
+def test_presets_pass_through_only_when_simulate_takes_them():
+    supported = sweep.presets_supported()
+    if "hydraulics" in supported:
+        assert sweep.load_spec({**SMALL, "hydraulics": "realistic"}).presets == {
+            "hydraulics": "realistic"
+        }
+    else:
+        with pytest.raises(ParameterError, match=r"hydraulics preset.*'realistic' .*not available"):
+            sweep.load_spec({**SMALL, "hydraulics": "realistic"})
+
+
+def test_grid_times_random_points_and_seeds():
+    spec = _spec(
+        grid={"human.omega": [1.0, 2.0]},
+        random={"n": 3, "seed": 5, "plant.bulk_modulus": {"loguniform": [5e8, 9e8]}},
+        summary=None,
+    )
+    points = sweep.expand_points(spec)
+    assert len(points) == spec.n_points == 6
+    draws = [p.values["plant.bulk_modulus"] for p in points]
+    assert draws[:3] == draws[3:] and len(set(draws[:3])) == 3  # every grid point x every draw
+    assert all(5e8 <= d <= 9e8 for d in draws)
+    assert [p.values["human.omega"] for p in points] == [1.0] * 3 + [2.0] * 3
+    again = sweep.expand_points(spec)
+    assert [p.values for p in again] == [p.values for p in points]
+    assert [p.seed for p in points] == [sweep.point_seed(0, i) for i in range(6)]
+    assert len({p.seed for p in points}) == 6
+    assert points[4].definition["human"]["omega"] == [2.0]
+    assert points[4].definition["noise"]["seed"] == points[4].seed
+
+
+def test_distribution_of_draws():
+    """Uniform draws: mean and variance against (lo + hi)/2 and (hi - lo)²/12 (4 sigma)."""
+    spec = _spec(
+        grid={}, random={"n": 400, "plant.bulk_modulus": {"uniform": [5e8, 9e8]}}, summary=None
+    )
+    pts = sweep.expand_points(spec, validate=False)
+    v = np.array([p.values["plant.bulk_modulus"] for p in pts])
+    sd = 4e8 / math.sqrt(12)
+    assert abs(v.mean() - 7e8) < 4 * sd / math.sqrt(v.size)
+    assert abs(v.std() / sd - 1) < 0.1
+
+
+# ---------------------------------------------------------------------------------------------
+# Closed forms and interpolation
+# ---------------------------------------------------------------------------------------------
+
+
+def test_closed_form_crossover_is_sqrt_k_gamma1_over_two():
+    for k, k1, g1 in ((1.0, 20.0, 100.0), (1e4, 2e-3, 1e-2), (3.0, 0.5, 40.0)):
+        w = crossover.closed_form_crossover(stiffness=k, K1_farc=k1, Gamma1=g1, K1_fsmc=k1)
+        assert w == pytest.approx(math.sqrt(k * g1 / 2), rel=1e-13)
+    # with different K1 the amplitudes are equal at the root (and differ on either side)
+    w = crossover.closed_form_crossover(stiffness=1.0, K1_farc=20.0, Gamma1=100.0, K1_fsmc=25.0)
+    a = crossover.steady_amplitude(w, stiffness=1.0, K1=20.0, Gamma1=100.0, adaptive=True)
+    b = crossover.steady_amplitude(w, stiffness=1.0, K1=25.0, Gamma1=0.0, adaptive=False)
+    assert a == pytest.approx(b, rel=1e-12)
+
+
+def test_steady_amplitude_against_the_simulated_transfer_function():
+    """The amplitude formula against lsim of the same transfer functions (sim.report), late peak."""
+    for w in (0.8, 7.0, 15.0):
+        period = 2 * math.pi / w
+        t = np.arange(0.0, 2.0 + period, 1e-3)  # 2 s settle the double pole at -10 1/s
+        xh = np.column_stack([0.01 * np.sin(w * t)] * 2)
+        for adaptive in (True, False):
+            f = closed_form_force(
+                t, xh, stiffness=(1, 1), K1=(20, 20), Gamma1=(100, 100), adaptive=adaptive
+            )
+            late = np.abs(f[t >= 2.0, 0]).max()
+            amp = crossover.steady_amplitude(
+                w, stiffness=1, K1=20, Gamma1=100, adaptive=adaptive, amplitude=0.01
+            )
+            assert late == pytest.approx(amp, rel=2e-4)
+
+
+def test_grid_crossovers_interpolate_in_log():
+    x = np.geomspace(1, 100, 9)
+    a, b = x**1.5, 10.0 * x  # cross at x = 100 exactly; a/b = sqrt(x)/10 is log-linear
+    assert crossover.grid_crossovers(x, a, b) == pytest.approx([100.0])
+    a = x**2
+    b = 50.0 * x  # log(a/b) = log x - log 50: linear in log x, exact
+    assert crossover.grid_crossovers(x, a, b) == pytest.approx([50.0], rel=1e-12)
+    assert crossover.grid_crossovers(x, a, a * 2) == []
+
+
+# ---------------------------------------------------------------------------------------------
+# Runs
+# ---------------------------------------------------------------------------------------------
+
+
+@native
+def test_failed_runs_are_rows():
+    """A run that diverges (a fast, large motion) or cannot start is a row, never an exception."""
+    grid = {"human.amplitude": [0.1], "human.phase": [0.0], "human.omega": [20.0]}
+    point = sweep.expand_points(_spec(grid=grid, duration=1.0, metrics_from=0.0))[0]
+    row = sweep.execute_run(
+        sweep.RunTask(
+            point.index, "farc-c2-l1", point.definition, backend="native", values=point.values
+        )
+    )
+    assert row["status"] == "diverged" and row["message"].startswith("t = ")
+    assert math.isnan(row["l2_x"]) and row["human.omega"] == 20.0
+    point = sweep.expand_points(_spec(grid={"human.amplitude": [0.5]}))[0]  # x_h(0) out of reach
+    row = sweep.execute_run(sweep.RunTask(0, "farc-c2-l1", point.definition, backend="native"))
+    assert row["status"] == "error" and "ParameterError: initial" in row["message"]
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    from distributed import LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    try:
+        yield cluster.scheduler_address
+    finally:
+        cluster.close()
+
+
+@pytest.fixture(scope="module")
+def one_worker(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "w1"
+    return sweep.run_sweep(_spec(), out, workers=1, quiet=True)
+
+
+@native
+def test_frequency_crossover_against_the_closed_form(one_worker):
+    table = one_worker.table
+    assert list(table.columns[:3]) == ["point", "human.omega", "controller"]
+    assert (table["status"] == "complete").all() and not table["saturated"].any()
+    assert len(table) == 6 and list(table["controller"]) == ["farc-c2-l1", "fsmc-c3-l1"] * 3
+    rep = sweep_plots_report(one_worker)
+    w_exact = math.sqrt(1.0 * 100.0 / 2)
+    inputs = rep["closed_form_inputs"]
+    assert inputs["Gamma1"] == [100.0, 100.0] and inputs["stiffness"] == [1.0, 1.0]
+    grid = rep["curves"]["max_x"]["x"]
+    # the closed-form amplitudes at the same grid, interpolated the same way: the oracle of
+    # the simulated crossing (separates the physics from the interpolation error)
+    cf = [
+        crossover.steady_amplitude(w, stiffness=1, K1=20, Gamma1=100, adaptive=a, amplitude=0.01)
+        for a in (True, False)
+        for w in [grid]
+    ]
+    (w_grid,) = crossover.grid_crossovers(grid, cf[0], cf[1])
+    for metric in ("max_x", "max_y"):
+        e = rep["metrics"][metric]
+        assert e["closed_form"] == pytest.approx(w_exact, rel=1e-12)
+        (w_sim,) = e["simulated"]
+        assert w_sim == pytest.approx(w_grid, rel=1e-2)  # measured: 0.66 % low
+        assert w_sim == pytest.approx(w_exact, rel=2e-2)
+    # the steady amplitudes themselves, against the closed form
+    for c, adaptive in (("farc-c2-l1", True), ("fsmc-c3-l1", False)):
+        sim = np.array(rep["curves"]["max_x"][c])
+        amp = crossover.steady_amplitude(
+            np.array(grid), stiffness=1, K1=20, Gamma1=100, adaptive=adaptive, amplitude=0.01
+        )
+        np.testing.assert_allclose(sim, amp, rtol=1e-2)
+    summary = (one_worker.folder / "summary.md").read_text()
+    assert "## Crossover: farc-c2-l1 against fsmc-c3-l1 over human.omega" in summary
+    assert "7.071 rad/s (1.125 Hz)" in summary
+    assert (one_worker.folder / "grid_human.omega.png").is_file()
+
+
+def sweep_plots_report(outcome):
+    from sim.sweep_plots import crossover_report
+
+    return crossover_report(outcome.table, _spec())
+
+
+@native
+def test_same_table_on_two_workers_and_on_a_scheduler(one_worker, scheduler, tmp_path):
+    two = sweep.run_sweep(_spec(), tmp_path / "w2", workers=2, quiet=True)
+    assert "LocalCluster, 2 worker" in two.engine
+    _same(one_worker.table, two.table)
+    remote = sweep.run_sweep(_spec(), tmp_path / "sched", scheduler=scheduler, quiet=True)
+    assert scheduler in remote.engine
+    _same(one_worker.table, remote.table)
+    _same(one_worker.table, sweep.load_sweep(tmp_path / "sched"))
+    csv = pd.read_csv(tmp_path / "sched" / "runs.csv", keep_default_na=False, na_values=[""])
+    csv["message"] = csv["message"].astype(str).replace("nan", "")
+    _same(one_worker.table, csv)
+
+
+@native
+def test_killed_sweep_resumes_to_the_same_table(one_worker, tmp_path):
+    out = tmp_path / "killed"
+    first = sweep.run_sweep(_spec(), out, workers=1, quiet=True, limit=2, figures=False)
+    assert first.ran == 2 and len(sweep.load_sweep(out)) == 2
+    assert "**Incomplete**: 2 of 6 runs" in (out / "summary.md").read_text()
+    with pytest.raises(ParameterError, match="is not empty; pass resume"):
+        sweep.run_sweep(_spec(), out, workers=1, quiet=True)
+    with pytest.raises(ParameterError, match="holds a sweep of another spec"):
+        sweep.run_sweep(_spec(duration=2.1), out, workers=1, quiet=True, resume=True)
+    rest = sweep.run_sweep(_spec(), out, workers=1, quiet=True, resume=True, figures=False)
+    assert (rest.skipped, rest.ran) == (2, 4)
+    _same(one_worker.table, rest.table)
+    again = sweep.run_sweep(_spec(), out, workers=1, quiet=True, resume=True, figures=False)
+    assert again.ran == 0
+    _same(one_worker.table, sweep.load_sweep(out))
+
+
+def test_non_sweep_folder_is_refused(tmp_path):
+    (tmp_path / "x.txt").write_text("mine")
+    with pytest.raises(ParameterError, match="holds no sweep"):
+        sweep.run_sweep(_spec(), tmp_path, workers=1, quiet=True, resume=True)
