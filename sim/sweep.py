@@ -1049,7 +1049,6 @@ def run_sweep(
         figures: Draw the figures.
         file: Stream of the progress bar (stderr when None).
     """
-    import pandas as pd
     from tqdm import tqdm
 
     from .backends import default_backend
