@@ -61,6 +61,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import hashlib
 import inspect
 import itertools
@@ -827,29 +828,36 @@ def run_metrics(result: Any, metrics_from: float = 0.0) -> tuple[dict[str, float
     return row, float(fraction)
 
 
-def _task_gains(task: RunTask) -> Any:
-    if not task.gains and not task.design and task.design_inputs is None:
-        return None
+@functools.lru_cache(maxsize=64)
+def _rule_gains(interface: str, design_json: str | None) -> Any:
+    """The rule's gains (Eq. 34) for the packaged leg: computed once per worker process and
+    interface (sup lambda_max(M_ea) over the workspace is the costly part), as
+    :func:`sim.loop.build_setup` would compute them for every run."""
     from arc.gains import default_gains
     from arc.gains_file import gains_from_design
     from exodyn.interface import load_interface_params
     from exodyn.leg import load_leg
 
     leg = load_leg()
-    itf = load_interface_params(task.interface)
+    itf = load_interface_params(interface)
+    if design_json is None:
+        return default_gains(leg, itf)
+    return gains_from_design(json.loads(design_json), leg, itf)
+
+
+def _task_gains(task: RunTask) -> Any:
+    design_json = None
     if task.design or task.design_inputs is not None:
         design = (
-            task.design_inputs
+            copy.deepcopy(task.design_inputs)
             if task.design_inputs is not None
             else _design_for(task.design, task.label)
         )
         if task.design and task.design_inputs is not None:
             for path, value in task.design.items():
                 set_path(design, path, value)
-        base = gains_from_design(design, leg, itf)
-    else:
-        base = default_gains(leg, itf)
-    return apply_gain_overrides(base, task.gains)
+        design_json = json.dumps(design, sort_keys=True)
+    return apply_gain_overrides(_rule_gains(task.interface, design_json), task.gains)
 
 
 def execute_run(task: RunTask) -> dict[str, Any]:
@@ -869,8 +877,7 @@ def execute_run(task: RunTask) -> dict[str, Any]:
         sc = scenario_from_definition(task.definition, task.label)
         gains = _task_gains(task)
         kwargs: dict[str, Any] = dict(task.presets)
-        if gains is not None:
-            kwargs["gains"] = gains
+        kwargs["gains"] = gains
         result = simulate(sc, task.controller, task.interface, backend=task.backend, **kwargs)
         metrics, fraction = run_metrics(result, task.metrics_from)
         row.update(metrics)

@@ -306,8 +306,7 @@ def test_same_table_on_two_workers_and_on_a_scheduler(one_worker, scheduler, tmp
     assert scheduler in remote.engine
     _same(one_worker.table, remote.table)
     _same(one_worker.table, sweep.load_sweep(tmp_path / "sched"))
-    csv = pd.read_csv(tmp_path / "sched" / "runs.csv", keep_default_na=False, na_values=[""])
-    csv["message"] = csv["message"].astype(str).replace("nan", "")
+    csv = pd.read_csv(tmp_path / "sched" / "runs.csv", converters={"message": str})
     _same(one_worker.table, csv)
 
 
