@@ -1,4 +1,5 @@
-"""sim: the step loop, the paper's scenarios, metrics, results, command line and 3-D view."""
+"""sim: the step loop, the paper's scenarios, metrics, results, sweeps and gain optimisation,
+command line and 3-D view."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ from .loop import SIGNAL_NAMES, Setup, build_setup, run, run_python, simulate
 from .metrics import AxisMetrics, Metrics, compute_metrics
 from .result import SimulationResult
 from .scenario import SCENARIO_NAMES, NoiseSpec, PayloadChange, Scenario, load_scenario
+from .sweep import SweepSpec, load_spec, load_sweep, run_sweep
 
 __all__ = [
     "AxisMetrics",
@@ -23,4 +25,8 @@ __all__ = [
     "run",
     "run_python",
     "simulate",
+    "SweepSpec",
+    "load_spec",
+    "load_sweep",
+    "run_sweep",
 ]

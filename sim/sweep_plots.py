@@ -21,7 +21,13 @@ import numpy as np
 from .crossover import closed_form_crossover, grid_crossovers, steady_amplitude
 from .sweep import METRIC_COLUMNS, STATUSES, SweepSpec
 
-__all__ = ["summary_markdown", "crossover_report", "draw_figures", "METRIC_UNITS"]
+__all__ = [
+    "summary_markdown",
+    "crossover_report",
+    "crossover_lines",
+    "draw_figures",
+    "METRIC_UNITS",
+]
 
 METRIC_UNITS = {
     "l2_x": "N",
@@ -337,3 +343,24 @@ def draw_figures(table: Any, spec: SweepSpec, folder: Path) -> list[Path]:
         fig.savefig(path, dpi=90)
         written.append(path)
     return written
+
+
+def crossover_lines(table: Any, spec: SweepSpec) -> list[str]:
+    """One line per crossover metric for the console: simulated crossing and closed form."""
+    rep = crossover_report(table, spec)
+    if rep is None:
+        return []
+    hz = rep["parameter"] == "human.omega"
+
+    def f(w: float | None) -> str:
+        if w is None:
+            return "-"
+        return f"{w:.4g} rad/s ({w / (2 * math.pi):.4g} Hz)" if hz else f"{w:.6g}"
+
+    a, b = rep["controllers"]
+    out = []
+    for metric, e in rep["metrics"].items():
+        sim = ", ".join(f(v) for v in e["simulated"]) or "none in the grid"
+        cf = f" ; closed form {f(e['closed_form'])}" if e["closed_form"] is not None else ""
+        out.append(f"crossover of {metric}, {a} against {b} over {rep['parameter']}: {sim}{cf}")
+    return out

@@ -1,0 +1,97 @@
+"""``exodyn sweep SPEC.toml --out DIR``: many runs from one spec (:mod:`sim.sweep`).
+
+``[--workers N | --scheduler ADDRESS] [--resume] [--save-runs] [--quiet]``. The runs go on a
+Dask ``LocalCluster`` of N worker processes (default: the machine's cores), on an existing
+scheduler, or with ``--workers 1`` in this process, in order. Writes ``DIR/runs.csv``,
+``DIR/runs.parquet``, ``DIR/spec.toml``, ``DIR/summary.md`` and figures; ``--resume`` continues
+a killed sweep. Exit code 0 when the sweep ran (diverged runs are rows of the table, counted on
+screen), 2 for a bad spec (nothing runs), 130 interrupted (the finished chunks are kept).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..engine import default_workers
+from .errors import EXIT_OK, note
+from .options import jobs_arg
+
+__all__ = ["add_parser", "add_engine_options", "sweep_command"]
+
+PROG = "exodyn sweep"
+
+
+def add_engine_options(parser: argparse.ArgumentParser) -> None:
+    """``--workers N`` and ``--scheduler ADDRESS`` (shared with ``exodyn optimise``)."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument(
+        "--workers",
+        type=jobs_arg,
+        default=None,
+        metavar="N",
+        help=f"worker processes of a local Dask cluster; 1 runs in this process, in order, no "
+        f"cluster (default: the machine's cores, {default_workers()} here)",
+    )
+    group.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="address of an existing Dask scheduler, e.g. tcp://host:8786",
+    )
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Add the ``sweep`` command to the subparsers ``sub``."""
+    p = sub.add_parser(
+        "sweep",
+        help="run a parameter sweep or Monte Carlo study from a spec (Dask distributed)",
+        description="Run every point of a sweep spec (a [grid] of dotted parameter paths and/or "
+        "[random] draws) with each controller set, on Dask distributed or in process, and write "
+        "runs.csv, runs.parquet, spec.toml, summary.md and figures into DIR. "
+        "A packaged example: sim/sweeps/frequency.toml.",
+    )
+    p.add_argument("spec", type=Path, metavar="SPEC.toml", help="the sweep spec")
+    p.add_argument("--out", type=Path, metavar="DIR", required=True, help="output folder")
+    add_engine_options(p)
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the sweep saved in DIR (same spec): run only the missing points",
+    )
+    p.add_argument(
+        "--save-runs", action="store_true", help="also save every run's signals in DIR/runs/"
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(handler=sweep_command)
+
+
+def sweep_command(args: argparse.Namespace) -> int:
+    """``exodyn sweep``: check the whole spec, run the missing points, print the counts."""
+    from ..sweep import load_spec, run_sweep
+    from ..sweep_plots import crossover_lines
+
+    spec = load_spec(args.spec)
+    outcome = run_sweep(
+        spec,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        quiet=args.quiet,
+        save_runs=args.save_runs,
+    )
+    table = outcome.table
+    counts = ", ".join(
+        f"{s} {int((table['status'] == s).sum())}" for s in ("complete", "diverged", "error")
+    )
+    if not args.quiet:
+        note(PROG, f"{outcome.engine}; {outcome.ran} run(s) in {outcome.wall_time:.1f} s")
+    print(
+        f"{len(table)} runs ({outcome.skipped} already in {args.out}): {counts}; saturated "
+        f"{int(table['saturated'].sum())}"
+    )
+    for line in crossover_lines(table, spec):
+        print(line)
+    print(f"written to {args.out} (summary.md, runs.csv, runs.parquet)")
+    return EXIT_OK
