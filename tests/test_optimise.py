@@ -157,3 +157,25 @@ def test_tiny_optimisation_writes_gains_that_load_and_run(tmp_path):
     # seeded: a second search repeats the first exactly
     again = opt.optimise(["set1", "set2"], "fsmc-c3-l1", 6, tmp_path / "b", **kw)
     pd.testing.assert_frame_equal(again.history, h, check_exact=True)
+
+
+@native
+def test_optimise_command(tmp_path, capsys):
+    from sim import simulate
+    from sim.cli import main
+
+    out = tmp_path / "opt"
+    argv = ["optimise", "--scenario", "set1", "--controller", "farc-c2-l1", "--budget", "2"]
+    argv += ["--out", str(out), "--duration", "0.3", "--workers", "1", "--seed", "1", "--quiet"]
+    assert main(argv + ["--backend", "native"]) == 0
+    text = capsys.readouterr().out
+    assert "best cost" in text and "(the rule's gains: 1)" in text
+    h = pd.read_csv(out / "history.csv")
+    assert len(h) == 3 and f"{h['cost'].min():.6g}" in text
+    gains = load_gains(out / "gains.toml")
+    assert (
+        simulate("set1", "farc-c2-l1", "paper", 0.3, backend="native", gains=gains).status
+        == "complete"
+    )
+    assert main(argv) == 2  # the folder is not empty now
+    assert "is not empty" in capsys.readouterr().err

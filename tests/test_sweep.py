@@ -306,7 +306,8 @@ def test_same_table_on_two_workers_and_on_a_scheduler(one_worker, scheduler, tmp
     assert scheduler in remote.engine
     _same(one_worker.table, remote.table)
     _same(one_worker.table, sweep.load_sweep(tmp_path / "sched"))
-    csv = pd.read_csv(tmp_path / "sched" / "runs.csv", converters={"message": str})
+    csv = pd.read_csv(tmp_path / "sched" / "runs.csv", dtype={"message": "str"})
+    csv = csv.fillna({"message": ""})
     _same(one_worker.table, csv)
 
 
@@ -332,3 +333,48 @@ def test_non_sweep_folder_is_refused(tmp_path):
     (tmp_path / "x.txt").write_text("mine")
     with pytest.raises(ParameterError, match="holds no sweep"):
         sweep.run_sweep(_spec(), tmp_path, workers=1, quiet=True, resume=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# exodyn sweep
+# ---------------------------------------------------------------------------------------------
+
+
+@native
+def test_sweep_command(tmp_path, capsys):
+    from sim.cli import main
+    from sim.scenario import scenario_path
+
+    (tmp_path / "mine.toml").write_text(scenario_path("set1").read_text())
+    spec = tmp_path / "spec.toml"
+    spec.write_text(
+        'scenario = "mine.toml"\ncontrollers = ["fsmc-c3-l1"]\nduration = 0.3\nbackend = "native"\n'
+        "[grid]\nplant.added_payload_mass = [0.0, 2.72]\n"
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "2 runs (0 already in" in text and "complete 2, diverged 0, error 0" in text
+    table = sweep.load_sweep(out)
+    assert list(table["plant.added_payload_mass"]) == [0.0, 2.72]
+    assert (out / "spec.toml").read_text() == spec.read_text()
+    assert (out / "summary.md").is_file() and (out / "runs.csv").is_file()
+    # the point with 2.72 kg is Set 2 (the payload in the plant only): the same run directly
+    from sim import simulate
+
+    set2 = simulate("set2", "fsmc-c3-l1", "paper", 0.3, backend="native").metrics()
+    assert table["l2_x"].iloc[1] == set2.x.l2 and table["max_y"].iloc[1] == set2.y.max
+    assert table["l2_x"].iloc[1] != table["l2_x"].iloc[0]
+    assert (
+        main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--quiet", "--resume"]) == 0
+    )
+    assert "2 runs (2 already in" in capsys.readouterr().out
+    assert main(["sweep", str(spec), "--out", str(out), "--workers", "1", "--quiet"]) == 2
+    assert "is not empty; pass resume (--resume)" in capsys.readouterr().err
+    spec.write_text(spec.read_text().replace("[0.0, 2.72]", "[0.0, 2e3]"))
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "o2"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert (
+        "exodyn sweep: error:" in err
+        and "added_payload_mass = 2000.0 is out of range; allowed [0, 1000]" in err
+    )

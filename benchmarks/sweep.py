@@ -1,0 +1,195 @@
+"""Sweep throughput and engine overhead: ``python -m benchmarks.sweep [--quick] [--out DIR]``.
+
+The same runs (Set 1, FARC+C2+L1 and FSMC+C3+L1 over a grid of the wearer's frequency, native
+backend) are timed five ways, in one process, side by side:
+
+1. ``back to back``: :func:`sim.sweep.execute_run` on each run in a loop, no engine, no files
+   (the floor: what the runs themselves cost);
+2. ``simulate loop``: :func:`sim.simulate` in a loop (what a script without the sweep would do;
+   it recomputes the rule's gains for every run, which the sweep does once per process);
+3. ``sweep, 1 worker``: :func:`sim.sweep.run_sweep` with ``workers=1`` (in process: spec
+   checks, chunks, parts written atomically, the table, the summary; no figures);
+4. ``sweep, Dask 1 worker``: the same on a 1-worker ``LocalCluster`` started beforehand
+   (by its scheduler address), so the cost of Dask itself shows;
+5. ``sweep, 2 workers``: ``workers=2`` (the engine starts and closes its own LocalCluster; its
+   start-up is included).
+
+Throughput is in runs per hour; the overhead of a way is ``1 - throughput / throughput of 1``
+(with N workers: against N times the floor). Wall times, not CPU times: on a shared machine
+they are noisy, so each figure is the minimum over ``--repeats`` interleaved repeats.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+__all__ = ["measure", "markdown", "main"]
+
+DEFAULT_OUT = Path(__file__).resolve().parent / "results"
+
+
+def _spec(n_freq: int, duration: float) -> dict:
+    return {
+        "scenario": "set1",
+        "controllers": ["farc-c2-l1", "fsmc-c3-l1"],
+        "interface": "paper",
+        "duration": duration,
+        "backend": "native",
+        "grid": {"human.omega": {"geomspace": [2.0, 12.0, n_freq]}},
+    }
+
+
+def _tasks(spec):
+    from sim import sweep
+
+    return [
+        sweep.RunTask(
+            p.index,
+            c,
+            p.definition,
+            interface=spec.interface,
+            backend="native",
+            values=p.values,
+            seed=p.seed,
+        )
+        for p in sweep.expand_points(spec)
+        for c in spec.controllers
+    ]
+
+
+def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
+    """Time the five ways (module docstring); returns the numbers as a dict."""
+    from distributed import LocalCluster
+
+    import sim
+    from sim import sweep
+
+    spec = sweep.load_spec(_spec(n_freq, duration))
+    tasks = _tasks(spec)
+    n = len(tasks)
+    sweep.execute_run(tasks[0])  # warm: imports, the native module, the gains cache
+    best: dict[str, float] = {}
+
+    def keep(name: str, seconds: float) -> None:
+        best[name] = min(best.get(name, float("inf")), seconds)
+
+    tmp = Path(tempfile.mkdtemp(prefix="exodyn-sweep-bench-"))
+    cluster = LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    try:
+        for r in range(repeats):
+            t = time.perf_counter()
+            for task in tasks:
+                sweep.execute_run(task)
+            keep("back to back", time.perf_counter() - t)
+            t = time.perf_counter()
+            for task in tasks:
+                sim.simulate(
+                    sweep.scenario_from_definition(task.definition),
+                    task.controller,
+                    "paper",
+                    backend="native",
+                )
+            keep("simulate loop", time.perf_counter() - t)
+            for name, kw in (
+                ("sweep, 1 worker", {"workers": 1}),
+                ("sweep, Dask 1 worker", {"scheduler": cluster.scheduler_address}),
+                ("sweep, 2 workers", {"workers": 2}),
+            ):
+                out = tmp / f"{r}-{name.replace(' ', '_').replace(',', '')}"
+                t = time.perf_counter()
+                sweep.run_sweep(spec, out, quiet=True, figures=False, **kw)
+                keep(name, time.perf_counter() - t)
+    finally:
+        cluster.close()
+        shutil.rmtree(tmp, ignore_errors=True)
+    floor = best["back to back"]
+    workers = {
+        "back to back": 1,
+        "simulate loop": 1,
+        "sweep, 1 worker": 1,
+        "sweep, Dask 1 worker": 1,
+        "sweep, 2 workers": 2,
+    }
+    ways = {
+        name: {
+            "wall": s,
+            "runs_per_hour": 3600.0 * n / s,
+            "per_run": s / n,
+            "workers": workers[name],
+            "overhead": 1.0 - (floor / workers[name]) / s,
+        }
+        for name, s in best.items()
+    }
+    return {
+        "runs": n,
+        "duration": duration,
+        "repeats": repeats,
+        "cpus": len(os.sched_getaffinity(0))
+        if hasattr(os, "sched_getaffinity")
+        else os.cpu_count(),
+        "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
+        "ways": ways,
+    }
+
+
+def markdown(results: dict) -> str:
+    load = results.get("load_average")
+    load_text = f", load {load[0]:.2f}" if load else ""
+    lines = [
+        f"# Sweep throughput ({results['runs']} runs of {results['duration']:g} s, native, "
+        f"minimum of {results['repeats']} repeats; {results['cpus']} CPUs{load_text})",
+        "",
+        "| way | workers | wall (s) | per run (s) | runs/hour | overhead vs back to back |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, w in results["ways"].items():
+        lines.append(
+            f"| {name} | {w['workers']} | {w['wall']:.2f} | {w['per_run']:.3f} | "
+            f"{w['runs_per_hour']:.0f} | {100 * w['overhead']:+.1f} % |"
+        )
+    lines += [
+        "",
+        "Overhead: 1 - (back-to-back wall / workers) / wall. With 2 workers it includes the "
+        "start and close of the LocalCluster; the Dask 1-worker row uses a cluster started "
+        "beforehand.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(
+        prog="python -m benchmarks.sweep", description=__doc__.split("\n")[0]
+    )
+    ap.add_argument("--quick", action="store_true", help="8 runs of 1 s, one repeat")
+    ap.add_argument("--runs", type=int, default=None, help="frequencies (2 runs each)")
+    ap.add_argument("--duration", type=float, default=None, help="s per run")
+    ap.add_argument("--repeats", type=int, default=None)
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    args = ap.parse_args(argv)
+    n_freq = args.runs or (4 if args.quick else 8)
+    duration = args.duration or (1.0 if args.quick else 2.0)
+    repeats = args.repeats or (1 if args.quick else 2)
+    results = measure(n_freq, duration, repeats)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "sweep.json").write_text(json.dumps(results, indent=1))
+    md = markdown(results)
+    (args.out / "sweep.md").write_text(md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
