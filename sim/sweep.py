@@ -96,6 +96,9 @@ __all__ = [
     "RunTask",
     "SweepOutcome",
     "load_spec",
+    "packaged_specs",
+    "spec_path",
+    "point_seed",
     "expand_points",
     "parse_path",
     "set_path",
@@ -459,6 +462,27 @@ def _int(v: Any, where: str, lo: int = 0) -> int:
     return v
 
 
+_SWEEPS_DIR = Path(__file__).parent / "sweeps"
+
+
+def packaged_specs() -> tuple[str, ...]:
+    """Names of the sweep specs shipped in ``sim/sweeps/`` (e.g. ``frequency``)."""
+    return tuple(sorted(p.stem for p in _SWEEPS_DIR.glob("*.toml")))
+
+
+def spec_path(name_or_file: str | Path) -> Path:
+    """A spec file, or the packaged spec of that name (``frequency``)."""
+    p = Path(name_or_file)
+    if p.is_file():
+        return p
+    if str(name_or_file) in packaged_specs():
+        return _SWEEPS_DIR / f"{name_or_file}.toml"
+    raise ParameterError(
+        f"sweep spec '{name_or_file}' is not a file nor a packaged spec "
+        f"({', '.join(packaged_specs())})"
+    )
+
+
 def load_spec(
     spec: str | Path | Mapping[str, Any], base_dir: str | Path | None = None
 ) -> SweepSpec:
@@ -471,7 +495,7 @@ def load_spec(
         src = "<sweep spec>"
         spec_dir = Path(base_dir) if base_dir is not None else None
     else:
-        p = Path(spec)
+        p = spec_path(spec)
         data = read_toml(p)
         src = str(p)
         spec_dir = Path(base_dir) if base_dir is not None else p.parent
@@ -727,11 +751,7 @@ def _validate(spec: SweepSpec, points: Sequence[SweepPoint]) -> None:
         _design_for(point.design, _point_label(spec, point))
     overrides = {json.dumps(p.gains, sort_keys=True): p for p in points if p.gains}
     if overrides:
-        from arc.gains import default_gains
-        from exodyn.interface import load_interface_params
-        from exodyn.leg import load_leg
-
-        base = default_gains(load_leg(), load_interface_params(spec.interface))
+        base = _rule_gains(spec.interface, None)
         for point in overrides.values():
             try:
                 apply_gain_overrides(base, point.gains)

@@ -378,3 +378,20 @@ def test_sweep_command(tmp_path, capsys):
         "exodyn sweep: error:" in err
         and "added_payload_mass = 2000.0 is out of range; allowed [0, 1000]" in err
     )
+
+
+def test_packaged_frequency_spec():
+    spec = sweep.load_spec("frequency")
+    assert spec.controllers == ("farc-c2-l1", "fsmc-c3-l1") and spec.metrics_from == 1.0
+    w = np.array(spec.grid["human.omega"])
+    assert (
+        len(w) == 25
+        and w[0] / (2 * math.pi) == pytest.approx(0.1)
+        and w[-1] / (2 * math.pi) == pytest.approx(3.0)
+    )
+    # the window after metrics_from holds a whole period of the slowest motion
+    assert spec.duration - spec.metrics_from >= 2 * math.pi / w[0]
+    points = sweep.expand_points(spec)  # every point validated by the scenario loader
+    assert points[0].definition["posture"] == {"offset": [-1.759]}
+    with pytest.raises(ParameterError, match="not a file nor a packaged spec"):
+        sweep.load_spec("frequencies")

@@ -51,7 +51,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "runs.csv, runs.parquet, spec.toml, summary.md and figures into DIR. "
         "A packaged example: sim/sweeps/frequency.toml.",
     )
-    p.add_argument("spec", type=Path, metavar="SPEC.toml", help="the sweep spec")
+    p.add_argument(
+        "spec",
+        metavar="SPEC.toml",
+        help="the sweep spec: a TOML file, or a packaged one by name (frequency)",
+    )
     p.add_argument("--out", type=Path, metavar="DIR", required=True, help="output folder")
     add_engine_options(p)
     p.add_argument(
