@@ -899,6 +899,10 @@ def execute_run(task: RunTask) -> dict[str, Any]:
         kwargs: dict[str, Any] = dict(task.presets)
         kwargs["gains"] = gains
         result = simulate(sc, task.controller, task.interface, backend=task.backend, **kwargs)
+        if result.status == "interrupted":
+            # Ctrl-C inside the loop (which returns a partial result): stop the sweep, keep
+            # this run missing so that resume runs it again
+            raise KeyboardInterrupt
         metrics, fraction = run_metrics(result, task.metrics_from)
         row.update(metrics)
         row["saturation_fraction"] = fraction

@@ -104,7 +104,10 @@ def test_no_command_is_a_usage_error(capsys):
 def test_no_command_lists_every_command(capsys):
     _, _, err = run(capsys)
     line = next(line for line in err.splitlines() if "error:" in line)
-    assert line == "exodyn: error: choose a command: simulate, compare, paper, tune or view"
+    assert (
+        line
+        == "exodyn: error: choose a command: simulate, compare, paper, tune, view, sweep or optimise"
+    )
     code, out, _ = run(capsys, "--help")
     assert code == cli.EXIT_OK
     for command in ("simulate", "compare", "paper", "tune", "view"):

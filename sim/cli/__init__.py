@@ -1,4 +1,4 @@
-"""Command line of exodyn: ``exodyn simulate | compare | paper | tune | view``.
+"""Command line of exodyn: ``exodyn simulate | compare | paper | tune | view | sweep | optimise``.
 
 One module per command, named after it; the options several commands share are defined once in
 :mod:`sim.cli.options`.
@@ -19,6 +19,11 @@ tune        the gain rule of Eq. (34), with the paper's inputs or this leg's bou
             (:mod:`sim.cli.tune`)
 view        a saved result in 3-D: a live Meshcat scene, or a self-contained HTML replay
             (:mod:`sim.cli.view`)
+sweep       a parameter sweep or Monte Carlo study from a spec, on Dask distributed or in
+            process: ``runs.csv``, ``runs.parquet``, ``summary.md``, figures; ``--resume``
+            (:mod:`sim.cli.sweep`, :mod:`sim.sweep`)
+optimise    CMA-ES over the gain rule's design inputs: ``gains.toml``, ``history.csv``,
+            ``convergence.png`` (:mod:`sim.cli.optimise`, :mod:`sim.optimise`)
 ==========  ====================================================================================
 
 The parser and the entry point are in :mod:`sim.cli.main`, the runs in :mod:`sim.cli.runs`, the
