@@ -81,16 +81,6 @@ class Engine:
             return "in process (1 worker, no cluster)"
         return f"Dask LocalCluster, {self.workers} worker processes"
 
-    @property
-    def n_workers(self) -> int:
-        """Workers available (of the user's cluster: the ones connected now)."""
-        if self._client is not None and self.scheduler is not None:
-            try:
-                return max(1, len(self._client.scheduler_info()["workers"]))
-            except Exception:  # noqa: BLE001 - informative only
-                return 1
-        return self.workers
-
     def start(self) -> Engine:
         if self.in_process or self._client is not None:
             return self

@@ -167,7 +167,9 @@ def _crossover_lines(rep: dict) -> list[str]:
             "Closed form (docs/design.md §6): steady amplitudes of "
             "F = K s² x_h / (s² + K K1 s + K Γ1) (FARC) and F = K s x_h / (s + K K1) (FSMC), "
             f"crossing where ω² = K Γ1 / 2 (K = {inputs['stiffness']} N/m, "
-            f"K1 = {inputs['K1_farc']} m/(N s), Γ1 = {inputs['Gamma1']} m/(N s²))."
+            f"K1 = {inputs['K1_farc']} m/(N s), Γ1 = {inputs['Gamma1']} m/(N s²)). It is the "
+            "crossing of the steady amplitudes, the closed form of `max_*`; `l2_*` over a window "
+            "that is not a whole number of periods of the motion may cross elsewhere."
         )
     lines += [
         "",
