@@ -4,8 +4,12 @@ docs/design.md §9: the search space is the rule's design inputs, the bandwidths
 :math:`\omega_{d1}, \omega_{d2}, \omega_{d3}` (rad/s) and damping ratios
 :math:`\xi_{d1}, \xi_{d2}, \xi_{d3}`, in log space; the rule (:func:`arc.tune_gains`, through
 :func:`arc.gains_file.gains_from_design`) turns each candidate into gains, so every candidate
-keeps the structure the stability proof needs. The search box is the packaged inputs times
-[1/4, 4] for the bandwidths and [1/3, 3] for the damping ratios.
+keeps the structure the stability proof needs. The search coordinates are
+:math:`[\ln\omega_{d1}, \ln(\omega_{d2}/\omega_{d1}), \ln(\omega_{d3}/\omega_{d2}),
+\ln\xi_{d1}, \ln\xi_{d2}, \ln\xi_{d3}]` (:func:`to_search`), in a box (:func:`search_box`):
+:math:`\omega_{d1}` and the damping ratios within the packaged inputs times [1/4, 4] and
+[1/3, 3], and each bandwidth ratio in [5, 4 times its packaged value], so that every candidate
+keeps the bandwidth ordering of Sec. 3.6 (inner >= 5 x middle >= 25 x outer).
 
 Cost of a candidate, over the scenarios :math:`s = 1..S` (each run with the candidate's gains):
 
@@ -38,10 +42,11 @@ from typing import Any
 
 import numpy as np
 
+from arc.tuning import MIN_BANDWIDTH_RATIO
 from exodyn.errors import ParameterError
 
 from .engine import Engine, TaskFailure
-from .sweep import RunTask, _base_definition, run_chunk
+from .sweep import RunTask, run_chunk, scenario_definition
 
 __all__ = [
     "DESIGN_NAMES",
@@ -49,7 +54,10 @@ __all__ = [
     "SATURATED_PENALTY",
     "OptimiseResult",
     "candidate_cost",
+    "from_search",
     "optimise",
+    "search_box",
+    "to_search",
 ]
 
 #: The searched design inputs of Eq. (34), in this order (rad/s, rad/s, rad/s, -, -, -).
@@ -58,7 +66,8 @@ DESIGN_NAMES: tuple[str, ...] = ("w_d1", "w_d2", "w_d3", "xi_d1", "xi_d2", "xi_d
 DIVERGED_COST: float = 1.0e3
 #: Added to the cost of a candidate that saturates a valve (> 5 % of a run).
 SATURATED_PENALTY: float = 1.0e2
-#: Search box around the packaged inputs: bandwidths x [1/4, 4], damping ratios x [1/3, 3].
+#: Search box factors: w_d1 and each bandwidth ratio x [1/4, 4] (the ratios at least 5), damping
+#: ratios x [1/3, 3], around the packaged inputs (:func:`search_box`).
 BOX_FACTORS: tuple[float, ...] = (4.0, 4.0, 4.0, 3.0, 3.0, 3.0)
 
 
@@ -135,11 +144,37 @@ def _tasks(
     ]
 
 
-def _candidate(base: dict, z: np.ndarray) -> dict:
+def to_search(inputs: Sequence[float]) -> np.ndarray:
+    """Search coordinates of the design inputs (w_d1, w_d2, w_d3, xi_d1, xi_d2, xi_d3):
+    [ln w_d1, ln(w_d2/w_d1), ln(w_d3/w_d2), ln xi_d1, ln xi_d2, ln xi_d3]."""
+    v = np.asarray(inputs, dtype=float)
+    return np.log(np.array([v[0], v[1] / v[0], v[2] / v[1], *v[3:]]))
+
+
+def from_search(z: Sequence[float]) -> np.ndarray:
+    """The design inputs (w_d1, w_d2, w_d3, xi_d1, xi_d2, xi_d3) of search coordinates."""
+    e = np.exp(np.asarray(z, dtype=float))
+    return np.array([e[0], e[0] * e[1], e[0] * e[1] * e[2], *e[3:]])
+
+
+def search_box(inputs: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the search coordinates (module docstring): w_d1 and the damping ratios within
+    the packaged values x [1/4, 4] and x [1/3, 3]; each bandwidth ratio in [5, 4 x its packaged
+    value] (Sec. 3.6 asks for w_d3 >= 5 w_d2 and w_d2 >= 5 w_d1)."""
+    z0 = to_search(inputs)
+    f = np.log(np.array(BOX_FACTORS))
+    lo, hi = z0 - f, z0 + f
+    floor = math.log(MIN_BANDWIDTH_RATIO)
+    lo[1:3] = np.minimum(floor, z0[1:3])
+    hi[1:3] = np.maximum(z0[1:3], floor) + f[1:3]
+    return lo, hi
+
+
+def _candidate(base: dict, inputs: Sequence[float]) -> dict:
     from arc.gains_file import with_rule
 
-    v = np.exp(np.asarray(z, dtype=float))
-    return with_rule(base, bandwidth=v[:3].tolist(), damping=v[3:].tolist())
+    v = [float(x) for x in inputs]
+    return with_rule(base, bandwidth=v[:3], damping=v[3:])
 
 
 def optimise(
@@ -205,7 +240,7 @@ def optimise(
     backend = backend or default_backend()
     definitions = {}
     for s in scenarios:
-        definition, _ = _base_definition(s, Path.cwd())
+        definition, _ = scenario_definition(s, Path.cwd())
         if duration is not None:
             definition["duration"] = float(duration)
         definitions[str(s)] = definition
@@ -215,8 +250,9 @@ def optimise(
         scenario_from_definition(definition, f"scenario {name}")  # validated before any run
     base = design_inputs()
     rule = base["rule"]
-    x0 = np.log(np.array([*rule["bandwidth"], *rule["damping"]], dtype=float))
-    box = np.log(np.array(BOX_FACTORS))
+    inputs0 = np.array([*rule["bandwidth"], *rule["damping"]], dtype=float)
+    x0 = to_search(inputs0)
+    lo, hi = search_box(inputs0)
     pop = popsize if popsize is not None else 4 + int(3 * math.log(len(x0)))
     pop = max(2, min(int(pop), budget))
     es = cma.CMAEvolutionStrategy(
@@ -225,7 +261,7 @@ def optimise(
         {
             "seed": seed + 1,  # cma treats seed 0 as "from the clock"
             "popsize": pop,
-            "bounds": [(x0 - box).tolist(), (x0 + box).tolist()],
+            "bounds": [lo.tolist(), hi.tolist()],
             "verbose": -9,
         },
     )
@@ -250,10 +286,10 @@ def optimise(
                 )
             reference = {r["scenario"]: (r["l2_x"], r["l2_y"]) for r in ref_rows}
             cost, status, msg = candidate_cost(ref_rows, reference)
-            records.append(_record(0, 0, x0, cost, status, msg, "rule"))
+            records.append(_record(0, 0, inputs0, cost, status, msg, "rule"))
             for g in range(1, generations + 1):
                 zs = es.ask()
-                designs = [_candidate(base, z) for z in zs]
+                designs = [_candidate(base, from_search(z)) for z in zs]
                 tasks = [_tasks(d, definitions, controller, interface, backend) for d in designs]
                 costs = [math.nan] * len(zs)
                 found: list[tuple[str, str]] = [("", "")] * len(zs)
@@ -266,7 +302,9 @@ def optimise(
                     bar.update(1)
                 es.tell(zs, costs)
                 for i, z in enumerate(zs):
-                    records.append(_record(len(records), g, z, costs[i], *found[i], "cma-es"))
+                    records.append(
+                        _record(len(records), g, from_search(z), costs[i], *found[i], "cma-es")
+                    )
                 bar.set_postfix(best=min(r["cost"] for r in records), refresh=False)
     finally:
         bar.close()
@@ -274,8 +312,7 @@ def optimise(
     history["best_so_far"] = history["cost"].cummin()
     best_i = int(history["cost"].idxmin())
     best = history.iloc[best_i]
-    z_best = np.log([best[n] for n in DESIGN_NAMES])
-    best_design = base if best_i == 0 else _candidate(base, z_best)
+    best_design = base if best_i == 0 else _candidate(base, [best[n] for n in DESIGN_NAMES])
     folder.mkdir(parents=True, exist_ok=True)
     history.to_csv(folder / "history.csv", index=False)
     header = (
@@ -302,9 +339,8 @@ def optimise(
 
 
 def _record(
-    n: int, g: int, z: Sequence[float], cost: float, status: str, msg: str, kind: str
+    n: int, g: int, v: Sequence[float], cost: float, status: str, msg: str, kind: str
 ) -> dict:
-    v = np.exp(np.asarray(z, dtype=float))
     return {
         "evaluation": n,
         "generation": g,

@@ -102,6 +102,7 @@ __all__ = [
     "expand_points",
     "parse_path",
     "set_path",
+    "scenario_definition",
     "scenario_from_definition",
     "apply_gain_overrides",
     "execute_run",
@@ -269,7 +270,9 @@ def scenario_from_definition(
     return dataclasses.replace(sc, source=label)
 
 
-def _base_definition(scenario: str, spec_dir: Path | None) -> tuple[dict, str]:
+def scenario_definition(scenario: str, spec_dir: Path | None = None) -> tuple[dict, str]:
+    """The raw TOML definition of a scenario (packaged name or file, also looked up in
+    ``spec_dir``), with its ``name`` and absolute csv paths, and the file it came from."""
     s = str(scenario)
     try:
         path = scenario_path(s)
@@ -506,7 +509,7 @@ def load_spec(
         )
     if "scenario" not in data:
         raise ParameterError(f"{src}: missing key 'scenario' (a packaged name or a file)")
-    base, base_src = _base_definition(data["scenario"], spec_dir)
+    base, base_src = scenario_definition(data["scenario"], spec_dir)
     from arc.controller_set import parse_controller_name
     from exodyn.interface import INTERFACE_PRESETS
 

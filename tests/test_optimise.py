@@ -81,6 +81,16 @@ def test_bad_gains_files_are_refused(tmp_path):
         load_gains(p)
 
 
+def test_search_coordinates():
+    x = np.array([10.0, 60.0, 500.0, 1.0, 1.414, 1.0])
+    z = opt.to_search(x)
+    np.testing.assert_allclose(z[:3], np.log([10.0, 6.0, 500.0 / 60.0]), rtol=1e-15)
+    np.testing.assert_allclose(opt.from_search(z), x, rtol=1e-14)
+    lo, hi = opt.search_box(x)
+    assert lo[1] == lo[2] == math.log(5.0) and hi[1] == pytest.approx(math.log(24.0))
+    assert np.all(lo < z) and np.all(z < hi)
+
+
 def test_candidate_cost_arithmetic():
     ref = {"a": (2.0, 4.0), "b": (1.0, 1.0)}
     rows = [
@@ -132,12 +142,14 @@ def test_tiny_optimisation_writes_gains_that_load_and_run(tmp_path):
     assert h["cost"].iloc[0] == 1.0 and r.rule_cost == 1.0  # the rule against itself
     assert r.best_cost == h["cost"].min() and r.best_cost <= 1.0
     assert (h["best_so_far"].diff().dropna() <= 0).all()
-    # every candidate stays in the search box around the packaged inputs
+    # every candidate stays in the search box and keeps the bandwidth ordering (Sec. 3.6)
     rule = design_inputs()["rule"]
-    x0 = np.array([*rule["bandwidth"], *rule["damping"]])
     v = h[list(opt.DESIGN_NAMES)].to_numpy()
-    assert np.all(v <= x0 * np.array(opt.BOX_FACTORS) * (1 + 1e-12))
-    assert np.all(v >= x0 / np.array(opt.BOX_FACTORS) * (1 - 1e-12))
+    assert np.all(v[:, 1] >= 5 * v[:, 0] * (1 - 1e-12)) and np.all(
+        v[:, 2] >= 5 * v[:, 1] * (1 - 1e-12)
+    )
+    assert np.all(np.abs(np.log(v[:, 0] / rule["bandwidth"][0])) <= math.log(4) + 1e-12)
+    assert np.all(np.abs(np.log(v[:, 3:] / np.array(rule["damping"]))) <= math.log(3) + 1e-12)
     for f in ("gains.toml", "history.csv", "convergence.png"):
         assert (tmp_path / "a" / f).is_file()
     pd.testing.assert_frame_equal(
