@@ -85,7 +85,7 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
         n_workers=1,
         threads_per_worker=1,
         processes=True,
-        dashboard_address=None,
+        dashboard_address=":0",
         silence_logs=logging.ERROR,
     )
     try:
