@@ -1,7 +1,7 @@
 """Sweep throughput and engine overhead: ``python -m benchmarks.sweep [--quick] [--out DIR]``.
 
 The same runs (Set 1, FARC+C2+L1 and FSMC+C3+L1 over a grid of the wearer's frequency, native
-backend) are timed five ways, in one process, side by side:
+backend) are timed six ways, in one process, side by side:
 
 1. ``back to back``: :func:`sim.sweep.execute_run` on each run in a loop, no engine, no files
    (the floor: what the runs themselves cost);
@@ -9,8 +9,9 @@ backend) are timed five ways, in one process, side by side:
    it recomputes the rule's gains for every run, which the sweep does once per process);
 3. ``sweep, 1 worker``: :func:`sim.sweep.run_sweep` with ``workers=1`` (in process: spec
    checks, chunks, parts written atomically, the table, the summary; no figures);
-4. ``sweep, Dask 1 worker``: the same on a 1-worker ``LocalCluster`` started beforehand
-   (by its scheduler address), so the cost of Dask itself shows;
+4. ``sweep, Dask 1 worker`` and ``sweep, Dask 2 workers``: the same on a 1- and a 2-worker
+   ``LocalCluster`` started beforehand (by its scheduler address), so the cost of Dask itself
+   shows;
 5. ``sweep, 2 workers``: ``workers=2`` (the engine starts and closes its own LocalCluster; its
    start-up is included).
 
@@ -65,7 +66,7 @@ def _tasks(spec):
 
 
 def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
-    """Time the five ways (module docstring); returns the numbers as a dict."""
+    """Time the six ways (module docstring); returns the numbers as a dict."""
     from distributed import LocalCluster
 
     import sim
@@ -81,13 +82,17 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
         best[name] = min(best.get(name, float("inf")), seconds)
 
     tmp = Path(tempfile.mkdtemp(prefix="exodyn-sweep-bench-"))
-    cluster = LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        silence_logs=logging.ERROR,
-    )
+
+    def local(n: int) -> LocalCluster:
+        return LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=":0",
+            silence_logs=logging.ERROR,
+        )
+
+    cluster, cluster2 = local(1), local(2)
     try:
         for r in range(repeats):
             t = time.perf_counter()
@@ -106,6 +111,7 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
             for name, kw in (
                 ("sweep, 1 worker", {"workers": 1}),
                 ("sweep, Dask 1 worker", {"scheduler": cluster.scheduler_address}),
+                ("sweep, Dask 2 workers", {"scheduler": cluster2.scheduler_address}),
                 ("sweep, 2 workers", {"workers": 2}),
             ):
                 out = tmp / f"{r}-{name.replace(' ', '_').replace(',', '')}"
@@ -114,6 +120,7 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
                 keep(name, time.perf_counter() - t)
     finally:
         cluster.close()
+        cluster2.close()
         shutil.rmtree(tmp, ignore_errors=True)
     floor = best["back to back"]
     workers = {
@@ -121,6 +128,7 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
         "simulate loop": 1,
         "sweep, 1 worker": 1,
         "sweep, Dask 1 worker": 1,
+        "sweep, Dask 2 workers": 2,
         "sweep, 2 workers": 2,
     }
     ways = {
@@ -162,9 +170,9 @@ def markdown(results: dict) -> str:
         )
     lines += [
         "",
-        "Overhead: 1 - (back-to-back wall / workers) / wall. With 2 workers it includes the "
-        "start and close of the LocalCluster; the Dask 1-worker row uses a cluster started "
-        "beforehand.",
+        "Overhead: 1 - (back-to-back wall / workers) / wall. The 'Dask N workers' rows use a "
+        "cluster started beforehand (its address given as the scheduler); '2 workers' includes "
+        "the start and close of its own LocalCluster.",
     ]
     return "\n".join(lines) + "\n"
 
