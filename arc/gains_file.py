@@ -23,13 +23,21 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from exodyn.config import from_mapping
 from exodyn.errors import ParameterError
 from exodyn.interface import InterfaceParams, load_interface_params
 from exodyn.leg import StanceLeg, load_leg
 from exodyn.toml_writer import dumps
 
-from .gains import PAPER_WORKSPACE, ControllerGains, Workspace, default_gains, load_design_inputs
-from .tuning import GainRuleWarning, tune_gains
+from .gains import (
+    DESIGN_TABLES,
+    PAPER_WORKSPACE,
+    ControllerGains,
+    Workspace,
+    default_gains,
+    load_design_inputs,
+)
+from .tuning import GainRuleWarning
 
 __all__ = [
     "DEFAULT_GAINS_FILE",
@@ -44,45 +52,22 @@ __all__ = [
 #: The packaged design inputs (the rule's defaults).
 DEFAULT_GAINS_FILE = Path(__file__).parent / "params" / "gains.toml"
 
-_REQUIRED = {
-    "rule": ("bandwidth", "damping", "beta_ratio", "phi4_min", "phi3_min", "yf_min"),
-    "observer": ("bandwidth",),
-    "farc_c1": ("K1", "Gamma1"),
-    "c1": ("Kp", "Ki", "Kd", "Vf"),
-    "l1": ("derivative_bandwidth",),
-}
-
 
 def check_design_inputs(design: Mapping[str, Any], source: str = "<design inputs>") -> None:
-    """Check that ``design`` has every table and key of a gains file and that the rule of
-    Eq. (34) accepts its inputs (positive, finite; the message names the key)."""
-    for table, keys in _REQUIRED.items():
-        tab = design.get(table)
-        if not isinstance(tab, Mapping):
-            raise ParameterError(f"{source}: missing table [{table}]")
-        missing = [k for k in keys if k not in tab]
-        if missing:
-            raise ParameterError(f"{source}: [{table}] is missing key(s) {missing}")
-    rule = design["rule"]
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", GainRuleWarning)
-            tune_gains(
-                bandwidth=rule["bandwidth"],
-                damping=rule["damping"],
-                m_ea_max=1.0,
-                kf_max=1.0,
-                beta_ratio=rule["beta_ratio"],
-                phi3_min=rule["phi3_min"],
-                yf_min=rule["yf_min"],
-                phi4_min=rule["phi4_min"],
-            )
-    except ParameterError as exc:
-        raise ParameterError(f"{source}: [rule] {exc}") from exc
-    if not rule["beta_ratio"] >= 1.0:
+    """Check design inputs held in memory as :func:`arc.gains.load_design_inputs` checks a file:
+    every table of :data:`arc.gains.DESIGN_TABLES` present, every key known and in its range
+    (the message names ``source``, the key and the allowed range)."""
+    if not isinstance(design, Mapping):
+        raise ParameterError(f"{source}: design inputs must be a table, got {design!r}")
+    extra = set(design) - set(DESIGN_TABLES)
+    if extra:
         raise ParameterError(
-            f"{source}: [rule].beta_ratio = {rule['beta_ratio']!r} is out of range; allowed [1, inf)"
+            f"{source}: unknown table(s) {sorted(extra)}; allowed: {sorted(DESIGN_TABLES)}"
         )
+    for name, cls in DESIGN_TABLES.items():
+        if name not in design:
+            raise ParameterError(f"{source}: missing table [{name}]")
+        from_mapping(cls, design[name], source, name)
 
 
 def design_inputs(path: str | Path | None = None) -> dict[str, Any]:

@@ -282,6 +282,9 @@ def scenario_definition(scenario: str, spec_dir: Path | None = None) -> tuple[di
         path = spec_dir / s
     data = read_toml(path)
     data.setdefault("name", path.stem)
+    leg = data.get("leg")
+    if isinstance(leg, str) and not Path(leg).is_absolute() and (path.parent / leg).is_file():
+        data["leg"] = str((path.parent / leg).resolve())  # a URDF next to the scenario
     return _absolute_csv(data, path.parent), str(path)
 
 
@@ -754,7 +757,9 @@ def _validate(spec: SweepSpec, points: Sequence[SweepPoint]) -> None:
         _design_for(point.design, _point_label(spec, point))
     overrides = {json.dumps(p.gains, sort_keys=True): p for p in points if p.gains}
     if overrides:
-        base = _rule_gains(spec.interface, None)
+        from arc.gains import PAPER_WORKSPACE
+
+        base = _rule_gains(None, spec.interface, PAPER_WORKSPACE, None)
         for point in overrides.values():
             try:
                 apply_gain_overrides(base, point.gains)
@@ -852,23 +857,26 @@ def run_metrics(result: Any, metrics_from: float = 0.0) -> tuple[dict[str, float
 
 
 @functools.lru_cache(maxsize=64)
-def _rule_gains(interface: str, design_json: str | None) -> Any:
-    """The rule's gains (Eq. 34) for the packaged leg: computed once per worker process and
-    interface (sup lambda_max(M_ea) over the workspace is the costly part), as
-    :func:`sim.loop.build_setup` would compute them for every run."""
+def _rule_gains(leg: str | None, interface: str, workspace: Any, design_json: str | None) -> Any:
+    """The rule's gains (Eq. 34) for a nominal leg (URDF path, None for the default leg), an
+    interface preset and a workspace, from the packaged design inputs or ``design_json``:
+    computed once per worker process and key (sup lambda_max(M_ea) over the workspace is the
+    costly part), exactly as :func:`sim.loop.build_setup` computes them for every run."""
     from arc.gains import default_gains
     from arc.gains_file import gains_from_design
     from exodyn.interface import load_interface_params
     from exodyn.leg import load_leg
 
-    leg = load_leg()
+    nominal = load_leg(leg)
     itf = load_interface_params(interface)
     if design_json is None:
-        return default_gains(leg, itf)
-    return gains_from_design(json.loads(design_json), leg, itf)
+        return default_gains(nominal, itf, workspace)
+    return gains_from_design(json.loads(design_json), nominal, itf, workspace)
 
 
-def _task_gains(task: RunTask) -> Any:
+def _task_gains(task: RunTask, scenario: Scenario) -> Any:
+    from arc.gains import gain_workspace
+
     design_json = None
     if task.design or task.design_inputs is not None:
         design = (
@@ -880,7 +888,8 @@ def _task_gains(task: RunTask) -> Any:
             for path, value in task.design.items():
                 set_path(design, path, value)
         design_json = json.dumps(design, sort_keys=True)
-    return apply_gain_overrides(_rule_gains(task.interface, design_json), task.gains)
+    base = _rule_gains(scenario.leg, task.interface, gain_workspace(scenario), design_json)
+    return apply_gain_overrides(base, task.gains)
 
 
 def execute_run(task: RunTask) -> dict[str, Any]:
@@ -898,7 +907,7 @@ def execute_run(task: RunTask) -> dict[str, Any]:
     result = None
     try:
         sc = scenario_from_definition(task.definition, task.label)
-        gains = _task_gains(task)
+        gains = _task_gains(task, sc)
         kwargs: dict[str, Any] = dict(task.presets)
         kwargs["gains"] = gains
         result = simulate(sc, task.controller, task.interface, backend=task.backend, **kwargs)

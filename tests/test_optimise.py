@@ -72,12 +72,13 @@ def _packaged():
 def test_bad_gains_files_are_refused(tmp_path):
     bad = with_rule(design_inputs(), bandwidth=[10.0, -60.0, 500.0])
     with pytest.raises(
-        ParameterError, match=r"gains.toml: \[rule\] bandwidth\[1\] \(w2, rad/s\) must be > 0"
+        ParameterError,
+        match=r"gains.toml: key 'rule.bandwidth'\[1\] = -60.0 is out of range; allowed \(0, 1e\+06\] rad/s",
     ):
         save_gains(tmp_path / "gains.toml", bad)
     p = tmp_path / "partial.toml"
     p.write_text("[rule]\nbandwidth = [1.0, 2.0, 3.0]\n")
-    with pytest.raises(ParameterError, match=r"partial.toml: \[rule\] is missing key\(s\)"):
+    with pytest.raises(ParameterError, match=r"partial.toml: missing key\(s\) rule.damping"):
         load_gains(p)
 
 

@@ -103,7 +103,10 @@ def test_gain_paths_are_checked():
         sweep.expand_points(_spec(grid={"gains.high.K9": [1.0]}))
     with pytest.raises(ParameterError, match=r"gains.low.K4 = -1.0: K4\[0\] = -1.0 must be > 0"):
         sweep.expand_points(_spec(grid={"gains.low.K4": [-1.0]}))
-    with pytest.raises(ParameterError, match=r"design.rule.bandwidth\[0\].*w1.*> 0"):
+    with pytest.raises(
+        ParameterError,
+        match=r"rule.bandwidth\[0\] = 0.0\).*design: key 'rule.bandwidth'\[0\] = 0.0 is out of range; allowed \(0, 1e\+06\] rad/s",
+    ):
         sweep.expand_points(_spec(grid={"design.rule.bandwidth[0]": [0.0]}))
     points = sweep.expand_points(_spec(grid={"gains.high.K1": [10.0, 20.0]}))
     assert [p.gains for p in points] == [{"high.K1": 10.0}, {"high.K1": 20.0}]
