@@ -15,8 +15,9 @@ backend) are timed six ways, in one process, side by side:
 5. ``sweep, 2 workers``: ``workers=2`` (the engine starts and closes its own LocalCluster; its
    start-up is included).
 
-Throughput is in runs per hour; the overhead of a way is ``1 - throughput / throughput of 1``
-(with N workers: against N times the floor). Wall times, not CPU times: on a shared machine
+Throughput is in runs per hour; the wall overhead of a way is
+``1 - (floor / N) / wall`` with N workers; the CPU overhead is the CPU time of the way (this
+process, and for a cluster started beforehand its workers and scheduler) over the floor's, - 1. Wall times, not CPU times: on a shared machine
 they are noisy, so each figure is the minimum over ``--repeats`` interleaved repeats.
 """
 
@@ -77,9 +78,20 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
     n = len(tasks)
     sweep.execute_run(tasks[0])  # warm: imports, the native module, the gains cache
     best: dict[str, float] = {}
+    best_cpu: dict[str, float] = {}
 
-    def keep(name: str, seconds: float) -> None:
+    def keep(name: str, seconds: float, cpu: float | None = None) -> None:
         best[name] = min(best.get(name, float("inf")), seconds)
+        if cpu is not None:
+            best_cpu[name] = min(best_cpu.get(name, float("inf")), cpu)
+
+    def cpu_now(clients: list) -> float:
+        """CPU seconds of this process, and of the workers and scheduler of ``clients``."""
+        total = time.process_time()
+        for c in clients:
+            total += sum(c.run(time.process_time).values())
+            total += c.run_on_scheduler(time.process_time)
+        return total
 
     tmp = Path(tempfile.mkdtemp(prefix="exodyn-sweep-bench-"))
 
@@ -92,14 +104,20 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
             silence_logs=logging.ERROR,
         )
 
+    from distributed import Client
+
     cluster, cluster2 = local(1), local(2)
+    clients = {
+        cluster.scheduler_address: Client(cluster.scheduler_address),
+        cluster2.scheduler_address: Client(cluster2.scheduler_address),
+    }
     try:
         for r in range(repeats):
-            t = time.perf_counter()
+            t, c = time.perf_counter(), time.process_time()
             for task in tasks:
                 sweep.execute_run(task)
-            keep("back to back", time.perf_counter() - t)
-            t = time.perf_counter()
+            keep("back to back", time.perf_counter() - t, time.process_time() - c)
+            t, c = time.perf_counter(), time.process_time()
             for task in tasks:
                 sim.simulate(
                     sweep.scenario_from_definition(task.definition),
@@ -107,7 +125,7 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
                     "paper",
                     backend="native",
                 )
-            keep("simulate loop", time.perf_counter() - t)
+            keep("simulate loop", time.perf_counter() - t, time.process_time() - c)
             for name, kw in (
                 ("sweep, 1 worker", {"workers": 1}),
                 ("sweep, Dask 1 worker", {"scheduler": cluster.scheduler_address}),
@@ -115,10 +133,16 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
                 ("sweep, 2 workers", {"workers": 2}),
             ):
                 out = tmp / f"{r}-{name.replace(' ', '_').replace(',', '')}"
+                watched = [clients[kw["scheduler"]]] if "scheduler" in kw else []
+                measurable = "workers" not in kw or kw["workers"] == 1
+                c0 = cpu_now(watched)
                 t = time.perf_counter()
                 sweep.run_sweep(spec, out, quiet=True, figures=False, **kw)
-                keep(name, time.perf_counter() - t)
+                wall = time.perf_counter() - t
+                keep(name, wall, cpu_now(watched) - c0 if measurable else None)
     finally:
+        for c in clients.values():
+            c.close()
         cluster.close()
         cluster2.close()
         shutil.rmtree(tmp, ignore_errors=True)
@@ -138,6 +162,10 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
             "per_run": s / n,
             "workers": workers[name],
             "overhead": 1.0 - (floor / workers[name]) / s,
+            "cpu_per_run": best_cpu[name] / n if name in best_cpu else None,
+            "cpu_overhead": best_cpu[name] / best_cpu["back to back"] - 1.0
+            if name in best_cpu
+            else None,
         }
         for name, s in best.items()
     }
@@ -160,19 +188,27 @@ def markdown(results: dict) -> str:
         f"# Sweep throughput ({results['runs']} runs of {results['duration']:g} s, native, "
         f"minimum of {results['repeats']} repeats; {results['cpus']} CPUs{load_text})",
         "",
-        "| way | workers | wall (s) | per run (s) | runs/hour | overhead vs back to back |",
-        "|---|---|---|---|---|---|",
+        "| way | workers | wall (s) | per run (s) | runs/hour | wall overhead | CPU s per run | "
+        "CPU overhead |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for name, w in results["ways"].items():
         lines.append(
             f"| {name} | {w['workers']} | {w['wall']:.2f} | {w['per_run']:.3f} | "
-            f"{w['runs_per_hour']:.0f} | {100 * w['overhead']:+.1f} % |"
+            f"{w['runs_per_hour']:.0f} | {100 * w['overhead']:+.1f} % | "
+            + ("-" if w["cpu_per_run"] is None else f"{w['cpu_per_run']:.3f}")
+            + " | "
+            + ("-" if w["cpu_overhead"] is None else f"{100 * w['cpu_overhead']:+.1f} %")
+            + " |"
         )
     lines += [
         "",
         "Overhead: 1 - (back-to-back wall / workers) / wall. The 'Dask N workers' rows use a "
         "cluster started beforehand (its address given as the scheduler); '2 workers' includes "
-        "the start and close of its own LocalCluster.",
+        "the start and close of its own LocalCluster. CPU: this process plus, for the Dask rows, "
+        "the workers' and the scheduler's CPU time (process_time), against back to back: on a "
+        "shared machine the wall times carry the other processes' load, the CPU times much "
+        "less.",
     ]
     return "\n".join(lines) + "\n"
 
