@@ -81,6 +81,17 @@ class Engine:
             return "in process (1 worker, no cluster)"
         return f"Dask LocalCluster, {self.workers} worker processes"
 
+    def worker_count(self) -> int:
+        """Workers the tasks are shared among: 1 in process, N for a local cluster, the workers
+        connected to a user's scheduler now (at least 1)."""
+        if self.in_process:
+            return 1
+        if self.scheduler is None:
+            return self.workers
+        if self._client is None:
+            self.start()
+        return max(1, len(self._client.nthreads()))
+
     def start(self) -> Engine:
         if self.in_process or self._client is not None:
             return self

@@ -1058,7 +1058,7 @@ def _chunks(
 ) -> list[list[RunTask]]:
     per_run = 0.05 + duration * _RUN_COST.get(backend, 1.0)
     size_min = max(1, math.ceil(CHUNK_SECONDS / per_run))
-    size_balance = max(1, math.ceil(len(tasks) / (4 * max(1, workers))))
+    size_balance = max(1, math.ceil(len(tasks) / (2 * max(1, workers))))
     size = max(1, min(size_min, size_balance) if workers > 1 else size_min)
     size = max(size, math.ceil(0.2 / per_run))  # never a task much under 0.1 s
     return [tasks[i : i + size] for i in range(0, len(tasks), size)]
@@ -1139,7 +1139,7 @@ def run_sweep(
         tasks = tasks[: max(0, int(limit))]
     duration = spec.duration or float(spec.base_definition.get("duration", 10.0))
     engine = Engine(workers, scheduler)
-    chunks = _chunks(tasks, duration, backend, engine.workers if scheduler is None else 8)
+    chunks: list[list[RunTask]] = []
     failed = 0
     ran = 0
     if tasks:
@@ -1153,6 +1153,7 @@ def run_sweep(
         )
         try:
             with engine:
+                chunks = _chunks(tasks, duration, backend, engine.worker_count())
                 for i, rows in engine.map(run_chunk, chunks):
                     if isinstance(rows, TaskFailure):
                         rows = [_lost_row(t, rows.message) for t in chunks[i]]
