@@ -22,6 +22,7 @@ from .gains import (
     gain_workspace,
     leg_bounds,
 )
+from .gains_file import gains_from_design, load_gains, save_gains
 from .high_level import ForceIntentController, HighLevelGains
 from .low_level import THETA_U_NAMES, ForceTrackingController, ForceTrackingGains
 from .middle_level import (
@@ -37,6 +38,9 @@ from .regressor import ConstrainedRegressor
 from .tuning import GainRuleWarning, GainSet, format_table, to_json, tune_gains
 
 __all__ = [
+    "gains_from_design",
+    "load_gains",
+    "save_gains",
     "ARCMotionController",
     "CONTROLLER_NAMES",
     "ConstrainedRegressor",
