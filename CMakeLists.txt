@@ -129,7 +129,8 @@ nanobind_add_module(_native NB_STATIC NOMINSIZE
   native/projection.hpp native/observer.hpp native/linalg.hpp native/leg.hpp native/plant.hpp
   native/base.hpp native/high_level.hpp native/regressor.hpp native/middle_level.hpp
   native/low_level.hpp native/controller_set.hpp native/config.hpp native/loop.hpp
-  native/timing.hpp)
+  native/timing.hpp native/controller_config.hpp native/controller_binding.hpp
+  native/plant_stepper.hpp native/step_failure.hpp)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # Warnings-free with -Wall -Wextra (Pinocchio/Eigen/nanobind headers are not ours). The
   # floating-point semantics stay IEEE (no -ffast-math, no FMA contraction): the native backend

@@ -17,10 +17,18 @@
 // same equations with fewer Pinocchio passes (RNEA and the contact frame's drift instead of the
 // Coriolis matrix, gravity and dJ/dt); docs/benchmarks.md. The timing API of benchmarks/:
 // Simulator.time_pieces / time_controller and time_rigid_body (timing.hpp).
+//
+// For a controller or a plant of the user's own (docs/extending.md): PlantStepper, the plant of
+// one scenario advanced one control period at a time with a given command
+// (plant_stepper.hpp), and ControllerSet, one compiled controller set stepped on given
+// measurements (controller_binding.hpp); their failures raise StepFailure (step_failure.hpp).
 
 #include <pinocchio/config.hpp>
 
+#include "controller_binding.hpp"
 #include "loop.hpp"
+#include "plant_stepper.hpp"
+#include "step_failure.hpp"
 #include "timing.hpp"
 
 using namespace nb::literals;
@@ -76,15 +84,19 @@ nb::dict build_info() {
 #else
   info["fma"] = false;
 #endif
-  info["simulator_api"] = 2;  // 2: time_pieces, time_controller, time_rigid_body
+  info["simulator_api"] = 3;  // 2: time_pieces, time_controller, time_rigid_body;
+                              // 3: PlantStepper, ControllerSet, StepFailure
   return info;
 }
 
 }  // namespace exodyn
 
 NB_MODULE(_native, m) {
+  using exodyn::NativeControllerSet;
+  using exodyn::PlantStepper;
   using exodyn::Simulator;
   m.doc() = "exodyn native backend (C++/Pinocchio, built with nanobind)";
+  exodyn::register_step_failure(m);
 
   m.def("joint_space_dynamics", &exodyn::joint_space_dynamics, "urdf_path"_a, "q"_a, "v"_a,
         nb::call_guard<nb::gil_scoped_release>(),
@@ -147,4 +159,42 @@ NB_MODULE(_native, m) {
       .def("logs", &Simulator::logs, "The logged signals so far (sim.loop.SIGNAL_NAMES).")
       .def("state", &Simulator::state, "The current plant state (10,).")
       .def_prop_ro("n_steps", &Simulator::n_steps);
+
+  nb::class_<PlantStepper>(
+      m, "PlantStepper",
+      "The plant of one scenario, advanced one control period at a time with a given command\n"
+      "(sim.loop.run_python without its controller). Built from the config dict of\n"
+      "sim.backends.native_config(setup) (nominal_leg and controller are not read). Per period:\n"
+      "measure() then advance(u). Failures raise StepFailure.")
+      .def(nb::init<const nb::dict &>(), "config"_a)
+      .def("reset", &PlantStepper::reset, "Rewind to t = 0 (state x0, payload changes, logs).")
+      .def("measure", &PlantStepper::measure,
+           "The measurement of the current period k, (t, force_xy, tau_ez, q, dq, p1, p2) as in\n"
+           "arc.Measurement (sensor noise row k; for k > 0 the payload changes due at t_k first).")
+      .def("advance", &PlantStepper::advance, "u"_a,
+           "Log period k's plant outputs with the command u (V), then (k < n_steps) the RK4\n"
+           "substeps over one period with u held and the state check at t_k + t_s; returns True\n"
+           "while periods remain.")
+      .def("logs", &PlantStepper::logs,
+           "The logged plant signals so far: t, x_h, x_e, F_hm, tau_ez, q, dq, P1, P2, F_L, u, x_L.")
+      .def("state", &PlantStepper::state, "The current plant state (10,).")
+      .def_prop_ro("time", &PlantStepper::time, "t_k = k t_s (s) of the current period.")
+      .def_prop_ro("period", &PlantStepper::period, "The current period k (periods advanced).")
+      .def_prop_ro("n_steps", &PlantStepper::n_steps)
+      .def_prop_ro("changes_applied", &PlantStepper::changes_applied,
+                   "How many payload changes have been applied.");
+
+  nb::class_<NativeControllerSet>(
+      m, "ControllerSet",
+      "One compiled controller set (arc.ControllerSet in C++) used alone. Built from\n"
+      "{'nominal_leg': ..., 'dt': ..., 'controller': ...} (arc.native_controller builds it).\n"
+      "Failures raise StepFailure.")
+      .def(nb::init<const nb::dict &>(), "config"_a)
+      .def("initialise", &NativeControllerSet::initialise, "t"_a, "force_xy"_a, "tau_ez"_a, "q"_a,
+           "dq"_a, "p1"_a, "p2"_a, "ControllerSet.initialise(Measurement(...)).")
+      .def("step", &NativeControllerSet::step, "t"_a, "force_xy"_a, "tau_ez"_a, "q"_a, "dq"_a,
+           "p1"_a, "p2"_a, "ControllerSet.step(Measurement(...)) -> u = [u_knee, u_hip] (V).")
+      .def("signals", &NativeControllerSet::signals, "ControllerSet.signals().")
+      .def_prop_ro("name", &NativeControllerSet::name)
+      .def_prop_ro("dt", &NativeControllerSet::dt);
 }
