@@ -7,7 +7,7 @@ Eq. 22-26), the projection-type adaptation law (Eq. 14) and the gain rule of Eq.
 
 from __future__ import annotations
 
-from .base import Measurement
+from .base import Controller, Measurement, check_command, check_controller, controller_name
 from .controller_set import (
     CONTROLLER_NAMES,
     PAPER_CONTROLLERS,
@@ -32,6 +32,7 @@ from .middle_level import (
     PIDGains,
     PIDMotionController,
 )
+from .native_controller import NativeControllerSet, controller_config, native_controller
 from .observer import DifferentialObserver
 from .projection import Projection, proj
 from .regressor import ConstrainedRegressor
@@ -44,6 +45,7 @@ __all__ = [
     "ARCMotionController",
     "CONTROLLER_NAMES",
     "ConstrainedRegressor",
+    "Controller",
     "ControllerGains",
     "ControllerSet",
     "DifferentialObserver",
@@ -55,6 +57,7 @@ __all__ = [
     "HighLevelGains",
     "Measurement",
     "MotionARCGains",
+    "NativeControllerSet",
     "PAPER_CONTROLLERS",
     "PAPER_WORKSPACE",
     "PIDGains",
@@ -63,10 +66,15 @@ __all__ = [
     "THETA_Q_NAMES",
     "THETA_U_NAMES",
     "Workspace",
+    "check_command",
+    "check_controller",
+    "controller_config",
+    "controller_name",
     "default_gains",
     "format_table",
     "gain_workspace",
     "leg_bounds",
+    "native_controller",
     "parse_controller_name",
     "proj",
     "to_json",

@@ -2,17 +2,32 @@
 
 Every controller is initialised from a first measurement and then stepped once per sample from
 a measurement to a command; internal signals (estimates, errors) are exposed for logging.
+:class:`Controller` is that interface as a protocol: :class:`arc.ControllerSet` is one
+implementation, :func:`arc.native_controller` another, and a controller of the user's own is a
+third (docs/extending.md).
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Mapping
+from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from exodyn.errors import NonFiniteError
+from exodyn.errors import NonFiniteError, ParameterError, ShapeError
 
-__all__ = ["Measurement", "check_measurement"]
+__all__ = [
+    "CONTROLLER_METHODS",
+    "Controller",
+    "Measurement",
+    "check_command",
+    "check_controller",
+    "check_measurement",
+    "controller_name",
+]
+
+#: The methods of the :class:`Controller` protocol.
+CONTROLLER_METHODS = ("initialise", "step", "signals")
 
 
 class Measurement(NamedTuple):
@@ -43,3 +58,69 @@ def check_measurement(m: Measurement) -> None:
             )
     if not np.isfinite(m.tau_ez):
         raise NonFiniteError(f"measurement tau_ez = {m.tau_ez} at t = {m.t} s is not finite")
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """A discrete-time controller of the two valves, stepped at t_s with zero-order hold.
+
+    The loop calls ``initialise`` once with the first measurement (t = 0), then ``step`` once
+    per control period k with the measurement at t_k = k t_s; the command it returns is held
+    over [t_k, t_k + t_s] (saturated at +-valve_limit by the loop, as the valves do).
+    ``signals`` is called after each ``step`` and its entries are logged under their own
+    names, one sample per period. ``initialise`` must reset every internal state, so that the
+    same object run twice gives the same result. An optional ``name`` attribute names the
+    controller in results (default: the class name).
+    """
+
+    def initialise(self, measurement: Measurement) -> None:
+        """Start from the first measurement (the leg at rest, held)."""
+
+    def step(self, measurement: Measurement) -> np.ndarray:
+        """One sample: measurement -> valve voltages u = [u_knee, u_hip] (V), shape (2,)."""
+
+    def signals(self) -> Mapping[str, np.ndarray]:
+        """Internal signals to log after this step: name -> array of a fixed shape."""
+
+
+def controller_name(controller: object) -> str:
+    """The name of a controller object in results: its ``name`` attribute if it is a
+    non-empty string, else its class name."""
+    name = getattr(controller, "name", None)
+    return name if isinstance(name, str) and name else type(controller).__name__
+
+
+def check_controller(controller: object) -> None:
+    """Raise :class:`ParameterError` naming every method of :class:`Controller` that
+    ``controller`` lacks (or has but cannot call)."""
+    missing = [m for m in CONTROLLER_METHODS if not callable(getattr(controller, m, None))]
+    if missing:
+        raise ParameterError(
+            f"controller {controller_name(controller)!s} ({type(controller).__name__}) is not an "
+            f"arc.Controller: it has no method {', '.join(repr(m) for m in missing)} (a "
+            f"controller needs initialise(measurement), step(measurement) -> u (2,) and "
+            f"signals() -> mapping of arrays); or give a controller-set name"
+        )
+
+
+def check_command(u: object, name: str, t: float) -> np.ndarray:
+    """The valve command ``u`` returned by controller ``name`` at time t as a float array of
+    shape (2,): :class:`ShapeError` for another shape or a non-numeric value,
+    :class:`NonFiniteError` (the message of the built-in sets) for NaN or inf."""
+    try:
+        arr = np.asarray(u, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(
+            f"controller {name}.step returned {u!r} at t = {t} s; a valve command is an "
+            f"array of shape (2,) [u_knee, u_hip] in V"
+        ) from exc
+    if arr.shape != (2,):
+        raise ShapeError(
+            f"controller {name}.step returned an array of shape {arr.shape} at t = {t} s; a "
+            f"valve command has shape (2,) [u_knee, u_hip] in V"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(
+            f"controller {name} produced a non-finite valve command {arr.tolist()} at t = {t} s"
+        )
+    return arr

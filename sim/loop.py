@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 import exodyn
-from arc.base import Measurement
-from arc.controller_set import ControllerSet
+from arc.base import Controller, Measurement, check_command, check_controller, controller_name
+from arc.controller_set import ControllerSet, parse_controller_name
 from arc.gains import ControllerGains, default_gains, gain_workspace
 from exodyn.config import as_plain_dict
 from exodyn.errors import KinematicsError, NonFiniteError, ParameterError, SimulationError
@@ -31,6 +31,7 @@ from exodyn.interface import InterfaceParams, load_interface_params
 from exodyn.leg import StanceLeg, load_leg
 from exodyn.plant import Plant
 
+from .controller_log import ControllerLog
 from .result import SimulationResult
 from .scenario import Scenario, load_scenario
 
@@ -43,6 +44,7 @@ __all__ = [
     "measure",
     "make_result",
     "SIGNAL_NAMES",
+    "PLANT_SIGNALS",
 ]
 
 #: Signals the controller set reports (ControllerSet.signals()), logged as they are.
@@ -75,6 +77,9 @@ SIGNAL_NAMES = (
     *CONTROLLER_SIGNALS,
     "x_L",
 )
+#: The signals the loop logs whatever the controller: the plant's outputs and the applied
+#: command u (a controller's own signals are logged beside them under their names).
+PLANT_SIGNALS = tuple(k for k in SIGNAL_NAMES if k not in CONTROLLER_SIGNALS)
 
 
 @dataclass(frozen=True)
@@ -83,10 +88,14 @@ class Setup:
 
     Running a setup never changes it (nor its plant): the payload changes are a schedule that
     each run applies to its own current plant (:meth:`~exodyn.plant.Plant.with_leg`), so the
-    same setup run twice, with either backend, gives the same result."""
+    same setup run twice, with either backend, gives the same result.
+
+    ``controller`` is a controller-set name (``"farc-c2-l1"``, ...: a fresh
+    :class:`~arc.ControllerSet` per run) or an :class:`arc.Controller` object of the user's
+    own (run as given; its ``initialise`` starts each run)."""
 
     scenario: Scenario
-    controller: str
+    controller: str | Controller
     plant: Plant
     nominal_leg: StanceLeg
     nominal_hydraulics: HydraulicParams
@@ -95,8 +104,27 @@ class Setup:
     payload_legs: tuple[tuple[float, StanceLeg], ...]
     pressure_margin: float = 1.0e6
 
+    @property
+    def controller_name(self) -> str:
+        """The controller's name in results: the set's name or the object's
+        (:func:`arc.base.controller_name`)."""
+        if isinstance(self.controller, str):
+            return self.controller
+        return controller_name(self.controller)
+
+    def make_controller(self) -> Controller:
+        """The controller of one run: a fresh controller set for a name, else the object."""
+        if isinstance(self.controller, str):
+            return self.controller_set()
+        return self.controller
+
     def controller_set(self) -> ControllerSet:
         """A fresh controller set for this setup (nominal model, gains, sampling time)."""
+        if not isinstance(self.controller, str):
+            raise ParameterError(
+                f"this setup runs the controller object {self.controller_name}; "
+                f"controller_set() builds a named controller set only"
+            )
         return ControllerSet(
             self.controller,
             self.nominal_leg,
@@ -131,7 +159,7 @@ class Setup:
 
 def build_setup(
     scenario: Scenario | str = "set1",
-    controller: str = "farc-c2-l1",
+    controller: str | Controller = "farc-c2-l1",
     interface: str | InterfaceParams = "paper",
     leg: StanceLeg | str | Path | None = None,
     hydraulics: HydraulicParams | None = None,
@@ -140,6 +168,8 @@ def build_setup(
     """Build the plant and the nominal model for a scenario (scenario differences applied to the
     plant only).
 
+    ``controller``: a controller-set name or an :class:`arc.Controller` object (checked here:
+    :class:`ParameterError` naming a missing method).
     ``leg``: a :class:`StanceLeg`, a URDF path or a packaged leg name (loaded with the packaged
     leg.toml), or None for the scenario's ``leg`` (the default leg if it names none).
     ``gains``: None for the rule of Eq. (34) over the scenario's own workspace
@@ -168,9 +198,10 @@ def build_setup(
         for ch in sc.payload_changes
     )
     g = gains if gains is not None else default_gains(nominal_leg, itf, gain_workspace(sc))
-    from arc.controller_set import parse_controller_name
-
-    parse_controller_name(controller)
+    if isinstance(controller, str):
+        parse_controller_name(controller)
+    else:
+        check_controller(controller)
     return Setup(sc, controller, plant, nominal_leg, nominal_h, itf, g, payload_legs)
 
 
@@ -205,12 +236,15 @@ def run_python(
     plant = setup.plant
     dt, sub = sc.dt, sc.substeps
     n_steps = int(round(sc.duration / dt))
-    ctrl = setup.controller_set()
+    ctrl = setup.make_controller()
+    name = setup.controller_name
+    limit = setup.nominal_hydraulics.valve_limit
     rng = np.random.default_rng(sc.noise.seed) if sc.noise.active else None
     x = plant.initial_state(0.0)
     m, out = measure(plant, 0.0, x, rng, sc)
     ctrl.initialise(m)
-    logs: dict[str, list] = {k: [] for k in SIGNAL_NAMES}
+    logs: dict[str, list] = {k: [] for k in PLANT_SIGNALS}
+    ctrl_log = ControllerLog(name, PLANT_SIGNALS)
     status, message, error = "complete", "", None
     wall0 = _time.perf_counter()
     changes = list(setup.payload_legs)
@@ -222,8 +256,10 @@ def run_python(
                 plant = plant.with_leg(changes.pop(0)[1])
             if k > 0:
                 m, out = measure(plant, t, x, rng, sc)
-            u = ctrl.step(m)
-            _log(logs, t, out, u, ctrl)
+            u_cmd = check_command(ctrl.step(m), name, t)
+            u = np.clip(u_cmd, -limit, limit)  # the valves saturate (L1 does so already)
+            _log(logs, t, out, u)
+            ctrl_log.append(controller_signals(ctrl, u_cmd), t)
             if k == n_steps:
                 break
             if integrator == "rk4":
@@ -259,6 +295,7 @@ def run_python(
             f"interrupted by the user at t = {len(logs['t']) * dt:.3f} s",
         )
     wall = _time.perf_counter() - wall0
+    logs = {**logs, **ctrl_log.arrays(len(logs["t"]))}
     result = make_result(setup, logs, "python", status, message, wall, integrator, plant.leg)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
@@ -266,8 +303,16 @@ def run_python(
     return result
 
 
-def _log(logs: dict[str, list], t: float, out: object, u: np.ndarray, ctrl: ControllerSet) -> None:
+def controller_signals(ctrl: Controller, u_cmd: np.ndarray) -> dict:
+    """What the loop logs of a controller after a step: its ``signals()``, with ``u_cmd``
+    (the command before the valves saturate) added when the controller does not log it."""
     s = ctrl.signals()
+    if "u_cmd" in s:
+        return s
+    return {"u_cmd": u_cmd, **s}
+
+
+def _log(logs: dict[str, list], t: float, out: object, u: np.ndarray) -> None:
     logs["t"].append(t)
     logs["x_h"].append(out.x_h)
     logs["x_e"].append(out.x_e)
@@ -280,8 +325,6 @@ def _log(logs: dict[str, list], t: float, out: object, u: np.ndarray, ctrl: Cont
     logs["F_L"].append(out.cylinder_force)
     logs["x_L"].append(out.piston_position)
     logs["u"].append(u.copy())
-    for key in CONTROLLER_SIGNALS:
-        logs[key].append(s[key])
 
 
 def make_result(
@@ -297,14 +340,18 @@ def make_result(
     """The result of a run from its logs (one list per signal name, one entry per sample),
     for every backend; ``plant_leg`` is the plant leg the run ended with (its parameters are
     recorded, see :meth:`Setup.parameters`)."""
+    # every signal cut to the samples all of them hold (Ctrl-C may stop the loop mid-log);
+    # the loop's own signals first, in the order of SIGNAL_NAMES, then the controller's
+    n = min(len(v) for v in logs.values())
+    order = [k for k in SIGNAL_NAMES if k in logs] + [k for k in logs if k not in SIGNAL_NAMES]
     signals = {}
-    for k, v in logs.items():
-        arr = np.asarray(v, dtype=float)
-        if arr.ndim == 1 and k not in ("t", "tau_ez"):
-            arr = arr.reshape(len(v), -1)
+    for k in order:
+        arr = np.asarray(logs[k][:n], dtype=float)
+        if arr.ndim == 1 and n and k in SIGNAL_NAMES and k not in ("t", "tau_ez"):
+            arr = arr.reshape(n, -1)
         signals[k] = arr
-    if signals["theta_q"].size == 0:
-        signals["theta_q"] = np.zeros((len(logs["t"]), 0))
+    if "theta_q" in signals and signals["theta_q"].size == 0:
+        signals["theta_q"] = np.zeros((n, 0))
     sc = setup.scenario
     meta = {
         "status": status,
@@ -318,7 +365,7 @@ def make_result(
         signals=signals,
         scenario={**sc.definition, "name": sc.name, "duration": sc.duration, "source": sc.source},
         parameters=setup.parameters(plant_leg),
-        controller=setup.controller,
+        controller=setup.controller_name,
         backend=backend,
         meta=meta,
     )
@@ -326,7 +373,7 @@ def make_result(
 
 def simulate(
     scenario: Scenario | str = "set1",
-    controller: str = "farc-c2-l1",
+    controller: str | Controller = "farc-c2-l1",
     interface: str | InterfaceParams = "paper",
     duration: float | None = None,
     backend: str | None = None,
@@ -334,7 +381,11 @@ def simulate(
     progress: Callable[[int, int], None] | None = None,
     **setup_kwargs: object,
 ) -> SimulationResult:
-    """Run one scenario with one controller set and return the result.
+    """Run one scenario with one controller and return the result.
+
+    ``controller``: a controller-set name or an :class:`arc.Controller` object of the user's
+    own (docs/extending.md); with ``backend="native"`` an object runs on the compiled plant,
+    called once per control period.
 
     ``backend``: ``"python"`` (the reference), ``"native"`` (the compiled loop, same result),
     another registered name (:mod:`sim.backends`) or None for

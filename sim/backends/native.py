@@ -15,25 +15,26 @@ built from the public description of each object (their parameters and read-only
 
 from __future__ import annotations
 
-import importlib
 import time as _time
 from collections.abc import Callable
 
 import numpy as np
 
-from arc.controller_set import ControllerSet, parse_controller_name
-from exodyn.errors import (
-    BackendUnavailableError,
-    KinematicsError,
-    NonFiniteError,
-    ParameterError,
-    SimulationError,
+from arc.base import Controller, Measurement, check_command
+from arc.native_controller import controller_config, controller_failure
+from exodyn.errors import KinematicsError, NonFiniteError, ParameterError, SimulationError
+from exodyn.native_config import (
+    cylinder_config,
+    float_array,
+    hydraulics_config,
+    leg_config,
+    load_native,
+    native_available,
 )
-from exodyn.hydraulics import Cylinder, HydraulicParams
-from exodyn.leg import StanceLeg
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 
-from ..loop import SIGNAL_NAMES, Setup, make_result, measure
+from ..controller_log import ControllerLog
+from ..loop import PLANT_SIGNALS, SIGNAL_NAMES, Setup, controller_signals, make_result, measure
 from ..result import SimulationResult
 from ..scenario import Scenario
 
@@ -45,6 +46,7 @@ __all__ = [
     "native_config",
     "noise_samples",
     "run_native",
+    "run_native_plant",
 ]
 
 #: Loop iterations per call into the native loop when a progress callback is given (0.25 s of
@@ -52,85 +54,9 @@ __all__ = [
 #: honoured: the native loop polls for signals every 64 iterations).
 PROGRESS_CHUNK = 250
 
-_BUILD_HINT = (
-    "build it with `pip install .` (a regular install compiles it), or for development "
-    "`pip install --no-build-isolation -e .` in an environment that has the build requirements "
-    "(scikit-build-core, nanobind, pin==4.1.0, cmeel-eigen, cmeel-urdfdom-headers, a C++17 "
-    "compiler); see docs/native_build.md"
-)
-
-
-def load_native():
-    """Import ``exodyn._native`` or raise :class:`BackendUnavailableError` saying why and how
-    to build it."""
-    try:
-        import pinocchio  # noqa: F401  (loads libpinocchio_default.so first)
-
-        native = importlib.import_module("exodyn._native")
-    except ImportError as exc:
-        raise BackendUnavailableError(
-            f"the native backend is not available: importing exodyn._native failed ({exc}); "
-            + _BUILD_HINT
-        ) from exc
-    if not hasattr(native, "Simulator"):
-        raise BackendUnavailableError(
-            "the native backend is not available: exodyn._native was built from older sources "
-            "(it has no Simulator, only the stage-1 functions); rebuild it: " + _BUILD_HINT
-        )
-    return native
-
-
-def native_available() -> tuple[bool, str]:
-    """``(True, "")`` if the native backend can be used, else ``(False, reason)``."""
-    try:
-        load_native()
-    except BackendUnavailableError as exc:
-        return False, str(exc)
-    return True, ""
-
-
 # ------------------------------------------------------------------------------ config
-def _f(a: object) -> np.ndarray:
-    return np.ascontiguousarray(np.asarray(a, dtype=float))
-
-
-def _leg_config(leg: StanceLeg) -> dict:
-    p = leg.params
-    return {
-        "urdf": str(leg.urdf_path),
-        "gravity": float(p.gravity),
-        "damping": _f(p.damping),
-        "added_payload_mass": float(p.added_payload_mass),
-        "link_lengths": _f(leg.link_lengths),
-    }
-
-
-def _hydraulics_config(hp: HydraulicParams) -> dict:
-    return {
-        "supply_pressure": hp.supply_pressure,
-        "tank_pressure": hp.tank_pressure,
-        "bulk_modulus": hp.bulk_modulus,
-        "stroke": hp.stroke,
-        "dead_volume": hp.dead_volume,
-        "flow_gain": hp.flow_gain,
-        "laminar_pressure_drop": hp.laminar_pressure_drop,
-        "valve_limit": hp.valve_limit,
-    }
-
-
-def _cylinder_config(cyl: Cylinder) -> dict:
-    # the derived constants exactly as the Python object holds them
-    return {
-        "name": cyl.name,
-        "A1": cyl.A1,
-        "A2": cyl.A2,
-        "A1sq": cyl.A1**2,
-        "A2sq": cyl.A2**2,
-        "ab": cyl.ab,
-        "a2b2": cyl.a2b2,
-        "phi0": cyl.mount.phi0,
-        "l_retracted": cyl.l_retracted,
-    }
+_f = float_array
+_leg_config = leg_config
 
 
 def _trajectory_config(traj: Trajectory, what: str) -> dict:
@@ -173,71 +99,27 @@ def noise_samples(scenario: Scenario, n_steps: int) -> np.ndarray | None:
     return rng.standard_normal((n_steps + 1, 12))
 
 
-def _controller_config(ctrl: ControllerSet) -> dict:
-    high, middle, _low = parse_controller_name(ctrl.name)
-    hg = ctrl.high.gains
-    obs = ctrl.observer
-    if obs.hold != "foh" or obs.dim != 2:
-        raise ParameterError("the native backend implements the observer with hold='foh', dim=2")
-    cfg: dict = {
-        "name": ctrl.name,
-        "middle": middle,
-        "high": {
-            "K1": _f(ctrl.high.K1),
-            "kf0": _f(ctrl.high.kf0),
-            "delta_range": float(hg.delta_range),
-            "compliance_bounds": _f(hg.compliance_bounds),
-            "rate": _f(hg.Gamma1) if ctrl.high.adaptive else np.zeros(4),
-        },
-        "observer": {
-            "transition": _f(obs.transition),
-            "input_gain": _f(obs.input_gain),
-            "slope_gain": _f(obs.slope_gain),
-        },
-    }
-    mid = ctrl.middle
-    if middle == "c1":
-        cfg["pid"] = {"Kp": _f(mid.Kp), "Ki": _f(mid.Ki), "Kd": _f(mid.Kd), "Vf": _f(mid.Vf)}
-    else:
-        theta0 = np.concatenate([mid.regressor.beta_nominal, mid.leg.damping, np.zeros(2)])
-        cfg["arc"] = {
-            "K2": _f(mid.K2),
-            "K3": _f(mid.K3),
-            "lower": _f(mid.proj.lower),
-            "upper": _f(mid.proj.upper),
-            "rate": _f(mid.proj.rate),
-            "theta0": _f(theta0),
-        }
-    low = ctrl.low
-    cfg["low"] = {
-        "hydraulics": _hydraulics_config(low.hp),
-        "cylinders": [_cylinder_config(c) for c in low.cylinders],
-        "K4": _f(low.K4),
-        "lower": _f(low.proj.lower),
-        "upper": _f(low.proj.upper),
-        "rate": _f(low.proj.rate),
-        "alpha": float(low.alpha),
-        "beta_min": float(low.beta_min),
-    }
-    return cfg
-
-
 def native_config(setup: Setup, x0: np.ndarray | None = None) -> dict:
     """The config dict of ``exodyn._native.Simulator`` for a :class:`~sim.loop.Setup`: the
     same legs (URDF + parameters), hydraulics, interface, trajectories, gains, initial state
     and noise that :func:`sim.loop.run_python` uses. ``x0`` defaults to
-    ``setup.plant.initial_state(0.0)``."""
+    ``setup.plant.initial_state(0.0)``. For a setup that runs a controller object (not a
+    controller-set name) the dict has no ``controller`` entry: it builds only the plant
+    (``exodyn._native.PlantStepper``)."""
     sc = setup.scenario
     plant = setup.plant
     dt = sc.dt
     n_steps = int(round(sc.duration / dt))
-    ctrl = setup.controller_set()
     if x0 is None:
         x0 = plant.initial_state(0.0)
-    # What run_python does before its loop, so that a bad start (an initial estimate outside
-    # its bounds, ...) raises the reference's own error here.
-    rng = np.random.default_rng(sc.noise.seed) if sc.noise.active else None
-    ctrl.initialise(measure(plant, 0.0, np.asarray(x0, dtype=float), rng, sc)[0])
+    controller = {}
+    if isinstance(setup.controller, str):
+        ctrl = setup.controller_set()
+        # What run_python does before its loop, so that a bad start (an initial estimate
+        # outside its bounds, ...) raises the reference's own error here.
+        rng = np.random.default_rng(sc.noise.seed) if sc.noise.active else None
+        ctrl.initialise(measure(plant, 0.0, np.asarray(x0, dtype=float), rng, sc)[0])
+        controller = {"controller": controller_config(ctrl)}
     noise = noise_samples(sc, n_steps)
     n = sc.noise
     return {
@@ -246,8 +128,8 @@ def native_config(setup: Setup, x0: np.ndarray | None = None) -> dict:
         "payload_changes": [
             {"time": float(t), "leg": _leg_config(leg)} for t, leg in setup.payload_legs
         ],
-        "plant_hydraulics": _hydraulics_config(plant.hydraulics),
-        "plant_cylinders": [_cylinder_config(c) for c in plant.cylinders],
+        "plant_hydraulics": hydraulics_config(plant.hydraulics),
+        "plant_cylinders": [cylinder_config(c) for c in plant.cylinders],
         "interface": {
             "stiffness": _f(plant.interface.stiffness),
             "damping": _f(plant.interface.damping),
@@ -264,7 +146,7 @@ def native_config(setup: Setup, x0: np.ndarray | None = None) -> dict:
             "sigma": _f([n.force, n.position, n.velocity, n.pressure]),
             "samples": noise if noise is not None else np.zeros((0, 12)),
         },
-        "controller": _controller_config(ctrl),
+        **controller,
     }
 
 
@@ -289,26 +171,9 @@ def failure_exception(setup: Setup, report: dict) -> Exception:
         except KinematicsError as exc:
             return exc
         return KinematicsError(report["message"])
-    if kind == "measurement":
-        name = report["name"]
-        if name == "t":
-            return NonFiniteError(f"measurement t = {t} s is not finite")
-        if name == "tau_ez":
-            return NonFiniteError(f"measurement tau_ez = {values[0]} at t = {t} s is not finite")
-        return NonFiniteError(f"measurement {name} = {values.tolist()} at t = {t} s is not finite")
-    if kind == "observer":
-        return NonFiniteError(f"x must be finite (no NaN or inf), got {values.tolist()}")
-    if kind == "tau":
-        return NonFiniteError(
-            f"tau[{report['index']}] = {values[0]} must be finite (no NaN or inf)"
-        )
-    if kind == "command":
-        name = "-".join(parse_controller_name(setup.controller))
-        return NonFiniteError(
-            f"controller {name} produced a non-finite valve command {values.tolist()} at t = {t} s"
-        )
-    if kind == "parameter":
-        return ParameterError(report["message"])
+    cause = controller_failure(report, setup.controller_name)
+    if cause is not None:
+        return cause
     return SimulationError(report["message"])  # pragma: no cover - no other kinds
 
 
@@ -325,6 +190,8 @@ def run_native(
             f"{integrator!r}; use backend='python' for integrator='radau'"
         )
     native = load_native()
+    if not isinstance(setup.controller, str):
+        return run_native_plant(setup, progress=progress)
     sc = setup.scenario
     dt = sc.dt
     sim = native.Simulator(native_config(setup))
@@ -368,6 +235,70 @@ def run_native(
         error.__cause__ = cause
         status, message = "diverged", str(error)
     logs = {k: logs[k] for k in SIGNAL_NAMES}
+    result = make_result(setup, logs, "native", status, message, wall, "rk4", final_leg)
+    if error is not None:
+        error.result = result  # type: ignore[attr-defined]
+        raise error
+    return result
+
+
+def run_native_plant(
+    setup: Setup,
+    progress: Callable[[int, int], None] | None = None,
+    controller: Controller | None = None,
+) -> SimulationResult:
+    """Run the plant in C++ (``exodyn._native.PlantStepper``) and the controller in Python,
+    called once per control period: the loop of :func:`sim.loop.run_python` with its plant
+    calls (payload changes, measurement, RK4 substeps, state check) compiled. ``controller``
+    defaults to :meth:`Setup.make_controller` (the setup's object, or a fresh Python
+    controller set for a name). The valve limit, the divergence checks, the result's signals
+    and Ctrl-C are those of the reference loop."""
+    native = load_native()
+    sc = setup.scenario
+    dt = sc.dt
+    stepper = native.PlantStepper(native_config(setup))
+    n_steps = stepper.n_steps
+    ctrl = setup.make_controller() if controller is None else controller
+    name = setup.controller_name
+    limit = setup.nominal_hydraulics.valve_limit
+    ctrl_log = ControllerLog(name, PLANT_SIGNALS)
+    status, message, error = "complete", "", None
+    t = 0.0
+    wall0 = _time.perf_counter()
+    try:
+        try:
+            m = Measurement(*stepper.measure())
+            ctrl.initialise(m)
+            running = True
+            while running:
+                t = stepper.time
+                if stepper.period > 0:
+                    m = Measurement(*stepper.measure())
+                u_cmd = check_command(ctrl.step(m), name, t)
+                u = np.clip(u_cmd, -limit, limit)  # the valves saturate (L1 does so already)
+                ctrl_log.append(controller_signals(ctrl, u_cmd), t)
+                running = stepper.advance(u)
+                if running and progress is not None:
+                    progress(stepper.period, n_steps)
+        except native.StepFailure as exc:
+            raise failure_exception(setup, exc.args[0]) from None
+    except SimulationError as exc:
+        status, message, error = "diverged", str(exc), exc
+    except (NonFiniteError, KinematicsError) as exc:
+        # as run_python: a non-finite signal or a pose out of reach inside the loop is a
+        # divergence that keeps the partial result
+        error = SimulationError(f"t = {t:.6f} s: {type(exc).__name__}: {exc}")
+        error.__cause__ = exc
+        status, message = "diverged", str(error)
+    except KeyboardInterrupt:
+        status = "interrupted"
+    wall = _time.perf_counter() - wall0
+    applied = int(stepper.changes_applied)
+    final_leg = setup.payload_legs[applied - 1][1] if applied else setup.plant.leg
+    logs = stepper.logs()
+    if status == "interrupted":
+        message = f"interrupted by the user at t = {len(logs['t']) * dt:.3f} s"
+    logs = {**logs, **ctrl_log.arrays(len(logs["t"]))}
     result = make_result(setup, logs, "native", status, message, wall, "rk4", final_leg)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
