@@ -14,7 +14,7 @@ gives a valid partial result with status ``interrupted``.
 from __future__ import annotations
 
 import time as _time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -307,8 +307,8 @@ def controller_signals(ctrl: Controller, u_cmd: np.ndarray) -> dict:
     """What the loop logs of a controller after a step: its ``signals()``, with ``u_cmd``
     (the command before the valves saturate) added when the controller does not log it."""
     s = ctrl.signals()
-    if "u_cmd" in s:
-        return s
+    if not isinstance(s, Mapping) or "u_cmd" in s:
+        return s  # (not a mapping: ControllerLog.append names the error)
     return {"u_cmd": u_cmd, **s}
 
 

@@ -29,6 +29,7 @@ from .native import (
     native_config,
     noise_samples,
     run_native,
+    run_native_plant,
 )
 
 __all__ = [
@@ -48,6 +49,7 @@ __all__ = [
     "unregister",
     "run_backend",
     "run_native",
+    "run_native_plant",
 ]
 
 Runner = Callable[..., SimulationResult]
