@@ -140,6 +140,7 @@ class NativeControllerSet:
                 "controller": controller_config(controller_set),
             }
         )
+        self._initialised = False
 
     def _raise(self, exc: Exception) -> None:
         err = controller_failure(exc.args[0], self.name)
@@ -153,9 +154,14 @@ class NativeControllerSet:
             self._impl.initialise(*measurement)
         except self._native.StepFailure as exc:
             self._raise(exc)
+        self._initialised = True
 
     def step(self, measurement: Measurement) -> np.ndarray:
         """One sample: measurement -> valve voltages u = [u_knee, u_hip] (V)."""
+        if not self._initialised:
+            raise ParameterError(
+                f"controller {self.name}: call initialise(measurement) before step(measurement)"
+            )
         try:
             return self._impl.step(*measurement)
         except self._native.StepFailure as exc:
