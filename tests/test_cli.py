@@ -207,7 +207,10 @@ def test_tune_help_shows_all_its_options(capsys):
     code, out, _ = run(capsys, "tune", "--help")
     assert code == cli.EXIT_OK
     for option in (
+        "--from-leg",
         "--leg",
+        "--gains",
+        "--out",
         "--scenario",
         "--interface",
         "--bandwidth",

@@ -1,4 +1,4 @@
-"""`exodyn tune --leg`: the gain rule of Eq. (34) fed with this leg's bounds."""
+"""`exodyn tune --from-leg`: the gain rule of Eq. (34) fed with this leg's bounds."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def _json(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict:
 
 def test_leg_bounds_enter_the_paper_arithmetic(capsys: pytest.CaptureFixture[str]) -> None:
     m = leg_bounds(load_leg(), PAPER_WORKSPACE)["m_ea_max"]
-    g = _json(capsys, ["tune", "--leg", "--json"])
+    g = _json(capsys, ["tune", "--from-leg", "--json"])
     # Section 4.1's arithmetic with this leg's bound in place of the paper's 56 kg
     assert g["K3"] == pytest.approx(2 * 1.414 * 60 * m, rel=1e-12)
     assert g["Gamma2"] == pytest.approx(60**2 * m / 1.0, rel=1e-12)
@@ -30,7 +30,7 @@ def test_leg_bounds_enter_the_paper_arithmetic(capsys: pytest.CaptureFixture[str
 def test_cuff_interface_scales_the_high_level_by_one_over_k(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    g = _json(capsys, ["tune", "--leg", "--interface", "cuff", "--json"])
+    g = _json(capsys, ["tune", "--from-leg", "--interface", "cuff", "--json"])
     assert g["K1"] == pytest.approx(20.0 / 1e4) and g["Gamma1"] == pytest.approx(100.0 / 1e4)
     assert g["K4"] == pytest.approx(100.0)
 

@@ -16,7 +16,13 @@ from arc.controller_set import PAPER_CONTROLLERS
 from .. import report
 from ..result import SimulationResult
 from ..scenario import load_scenario
-from .options import add_run_options, add_scenario_option, check_duration, controller_list_arg
+from .options import (
+    add_model_options,
+    add_run_options,
+    add_scenario_option,
+    check_duration,
+    controller_list_arg,
+)
 from .output import RUN_MARKER, StagedFolder, check_output_folder, run_record, save_runs, write_json
 from .runs import RunOutcome, RunSpec, exit_code, metrics_dict, run_all
 
@@ -41,6 +47,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help=f"controller sets to compare (default: {','.join(PAPER_CONTROLLERS)})",
     )
     add_run_options(p)
+    add_model_options(p)
     p.add_argument("--out", type=Path, metavar="DIR", help="write the comparison there")
     p.set_defaults(handler=compare_command)
 
@@ -61,7 +68,17 @@ def compare_command(args: argparse.Namespace) -> int:
     if args.out is not None:
         check_output_folder(args.out, args.force, RUN_MARKER)
     specs = [
-        RunSpec(args.scenario, name, args.interface, args.duration, args.backend, args.integrator)
+        RunSpec(
+            args.scenario,
+            name,
+            args.interface,
+            args.duration,
+            args.backend,
+            args.integrator,
+            leg=args.leg,
+            hydraulics=args.hydraulics,
+            gains=args.gains,
+        )
         for name in args.controllers
     ]
     outcomes, interrupted = run_all(specs, args, prog)

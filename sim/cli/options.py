@@ -10,7 +10,9 @@ import math
 
 from arc.controller_set import CONTROLLER_NAMES, parse_controller_name
 from exodyn.errors import ExodynError, ParameterError
+from exodyn.hydraulics import load_hydraulic_params
 from exodyn.interface import INTERFACE_PRESETS
+from exodyn.leg import load_leg
 
 from .. import report
 from ..scenario import SCENARIO_NAMES, load_scenario
@@ -20,13 +22,17 @@ __all__ = [
     "BACKENDS",
     "INTEGRATORS",
     "add_interface_option",
+    "add_model_options",
     "add_run_options",
     "add_scenario_option",
     "check_duration",
     "controller_arg",
     "controller_list_arg",
     "duration_arg",
+    "gains_arg",
+    "hydraulics_arg",
     "jobs_arg",
+    "leg_arg",
     "positive_arg",
     "scenario_arg",
     "set_list_arg",
@@ -85,6 +91,38 @@ def scenario_arg(text: str) -> str:
     """A packaged scenario name (set1..set4) or a scenario TOML file, loaded to validate it."""
     try:
         load_scenario(text)
+    except ExodynError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def leg_arg(text: str) -> str:
+    """A leg: a URDF file of one's own (or a packaged leg name where exodyn.leg knows them),
+    loaded to validate it."""
+    try:
+        load_leg(text)
+    except ExodynError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def hydraulics_arg(text: str) -> str:
+    """Hydraulic parameters: a TOML file with the tables [hydraulics], [knee], [hip] (or a
+    preset name where exodyn.hydraulics knows them), loaded to validate it."""
+    try:
+        load_hydraulic_params(text)
+    except ExodynError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def gains_arg(text: str) -> str:
+    """A gains file (arc.gains_file: the design inputs of the rule of Eq. 34, the format of
+    arc/params/gains.toml and of ``exodyn tune --out``), read and checked."""
+    from arc.gains_file import design_inputs
+
+    try:
+        design_inputs(text)
     except ExodynError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
@@ -166,6 +204,39 @@ def add_interface_option(parser: argparse.ArgumentParser) -> None:
         default="paper",
         help="interface stiffness preset: paper (K = 1 N/m, the paper's magnitudes) or cuff "
         "(K = 1e4 N/m) (default: paper)",
+    )
+
+
+def add_model_options(parser: argparse.ArgumentParser, hydraulics: bool = True) -> None:
+    """``--leg FILE``, ``--hydraulics FILE`` and ``--gains FILE``: the model of one's own (the
+    plant and the controllers' nominal model; the scenario's differences still apply to the
+    plant only)."""
+    parser.add_argument(
+        "--leg",
+        type=leg_arg,
+        default=None,
+        metavar="NAME|FILE.urdf",
+        help="the leg: a URDF file of your own (joints ankle, knee, hip and a frame "
+        "back_contact, as urdf/stance_leg.urdf) or a packaged leg name (default: the packaged "
+        "stance_leg)",
+    )
+    if hydraulics:
+        parser.add_argument(
+            "--hydraulics",
+            type=hydraulics_arg,
+            default=None,
+            metavar="NAME|FILE.toml",
+            help="hydraulic parameters: a TOML file with the tables [hydraulics], [knee], [hip] "
+            "as exodyn/params/hydraulics.toml, or a preset name (default: the packaged file)",
+        )
+    parser.add_argument(
+        "--gains",
+        type=gains_arg,
+        default=None,
+        metavar="FILE.toml",
+        help="the design inputs of the gain rule of Eq. (34) (the format of "
+        "arc/params/gains.toml, written by 'exodyn tune --out'); they replace the packaged "
+        "ones, and the gains follow by the rule for this leg and interface",
     )
 
 

@@ -49,6 +49,27 @@ class RunSpec:
     duration: float | None = None
     backend: str = "python"
     integrator: str = "rk4"
+    leg: str | None = None
+    hydraulics: str | None = None
+    gains: str | None = None
+
+    def model(self) -> dict[str, Any]:
+        """The ``leg``, ``hydraulics`` and ``gains`` arguments of :func:`sim.simulate` for
+        the files (or names) given, only those given: a gains file's design inputs give the
+        gains by the rule of Eq. (34) with this leg and interface
+        (:func:`arc.gains_file.load_gains`)."""
+        from arc.gains_file import load_gains
+        from exodyn.hydraulics import load_hydraulic_params
+        from exodyn.leg import load_leg
+
+        kwargs: dict[str, Any] = {}
+        if self.leg is not None:
+            kwargs["leg"] = load_leg(self.leg)
+        if self.hydraulics is not None:
+            kwargs["hydraulics"] = load_hydraulic_params(self.hydraulics)
+        if self.gains is not None:
+            kwargs["gains"] = load_gains(self.gains, kwargs.get("leg"), self.interface)
+        return kwargs
 
 
 @dataclass(frozen=True)
@@ -85,6 +106,7 @@ def run_one(spec: RunSpec, progress: Callable[[int, int], None] | None = None) -
             backend=spec.backend,
             integrator=spec.integrator,
             progress=progress,
+            **spec.model(),
         )
     except SimulationError as exc:
         return RunOutcome(spec, getattr(exc, "result", None), "diverged", str(exc))

@@ -16,7 +16,13 @@ from exodyn.errors import ExodynError
 from .. import report
 from ..progress import progress_bar
 from .errors import UsageError, error, note
-from .options import add_run_options, add_scenario_option, check_duration, controller_arg
+from .options import (
+    add_model_options,
+    add_run_options,
+    add_scenario_option,
+    check_duration,
+    controller_arg,
+)
 from .output import check_output_file, check_output_folder
 from .runs import RunSpec, exit_code, run_one
 from .view import load_view
@@ -44,6 +50,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help=f"controller set, one of {', '.join(CONTROLLER_NAMES)} (default: farc-c2-l1)",
     )
     add_run_options(p)
+    add_model_options(p)
     p.add_argument(
         "--out", type=Path, metavar="DIR", help="save the result (signals, metrics.json, ...) there"
     )
@@ -80,7 +87,15 @@ def simulate_command(args: argparse.Namespace) -> int:
             check_output_file(args.html, args.force)
 
     spec = RunSpec(
-        args.scenario, args.controller, args.interface, args.duration, args.backend, args.integrator
+        args.scenario,
+        args.controller,
+        args.interface,
+        args.duration,
+        args.backend,
+        args.integrator,
+        leg=args.leg,
+        hydraulics=args.hydraulics,
+        gains=args.gains,
     )
     if not args.quiet:
         note(

@@ -1,10 +1,16 @@
 """``exodyn tune``: the gains of the rule of Eq. (34) (:func:`arc.tuning.tune_gains`).
 
-``exodyn tune [--leg] [--scenario NAME|FILE] [--interface paper|cuff] [rule options] [--json]``.
-Without ``--leg`` (or ``--scenario``) the defaults are the paper's worked example (Sec. 4.1);
-with it, the bounds come from this leg's model over the scenario's workspace (the second entry
-point of the rule, :func:`arc.gains.rule_inputs_for_leg`) and the interface preset's stiffness.
-An option given on the command line replaces its default either way.
+``exodyn tune [--from-leg] [--leg NAME|FILE.urdf] [--scenario NAME|FILE] [--interface
+paper|cuff] [--gains FILE.toml] [rule options] [--json] [--out FILE.toml]``.
+Without ``--from-leg`` (or ``--leg``, ``--scenario``) the defaults are the paper's worked
+example (Sec. 4.1); with it, the bounds come from the leg's model (the packaged leg, or
+``--leg``) over the scenario's workspace (the second entry point of the rule,
+:func:`arc.gains.rule_inputs_for_leg`) and the interface preset's stiffness. ``--gains FILE``
+takes the rule's design inputs from a gains file instead of arc/params/gains.toml. An option
+given on the command line replaces its default either way. ``--out FILE.toml`` writes the
+design inputs in force as a gains file (:func:`arc.gains_file.save_gains`, the format
+``--gains`` reads in simulate, compare and tune). The hydraulic parameters do not enter the
+rule (beta_e / beta_emin is a design input), so tune has no ``--hydraulics``.
 """
 
 from __future__ import annotations
@@ -13,13 +19,14 @@ import argparse
 import sys
 import warnings
 from collections.abc import Mapping
+from pathlib import Path
 
 from arc.tuning import PAPER_INPUTS, GainRuleWarning, format_table, to_json, tune_gains
 from exodyn.errors import ExodynError, ParameterError
 
 from ..scenario import load_scenario
 from .errors import EXIT_OK, EXIT_USAGE, error
-from .options import add_interface_option, add_scenario_option, positive_arg
+from .options import add_interface_option, add_scenario_option, gains_arg, leg_arg, positive_arg
 
 __all__ = ["add_parser", "build_tune_parser", "run_tune", "tune_command"]
 
@@ -53,8 +60,9 @@ def _description(source: str | None) -> str:
         "Eq. (34) (Sec. 3.6). Defaults: "
         + (
             source
-            or "the paper's worked example (Sec. 4.1); with --leg [--scenario NAME|FILE] "
-            "[--interface paper|cuff] the bounds come from this leg's model"
+            or "the paper's worked example (Sec. 4.1); with --from-leg (or --leg FILE.urdf, "
+            "--scenario NAME|FILE) [--interface paper|cuff] the bounds come from the leg's "
+            "model"
         )
         + "."
     )
@@ -76,16 +84,33 @@ def add_tune_options(parser: argparse.ArgumentParser, defaults: Mapping[str, obj
     (the paper's, the caller's, or this leg's with ``--leg``).
     """
     parser.add_argument(
-        "--leg",
+        "--from-leg",
         action="store_true",
-        help="take the bounds from this leg's model over the workspace of the paper's Sets 1-4 "
-        "(or of --scenario), K from --interface, the design inputs from arc/params/gains.toml",
+        help="take the bounds from the leg's model over the workspace of the paper's Sets 1-4 "
+        "(or of --scenario), K from --interface, the design inputs from arc/params/gains.toml "
+        "(or --gains)",
+    )
+    parser.add_argument(
+        "--leg",
+        type=leg_arg,
+        default=None,
+        metavar="NAME|FILE.urdf",
+        help="the leg whose model gives the bounds (implies --from-leg): a URDF file of your "
+        "own or a packaged leg name (default: the packaged stance_leg)",
     )
     add_scenario_option(
         parser,
         default=None,
-        help="with the leg's bounds (implies --leg): the workspace of this packaged scenario "
-        "or scenario TOML file (default: the paper's Sets 1-4)",
+        help="with the leg's bounds (implies --from-leg): the workspace of this packaged "
+        "scenario or scenario TOML file (default: the paper's Sets 1-4)",
+    )
+    parser.add_argument(
+        "--gains",
+        type=gains_arg,
+        default=None,
+        metavar="FILE.toml",
+        help="take the rule's design inputs (bandwidths, damping ratios, beta_e/beta_emin, the "
+        "regressor bounds) from this gains file instead of arc/params/gains.toml",
     )
     add_interface_option(parser)
     parser.add_argument(
@@ -114,6 +139,18 @@ def add_tune_options(parser: argparse.ArgumentParser, defaults: Mapping[str, obj
             help=f"{text} (default: {_fmt(defaults[name])})",
         )
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="also write the design inputs in force (bandwidths, damping ratios, "
+        "beta_e/beta_emin, regressor bounds; the other tables from --gains or "
+        "arc/params/gains.toml) as a gains file, the format --gains reads; sup "
+        "lambda_max(M_ea) and sup lambda_max(K_f) are not stored: they follow from the leg and "
+        "interface of the run that loads it",
+    )
+    parser.add_argument("--force", action="store_true", help="replace an existing --out file")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -151,7 +188,20 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
         0 on success, 2 for a bad value (one line on stderr). Ordering warnings go to stderr,
         with the numbers.
     """
-    if args.leg or args.scenario is not None:
+    if args.gains is not None:
+        from arc.gains_file import design_inputs
+
+        rule = design_inputs(args.gains)["rule"]
+        try:
+            defaults = merged_defaults(
+                {
+                    **{k: defaults[k] for k in ("m_ea_max", "kf_max")},
+                    **{k: rule[k] for k in (*RULE_KEYS, "bandwidth", "damping")},
+                }
+            )
+        except (ParameterError, TypeError, ValueError) as exc:
+            return _bad_defaults(exc)
+    if args.from_leg or args.leg is not None or args.scenario is not None:
         from arc.gains import PAPER_WORKSPACE, rule_inputs_for_leg, workspace_from_scenario
         from exodyn import load_interface_params, load_leg
 
@@ -162,7 +212,7 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
                 else PAPER_WORKSPACE
             )
             leg_defaults = rule_inputs_for_leg(
-                load_leg(), load_interface_params(args.interface), workspace
+                load_leg(args.leg), load_interface_params(args.interface), workspace, args.gains
             )
         except ExodynError as exc:
             error(PROG, str(exc))
@@ -171,6 +221,9 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
             defaults = merged_defaults(leg_defaults)
         except (ParameterError, TypeError, ValueError) as exc:
             return _bad_defaults(exc)
+    if args.out is not None and args.out.exists() and not args.force:
+        error(PROG, f"{args.out} exists; give --force to replace it")
+        return EXIT_USAGE
     values = {
         name: defaults[name] if getattr(args, name) is None else getattr(args, name)
         for name in ("bandwidth", "damping", *SCALAR_HELP)
@@ -185,7 +238,39 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
     print(to_json(gains) if args.json else format_table(gains))
     for message in gains.warnings:
         print(f"warning: {message}", file=sys.stderr)
+    if args.out is not None:
+        try:
+            write_gains_file(args.out, values, args.gains)
+        except (ExodynError, OSError) as exc:
+            error(PROG, f"cannot write {args.out}: {exc}")
+            return EXIT_USAGE
+        print(f"gains file: {args.out}", file=sys.stderr)
     return EXIT_OK
+
+
+#: The scalar design inputs of [rule] in a gains file (besides bandwidth and damping).
+RULE_KEYS = ("beta_ratio", "phi3_min", "yf_min", "phi4_min")
+
+
+def write_gains_file(path: Path, values: Mapping[str, object], base: str | None = None) -> Path:
+    """Write the rule's design inputs ``values`` (bandwidth, damping, beta_ratio, phi3_min,
+    yf_min, phi4_min) as a gains file (:func:`arc.gains_file.save_gains`); the other tables
+    (observer, farc_c1, c1, l1) come from the gains file ``base`` (default: the packaged)."""
+    from arc.gains_file import design_inputs, save_gains
+
+    design = design_inputs(base)
+    rule = dict(design["rule"])
+    rule["bandwidth"] = [float(v) for v in values["bandwidth"]]  # type: ignore[union-attr]
+    rule["damping"] = [float(v) for v in values["damping"]]  # type: ignore[union-attr]
+    for key in RULE_KEYS:
+        rule[key] = float(values[key])  # type: ignore[arg-type]
+    design["rule"] = rule
+    header = (
+        "Design inputs of the gain rule of Eq. (34), written by 'exodyn tune --out'.\n"
+        "sup lambda_max(M_ea) and sup lambda_max(K_f) are not stored: they follow from the leg\n"
+        "and the interface of the run that loads this file (exodyn simulate --gains FILE)."
+    )
+    return save_gains(path, design, header)
 
 
 def tune_handler(args: argparse.Namespace) -> int:
