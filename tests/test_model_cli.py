@@ -151,3 +151,18 @@ def test_bad_model_files_are_usage_errors(capsys, tmp_path):
     assert "bad.toml" in capsys.readouterr().err
     assert main(["compare", "--hydraulics", str(bad)]) == 2
     assert "bad.toml" in capsys.readouterr().err
+
+
+def test_gains_file_follows_the_scenarios_leg_and_workspace(capsys, tmp_path):
+    # the packaged design inputs through a file, on a scenario outside the paper's box with
+    # its own leg: the run's gains are the rule's for that leg over that scenario's box
+    out = tmp_path / "packaged.toml"
+    tall = str(ROOT / "sim" / "scenarios" / "tall_set1.toml")
+    assert main(["tune", "--leg", "tall_leg", "--scenario", tall, "--out", str(out)]) == 0
+    a, b = tmp_path / "a", tmp_path / "b"
+    base = ["simulate", "--scenario", tall, "--duration", "0.02", "--quiet"]
+    assert main([*base, "--out", str(a)]) == 0
+    assert main([*base, "--gains", str(out), "--out", str(b)]) == 0
+    ra, rb = SimulationResult.load(a), SimulationResult.load(b)
+    assert rb.parameters["gains"] == ra.parameters["gains"]
+    assert ra.parameters["plant"]["urdf"].endswith("tall_leg.urdf")

@@ -3,13 +3,16 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
-from arc.gains import PAPER_WORKSPACE, leg_bounds, workspace_from_scenario
+from arc.gains import PAPER_WORKSPACE, gain_workspace, leg_bounds, workspace_from_scenario
 from exodyn import load_leg
 from sim.cli import main
 from sim.scenario import load_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _json(capsys: pytest.CaptureFixture[str], argv: list[str]) -> dict:
@@ -41,9 +44,18 @@ def test_scenario_workspace_is_the_box_the_scenario_visits(
     ws = workspace_from_scenario(load_scenario("set1"))
     assert ws.posture == (-1.759, -1.759)
     assert ws.x == pytest.approx((-0.0599, -0.0399)) and ws.y == pytest.approx((1.0769, 1.0969))
-    m = leg_bounds(load_leg(), ws)["m_ea_max"]
+    # tune --scenario takes the bounds over the box a run of the scenario uses
+    # (arc.gains.gain_workspace): the paper's box for Set 1, which lies inside it
+    assert gain_workspace(load_scenario("set1")) == PAPER_WORKSPACE
+    m = leg_bounds(load_leg(), PAPER_WORKSPACE)["m_ea_max"]
     g = _json(capsys, ["tune", "--scenario", "set1", "--json"])
     assert g["K3"] == pytest.approx(2 * 1.414 * 60 * m, rel=1e-12)
+    # outside the paper's box: the scenario's own box + 10 mm (docs/gain_tuning.md: 42.02 kg)
+    tall = ROOT / "sim" / "scenarios" / "tall_set1.toml"
+    m_tall = leg_bounds(load_leg("tall_leg"), gain_workspace(load_scenario(str(tall))))
+    g = _json(capsys, ["tune", "--leg", "tall_leg", "--scenario", str(tall), "--json"])
+    assert g["inputs"]["m_ea_max"] == pytest.approx(m_tall["m_ea_max"], rel=1e-15)
+    assert g["inputs"]["m_ea_max"] == pytest.approx(42.02, abs=0.005)
 
 
 def test_unknown_scenario_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:

@@ -58,9 +58,12 @@ class RunSpec:
         the files (or names) given, only those given: a gains file's design inputs give the
         gains by the rule of Eq. (34) with this leg and interface
         (:func:`arc.gains_file.load_gains`)."""
+        from arc.gains import gain_workspace
         from arc.gains_file import load_gains
         from exodyn.hydraulics import load_hydraulic_params
         from exodyn.leg import load_leg
+
+        from ..scenario import load_scenario
 
         kwargs: dict[str, Any] = {}
         if self.leg is not None:
@@ -68,7 +71,12 @@ class RunSpec:
         if self.hydraulics is not None:
             kwargs["hydraulics"] = load_hydraulic_params(self.hydraulics)
         if self.gains is not None:
-            kwargs["gains"] = load_gains(self.gains, kwargs.get("leg"), self.interface)
+            # the leg and the workspace build_setup would take the rule's bounds over
+            sc = load_scenario(self.scenario)
+            if self.duration is not None:
+                sc = sc.with_duration(self.duration)
+            leg = kwargs.get("leg") or load_leg(sc.leg)
+            kwargs["gains"] = load_gains(self.gains, leg, self.interface, gain_workspace(sc))
         return kwargs
 
 

@@ -101,8 +101,9 @@ def add_tune_options(parser: argparse.ArgumentParser, defaults: Mapping[str, obj
     add_scenario_option(
         parser,
         default=None,
-        help="with the leg's bounds (implies --from-leg): the workspace of this packaged "
-        "scenario or scenario TOML file (default: the paper's Sets 1-4)",
+        help="with the leg's bounds (implies --from-leg): the workspace a run of this packaged "
+        "scenario or scenario TOML file takes them over (arc.gains.gain_workspace: the paper's "
+        "box for a scenario inside it, else its own box + 10 mm) (default: the paper's Sets 1-4)",
     )
     parser.add_argument(
         "--gains",
@@ -202,12 +203,14 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
         except (ParameterError, TypeError, ValueError) as exc:
             return _bad_defaults(exc)
     if args.from_leg or args.leg is not None or args.scenario is not None:
-        from arc.gains import PAPER_WORKSPACE, rule_inputs_for_leg, workspace_from_scenario
+        from arc.gains import PAPER_WORKSPACE, gain_workspace, rule_inputs_for_leg
         from exodyn import load_interface_params, load_leg
 
         try:
+            # the box a run of the scenario takes the bounds over (build_setup), so that a
+            # gains file written here gives that run these gains
             workspace = (
-                workspace_from_scenario(load_scenario(args.scenario))
+                gain_workspace(load_scenario(args.scenario))
                 if args.scenario is not None
                 else PAPER_WORKSPACE
             )
