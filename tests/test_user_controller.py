@@ -362,3 +362,15 @@ def test_measurement_is_what_the_controller_sees():
     np.testing.assert_array_equal(np.array([m.q for m in seen]), result["q"])
     np.testing.assert_array_equal(np.array([m.force_xy for m in seen]), result["F_hm"])
     assert [m.t for m in seen] == list(result["t"])
+
+
+def test_object_with_the_radau_integrator_is_the_named_run():
+    sc = scenario("set1", 0.01)
+    named = run_python(build_setup(sc, "farc-c2-l1"), integrator="radau")
+    setup = build_setup(sc, "farc-c2-l1")
+    obj = run_python(build_setup(sc, setup.controller_set()), integrator="radau")
+    assert obj.meta["integrator"] == "radau"
+    for k, a in named.signals.items():
+        np.testing.assert_array_equal(obj.signals[k], a)
+    with pytest.raises(ParameterError, match="RK4 only"):
+        run(build_setup(sc, HoldPD()), backend="native", integrator="radau")
