@@ -178,6 +178,8 @@ NB_MODULE(_native, m) {
       .def("logs", &PlantStepper::logs,
            "The logged plant signals so far: t, x_h, x_e, F_hm, tau_ez, q, dq, P1, P2, F_L, u, x_L.")
       .def("state", &PlantStepper::state, "The current plant state (10,).")
+      .def("integrator_stats", &PlantStepper::integrator_stats,
+           "The integrator's counters: evaluations, accepted, rejected, forced.")
       .def_prop_ro("time", &PlantStepper::time, "t_k = k t_s (s) of the current period.")
       .def_prop_ro("period", &PlantStepper::period, "The current period k (periods advanced).")
       .def_prop_ro("n_steps", &PlantStepper::n_steps)

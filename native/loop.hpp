@@ -5,6 +5,7 @@
 #include "config.hpp"
 #include "controller_config.hpp"
 #include "controller_set.hpp"
+#include "integrator.hpp"
 #include "plant.hpp"
 
 #include <chrono>
@@ -61,6 +62,21 @@ class Simulator {
     if (!(dt_ > 0.0) || substeps_ < 1 || n_steps_ < 0)
       throw std::invalid_argument("exodyn._native.Simulator: need dt > 0, substeps >= 1, n_steps >= 0");
     x0_ = get_v(cfg, "x0", w, 10);
+    const std::string integ = nb::cast<std::string>(item(cfg, "integrator", w));
+    if (integ == "rk45") {
+      use_rk45_ = true;
+      const nb::dict tl = get_d(cfg, "tolerances", w);
+      rk45_.tol.rtol = get_f(tl, "rtol", "tolerances");
+      rk45_.tol.atol = get_f(tl, "atol", "tolerances");
+      rk45_.tol.max_level = static_cast<int>(nb::cast<long>(item(tl, "max_level", "tolerances")));
+      if (!(rk45_.tol.rtol > 0.0 && rk45_.tol.rtol < 1.0) || !(rk45_.tol.atol > 0.0) ||
+          rk45_.tol.max_level < 0 || rk45_.tol.max_level > 30)
+        throw std::invalid_argument("exodyn._native.Simulator: need 0 < rtol < 1, atol > 0, "
+                                    "0 <= max_level <= 30");
+    } else if (integ != "rk4") {
+      throw std::invalid_argument("exodyn._native.Simulator: integrator must be 'rk45' or 'rk4', got '" +
+                                  integ + "'");
+    }
 
     const nb::dict nz = get_d(cfg, "noise", w);
     noise_active_ = nb::cast<bool>(item(nz, "active", "noise"));
@@ -175,6 +191,8 @@ class Simulator {
     for (auto &v : logs_) v.clear();
     for (auto &v : logs_) v.reserve(static_cast<size_t>(n_steps_ + 1) * 4);
     n_logged_ = 0;
+    rk45_.reset();
+    rk4_evaluations_ = 0;
     call_guarded([&] {
       measure(0.0);
       ctrl_.initialise(meas_);
@@ -194,6 +212,10 @@ class Simulator {
     r["n_logged"] = n_logged_;
     r["changes_applied"] = static_cast<long>(change_idx_);
     r["periods"] = std::min(k_, n_steps_) - ((status_ == "diverged" || status_ == "error") ? 1 : 0);
+    r["evaluations"] = use_rk45_ ? rk45_.stats.evaluations : rk4_evaluations_;
+    r["accepted"] = rk45_.stats.accepted;
+    r["rejected"] = rk45_.stats.rejected;
+    r["forced"] = rk45_.stats.forced;
     if (failure_) {
       r["kind"] = failure_->kind;
       r["name"] = failure_->name;
@@ -228,6 +250,10 @@ class Simulator {
   ControllerSet ctrl_;
   double dt_ = 1e-3, margin_ = 1e6;
   long substeps_ = 20, n_steps_ = 0;
+  bool use_rk45_ = false;
+  using PlantState = Vec10;  // the state type of Plant::evaluate; the integrator is generic
+  Rk45<PlantState> rk45_;
+  long rk4_evaluations_ = 0;
   Vec10 x0_ = Vec10::Zero(), x_ = Vec10::Zero();
   bool noise_active_ = false;
   std::array<double, 4> sigma_{};  // force, position, velocity, pressure
@@ -335,6 +361,7 @@ class Simulator {
       sum = sum + k4;
       x_ = x_ + h6 * sum;
     }
+    rk4_evaluations_ += 4 * substeps_;
   }
 
   void run_impl(long n) {
@@ -352,7 +379,13 @@ class Simulator {
           ++k_;
           break;
         }
-        rk4(t, u);
+        if (use_rk45_)
+          rk45_.period([&](double tt, const PlantState &xx, PlantState &dx) {
+                          plant_.evaluate(tt, xx, u, dx, nullptr);
+                        },
+                        t, x_, dt_);
+        else
+          rk4(t, u);
         plant_.check_state(t + dt_, x_, margin_);
       } catch (const StepFailure &e) {
         failure_ = std::make_unique<StepFailure>(e);

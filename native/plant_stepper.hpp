@@ -12,6 +12,7 @@
 
 #include "base.hpp"
 #include "config.hpp"
+#include "integrator.hpp"
 #include "plant.hpp"
 
 #include <memory>
@@ -57,6 +58,21 @@ class PlantStepper {
       throw std::invalid_argument(
           "exodyn._native.PlantStepper: need dt > 0, substeps >= 1, n_steps >= 0");
     x0_ = get_v(cfg, "x0", w, 10);
+    const std::string integ = nb::cast<std::string>(item(cfg, "integrator", w));
+    if (integ == "rk45") {
+      use_rk45_ = true;
+      const nb::dict tl = get_d(cfg, "tolerances", w);
+      rk45_.tol.rtol = get_f(tl, "rtol", "tolerances");
+      rk45_.tol.atol = get_f(tl, "atol", "tolerances");
+      rk45_.tol.max_level = static_cast<int>(nb::cast<long>(item(tl, "max_level", "tolerances")));
+      if (!(rk45_.tol.rtol > 0.0 && rk45_.tol.rtol < 1.0) || !(rk45_.tol.atol > 0.0) ||
+          rk45_.tol.max_level < 0 || rk45_.tol.max_level > 30)
+        throw std::invalid_argument("exodyn._native.PlantStepper: need 0 < rtol < 1, atol > 0, "
+                                    "0 <= max_level <= 30");
+    } else if (integ != "rk4") {
+      throw std::invalid_argument(
+          "exodyn._native.PlantStepper: integrator must be 'rk45' or 'rk4', got '" + integ + "'");
+    }
     const nb::dict nz = get_d(cfg, "noise", w);
     noise_active_ = nb::cast<bool>(item(nz, "active", "noise"));
     if (noise_active_) {
@@ -74,6 +90,8 @@ class PlantStepper {
 
   // Rewind to t = 0: state x0, payload changes undone, logs cleared.
   void reset() {
+    rk45_.reset();
+    rk4_evaluations_ = 0;
     x_ = x0_;
     k_ = 0;
     change_idx_ = 0;
@@ -126,7 +144,12 @@ class PlantStepper {
     if (k == n_steps_) return false;
     {
       nb::gil_scoped_release release;
-      rk4(t, u);
+      if (use_rk45_)
+        rk45_.period([&](double tt, const Vec10 &xx, Vec10 &dx) {
+          plant_.evaluate(tt, xx, u, dx, nullptr);
+        }, t, x_, dt_);
+      else
+        rk4(t, u);
       plant_.check_state(t + dt_, x_, margin_);
     }
     return true;
@@ -150,6 +173,15 @@ class PlantStepper {
   long n_steps() const { return n_steps_; }
   long changes_applied() const { return static_cast<long>(change_idx_); }
   Vec10 state() const { return x_; }
+  // sim/loop.py: the integrator's counters (meta["integrator_stats"])
+  nb::dict integrator_stats() const {
+    nb::dict d;
+    d["evaluations"] = use_rk45_ ? rk45_.stats.evaluations : rk4_evaluations_;
+    d["accepted"] = rk45_.stats.accepted;
+    d["rejected"] = rk45_.stats.rejected;
+    d["forced"] = rk45_.stats.forced;
+    return d;
+  }
 
  private:
   std::vector<std::unique_ptr<Leg>> legs_;  // 0: plant, 1..: after each payload change
@@ -157,6 +189,9 @@ class PlantStepper {
   Plant plant_;
   double dt_ = 1e-3, margin_ = 1e6;
   long substeps_ = 20, n_steps_ = 0;
+  bool use_rk45_ = false;
+  Rk45<Vec10> rk45_;  // sim/integrator.py Rk45 (the plant state type of Plant::evaluate)
+  long rk4_evaluations_ = 0;
   Vec10 x0_ = Vec10::Zero(), x_ = Vec10::Zero();
   bool noise_active_ = false;
   std::array<double, 4> sigma_{};  // force, position, velocity, pressure
@@ -216,6 +251,7 @@ class PlantStepper {
       sum = sum + k4;
       x_ = x_ + h6 * sum;
     }
+    rk4_evaluations_ += 4 * substeps_;
   }
 };
 

@@ -15,6 +15,8 @@ using VecX = Eigen::VectorXd;
 using MatX = Eigen::MatrixXd;
 using MatXR = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 using Vec10 = Eigen::Matrix<double, 10, 1>;
+// The plant state of any length up to 14 (10 entries, 4 more with valve spools), stack storage.
+using State = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 14, 1>;
 
 constexpr double kPi = 3.141592653589793;  // math.pi
 

@@ -1,9 +1,11 @@
-"""The step loop: controller at t_s with zero-order hold, plant by fixed-step RK4 substeps.
+"""The step loop: controller at t_s with zero-order hold, plant integrated over each period.
 
 ``simulate(...)`` builds the plant and the controller set from a scenario, runs it with the
 chosen backend and returns a :class:`~sim.result.SimulationResult`. The Python backend below is
-the reference; ``integrator="radau"`` replaces the RK4 substeps by scipy's solve_ivp (Radau,
-tight tolerances) over each control period, to bound the discretisation error.
+the reference. The plant integrator (:mod:`sim.integrator`): ``"rk45"`` (the default,
+error-controlled Dormand-Prince 5(4) inside each period), ``"rk4"`` (fixed-step RK4, the
+scenario's ``substeps`` per period) or ``"radau"`` (scipy's solve_ivp, Radau, tight tolerances,
+to bound the discretisation error).
 
 A run that leaves the physical range (NaN, a piston past its end stop, a pressure outside
 [0, Ps + margin]) stops with a :class:`~exodyn.errors.SimulationError` naming the time and
@@ -32,6 +34,7 @@ from exodyn.leg import StanceLeg, load_leg
 from exodyn.plant import Plant
 
 from .controller_log import ControllerLog
+from .integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES, INTEGRATORS, Rk45
 from .result import SimulationResult
 from .scenario import Scenario, load_scenario
 
@@ -226,12 +229,14 @@ def measure(
 
 def run_python(
     setup: Setup,
-    integrator: str = "rk4",
+    integrator: str = DEFAULT_INTEGRATOR,
     progress: Callable[[int, int], None] | None = None,
 ) -> SimulationResult:
     """Run the closed loop in Python (the reference backend)."""
-    if integrator not in ("rk4", "radau"):
-        raise ParameterError(f"integrator must be 'rk4' or 'radau', got {integrator!r}")
+    if integrator not in INTEGRATORS:
+        raise ParameterError(
+            f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}, got {integrator!r}"
+        )
     sc = setup.scenario
     plant = setup.plant
     dt, sub = sc.dt, sc.substeps
@@ -249,6 +254,8 @@ def run_python(
     wall0 = _time.perf_counter()
     changes = list(setup.payload_legs)
     h = dt / sub
+    rk45 = Rk45(DEFAULT_TOLERANCES)
+    n_eval = 0
     try:
         for k in range(n_steps + 1):
             t = k * dt
@@ -262,9 +269,17 @@ def run_python(
             ctrl_log.append(controller_signals(ctrl, u_cmd), t)
             if k == n_steps:
                 break
-            if integrator == "rk4":
+            if integrator == "rk45":
+                x = rk45.period(
+                    lambda tt, xx, u=u, plant=plant: plant.derivatives_unchecked(tt, xx, u),
+                    t,
+                    x,
+                    dt,
+                )
+            elif integrator == "rk4":
                 for j in range(sub):
                     x = plant.rk4_step(t + j * h, x, u, h)
+                n_eval += 4 * sub
             else:
                 from scipy.integrate import solve_ivp
 
@@ -278,6 +293,7 @@ def run_python(
                     atol=1e-10 * scale * 1e3,
                 )
                 x = sol.y[:, -1]
+                n_eval += int(sol.nfev)
             plant.check_state(t + dt, x, setup.pressure_margin)
             if progress is not None:
                 progress(k + 1, n_steps)
@@ -296,7 +312,11 @@ def run_python(
         )
     wall = _time.perf_counter() - wall0
     logs = {**logs, **ctrl_log.arrays(len(logs["t"]))}
-    result = make_result(setup, logs, "python", status, message, wall, integrator, plant.leg)
+    if integrator == "rk45":
+        stats = {**rk45.stats.as_dict(), "tolerances": DEFAULT_TOLERANCES.as_dict()}
+    else:
+        stats = {"evaluations": n_eval}
+    result = make_result(setup, logs, "python", status, message, wall, integrator, plant.leg, stats)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
         raise error
@@ -336,6 +356,7 @@ def make_result(
     wall: float,
     integrator: str,
     plant_leg: StanceLeg | None = None,
+    stats: dict | None = None,
 ) -> SimulationResult:
     """The result of a run from its logs (one list per signal name, one entry per sample),
     for every backend; ``plant_leg`` is the plant leg the run ended with (its parameters are
@@ -359,6 +380,7 @@ def make_result(
         "wall_time": wall,
         "exodyn_version": exodyn.__version__,
         "integrator": integrator,
+        "integrator_stats": {} if stats is None else stats,
         "valve_limit": setup.nominal_hydraulics.valve_limit,
     }
     return SimulationResult(
@@ -377,7 +399,7 @@ def simulate(
     interface: str | InterfaceParams = "paper",
     duration: float | None = None,
     backend: str | None = None,
-    integrator: str = "rk4",
+    integrator: str = DEFAULT_INTEGRATOR,
     progress: Callable[[int, int], None] | None = None,
     **setup_kwargs: object,
 ) -> SimulationResult:
@@ -400,7 +422,7 @@ def simulate(
 def run(
     setup: Setup,
     backend: str | None = None,
-    integrator: str = "rk4",
+    integrator: str = DEFAULT_INTEGRATOR,
     progress: Callable[[int, int], None] | None = None,
 ) -> SimulationResult:
     """Run a built setup with the backend ``backend`` (a name registered in

@@ -87,10 +87,11 @@ def scenario(name: str, duration: float, substeps: int = 2, **changes):
     return dataclasses.replace(sc, substeps=substeps, **changes)
 
 
-def both(sc, controller: str, **kw):
-    """(python result, native result) from two independent setups."""
-    ref = run_python(build_setup(sc, controller, **kw))
-    nat = backends.run_native(build_setup(sc, controller, **kw))
+def both(sc, controller: str, integrator: str = "rk4", **kw):
+    """(python result, native result) from two independent setups; fixed-step RK4 with the
+    scenario's substeps unless ``integrator`` says otherwise."""
+    ref = run_python(build_setup(sc, controller, **kw), integrator=integrator)
+    nat = backends.run_native(build_setup(sc, controller, **kw), integrator=integrator)
     return ref, nat
 
 

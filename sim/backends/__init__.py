@@ -2,7 +2,7 @@
 :mod:`sim.backends.python`) and ``native`` (the compiled step loop of ``exodyn._native``,
 :mod:`sim.backends.native`).
 
-A backend is a name, a runner ``run(setup, progress=None, integrator="rk4") ->
+A backend is a name, a runner ``run(setup, progress=None, integrator="rk45") ->
 SimulationResult`` and an availability check ``available() -> (ok, reason)``; :func:`register`
 adds one (the built-in two are registered on import). Every backend takes the same
 :class:`~sim.loop.Setup`, does not change it, and returns the same
@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 from exodyn.errors import ParameterError
 
+from ..integrator import DEFAULT_INTEGRATOR
 from ..loop import Setup
 from ..result import SimulationResult
 from . import native as _native_adapter
@@ -57,7 +58,7 @@ Runner = Callable[..., SimulationResult]
 
 @dataclass(frozen=True)
 class Backend:
-    """One registered backend: ``run(setup, progress=None, integrator="rk4")`` and
+    """One registered backend: ``run(setup, progress=None, integrator="rk45")`` and
     ``available() -> (ok, reason)``; among the available ones the highest ``priority`` is the
     default."""
 
@@ -126,7 +127,7 @@ def run_backend(
     name: str,
     setup: Setup,
     progress: Callable[[int, int], None] | None = None,
-    integrator: str = "rk4",
+    integrator: str = DEFAULT_INTEGRATOR,
 ) -> SimulationResult:
     """Run ``setup`` with the registered backend ``name``."""
     return get_backend(name).run(setup, progress=progress, integrator=integrator)

@@ -34,6 +34,7 @@ from exodyn.native_config import (
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 
 from ..controller_log import ControllerLog
+from ..integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES
 from ..loop import PLANT_SIGNALS, SIGNAL_NAMES, Setup, controller_signals, make_result, measure
 from ..result import SimulationResult
 from ..scenario import Scenario
@@ -99,7 +100,9 @@ def noise_samples(scenario: Scenario, n_steps: int) -> np.ndarray | None:
     return rng.standard_normal((n_steps + 1, 12))
 
 
-def native_config(setup: Setup, x0: np.ndarray | None = None) -> dict:
+def native_config(
+    setup: Setup, x0: np.ndarray | None = None, integrator: str = DEFAULT_INTEGRATOR
+) -> dict:
     """The config dict of ``exodyn._native.Simulator`` for a :class:`~sim.loop.Setup`: the
     same legs (URDF + parameters), hydraulics, interface, trajectories, gains, initial state
     and noise that :func:`sim.loop.run_python` uses. ``x0`` defaults to
@@ -138,6 +141,8 @@ def native_config(setup: Setup, x0: np.ndarray | None = None) -> dict:
         "posture": _trajectory_config(plant.posture, "posture"),
         "dt": float(dt),
         "substeps": int(sc.substeps),
+        "integrator": integrator,
+        "tolerances": DEFAULT_TOLERANCES.as_dict(),
         "n_steps": n_steps,
         "pressure_margin": float(setup.pressure_margin),
         "x0": _f(x0),
@@ -180,21 +185,21 @@ def failure_exception(setup: Setup, report: dict) -> Exception:
 def run_native(
     setup: Setup,
     progress: Callable[[int, int], None] | None = None,
-    integrator: str = "rk4",
+    integrator: str = DEFAULT_INTEGRATOR,
 ) -> SimulationResult:
     """Run the closed loop in C++ (``exodyn._native.Simulator``); same result as
     :func:`sim.loop.run_python` (``backend="native"``)."""
-    if integrator != "rk4":
+    if integrator not in ("rk45", "rk4"):
         raise ParameterError(
-            f"the native backend integrates with fixed-step RK4 only, got integrator="
+            f"the native backend integrates with 'rk45' or 'rk4', got integrator="
             f"{integrator!r}; use backend='python' for integrator='radau'"
         )
     native = load_native()
     if not isinstance(setup.controller, str):
-        return run_native_plant(setup, progress=progress)
+        return run_native_plant(setup, progress=progress, integrator=integrator)
     sc = setup.scenario
     dt = sc.dt
-    sim = native.Simulator(native_config(setup))
+    sim = native.Simulator(native_config(setup, integrator=integrator))
     n_steps = sim.n_steps
     status, message, error = "complete", "", None
     wall0 = _time.perf_counter()
@@ -214,7 +219,8 @@ def run_native(
     except KeyboardInterrupt:
         status = "interrupted"
     wall = _time.perf_counter() - wall0
-    applied = int(sim.run(0)["changes_applied"])
+    final = sim.run(0)
+    applied = int(final["changes_applied"])
     # the result records the plant leg the run ended with, as the reference does (the setup
     # itself is not changed)
     final_leg = setup.payload_legs[applied - 1][1] if applied else setup.plant.leg
@@ -235,17 +241,28 @@ def run_native(
         error.__cause__ = cause
         status, message = "diverged", str(error)
     logs = {k: logs[k] for k in SIGNAL_NAMES}
-    result = make_result(setup, logs, "native", status, message, wall, "rk4", final_leg)
+    stats = _stats(final, integrator)
+    result = make_result(setup, logs, "native", status, message, wall, integrator, final_leg, stats)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
         raise error
     return result
 
 
+def _stats(counters: dict, integrator: str) -> dict:
+    """``meta["integrator_stats"]`` from the native counters (as sim.loop.run_python)."""
+    if integrator == "rk45":
+        stats = {k: int(counters[k]) for k in ("evaluations", "accepted", "rejected", "forced")}
+        stats["tolerances"] = DEFAULT_TOLERANCES.as_dict()
+        return stats
+    return {"evaluations": int(counters["evaluations"])}
+
+
 def run_native_plant(
     setup: Setup,
     progress: Callable[[int, int], None] | None = None,
     controller: Controller | None = None,
+    integrator: str = DEFAULT_INTEGRATOR,
 ) -> SimulationResult:
     """Run the plant in C++ (``exodyn._native.PlantStepper``) and the controller in Python,
     called once per control period: the loop of :func:`sim.loop.run_python` with its plant
@@ -256,7 +273,12 @@ def run_native_plant(
     native = load_native()
     sc = setup.scenario
     dt = sc.dt
-    stepper = native.PlantStepper(native_config(setup))
+    if integrator not in ("rk45", "rk4"):
+        raise ParameterError(
+            f"the native plant integrates with 'rk45' or 'rk4', got integrator={integrator!r}; "
+            "use backend='python' for integrator='radau'"
+        )
+    stepper = native.PlantStepper(native_config(setup, integrator=integrator))
     n_steps = stepper.n_steps
     ctrl = setup.make_controller() if controller is None else controller
     name = setup.controller_name
@@ -299,7 +321,8 @@ def run_native_plant(
     if status == "interrupted":
         message = f"interrupted by the user at t = {len(logs['t']) * dt:.3f} s"
     logs = {**logs, **ctrl_log.arrays(len(logs["t"]))}
-    result = make_result(setup, logs, "native", status, message, wall, "rk4", final_leg)
+    stats = _stats(stepper.integrator_stats(), integrator)
+    result = make_result(setup, logs, "native", status, message, wall, integrator, final_leg, stats)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
         raise error

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from ..integrator import DEFAULT_INTEGRATOR
 from ..loop import Setup, run_python
 from ..result import SimulationResult
 
@@ -19,7 +20,7 @@ def python_available() -> tuple[bool, str]:
 def run(
     setup: Setup,
     progress: Callable[[int, int], None] | None = None,
-    integrator: str = "rk4",
+    integrator: str = DEFAULT_INTEGRATOR,
 ) -> SimulationResult:
     """Run ``setup`` with the reference loop (``backend="python"``)."""
     return run_python(setup, integrator=integrator, progress=progress)
