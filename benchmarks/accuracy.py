@@ -7,6 +7,12 @@ for each case: the largest deviation of any logged signal divided by that signal
 column), the largest relative deviation of any number of ``metrics.json``, the plant
 evaluations per simulated second of both, and the loop wall times side by side. The target
 (docs/benchmarks.md): both deviations at most 1e-6.
+
+The loop errors z2 = x_2a - x_m, z3 = x_3a - dx_r and z4 = F_L - F_Ld are differences of nearly
+equal quantities: they are measured on the peak of their operands (x_e, dx_m, F_L), as in
+tests/test_native.py, and their deviation on their own peak is reported beside
+(``own_peak``). ``--floor`` adds, per case, fixed-step RK4 with 40 substeps against 20: the
+closed loop's own sensitivity to the integration (what any two accurate integrators differ by).
 """
 
 from __future__ import annotations
@@ -26,9 +32,14 @@ CONTROLLERS = ("farc-c1-l1", "farc-c2-l1", "fsmc-c3-l1")
 INTERFACES = ("paper", "cuff")
 
 
-def signal_deviation(ref: dict, other: dict) -> tuple[float, str]:
+#: The loop errors and the quantities they are the difference of.
+OPERANDS = {"z2": ("x_e", slice(0, 2)), "z3": ("dx_m", slice(None)), "z4": ("F_L", slice(None))}
+
+
+def signal_deviation(ref: dict, other: dict, own_peak: bool = False) -> tuple[float, str]:
     """max over signals and columns of max_k |other - ref| / max_k |ref| (a column that is zero
-    throughout uses 1), and the signal where it occurs."""
+    throughout uses 1), and the signal where it occurs; z2, z3 and z4 on the peak of their
+    operands (:data:`OPERANDS`, per column) unless ``own_peak``."""
     worst, where = 0.0, ""
     for name, a in ref.items():
         a = np.asarray(a, dtype=float)
@@ -36,6 +47,9 @@ def signal_deviation(ref: dict, other: dict) -> tuple[float, str]:
         if a.size == 0:
             continue
         peak = np.max(np.abs(a), axis=0)
+        if name in OPERANDS and not own_peak:
+            op, cols = OPERANDS[name]
+            peak = np.maximum(peak, np.max(np.abs(np.asarray(ref[op])[:, cols]), axis=0))
         peak = np.where(peak > 0.0, peak, 1.0)
         d = float(np.max(np.max(np.abs(b - a), axis=0) / peak))
         if d > worst:
@@ -77,19 +91,45 @@ def metric_deviation(ref: dict, other: dict) -> tuple[float, str]:
     return worst, where
 
 
-def compare(scenario: str, controller: str, interface: str, duration: float) -> dict:
-    """One case: rk4 and rk45 on the native backend, side by side."""
-    from sim.loop import simulate
+def compare(
+    scenario: str, controller: str, interface: str, duration: float, floor: bool = False
+) -> dict:
+    """One case: rk4 and rk45 on the native backend, side by side (and rk4 with 40 substeps
+    with ``floor``)."""
+    import dataclasses
 
+    from sim.loop import simulate
+    from sim.scenario import load_scenario
+
+    sc = load_scenario(scenario).with_duration(duration)
     runs = {}
     for integ in ("rk4", "rk45"):
-        runs[integ] = simulate(
-            scenario, controller, interface, duration=duration, backend="native", integrator=integ
-        )
+        runs[integ] = simulate(sc, controller, interface, backend="native", integrator=integ)
     a, b = runs["rk4"], runs["rk45"]
     sd, sw = signal_deviation(a.signals, b.signals)
+    own = {k: a.signals[k] for k in OPERANDS}
+    od, ow = signal_deviation(own, {k: b.signals[k] for k in OPERANDS}, own_peak=True)
     md, mw = metric_deviation(a.metrics().as_dict(), b.metrics().as_dict())
+    extra = {}
+    if floor:
+        c = simulate(
+            dataclasses.replace(sc, substeps=2 * sc.substeps),
+            controller,
+            interface,
+            backend="native",
+            integrator="rk4",
+        )
+        extra["floor_signal_deviation"] = signal_deviation(a.signals, c.signals)[0]
+        extra["floor_own_peak"] = signal_deviation(
+            own, {k: c.signals[k] for k in OPERANDS}, own_peak=True
+        )[0]
+        extra["floor_metric_deviation"] = metric_deviation(
+            a.metrics().as_dict(), c.metrics().as_dict()
+        )[0]
     return {
+        **extra,
+        "own_peak": od,
+        "own_peak_signal": ow,
         "scenario": scenario,
         "controller": controller,
         "interface": interface,
@@ -115,25 +155,33 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
     p.add_argument("--controllers", nargs="*", default=list(CONTROLLERS))
     p.add_argument("--interfaces", nargs="*", default=list(INTERFACES))
+    p.add_argument("--floor", action="store_true", help="also rk4 with 2x the substeps")
     p.add_argument("--out", type=Path, help="write the cases as JSON there")
     args = p.parse_args(argv)
     rows = []
     print(
         "| scenario | controller | interface | signal dev. | (signal) | metric dev. | (metric) "
-        "| evals/s rk4 | evals/s rk45 | wall rk4 (s) | wall rk45 (s) | rejected | forced |"
+        "| z own peak | evals/s rk4 | evals/s rk45 | wall rk4 (s) | wall rk45 (s) | rejected "
+        "| forced |" + (" floor: signal, z own peak, metric |" if args.floor else "")
     )
-    print("|---" * 13 + "|")
+    print("|---" * (15 if args.floor else 14) + "|")
     for s in args.scenarios:
         for c in args.controllers:
             for i in args.interfaces:
-                r = compare(s, c, i, args.duration)
+                r = compare(s, c, i, args.duration, args.floor)
                 rows.append(r)
+                fl = (
+                    f" {r['floor_signal_deviation']:.1e}, {r['floor_own_peak']:.1e}, "
+                    f"{r['floor_metric_deviation']:.1e} |"
+                    if args.floor
+                    else ""
+                )
                 print(
                     f"| {s} | {c} | {i} | {r['signal_deviation']:.2e} | {r['signal']} | "
-                    f"{r['metric_deviation']:.2e} | {r['metric']} | "
+                    f"{r['metric_deviation']:.2e} | {r['metric']} | {r['own_peak']:.1e} | "
                     f"{r['evaluations_per_s']['rk4']:.0f} | {r['evaluations_per_s']['rk45']:.0f} | "
                     f"{r['wall']['rk4']:.3f} | {r['wall']['rk45']:.3f} | "
-                    f"{r['rk45_steps']['rejected']} | {r['rk45_steps']['forced']} |",
+                    f"{r['rk45_steps']['rejected']} | {r['rk45_steps']['forced']} |{fl}",
                     flush=True,
                 )
     worst_s = max(r["signal_deviation"] for r in rows)

@@ -94,7 +94,9 @@ class AdaptiveTolerances:
         if not (self.atol > 0.0):
             raise ParameterError(f"rk45 atol = {self.atol!r} must be > 0")
         if not (isinstance(self.max_level, int) and 0 <= self.max_level <= 30):
-            raise ParameterError(f"rk45 max_level = {self.max_level!r} must be an integer in [0, 30]")
+            raise ParameterError(
+                f"rk45 max_level = {self.max_level!r} must be an integer in [0, 30]"
+            )
 
     def as_dict(self) -> dict:
         return {"rtol": self.rtol, "atol": self.atol, "max_level": self.max_level}

@@ -151,6 +151,30 @@ def test_closed_loop_matches_python(set_name, controller):
     assert_equivalent(ref, nat)
 
 
+@pytest.mark.parametrize(
+    ("set_name", "controller", "interface", "duration"),
+    [
+        ("set1", "farc-c2-l1", "paper", 1.0),
+        ("set1", "farc-c1-l1", "paper", 1.0),
+        ("set1", "fsmc-c3-l1", "paper", 1.0),
+        ("set2", "farc-c2-l1", "paper", 0.5),
+        ("set3", "fsmc-c3-l1", "paper", 0.5),
+        ("set4", "farc-c1-l1", "paper", 0.5),
+        ("set1", "farc-c2-l1", "cuff", 0.5),
+    ],
+)
+def test_rk45_closed_loop_matches_python(set_name, controller, interface, duration):
+    """The default integrator: the same step decisions (accepted, rejected, evaluations) and
+    the same signals to 1e-9 on both backends."""
+    sc = load_scenario(set_name).with_duration(duration)
+    ref, nat = both(sc, controller, integrator="rk45", interface=interface)
+    assert ref.status == nat.status == "complete"
+    assert ref.meta["integrator"] == nat.meta["integrator"] == "rk45"
+    assert nat.meta["integrator_stats"] == ref.meta["integrator_stats"]
+    assert ref.meta["integrator_stats"]["rejected"] >= 0
+    assert_equivalent(ref, nat)
+
+
 def test_default_substeps_match_python():
     sc = load_scenario("set3").with_duration(0.15)
     assert sc.substeps == 20
