@@ -130,7 +130,9 @@ NB_MODULE(_native, m) {
       .def("check_state", &Simulator::check_state, "t"_a, "state"_a,
            "Plant.check_state(t, state, pressure_margin); raises RuntimeError on failure.")
       .def("regressor", &Simulator::regressor, "q"_a, "dq"_a, "dx_r"_a, "ddx_r"_a,
-           "ConstrainedRegressor(nominal leg).evaluate(q, dq, dx_r, ddx_r) -> (f0, Y, Y_B).")
+           "reference"_a = false,
+           "ConstrainedRegressor(nominal leg).evaluate(q, dq, dx_r, ddx_r) -> (f0, Y, Y_B);\n"
+           "reference=True: the former five-model path (for the equivalence test).")
       .def("beta_nominal", &Simulator::beta_nominal)
       .def("controller_initialise", &Simulator::controller_initialise, "t"_a, "force_xy"_a,
            "tau_ez"_a, "q"_a, "dq"_a, "p1"_a, "p2"_a, "ControllerSet.initialise(Measurement(...)).")
@@ -151,7 +153,8 @@ NB_MODULE(_native, m) {
            "calls one derivative makes), floor_reference (those of the Python reference's\n"
            "derivative), projection (Eq. 3 from M, C, G, J, dJ/dt),\n"
            "constrained_acc, constrained_acc_reference, derivative, derivative_reference (the\n"
-           "Eq. 7 solve in the Python reference's order) and regressor (C2/C3). For benchmarks/.")
+           "Eq. 7 solve in the Python reference's order), regressor (C2/C3, one pass) and\n"
+           "regressor_reference (the five-model path). For benchmarks/.")
       .def("time_controller", &Simulator::time_controller, "measurements"_a, "passes"_a,
            "Seconds per ControllerSet.step (C++ timing) over recorded measurements (K, 14):\n"
            "t, force_xy, tau_ez, q, dq, p1, p2; each pass re-initialises on row 0. Rewinds\n"

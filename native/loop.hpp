@@ -125,7 +125,7 @@ class Simulator {
   }
 
   std::tuple<Vec2, Eigen::Matrix<double, 2, 4>, Eigen::Matrix<double, 2, 3>> regressor(
-      const Vec3 &q, const Vec3 &dq, const Vec2 &dx_r, const Vec2 &ddx_r) {
+      const Vec3 &q, const Vec3 &dq, const Vec2 &dx_r, const Vec2 &ddx_r, bool reference) {
     if (!ctrl_.middle.regressor)
       throw std::invalid_argument("exodyn._native.Simulator.regressor: the controller set has no "
                                   "regressor (C1); build the simulator with c2 or c3");
@@ -134,7 +134,10 @@ class Simulator {
     Eigen::Matrix<double, 2, 3> Y_B;
     Mat3 J, dJ;
     ctrl_.leg->kin(q, dq, J, dJ);
-    ctrl_.middle.regressor->evaluate(q, dq, dx_r, ddx_r, J, dJ, f0, Y, Y_B);
+    if (reference)
+      ctrl_.middle.regressor->evaluate_reference(q, dq, dx_r, ddx_r, J, dJ, f0, Y, Y_B);
+    else
+      ctrl_.middle.regressor->evaluate(q, dq, dx_r, ddx_r, J, dJ, f0, Y, Y_B);
     return {f0, Y, Y_B};
   }
 

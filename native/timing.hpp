@@ -120,6 +120,17 @@ inline nb::dict Simulator::time_pieces(const VecX &times, const MatXR &states, c
           reg.evaluate(qs[k], dqs[k], dx_e.head<2>(), Vec2(0.1, -0.1), J, dJ, f0, Y, Y_B);
           sink += f0[0];
         });
+        timeit("regressor_reference", [&](size_t k) {
+          Mat3 J, dJ;
+          ctrl_.leg->kin(qs[k], dqs[k], J, dJ);
+          Vec2 f0;
+          Eigen::Matrix<double, 2, 4> Y;
+          Eigen::Matrix<double, 2, 3> Y_B;
+          const Vec3 dx_e = J * dqs[k];
+          reg.evaluate_reference(qs[k], dqs[k], dx_e.head<2>(), Vec2(0.1, -0.1), J, dJ, f0, Y,
+                                 Y_B);
+          sink += f0[0];
+        });
       }
     } catch (const StepFailure &e) {
       plant_.reference_order = false;

@@ -21,7 +21,8 @@ What is compared, and the bounds asserted (measured values in docs/native_backen
   do not grow with time (they are a stationary floor).
 * Plant derivatives at random states: per physical block (F, velocity, acceleration, dP1, dP2)
   ``max|d_native - d_python| <= 1e-12 * max|d_python|`` (measured <= 1e-14).
-* The regressor (f0, Y, Y_B) at random inputs: 1e-12 of each array's peak; the projection
+* The regressor (f0, Y, Y_B) at random inputs: 1e-12 of each array's peak, against the
+  Python reference and against the former native five-model path; the projection
   step: bit-identical (elementwise arithmetic only); each controller set stepped on recorded
   measurements (identical inputs, no plant in the loop): u and every signal to 1e-9 (z-rule
   as above; measured ~1e-13).
@@ -359,9 +360,14 @@ def test_regressor_at_random_inputs(payload):
         ddx_r = rng.normal(scale=0.5, size=2)
         ref = reg.evaluate(q, dq, dx_r, ddx_r)
         nat = sim.regressor(q, dq, dx_r, ddx_r)
-        for name, a, b in zip(("f0", "Y", "Y_B"), ref, nat, strict=True):
-            assert b.shape == a.shape
+        old = sim.regressor(q, dq, dx_r, ddx_r, reference=True)
+        for name, a, b, c in zip(("f0", "Y", "Y_B"), ref, nat, old, strict=True):
+            assert b.shape == a.shape == c.shape
             assert np.max(np.abs(a - b)) <= DERIVATIVE_TOL * np.max(np.abs(a)), name
+            # the one-pass regressor against the five-model path it replaced (with dx_ez =
+            # ddx_ez = 0 the columns of m c_x, m c_y and I_zz vanish; the differenced path
+            # leaves ~1e-14 of the peak in them, the one-pass path ~1e-16)
+            assert np.max(np.abs(c - b)) <= DERIVATIVE_TOL * np.max(np.abs(c)), name
 
 
 def test_projection_step_is_bit_identical():
