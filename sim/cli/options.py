@@ -15,6 +15,8 @@ from exodyn.interface import INTERFACE_PRESETS
 from exodyn.leg import load_leg
 
 from .. import report
+from ..integrator import DEFAULT_INTEGRATOR
+from ..integrator import INTEGRATORS as _INTEGRATORS
 from ..scenario import SCENARIO_NAMES, load_scenario
 from .errors import UsageError
 
@@ -39,7 +41,7 @@ __all__ = [
 ]
 
 BACKENDS: tuple[str, ...] = ("python", "native")
-INTEGRATORS: tuple[str, ...] = ("rk4", "radau")
+INTEGRATORS: tuple[str, ...] = _INTEGRATORS
 
 
 # --------------------------------------------------------------------------------------------
@@ -259,9 +261,10 @@ def add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--integrator",
         choices=INTEGRATORS,
-        default="rk4",
-        help="plant integrator: fixed-step rk4, or radau (scipy solve_ivp, tight tolerances, "
-        "slow) to bound the discretisation error (default: rk4)",
+        default=DEFAULT_INTEGRATOR,
+        help="plant integrator: rk45 (error-controlled Dormand-Prince 5(4) inside each control "
+        "period), rk4 (fixed step, the scenario's substeps per period), or radau (scipy "
+        f"solve_ivp, tight tolerances, slow, python only) (default: {DEFAULT_INTEGRATOR})",
     )
     parser.add_argument(
         "--force",

@@ -22,6 +22,7 @@ from exodyn.errors import (
 )
 
 from .. import report
+from ..integrator import DEFAULT_INTEGRATOR
 from ..loop import simulate
 from ..progress import DISPLAY_DELAY, progress_bar
 from ..result import SimulationResult
@@ -48,7 +49,7 @@ class RunSpec:
     interface: str = "paper"
     duration: float | None = None
     backend: str = "python"
-    integrator: str = "rk4"
+    integrator: str = DEFAULT_INTEGRATOR
     leg: str | None = None
     hydraulics: str | None = None
     gains: str | None = None
