@@ -64,9 +64,15 @@ PIECES = (
     ),
     (
         "regressor",
-        "regressor f0, Y, Y_B (5 x M, C, G)",
+        "regressor f0, Y, Y_B (Python: 5 x M, C, G; native: one pass)",
         "`ConstrainedRegressor.evaluate`",
         "`Regressor::evaluate`",
+    ),
+    (
+        "regressor_reference",
+        "regressor, the former native path (5 x M, C, G)",
+        "",
+        "`Regressor::evaluate_reference`",
     ),
     ("floor_reference", "floor: the Pinocchio calls of a reference derivative", "bindings", "C++"),
     ("floor", "floor: the Pinocchio calls of a native derivative", "bindings", "C++"),
@@ -91,21 +97,31 @@ def _t(results: dict, side: str, key: str) -> float | None:
 
 
 def summary_table(results: dict) -> str:
-    """The targets of issue 5 and the headline numbers."""
+    """The targets of issues 5 and 12 and the headline numbers."""
     tg, full, env = results["targets"], results["full_runs"], results["environment"]
     pieces = results["pieces"]["times"]
     ok = {True: "met", False: "**not met**"}
     d = full["duration"]
     py = full["python"][0]
+    twenty = tg["twenty_second_run"]
     rows = [
         "| target | measured | goal | |",
         "| --- | --- | --- | --- |",
+        f"| 20 s Set 1 FARC+C2+L1 run, native {full['integrator']}, one core (loop wall) | "
+        f"**{twenty['value']:.3f} s** ({20.0 / twenty['value']:.0f}x real time)"
+        + ("" if twenty["measured"] else f" (scaled from {d:g} s)")
+        + f" | <= 0.4 s (50x) | {ok[twenty['met']]} |",
+    ]
+    for key, label in (("c2_step", "C2"), ("c3_step", "C3")):
+        if key in tg:
+            rows.append(
+                f"| native {label} controller step (FARC+C2+L1 / FSMC+C3+L1) | "
+                f"**{tg[key]['value'] * 1e6:.2f} us** | <= 3 us | {ok[tg[key]['met']]} |"
+            )
+    rows += [
         f"| native vs Python, full {d:g} s Set 1 run (loop wall, Python / native median) | "
         f"**{tg['ratio']['value']:.0f}x** ({py['loop_wall']:.1f} s / "
         f"{full['native_loop_median']:.3f} s) | >= 100x | {ok[tg['ratio']['met']]} |",
-        f"| 20 s Set 1 run, one core, end to end | **{tg['twenty_second_run']['value']:.2f} s**"
-        + ("" if tg["twenty_second_run"]["measured"] else " (scaled from the growth table)")
-        + f" | < 2 s | {ok[tg['twenty_second_run']['met']]} |",
         f"| one plant derivative / its Pinocchio floor (both in C++) | "
         f"**{tg['derivative_over_floor']['value']:.2f}** "
         f"({pieces['native.derivative']['min'] * 1e9:.0f} ns / "
@@ -113,15 +129,18 @@ def summary_table(results: dict) -> str:
         f"{ok[tg['derivative_over_floor']['met']]} |",
     ]
     nat = min(full["native"], key=lambda r: r["loop_wall"])
+    rk4 = min(full["native_rk4"], key=lambda r: r["loop_wall"])
     rows.append("")
     rows.append(
-        f"Full run: FARC+C2+L1, {nat['substeps']} RK4 substeps, {nat['evaluations']:,} plant "
-        f"evaluations; native real-time factor {d / full['native_loop_median']:.1f} "
-        f"({nat['per_evaluation'] * 1e9:.0f} ns per evaluation, controller included), Python "
-        f"{d / py['loop_wall']:.3f}; the two runs agree to {full['agreement']:.1e} of each "
-        f"signal's peak. Machine: {env['cpu_model']}, {env['cpu_count']} CPUs, pinned to CPU "
-        f"{env['pinned_cpu']}, load average {env['load_average_start'][0]:.2f} at the start, "
-        f"{env['date_utc']} UTC."
+        f"Full run, side by side: {full['integrator']} {full['native_loop_median']:.3f} s "
+        f"({d / full['native_loop_median']:.0f}x real time, "
+        f"{nat['evaluations_per_second']:,.0f} plant evaluations per simulated second) against "
+        f"rk4 with {rk4['substeps']} substeps {full['native_rk4_loop_median']:.3f} s "
+        f"({d / full['native_rk4_loop_median']:.0f}x, {rk4['evaluations_per_second']:,.0f} "
+        f"evaluations/s) (medians); Python {d / py['loop_wall']:.3f}x real time; native and "
+        f"Python agree to {full['agreement']:.1e} of each signal's peak. Machine: "
+        f"{env['cpu_model']}, {env['cpu_count']} CPUs, pinned to CPU {env['pinned_cpu']}, load "
+        f"average {env['load_average_start'][0]:.2f} at the start, {env['date_utc']} UTC."
     )
     return "\n".join(rows)
 
@@ -176,24 +195,42 @@ def controllers_table(results: dict) -> str:
     return "\n".join(rows)
 
 
+def _run_row(r: dict) -> str:
+    return (
+        f"| {r['backend']} | {r.get('integrator', 'rk4')} | {r['duration']:g} s | "
+        f"{r['loop_wall']:.3f} | {r['end_to_end_wall']:.3f} | {r['real_time_factor']:.3g} | "
+        f"{r['evaluations_per_second']:,.0f} | {r['per_evaluation'] * 1e9:,.0f} |"
+    )
+
+
+RUN_HEAD = (
+    "| backend | integrator | run | loop wall (s) | end to end (s) | real-time factor "
+    "| plant evaluations per simulated s | loop wall per evaluation (ns) |\n"
+    "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |"
+)
+
+
 def full_runs_table(results: dict) -> str:
     full = results["full_runs"]
-    rows = [
-        "| backend | run | loop wall (s) | end to end (s) | real-time factor | per evaluation (ns) |",
-        "| --- | --- | ---: | ---: | ---: | ---: |",
-    ]
-    for r in full["python"] + full["native"]:
-        rows.append(
-            f"| {r['backend']} | {r['duration']:g} s | {r['loop_wall']:.3f} | "
-            f"{r['end_to_end_wall']:.3f} | {r['real_time_factor']:.3g} | "
-            f"{r['per_evaluation'] * 1e9:,.0f} |"
-        )
+    rows = [RUN_HEAD]
+    for r in full["python"] + full["native"] + full.get("native_rk4", []):
+        rows.append(_run_row(r))
     rows.append("")
     rows.append(
         f"Python / native, loop: {full['ratio_loop_median']:.0f}x against the native median "
         f"({full['ratio_loop_min']:.0f}x against its best), end to end "
-        f"{full['ratio_end_to_end_median']:.0f}x."
+        f"{full['ratio_end_to_end_median']:.0f}x. The loop wall per evaluation includes the "
+        f"controller step, the measurement and the logging of each period."
     )
+    return "\n".join(rows)
+
+
+def sets_table(results: dict) -> str:
+    if "sets" not in results:
+        return "(not measured)"
+    rows = ["| scenario " + RUN_HEAD[1:].split("\n")[0], "| --- " + RUN_HEAD.split("\n")[1]]
+    for r in results["sets"]["runs"]:
+        rows.append(f"| {r['scenario']} " + _run_row(r))
     return "\n".join(rows)
 
 
@@ -306,7 +343,11 @@ def markdown(results: dict) -> str:
         "",
         full_runs_table(results),
         "",
-        "## Growth (native)",
+        "## Every packaged scenario (native, FARC+C2+L1)",
+        "",
+        sets_table(results),
+        "",
+        "## Growth (native; duration: the default integrator, substeps: rk4)",
         "",
         growth_tables(results),
         "",
@@ -333,8 +374,6 @@ def readme_section(results: dict) -> str:
             "",
             summary_table(results),
             "",
-            pieces_table(results),
-            "",
             README_END,
         ]
     )
@@ -357,8 +396,9 @@ def update_readme(path: Path, results: dict) -> None:
 README_INTRO = """## Benchmarks
 
 ```bash
-python -m benchmarks            # ~4 min (one full 20 s Python run); --quick: ~30 s, 2 s runs
-python -m benchmarks --readme   # the same, and refresh the tables below
+python -m benchmarks            # ~5 min (one full 20 s Python run); --quick: ~1 min, 2 s runs
+python -m benchmarks --readme   # the same, and refresh the targets table below
+exodyn-bench --quick            # the same command, installed with the package
 ```
 
 Cost of each piece of the dynamics in both backends, native against Python side by side in one
@@ -366,5 +406,5 @@ process (ratios), the Pinocchio floor of one plant derivative, the control steps
 (real-time factor, growth with duration and substeps) and Pinocchio's scaling with the degrees
 of freedom on example-robot-data's models. All tables: `benchmarks/results/latest.md` (numbers:
 `latest.json`); how it is measured: [docs/benchmarks.md](docs/benchmarks.md). Not part of the
-tests: the machines are shared and noisy. The latest run:
+tests: the machines are shared and noisy. The targets of the latest run:
 """

@@ -37,12 +37,27 @@ from arc.regressor import ConstrainedRegressor
 from exodyn.leg import default_urdf_path
 from sim import backends
 from sim.loop import SIGNAL_NAMES, build_setup, run_python
-from sim.scenario import load_scenario
+from sim.integrator import DEFAULT_INTEGRATOR
+from sim.scenario import SCENARIO_NAMES, load_scenario
 
 from . import report
 
-ROOT = Path(__file__).resolve().parents[1]
-DEFAULT_OUT = Path(__file__).resolve().parent / "results"
+
+def _root() -> Path:
+    """The checkout whose benchmarks/results/ and README.md the run writes: the one the command
+    was started from (``EXODYN_BENCH_ROOT``, set by benchmarks/__main__.py when it re-runs
+    itself), else the current directory if it is a checkout, else this package's parent."""
+    env = os.environ.get("EXODYN_BENCH_ROOT")
+    if env:
+        return Path(env)
+    cwd = Path.cwd()
+    if (cwd / "benchmarks" / "__init__.py").is_file() and (cwd / "pyproject.toml").is_file():
+        return cwd
+    return Path(__file__).resolve().parents[1]
+
+
+ROOT = _root()
+DEFAULT_OUT = ROOT / "benchmarks" / "results"
 SET = "set1"
 CONTROLLER = "farc-c2-l1"  # the full runs and the pieces
 #: Controller sets timed one control step each: the paper's three first, then the variants.
@@ -183,10 +198,11 @@ def _scenario(duration: float, substeps: int | None = None):
     return sc
 
 
-def _n_evaluations(sc) -> int:
-    """Plant evaluations of one run: 4 per RK4 substep plus one measurement per sample."""
+def _n_evaluations(sc, result) -> int:
+    """Plant evaluations of one run: the integrator's (``meta.integrator_stats``) plus one
+    measurement per sample."""
     n_steps = int(round(sc.duration / sc.dt))
-    return n_steps * sc.substeps * 4 + n_steps + 1
+    return int(result.meta["integrator_stats"]["evaluations"]) + n_steps + 1
 
 
 def _say(msg: str) -> None:
@@ -349,18 +365,27 @@ def _agreement(ref, nat) -> float:
     return worst
 
 
-def _timed_run(backend: str, sc) -> tuple[dict, object]:
-    setup = build_setup(sc, CONTROLLER)
+def _timed_run(
+    backend: str, sc, integrator: str = DEFAULT_INTEGRATOR, controller: str = CONTROLLER
+) -> tuple[dict, object]:
+    setup = build_setup(sc, controller)
     t0 = time.perf_counter()
-    res = run_python(setup) if backend == "python" else backends.run_native(setup)
+    if backend == "python":
+        res = run_python(setup, integrator=integrator)
+    else:
+        res = backends.run_native(setup, integrator=integrator)
     end_to_end = time.perf_counter() - t0
     assert res.status == "complete", res.meta["message"]
     loop = float(res.meta["wall_time"])
-    n_eval = _n_evaluations(sc)
+    n_eval = _n_evaluations(sc, res)
     return {
         "backend": backend,
+        "integrator": integrator,
+        "scenario": sc.name,
+        "controller": controller,
         "duration": sc.duration,
         "substeps": sc.substeps,
+        "evaluations_per_second": n_eval / sc.duration,
         "loop_wall": loop,
         "end_to_end_wall": end_to_end,
         "real_time_factor": sc.duration / loop,
@@ -370,31 +395,44 @@ def _timed_run(backend: str, sc) -> tuple[dict, object]:
 
 
 def measure_full_runs(plan: Plan) -> dict:
-    """Set 1, FARC+C2+L1, native several times around one Python run of the same duration."""
+    """Set 1, FARC+C2+L1, native several times around one Python run of the same duration
+    (both with the default integrator), and native with fixed-step rk4 interleaved with the
+    native default runs."""
     sc = _scenario(plan.full_duration)
-    native_runs, python_runs = [], []
+    native_runs, python_runs, rk4_runs = [], [], []
     before = plan.native_full_repeats - plan.native_full_repeats // 2
     nat_res = None
-    for i in range(before):
-        r, nat_res = _timed_run("native", sc)
+
+    def native_pair(i: int):
+        r, res = _timed_run("native", sc)
         native_runs.append(r)
-        _say(f"  native {sc.duration:g} s run {i + 1}: {r['loop_wall']:.3f} s")
+        q, _ = _timed_run("native", sc, integrator="rk4")
+        rk4_runs.append(q)
+        _say(
+            f"  native {sc.duration:g} s run {i + 1}: {DEFAULT_INTEGRATOR} "
+            f"{r['loop_wall']:.3f} s, rk4 {q['loop_wall']:.3f} s"
+        )
+        return res
+
+    for i in range(before):
+        nat_res = native_pair(i)
     _say(f"  python {sc.duration:g} s run (the reference; this takes a while) ...")
     r, py_res = _timed_run("python", sc)
     python_runs.append(r)
     _say(f"  python {sc.duration:g} s run: {r['loop_wall']:.1f} s")
     for i in range(before, plan.native_full_repeats):
-        r, nat_res = _timed_run("native", sc)
-        native_runs.append(r)
-        _say(f"  native {sc.duration:g} s run {i + 1}: {r['loop_wall']:.3f} s")
+        nat_res = native_pair(i)
     nat_loop = [r["loop_wall"] for r in native_runs]
     nat_e2e = [r["end_to_end_wall"] for r in native_runs]
     py = python_runs[0]
     return {
         "duration": sc.duration,
         "controller": CONTROLLER,
+        "integrator": DEFAULT_INTEGRATOR,
         "native": native_runs,
+        "native_rk4": rk4_runs,
         "python": python_runs,
+        "native_rk4_loop_median": statistics.median(r["loop_wall"] for r in rk4_runs),
         "native_loop_min": min(nat_loop),
         "native_loop_median": statistics.median(nat_loop),
         "native_end_to_end_min": min(nat_e2e),
@@ -407,8 +445,28 @@ def measure_full_runs(plan: Plan) -> dict:
     }
 
 
+def measure_sets(plan: Plan) -> dict:
+    """Real-time factor of every packaged scenario (native, the default integrator and rk4,
+    FARC+C2+L1, the full-run duration; the best of the growth repeats)."""
+    rows = []
+    for name in SCENARIO_NAMES:
+        sc = load_scenario(name).with_duration(plan.full_duration)
+        for integ in (DEFAULT_INTEGRATOR, "rk4"):
+            runs = [
+                _timed_run("native", sc, integrator=integ)[0] for _ in range(plan.growth_repeats)
+            ]
+            best = min(runs, key=lambda r: r["loop_wall"])
+            rows.append(best)
+            _say(
+                f"  {name} {integ}: {best['loop_wall']:.3f} s "
+                f"({best['real_time_factor']:.1f}x real time)"
+            )
+    return {"runs": rows}
+
+
 def measure_growth(plan: Plan) -> dict:
-    """Native loop cost against the duration (default substeps) and against the substeps."""
+    """Native loop cost against the duration (default integrator) and against the substeps
+    (fixed-step rk4)."""
     by_duration, by_substeps = [], []
     for d in plan.durations:
         runs = [_timed_run("native", _scenario(d))[0] for _ in range(plan.growth_repeats)]
@@ -417,7 +475,7 @@ def measure_growth(plan: Plan) -> dict:
         _say(f"  native {d:g} s: {best['loop_wall']:.3f} s")
     for n in plan.substeps:
         sc = _scenario(plan.substeps_duration, n)
-        runs = [_timed_run("native", sc)[0] for _ in range(plan.growth_repeats)]
+        runs = [_timed_run("native", sc, integrator="rk4")[0] for _ in range(plan.growth_repeats)]
         best = min(runs, key=lambda r: r["loop_wall"])
         by_substeps.append(best)
         _say(f"  native {sc.duration:g} s, {n} substeps: {best['loop_wall']:.3f} s")
@@ -517,33 +575,28 @@ def measure_dof(native, plan: Plan) -> dict:
 
 # ------------------------------------------------------------------------------ targets
 def targets(results: dict) -> dict:
-    """The three targets of issue 5 and whether this run meets them."""
+    """The targets of issues 5 and 12 and whether this run meets them."""
     full = results["full_runs"]
     pieces = results["pieces"]["times"]
     deriv, floor = pieces["native.derivative"]["min"], pieces["native.floor"]["min"]
-    twenty = None
-    if full["duration"] >= 20.0:
-        twenty = full["native_end_to_end_median"]
-    else:  # quick mode: the growth table's longest native run, scaled to 20 s
-        by_d = results["growth"]["by_duration"]
-        twenty = (
-            max(by_d, key=lambda r: r["duration"])["loop_wall"]
-            * 20.0
-            / max(r["duration"] for r in by_d)
-        )
-    return {
+    measured = full["duration"] >= 20.0
+    loop = full["native_loop_median"] * 20.0 / full["duration"]
+    ctl = results["controllers"]
+    out = {
         "ratio": {
             "value": full["ratio_loop_median"],
             "target": 100.0,
             "met": full["ratio_loop_median"] >= 100.0,
-            "what": f"Python / native loop wall time, full {full['duration']:g} s Set 1 run",
+            "what": f"Python / native loop wall time, full {full['duration']:g} s Set 1 run "
+            f"({DEFAULT_INTEGRATOR} on both)",
         },
         "twenty_second_run": {
-            "value": twenty,
-            "target": 2.0,
-            "met": twenty < 2.0,
-            "measured": full["duration"] >= 20.0,
-            "what": "wall time of a 20 s Set 1 run (native, end to end: setup, loop, result)",
+            "value": loop,
+            "target": 0.4,
+            "met": loop <= 0.4,
+            "measured": measured,
+            "what": f"loop wall time of a 20 s Set 1 FARC+C2+L1 run (native, {DEFAULT_INTEGRATOR}"
+            ", one core; 0.4 s = 50x real time)",
         },
         "derivative_over_floor": {
             "value": deriv / floor,
@@ -552,6 +605,16 @@ def targets(results: dict) -> dict:
             "what": "one native plant derivative / its Pinocchio calls (both timed in C++)",
         },
     }
+    for name, key in (("farc-c2-l1", "c2_step"), ("fsmc-c3-l1", "c3_step")):
+        if name in ctl:
+            v = ctl[name]["native"]["min"]
+            out[key] = {
+                "value": v,
+                "target": 3e-6,
+                "met": v <= 3e-6,
+                "what": f"one native {name} controller step (C++ timing)",
+            }
+    return out
 
 
 # ------------------------------------------------------------------------------ main
@@ -570,7 +633,7 @@ def main(argv: list[str] | None = None) -> int:
         "--out",
         type=Path,
         default=DEFAULT_OUT,
-        help=f"output folder (default {DEFAULT_OUT.relative_to(ROOT)})",
+        help=f"output folder (default {DEFAULT_OUT})",
     )
     ap.add_argument(
         "--cpu",
@@ -604,6 +667,8 @@ def main(argv: list[str] | None = None) -> int:
     results["controllers"] = measure_controllers(native, plan)
     _say("full runs ...")
     results["full_runs"] = measure_full_runs(plan)
+    _say("packaged scenarios ...")
+    results["sets"] = measure_sets(plan)
     _say("growth with duration and substeps ...")
     results["growth"] = measure_growth(plan)
     _say("rigid-body scaling with the degrees of freedom ...")

@@ -204,7 +204,7 @@ def test_payload_change_matches_python():
     sc = scenario("set2", 0.3, payload_changes=(PayloadChange(0.1, 6.0), PayloadChange(0.2, 0.0)))
     ref, nat = both(sc, "farc-c2-l1")
     assert_equivalent(ref, nat)
-    plain = backends.run_native(build_setup(scenario("set2", 0.3), "farc-c2-l1"))
+    plain = backends.run_native(build_setup(scenario("set2", 0.3), "farc-c2-l1"), integrator="rk4")
     k = 100  # t = 0.1 s: the change acts from this sample on
     np.testing.assert_array_equal(plain.signals["u"][: k + 1], nat.signals["u"][: k + 1])
     assert not np.allclose(plain.signals["tau_ez"][k + 5 :], nat.signals["tau_ez"][k + 5 :])
@@ -458,7 +458,7 @@ def test_registry_and_default_backend():
     assert simulate(scenario("set1", 0.02), backend="python").backend == "python"
     with pytest.raises(ParameterError, match="unknown backend"):
         backends.run_backend("gpu", build_setup(scenario("set1", 0.01), "farc-c2-l1"))
-    with pytest.raises(ParameterError, match="RK4 only"):
+    with pytest.raises(ParameterError, match="integrates with .rk45. or .rk4."):
         simulate(scenario("set1", 0.01), backend="native", integrator="radau")
 
 

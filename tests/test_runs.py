@@ -98,7 +98,7 @@ def test_run_uses_the_default_backend_and_simulate_goes_through_the_registry():
         assert "recording" in backends.backend_names()
         assert "recording" in backends.available_backends()
         r = sim.simulate(_payload_scenario(0.01), "fsmc-c3-l1", backend="recording")
-        assert calls == [("fsmc-c3-l1", "rk4")] and r.backend == "python"
+        assert calls == [("fsmc-c3-l1", "rk45")] and r.backend == "python"  # the default integrator
     finally:
         backends.unregister("recording")
     assert "recording" not in backends.backend_names()
