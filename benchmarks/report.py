@@ -112,10 +112,10 @@ def summary_table(results: dict) -> str:
         + ("" if twenty["measured"] else f" (scaled from {d:g} s)")
         + f" | <= 0.4 s (50x) | {ok[twenty['met']]} |",
     ]
-    for key, label in (("c2_step", "C2"), ("c3_step", "C3")):
+    for key, label in (("c2_step", "FARC+C2+L1"), ("c3_step", "FSMC+C3+L1")):
         if key in tg:
             rows.append(
-                f"| native {label} controller step (FARC+C2+L1 / FSMC+C3+L1) | "
+                f"| native {label} controller step (C++ timing) | "
                 f"**{tg[key]['value'] * 1e6:.2f} us** | <= 3 us | {ok[tg[key]['met']]} |"
             )
     rows += [
@@ -228,7 +228,8 @@ def full_runs_table(results: dict) -> str:
 def sets_table(results: dict) -> str:
     if "sets" not in results:
         return "(not measured)"
-    rows = ["| scenario " + RUN_HEAD[1:].split("\n")[0], "| --- " + RUN_HEAD.split("\n")[1]]
+    head, sep = RUN_HEAD.split("\n")
+    rows = ["| scenario " + head, "| --- " + sep]
     for r in results["sets"]["runs"]:
         rows.append(f"| {r['scenario']} " + _run_row(r))
     return "\n".join(rows)
