@@ -2,10 +2,12 @@
 (C++) backend against the Python reference side by side in one run, and how Pinocchio's
 rigid-body algorithms scale with the degrees of freedom.
 
-Run ``python -m benchmarks`` (about 4 minutes: it includes one full 20 s Python run) or
-``python -m benchmarks --quick`` (about half a minute; the full runs are 2 s long). Results go to
-``benchmarks/results/latest.md`` and ``latest.json``; ``--readme`` also refreshes the table at
-the end of README.md. Not part of the tests: these machines are shared and noisy, so speed is
+Run ``python -m benchmarks`` (about 5 minutes: it includes one full 20 s Python run) or
+``python -m benchmarks --quick`` (about a minute; the full runs are 2 s long); installed with
+the package as ``exodyn-bench`` too. Results go to ``benchmarks/results/latest.md`` and
+``latest.json``; ``--readme`` also refreshes the targets table at the end of README.md.
+``python -m benchmarks.accuracy`` compares the ``rk45`` integrator with ``rk4`` on every
+scenario. Not part of the tests: these machines are shared and noisy, so speed is
 reported as ratios measured side by side in one process, never asserted. See
 docs/benchmarks.md.
 """
