@@ -372,5 +372,5 @@ def test_object_with_the_radau_integrator_is_the_named_run():
     assert obj.meta["integrator"] == "radau"
     for k, a in named.signals.items():
         np.testing.assert_array_equal(obj.signals[k], a)
-    with pytest.raises(ParameterError, match="RK4 only"):
+    with pytest.raises(ParameterError, match="integrates with .rk45. or .rk4."):
         run(build_setup(sc, HoldPD()), backend="native", integrator="radau")
