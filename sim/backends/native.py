@@ -266,7 +266,7 @@ def run_native_plant(
 ) -> SimulationResult:
     """Run the plant in C++ (``exodyn._native.PlantStepper``) and the controller in Python,
     called once per control period: the loop of :func:`sim.loop.run_python` with its plant
-    calls (payload changes, measurement, RK4 substeps, state check) compiled. ``controller``
+    calls (payload changes, measurement, integration, state check) compiled. ``controller``
     defaults to :meth:`Setup.make_controller` (the setup's object, or a fresh Python
     controller set for a name). The valve limit, the divergence checks, the result's signals
     and Ctrl-C are those of the reference loop."""
