@@ -18,6 +18,13 @@ scenario.json  the scenario definition
 parameters.json  every parameter used (leg, hydraulics, interface, controller gains)
 meta.json      file format, controller, backend, software versions, and the run's ``meta``
 ============== ==============================================================================
+
+``meta.json`` is the folder's format marker (``"format": "exodyn-simulation-result"``). With
+``force`` a save replaces only a folder that exodyn wrote: one with that marker whose every
+entry is a file exodyn writes there (:data:`RESULT_LAYOUT`); anything else is refused with the
+names of the entries it does not recognise, so that ``--force`` never deletes a user's files.
+A save runs with SIGINT and SIGTERM held (:func:`sim.shutdown.deferred_signals`): it finishes,
+then the signal acts, so an interruption never leaves a hidden ``.partial-*`` folder behind.
 """
 
 from __future__ import annotations
@@ -29,6 +36,7 @@ import re
 import shutil
 import uuid
 import zipfile
+import zlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -40,13 +48,19 @@ import numpy as np
 from exodyn.errors import ExodynError, ParameterError, ShapeError
 
 from .metrics import REQUIRED_SIGNALS, Metrics, compute_metrics
+from .shutdown import deferred_signals
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = [
+    "PLOT_FILE",
     "RESULT_FILES",
+    "RESULT_FORMAT",
+    "RESULT_LAYOUT",
     "STATUSES",
+    "FolderLayout",
+    "OutputFolderError",
     "SimulationResult",
     "column_names",
     "software_versions",
@@ -65,7 +79,12 @@ RESULT_FILES: tuple[str, ...] = (
     "meta.json",
 )
 
+#: The file a plot of the run gets inside its folder (``exodyn simulate --out DIR --plot``).
+PLOT_FILE = "result.png"
+
 _FORMAT = "exodyn-simulation-result"
+#: The ``format`` written in ``meta.json``, the marker of a saved result folder.
+RESULT_FORMAT = _FORMAT
 _FORMAT_VERSION = 1
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 # Keyword names of np.savez, which a signal cannot take.
@@ -93,6 +112,144 @@ _COLUMN_SUFFIXES: dict[str, tuple[str, ...]] = {
     "tau_actd": _VALVES,
     "z4": _VALVES,
 }
+
+
+class OutputFolderError(ExodynError, FileExistsError):
+    """An output folder or file is in the way: it exists, is not exodyn's, or another process
+    wrote it meanwhile (nothing of it is deleted)."""
+
+
+#: How many unrecognised entries a refusal names before "and N more".
+_LISTED_ENTRIES = 8
+
+
+@dataclass(frozen=True)
+class FolderLayout:
+    """What exodyn writes into one kind of output folder, to recognise such a folder.
+
+    Attributes:
+        marker: The marker file, a JSON object whose ``"format"`` is ``format`` (None: a folder
+            without a marker, e.g. the per-set folders of ``exodyn paper``).
+        format: The marker's ``"format"``.
+        files: Names of the other files exodyn writes there.
+        folders: Names of the subfolders exodyn writes there, each with its layout.
+    """
+
+    marker: str | None
+    format: str | None
+    files: frozenset[str]
+    folders: Mapping[str, FolderLayout] = field(default_factory=dict)
+
+    def unrecognised(self, folder: Path) -> list[str]:
+        """Entries of ``folder`` (relative paths, folders ending in ``/``) that this layout
+        does not account for; [] for exodyn's own folder. A marker file that is not exodyn's
+        counts as unrecognised (see :meth:`marker_missing` for a missing one)."""
+        found: list[str] = []
+        for entry in sorted(folder.iterdir(), key=lambda p: p.name):
+            name = entry.name
+            if name in self.folders and entry.is_dir() and not entry.is_symlink():
+                sub = self.folders[name]
+                missing = sub.marker_missing(entry)
+                found.extend([f"{name}/ (no {missing})"] if missing else [])
+                found.extend(f"{name}/{e}" for e in sub.unrecognised(entry))
+            elif name == self.marker and entry.is_file():
+                if _marker_format(entry) != self.format:
+                    found.append(name)
+            elif name in self.files and entry.is_file() and not entry.is_symlink():
+                continue
+            else:
+                found.append(name + ("/" if entry.is_dir() else ""))
+        return found
+
+    def marker_missing(self, folder: Path) -> str:
+        """ "" when ``folder`` has this layout's marker file, else a description of it."""
+        if self.marker is None or (folder / self.marker).is_file():
+            return ""
+        return f"{self.marker} with format {self.format!r}"
+
+    def check_replaceable(self, folder: Path, what: str, force_hint: str) -> bool:
+        """Return whether ``folder`` exists (and may be replaced); raise if it may not.
+
+        A missing folder or an empty one may be written; a non-empty one only with force (the
+        caller passes ``force_hint`` = "" when force is given, else the hint to give it), and
+        only when it is exodyn's own (its marker present, :meth:`unrecognised` finds nothing).
+
+        Raises:
+            OutputFolderError: ``folder`` is a file, or is not empty and may not be replaced.
+        """
+        if not folder.exists():
+            return False
+        if not folder.is_dir():
+            raise OutputFolderError(f"cannot save {what} to {folder}: it is a file, not a folder")
+        if not any(folder.iterdir()):
+            return True
+        if force_hint:
+            raise OutputFolderError(
+                f"cannot save {what} to {folder}: the folder exists and is not empty; "
+                f"{force_hint} to replace it, or choose another folder"
+            )
+        missing = self.marker_missing(folder)
+        unknown = self.unrecognised(folder)
+        if missing or unknown:
+            reasons = [f"no exodyn output marker ({missing})"] if missing else []
+            if unknown:
+                listed = ", ".join(unknown[:_LISTED_ENTRIES])
+                if len(unknown) > _LISTED_ENTRIES:
+                    listed += f" and {len(unknown) - _LISTED_ENTRIES} more"
+                reasons.append(f"entries exodyn did not write: {listed}")
+            raise OutputFolderError(
+                f"cannot save {what} to {folder}: it is not a folder exodyn wrote "
+                f"({'; '.join(reasons)}), so it is not replaced even with force; move those "
+                f"entries or choose another folder"
+            )
+        return True
+
+
+def _marker_format(path: Path) -> object:
+    """The ``"format"`` of the JSON marker file ``path``, or None if it is not one."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return None
+    return doc.get("format") if isinstance(doc, dict) else None
+
+
+#: A saved result folder: meta.json (the marker), the other result files, and the plot.
+RESULT_LAYOUT = FolderLayout(
+    marker="meta.json",
+    format=_FORMAT,
+    files=frozenset(RESULT_FILES) | {PLOT_FILE},
+)
+
+
+def _publish(partial: Path, folder: Path, existing: bool, what: str) -> None:
+    """Rename the written folder ``partial`` to ``folder`` (replacing it if ``existing``).
+
+    When another process saved to ``folder`` at the same time, the first rename wins and this
+    one raises :class:`OutputFolderError` (``partial`` removed, the other's folder kept)."""
+    previous = folder.parent / f".{folder.name}.previous-{uuid.uuid4().hex[:12]}"
+    moved = False
+    try:
+        if existing:
+            try:
+                folder.rename(previous)
+                moved = True
+            except FileNotFoundError:
+                pass  # another save moved it away meanwhile; the rename below decides
+        partial.rename(folder)
+    except OSError as exc:
+        shutil.rmtree(partial, ignore_errors=True)
+        if moved:
+            if folder.exists():  # the other save's folder took its place: drop the old one
+                shutil.rmtree(previous, ignore_errors=True)
+            else:
+                previous.rename(folder)
+        raise OutputFolderError(
+            f"cannot save {what} to {folder}: another process saved there at the same time "
+            f"and finished first ({exc.strerror or exc}); {what} was not saved"
+        ) from exc
+    if moved:
+        shutil.rmtree(previous, ignore_errors=True)
 
 
 def software_versions() -> dict[str, str]:
@@ -278,9 +435,14 @@ class SimulationResult:
         """Performance indexes of the run (paper Tables 1-4); see :func:`compute_metrics`.
 
         Args:
-            valve_limit: Valve saturation limit, V; by default saturation is read from the
-                difference between ``u_cmd`` and ``u``.
+            valve_limit: Valve saturation limit, V; by default the limit the run recorded in
+                ``meta["valve_limit"]``, else saturation is read from the difference between
+                ``u_cmd`` and ``u``.
         """
+        if valve_limit is None:
+            recorded = self.meta.get("valve_limit")
+            if isinstance(recorded, int | float) and not isinstance(recorded, bool):
+                valve_limit = float(recorded)
         return compute_metrics(self.signals, valve_limit=valve_limit)
 
     def plot(self, path: str | os.PathLike[str] | None = None, *, show: bool = False) -> Figure:
@@ -297,72 +459,39 @@ class SimulationResult:
         """Write the result into ``folder`` (see the module docstring for the files).
 
         The files are written into a hidden temporary folder next to ``folder`` and renamed
-        into place at the end, so an interrupted save leaves either no folder or the previous
-        one, never a half-written one.
+        into place at the end, so a failed save leaves either no folder or the previous one,
+        never a half-written one. SIGINT and SIGTERM are held until the save has finished.
 
         Args:
             folder: Destination folder; its parent is created if needed.
-            force: Replace an existing non-empty ``folder``. Only a folder that holds a saved
-                result (a ``meta.json``) is replaced; anything else is refused even with
-                ``force``, so that a mistyped path cannot delete unrelated files.
+            force: Replace an existing non-empty ``folder``. Only a folder that exodyn wrote
+                (:data:`RESULT_LAYOUT`: the ``meta.json`` marker and nothing but the files a
+                save and ``--plot`` write) is replaced; anything else is refused even with
+                ``force``, naming the entries not recognised, so that no user file is deleted.
 
         Returns:
             The destination folder.
 
         Raises:
-            FileExistsError: ``folder`` exists and is not empty and ``force`` is False, or it
-                is not a folder, or it does not hold a saved result.
+            OutputFolderError: (a :class:`FileExistsError`) ``folder`` is a file; it exists,
+                is not empty and ``force`` is False; it holds entries exodyn did not write; or
+                another process saved to it at the same time and finished first.
         """
         folder = Path(folder)
-        existing = self._check_destination(folder, force)
-        folder.parent.mkdir(parents=True, exist_ok=True)
-        partial = folder.parent / f".{folder.name}.partial-{uuid.uuid4().hex[:12]}"
-        partial.mkdir()
-        try:
-            self._write_files(partial)
-        except BaseException:
-            shutil.rmtree(partial, ignore_errors=True)
-            raise
-        if not existing:
+        what = "the result"
+        hint = "" if force else "pass force=True (--force on the command line)"
+        with deferred_signals():
+            existing = RESULT_LAYOUT.check_replaceable(folder, what, hint)
+            folder.parent.mkdir(parents=True, exist_ok=True)
+            partial = folder.parent / f".{folder.name}.partial-{uuid.uuid4().hex[:12]}"
+            partial.mkdir()
             try:
-                partial.rename(folder)
-            except OSError:
+                self._write_files(partial)
+            except BaseException:
                 shutil.rmtree(partial, ignore_errors=True)
                 raise
-            return folder
-        previous = folder.parent / f".{folder.name}.previous-{uuid.uuid4().hex[:12]}"
-        folder.rename(previous)
-        try:
-            partial.rename(folder)
-        except BaseException:
-            previous.rename(folder)
-            shutil.rmtree(partial, ignore_errors=True)
-            raise
-        shutil.rmtree(previous, ignore_errors=True)
+            _publish(partial, folder, existing, what)
         return folder
-
-    @staticmethod
-    def _check_destination(folder: Path, force: bool) -> bool:
-        """Return whether ``folder`` exists (and may be replaced); raise if it may not."""
-        if not folder.exists():
-            return False
-        if not folder.is_dir():
-            raise FileExistsError(f"cannot save the result to {folder}: it is a file, not a folder")
-        if not any(folder.iterdir()):
-            return True
-        if not force:
-            raise FileExistsError(
-                f"cannot save the result to {folder}: the folder exists and is not empty; "
-                f"pass force=True (--force on the command line) to replace it, or choose "
-                f"another folder"
-            )
-        if not (folder / "meta.json").is_file():
-            raise FileExistsError(
-                f"cannot save the result to {folder}: the folder is not empty and holds no "
-                f"saved result (no meta.json), so it is not replaced even with force=True "
-                f"(--force); choose another folder"
-            )
-        return True
 
     def _write_files(self, folder: Path) -> None:
         np.savez_compressed(folder / "signals.npz", **self.signals)
@@ -438,13 +567,7 @@ class SimulationResult:
                 f"{folder / 'meta.json'} has format_version {header.get('format_version')!r}; "
                 f"this version of exodyn reads format_version {_FORMAT_VERSION}"
             )
-        try:
-            with np.load(folder / "signals.npz", allow_pickle=False) as archive:
-                signals = {name: archive[name] for name in archive.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
-            raise ParameterError(
-                f"{folder / 'signals.npz'} is corrupt or not a NumPy .npz archive: {exc}"
-            ) from exc
+        signals = _read_signals(folder / "signals.npz")
         try:
             return cls(
                 signals=signals,
@@ -456,6 +579,28 @@ class SimulationResult:
             )
         except ExodynError as exc:
             raise type(exc)(f"{folder} holds an invalid simulation result: {exc}") from exc
+
+
+def _corrupt(path: Path, reason: str) -> ParameterError:
+    """The error of a damaged result file (the same for every kind of damage)."""
+    return ParameterError(f"{path} is corrupt or not a NumPy .npz archive: {reason}")
+
+
+def _read_signals(path: Path) -> dict[str, np.ndarray]:
+    """The arrays of ``signals.npz``; any damage (not a zip archive, a truncated or altered
+    member, damaged compressed data, a member that is not a plain array) is a
+    :class:`ParameterError` saying the file is corrupt. Pickled data is never loaded."""
+    with path.open("rb") as fh:
+        head = fh.read(4)
+    if head not in (b"PK\x03\x04", b"PK\x05\x06"):
+        raise _corrupt(path, "it is not a zip archive")
+    try:
+        with np.load(path, allow_pickle=False) as archive:
+            return {name: archive[name] for name in archive.files}
+    except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as exc:
+        raise _corrupt(path, f"damaged data ({type(exc).__name__}: {exc})") from exc
+    except ValueError as exc:  # e.g. a member holding pickled objects: not a result's array
+        raise _corrupt(path, f"a member is not a plain numeric array ({exc})") from exc
 
 
 def _write_json(path: Path, value: Any) -> None:

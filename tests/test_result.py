@@ -4,6 +4,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
+import struct
+import subprocess
+import sys
+import zipfile
 from pathlib import Path
 
 import matplotlib
@@ -11,10 +17,11 @@ import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
-from exodyn.errors import ParameterError, ShapeError
+from exodyn.errors import ExodynError, ParameterError, ShapeError
 from sim.metrics import compute_metrics
 from sim.plotting import plot_comparison, plot_result
-from sim.result import RESULT_FILES, SimulationResult, column_names
+from sim.result import RESULT_FILES, OutputFolderError, SimulationResult, column_names
+from sim.shutdown import Terminated, sigterm_as_interrupt
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -255,26 +262,147 @@ def test_refuses_to_overwrite(tmp_path: Path):
     make_result().save(folder)
     with pytest.raises(FileExistsError, match=r"run.*not empty.*force=True \(--force"):
         make_result().save(folder)
-    # With force the old result is replaced entirely.
-    (folder / "extra.txt").write_text("from the previous run")
+    # With force exodyn's own folder (with the plot --plot draws there) is replaced entirely.
+    (folder / "result.png").write_bytes(PNG_MAGIC)
     new = make_result(signals=make_signals(seed=1))
     new.save(folder, force=True)
-    assert not (folder / "extra.txt").exists()
+    assert not (folder / "result.png").exists()
     assert_same(new, SimulationResult.load(folder))
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_force_keeps_files_the_user_added_to_a_result_folder(tmp_path: Path):
+    folder = make_result().save(tmp_path / "run")
+    (folder / "notes.txt").write_text("my notes")
+    (folder / "draft").mkdir()
+    (folder / "draft" / "thesis.tex").write_text("precious")
+    kept = SimulationResult.load(folder)
+    with pytest.raises(
+        OutputFolderError, match=r"entries exodyn did not write: draft/, notes.txt\)"
+    ) as caught:
+        make_result(signals=make_signals(seed=1)).save(folder, force=True)
+    assert isinstance(caught.value, FileExistsError) and isinstance(caught.value, ExodynError)
+    assert (folder / "notes.txt").read_text() == "my notes"
+    assert (folder / "draft" / "thesis.tex").read_text() == "precious"
+    assert_same(kept, SimulationResult.load(folder))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]
 
 
 def test_force_never_deletes_a_folder_that_is_not_a_result(tmp_path: Path):
     folder = tmp_path / "documents"
     folder.mkdir()
     (folder / "thesis.tex").write_text("precious")
-    with pytest.raises(FileExistsError, match="holds no saved result"):
+    with pytest.raises(
+        FileExistsError,
+        match=r"no exodyn output marker \(meta.json with format 'exodyn-simulation-result'\);"
+        r" entries exodyn did not write: thesis.tex",
+    ):
         make_result().save(folder, force=True)
     assert (folder / "thesis.tex").read_text() == "precious"
+    # A meta.json the user wrote is no marker: the folder holds only names a result has.
+    (folder / "thesis.tex").unlink()
+    (folder / "meta.json").write_text('{"author": "me"}')
+    (folder / "signals.csv").write_text("t,x\n0,1\n")
+    with pytest.raises(FileExistsError, match=r"entries exodyn did not write: meta.json\)"):
+        make_result().save(folder, force=True)
+    assert (folder / "meta.json").read_text() == '{"author": "me"}'
+    assert (folder / "signals.csv").read_text() == "t,x\n0,1\n"
     file = tmp_path / "file"
     file.write_text("x")
     with pytest.raises(FileExistsError, match="it is a file"):
         make_result().save(file, force=True)
+
+
+def test_concurrent_saves_to_a_new_folder_one_wins_the_other_reports(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    # While this save writes its files, another save to the same new folder runs to its end:
+    # the other one wins, this one raises a clear error and leaves no temporary folder behind.
+    folder = tmp_path / "run"
+    other = make_result(signals=make_signals(seed=1))
+    write_csv = SimulationResult._write_csv
+
+    def write_while_another_saves(self, path):
+        if self is not other:
+            other.save(folder, force=True)
+        write_csv(self, path)
+
+    monkeypatch.setattr(SimulationResult, "_write_csv", write_while_another_saves)
+    with pytest.raises(OutputFolderError, match="another process saved there at the same time"):
+        make_result(signals=make_signals(seed=2)).save(folder, force=True)
+    assert_same(other, SimulationResult.load(folder))
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_concurrent_forced_saves_over_a_result_leave_one_of_them(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    # Both replace the old result (as --force asks); the one that renames last is kept.
+    folder = tmp_path / "run"
+    make_result(signals=make_signals(seed=3)).save(folder)
+    other = make_result(signals=make_signals(seed=1))
+    mine = make_result(signals=make_signals(seed=2))
+    write_csv = SimulationResult._write_csv
+
+    def write_while_another_saves(self, path):
+        if self is mine:
+            other.save(folder, force=True)
+        write_csv(self, path)
+
+    monkeypatch.setattr(SimulationResult, "_write_csv", write_while_another_saves)
+    mine.save(folder, force=True)
+    assert_same(mine, SimulationResult.load(folder))
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def save_interrupted_by(signum: int, folder: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Save a result into ``folder`` with ``signum`` sent to this process mid-way."""
+    write_csv = SimulationResult._write_csv
+
+    def signalled(self, path):
+        os.kill(os.getpid(), signum)
+        write_csv(self, path)
+
+    monkeypatch.setattr(SimulationResult, "_write_csv", signalled)
+    make_result().save(folder)
+
+
+def test_ctrl_c_while_saving_finishes_the_save_then_interrupts(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+):
+    with pytest.raises(KeyboardInterrupt):
+        save_interrupted_by(signal.SIGINT, tmp_path / "run", monkeypatch)
+    assert_same(make_result(), SimulationResult.load(tmp_path / "run"))
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_sigterm_while_saving_finishes_the_save(tmp_path: Path, monkeypatch):
+    # As exodyn's command line handles SIGTERM: like Ctrl-C.
+    with sigterm_as_interrupt(), pytest.raises(Terminated):
+        save_interrupted_by(signal.SIGTERM, tmp_path / "run", monkeypatch)
+    assert_same(make_result(), SimulationResult.load(tmp_path / "run"))
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_sigterm_with_its_default_action_ends_the_process_after_the_save(tmp_path: Path):
+    script = f"""
+import os, signal, sys
+sys.path.insert(0, {str(Path(__file__).parent)!r})
+from test_result import make_result
+from sim.result import SimulationResult
+write_csv = SimulationResult._write_csv
+def signalled(self, path):
+    os.kill(os.getpid(), signal.SIGTERM)
+    write_csv(self, path)
+SimulationResult._write_csv = signalled
+make_result().save({str(tmp_path / "run")!r})
+print("not reached")
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, timeout=120)
+    assert done.returncode == -signal.SIGTERM, done.stderr.decode()
+    assert b"not reached" not in done.stdout
+    assert_same(make_result(), SimulationResult.load(tmp_path / "run"))
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
 
 
 def test_saves_into_an_empty_or_new_nested_folder(tmp_path: Path):
@@ -327,6 +455,55 @@ def test_load_corrupt_files(tmp_path: Path):
     (folder / "scenario.json").write_text('{"name": ')
     with pytest.raises(ParameterError, match="scenario.json is corrupt: not valid JSON"):
         SimulationResult.load(folder)
+
+
+CORRUPT_NPZ = r"signals.npz is corrupt or not a NumPy .npz archive: "
+
+
+def test_load_npz_with_damaged_compressed_data(tmp_path: Path):
+    folder = make_result().save(tmp_path / "run")
+    npz = folder / "signals.npz"
+    data = bytearray(npz.read_bytes())
+    with zipfile.ZipFile(npz) as archive:
+        info = archive.getinfo("F_hm.npy")
+    # the member's compressed bytes start after its local header (30 bytes, name, extra)
+    name_len, extra_len = struct.unpack(
+        "<HH", data[info.header_offset + 26 : info.header_offset + 30]
+    )
+    start = info.header_offset + 30 + name_len + extra_len
+    data[start + 10 : start + 60] = bytes(range(50))
+    npz.write_bytes(bytes(data))
+    with pytest.raises(ParameterError, match=CORRUPT_NPZ + "damaged data"):
+        SimulationResult.load(folder)
+
+
+def test_load_npz_of_random_bytes(tmp_path: Path):
+    folder = make_result().save(tmp_path / "run")
+    (folder / "signals.npz").write_bytes(np.random.default_rng(0).bytes(4096))
+    with pytest.raises(ParameterError, match=CORRUPT_NPZ + "it is not a zip archive") as caught:
+        SimulationResult.load(folder)
+    assert "pickle" not in str(caught.value)
+
+
+def test_load_npz_holding_pickled_objects(tmp_path: Path):
+    folder = make_result().save(tmp_path / "run")
+    np.savez(folder / "signals.npz", t=np.array([{"a": 1}], dtype=object))
+    with pytest.raises(ParameterError, match=CORRUPT_NPZ + "a member is not a plain numeric"):
+        SimulationResult.load(folder)
+
+
+def test_metrics_use_the_valve_limit_recorded_in_meta():
+    # No u_cmd logged: saturation is |u| >= the limit. The valve sits at +-10 V on the
+    # first 50 of 200 periods (t_s = 1 ms): 50 ms saturated, on the knee valve only.
+    signals = make_signals()
+    del signals["u_cmd"]
+    signals["u"] = np.zeros((201, 2))
+    signals["u"][:50, 0] = 10.0
+    result = make_result(signals=signals, meta={"valve_limit": 10.0})
+    assert result.metrics().saturation_time == pytest.approx((0.05, 0.0), abs=1e-15)
+    assert make_result(signals=signals).metrics().saturation_time == (None, None)
+    # an explicit limit still wins
+    assert result.metrics(valve_limit=20.0).saturation_time == (0.0, 0.0)
 
 
 def test_load_foreign_meta(tmp_path: Path):

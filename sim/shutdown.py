@@ -1,0 +1,99 @@
+"""Signals that end a run or a save: SIGTERM handled like Ctrl-C, saves that finish first.
+
+- :func:`sigterm_as_interrupt`: while active, SIGTERM raises :class:`Terminated`, a
+  :class:`KeyboardInterrupt`, so that a run stopped by ``kill`` (or a job scheduler) ends as one
+  stopped by Ctrl-C does: the loop keeps what it computed, with status ``interrupted``.
+- :func:`deferred_signals`: while active, SIGINT and SIGTERM are held; when the block ends the
+  handlers that were in place act on them (Ctrl-C raises :class:`KeyboardInterrupt`, SIGTERM
+  ends the process or raises :class:`Terminated`). Saving a result runs in such a block, so an
+  interruption never leaves a half-written folder or a hidden temporary behind and never loses
+  a result that was already computed.
+
+Signal handlers can only be installed from the main thread; elsewhere both are no-ops.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+from collections.abc import Iterator
+from types import FrameType
+
+__all__ = [
+    "Terminated",
+    "deferred_signals",
+    "exit_code_of",
+    "last_signal",
+    "sigterm_as_interrupt",
+]
+
+#: The signals held by :func:`deferred_signals`.
+HELD_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM)
+
+_last_signal: list[int] = []
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM received while :func:`sigterm_as_interrupt` was active (handled as Ctrl-C)."""
+
+
+def _in_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+def last_signal() -> int | None:
+    """The signal that raised the last :class:`Terminated` (``SIGTERM``), or None."""
+    return _last_signal[-1] if _last_signal else None
+
+
+def exit_code_of(exc: BaseException) -> int:
+    """The shell's exit code for an interruption: 128 + the signal number (130 for Ctrl-C,
+    143 for SIGTERM)."""
+    return 128 + (signal.SIGTERM if isinstance(exc, Terminated) else signal.SIGINT)
+
+
+def _raise_terminated(signum: int, frame: FrameType | None) -> None:
+    _last_signal.append(signum)
+    raise Terminated(f"terminated by {signal.Signals(signum).name}")
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """Within the block SIGTERM raises :class:`Terminated` (a :class:`KeyboardInterrupt`)."""
+    if not _in_main_thread():
+        yield
+        return
+    _last_signal.clear()
+    previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def deferred_signals() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM until the block ends, then let the previous handlers act on
+    each signal received (once per signal)."""
+    if not _in_main_thread():
+        yield
+        return
+    pending: list[int] = []
+
+    def hold(signum: int, frame: FrameType | None) -> None:
+        if signum not in pending:
+            pending.append(signum)
+
+    previous = {s: signal.signal(s, hold) for s in HELD_SIGNALS}
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        for s in pending:
+            handler = previous[signal.Signals(s)]
+            if callable(handler):
+                handler(s, None)
+            elif handler != signal.SIG_IGN:  # SIG_DFL, or a handler not set from Python
+                signal.raise_signal(s)
