@@ -121,6 +121,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(f"{p}: not valid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:  # UTF-16 text, a binary file: TOML is UTF-8
+        raise ParameterError(
+            f"{p}: not a UTF-8 text file, so not valid TOML (byte {exc.start}: {exc.reason})"
+        ) from exc
 
 
 def as_plain_dict(obj: Any) -> dict[str, Any]:

@@ -356,6 +356,9 @@ class Simulator {
         plant_.check_state(t + dt_, x_, margin_);
       } catch (const StepFailure &e) {
         failure_ = std::make_unique<StepFailure>(e);
+        // run_python reports a failure inside the period from t (t = k dt, its message's
+        // time): a kinematics, observer or projection failure carries no time of its own
+        if (e.kind != "state") failure_->t = t;
         status_ = (e.kind == "state") ? "diverged" : "error";
         ++k_;
         break;

@@ -13,6 +13,7 @@ gives a valid partial result with status ``interrupted``.
 
 from __future__ import annotations
 
+import os
 import time as _time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -33,19 +34,91 @@ from exodyn.plant import Plant
 
 from .controller_log import ControllerLog
 from .result import SimulationResult
-from .scenario import Scenario, load_scenario
+from .scenario import MAX_DURATION, Scenario, load_scenario
 
 __all__ = [
+    "INTEGRATORS",
+    "MAX_PLANT_STEPS",
+    "SIGNAL_NAMES",
     "Setup",
+    "available_memory",
     "build_setup",
-    "simulate",
+    "check_run_size",
+    "make_result",
+    "measure",
     "run",
     "run_python",
-    "measure",
-    "make_result",
-    "SIGNAL_NAMES",
     "PLANT_SIGNALS",
+    "run_size_message",
+    "simulate",
 ]
+
+#: Plant integrators of :func:`run_python` (the native backend: rk4 only).
+INTEGRATORS: tuple[str, ...] = ("rk4", "radau")
+
+#: Most RK4 plant steps (control periods x substeps) one run may take: a scenario file's
+#: longest duration (1e5 s) at the default sampling (t_s = 1 ms, 20 substeps). More is refused
+#: before the run starts (hours of computing at best).
+MAX_PLANT_STEPS: int = int(MAX_DURATION / 1e-3) * 20
+
+#: Memory a run holds per logged sample, by backend, bytes: the 62 logged float64 values
+#: (496 B) in the native loop's growing vectors (up to 3x while one grows), copied once to
+#: NumPy, plus the 12 noise draws held twice (1680 B); the Python reference keeps one small
+#: array per signal per sample until the end (about 3.7 kB measured, 4 kB taken).
+LOG_BYTES_PER_SAMPLE: dict[str, int] = {"native": 8 * (62 * 3 + 12 * 2), "python": 4000}
+
+
+def available_memory() -> int | None:
+    """Memory available to a new run, bytes (Linux ``MemAvailable``), or None if unknown."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _gb(n: float) -> str:
+    return f"{n / 1e9:.3g} GB"
+
+
+def run_size_message(sc: Scenario, backend: str) -> str:
+    """The size of a run of ``sc``: periods, RK4 steps, log memory (for error messages)."""
+    n = int(round(sc.duration / sc.dt)) + 1
+    per = LOG_BYTES_PER_SAMPLE.get(backend, LOG_BYTES_PER_SAMPLE["python"])
+    return (
+        f"duration {sc.duration:g} s at dt = {sc.dt:g} s is {n:.4g} logged samples, "
+        f"{(n - 1) * sc.substeps:.4g} RK4 steps ({sc.substeps} substeps), and its log needs "
+        f"about {_gb(n * per)} of memory ({per} B per sample, {backend} backend)"
+    )
+
+
+def check_run_size(sc: Scenario, backend: str) -> None:
+    """Refuse, before it starts, a run whose plant step count exceeds :data:`MAX_PLANT_STEPS`
+    or whose log would not fit in the available memory.
+
+    Raises:
+        ParameterError: Naming the estimate (periods, RK4 steps, memory) and the limit.
+    """
+    n = int(round(sc.duration / sc.dt)) + 1
+    if (n - 1) * sc.substeps > MAX_PLANT_STEPS:
+        raise ParameterError(
+            f"run refused: {run_size_message(sc, backend)}; more than {MAX_PLANT_STEPS:.4g} "
+            f"RK4 steps (a {MAX_DURATION:g} s run at dt = 1 ms, 20 substeps); shorten the "
+            f"duration, raise dt or lower the substeps"
+        )
+    available = available_memory()
+    need = n * LOG_BYTES_PER_SAMPLE.get(backend, LOG_BYTES_PER_SAMPLE["python"])
+    if available is not None and need > available:
+        raise ParameterError(
+            f"run refused: {run_size_message(sc, backend)}, more than the {_gb(available)} "
+            f"available; shorten the duration or raise dt"
+        )
+
 
 #: Signals the controller set reports (ControllerSet.signals()), logged as they are.
 CONTROLLER_SIGNALS = (
@@ -175,7 +248,7 @@ def build_setup(
     ``gains``: None for the rule of Eq. (34) over the scenario's own workspace
     (:func:`arc.gains.gain_workspace`; the paper's box, hence the packaged gains, for a
     scenario inside it)."""
-    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    sc = _scenario(scenario)
     if leg is None:
         leg = sc.leg
     nominal_leg = leg if isinstance(leg, StanceLeg) else load_leg(leg)
@@ -205,6 +278,26 @@ def build_setup(
     return Setup(sc, controller, plant, nominal_leg, nominal_h, itf, g, payload_legs)
 
 
+def _scenario(scenario: object) -> Scenario:
+    """A :class:`Scenario`, loaded when given as a name or a file path."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, str | os.PathLike):
+        return load_scenario(os.fspath(scenario))
+    raise ParameterError(
+        f"scenario must be a Scenario, a packaged scenario name or a file path, got "
+        f"{type(scenario).__name__} {scenario!r}"
+    )
+
+
+def _check_progress(progress: object) -> None:
+    if progress is not None and not callable(progress):
+        raise ParameterError(
+            f"progress must be None or a callable progress(k, n), got "
+            f"{type(progress).__name__} {progress!r}"
+        )
+
+
 def measure(
     plant: Plant, t: float, x: np.ndarray, rng: np.random.Generator | None, sc: Scenario
 ) -> tuple[Measurement, object]:
@@ -230,9 +323,13 @@ def run_python(
     progress: Callable[[int, int], None] | None = None,
 ) -> SimulationResult:
     """Run the closed loop in Python (the reference backend)."""
-    if integrator not in ("rk4", "radau"):
-        raise ParameterError(f"integrator must be 'rk4' or 'radau', got {integrator!r}")
+    if integrator not in INTEGRATORS:
+        raise ParameterError(
+            f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}"
+        )
+    _check_progress(progress)
     sc = setup.scenario
+    check_run_size(sc, "python")
     plant = setup.plant
     dt, sub = sc.dt, sc.substeps
     n_steps = int(round(sc.duration / dt))
@@ -372,7 +469,7 @@ def make_result(
 
 
 def simulate(
-    scenario: Scenario | str = "set1",
+    scenario: Scenario | str | os.PathLike[str] = "set1",
     controller: str | Controller = "farc-c2-l1",
     interface: str | InterfaceParams = "paper",
     duration: float | None = None,
@@ -387,12 +484,23 @@ def simulate(
     own (docs/extending.md); with ``backend="native"`` an object runs on the compiled plant,
     called once per control period.
 
-    ``backend``: ``"python"`` (the reference), ``"native"`` (the compiled loop, same result),
-    another registered name (:mod:`sim.backends`) or None for
-    :func:`sim.backends.default_backend` (native when it is built)."""
-    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    ``scenario``: a :class:`Scenario`, a packaged name (``set1``..``set4``) or a TOML file path
+    (str or :class:`os.PathLike`). ``duration``: s, in (0, 1e5], a whole number of control
+    periods (default: the scenario's). ``backend``: ``"python"`` (the reference), ``"native"``
+    (the compiled loop, same result), another registered name (:mod:`sim.backends`) or None
+    for :func:`sim.backends.default_backend` (native when it is built). ``integrator``: one of
+    :data:`INTEGRATORS` (native: rk4). ``progress``: None or a callable ``progress(k, n)``. A
+    run too large to finish or to fit in memory is refused before it starts
+    (:func:`check_run_size`)."""
+    from .backends import default_backend
+
+    _check_progress(progress)
+    sc = _scenario(scenario)
+    if backend is None:
+        backend = default_backend()
     if duration is not None:
         sc = sc.with_duration(duration)
+    check_run_size(sc, backend)
     setup = build_setup(sc, controller, interface, **setup_kwargs)  # type: ignore[arg-type]
     return run(setup, backend=backend, integrator=integrator, progress=progress)
 

@@ -39,6 +39,7 @@ A scenario is a TOML file (the paper's Sets 1-4 ship with the package as ``set1`
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -53,7 +54,10 @@ __all__ = [
     "NoiseSpec",
     "PayloadChange",
     "load_scenario",
+    "MAX_DURATION",
     "SCENARIO_NAMES",
+    "TimingWarning",
+    "check_timing",
     "scenario_path",
 ]
 
@@ -116,15 +120,53 @@ class Scenario:
     leg: str | None = None
 
     def with_duration(self, duration: float) -> Scenario:
-        if not (math.isfinite(duration) and duration > 0):
-            raise ParameterError(f"duration = {duration} s must be > 0")
+        """This scenario run for ``duration`` s instead (checked as :func:`check_timing`)."""
+        value = _number(duration, "duration", lo=0.0, hi=MAX_DURATION, lo_open=True)
+        check_timing(value, self.dt, self.payload_changes, "duration")
         from dataclasses import replace
 
-        return replace(
-            self,
-            duration=float(duration),
-            definition={**self.definition, "duration": float(duration)},
+        return replace(self, duration=value, definition={**self.definition, "duration": value})
+
+
+#: Longest simulated duration, s (a scenario file's ``duration``, ``--duration``, ``simulate``).
+MAX_DURATION: float = 1e5
+
+
+def check_timing(
+    duration: float, dt: float, payload_changes: tuple[PayloadChange, ...], where: str
+) -> None:
+    """Check that a run of ``duration`` s is a whole number >= 1 of control periods ``dt``
+    (the loop logs t_k = k dt, k = 0..N, N = duration / dt); warn (:class:`TimingWarning`)
+    about a payload change at or after the end of the run, which never acts.
+
+    Raises:
+        ParameterError: ``dt`` > ``duration``, or ``duration`` not a multiple of ``dt``.
+    """
+    periods = duration / dt
+    n = round(periods)
+    if n < 1:
+        raise ParameterError(
+            f"{where} = {duration:g} s is shorter than one control period dt = {dt:g} s; "
+            f"give at least {dt:g} s"
         )
+    if abs(periods - n) > 1e-9 * n:
+        low, high = math.floor(periods) * dt, math.ceil(periods) * dt
+        raise ParameterError(
+            f"{where} = {duration!r} s is not a whole number of control periods dt = {dt:g} s "
+            f"({periods:.6g} periods); use {low:.12g} s or {high:.12g} s"
+        )
+    for change in payload_changes:
+        if change.time >= duration:
+            warnings.warn(
+                f"the payload change at t = {change.time:g} s is at or after the end of the "
+                f"run ({where} = {duration:g} s): it is never applied",
+                TimingWarning,
+                stacklevel=3,
+            )
+
+
+class TimingWarning(UserWarning):
+    """A scenario setting that has no effect on the run (e.g. a payload change after its end)."""
 
 
 def scenario_path(name_or_file: str | Path) -> Path:
@@ -242,7 +284,7 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
             raise ParameterError(f"{src}: missing table [{key}]")
     name = str(data.get("name", path.stem))
     duration = _number(
-        data.get("duration", 10.0), f"{src}: key 'duration'", lo=0.0, hi=1e5, lo_open=True
+        data.get("duration", 10.0), f"{src}: key 'duration'", lo=0.0, hi=MAX_DURATION, lo_open=True
     )
     leg = _leg(data.get("leg"), f"{src}: key 'leg'", path.parent)
     human = _trajectory(data["human"], 2, f"{src}: [human]", path.parent)
@@ -312,6 +354,8 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
         raise ParameterError(
             f"{src}: [sampling].substeps = {sub!r} must be an integer in [1, 10000]"
         )
+    payload_changes = tuple(sorted(changes, key=lambda c: c.time))
+    check_timing(duration, dt, payload_changes, f"{src}: key 'duration'")
     return Scenario(
         name=name,
         description=str(data.get("description", "")),
@@ -320,7 +364,7 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
         posture=posture,
         interface_damping=damping,
         plant_overrides=plant,
-        payload_changes=tuple(sorted(changes, key=lambda c: c.time)),
+        payload_changes=payload_changes,
         noise=noise,
         dt=dt,
         substeps=sub,

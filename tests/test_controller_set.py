@@ -4,7 +4,7 @@
   unknown name raises ParameterError listing the valid ones.
 * Bad input: a non-positive gain, bounds with min > max, an initial estimate outside its bounds
   or a NaN in a measurement raise an error naming the quantity and its value; no command is NaN.
-* The paper's three sets closed on the full plant (Python backend, Set 1, 2 s): with ideal
+* The paper's three sets closed on the full plant (native backend, Set 1, 2 s): with ideal
   sensors and a fast inner loop the interaction force follows from the high level alone
   (DESIGN section 6), so the oracle is the high-level closed form F = K s² x_h / (s² + K K1 s +
   K Gamma1) (FARC) or K s x_h / (s + K K1) (FSMC) with each set's gains, integrated by
@@ -38,7 +38,7 @@ from arc.gains import default_gains
 from arc.high_level import ForceIntentController, HighLevelGains
 from arc.low_level import ForceTrackingGains
 from arc.middle_level import ARCMotionController, MotionARCGains, PIDGains, PIDMotionController
-from exodyn.errors import ExodynError, NonFiniteError, ParameterError
+from exodyn.errors import KinematicsError, NonFiniteError, ParameterError
 from exodyn.hydraulics import load_hydraulic_params
 from exodyn.interface import load_interface_params
 from exodyn.leg import load_leg
@@ -53,7 +53,7 @@ EXPECTED_NAMES = {
     "fsmc-c2-l1",
     "fsmc-c3-l1",
 }
-DURATION = 2.0  # s of Set 1 on the full plant per controller set (about 20-25 s wall each)
+DURATION = 2.0  # s of Set 1 on the full plant per controller set (native backend)
 
 
 @pytest.fixture(scope="module")
@@ -227,32 +227,69 @@ def test_a_nan_measurement_is_named(leg, hydraulics, paper, gains, first_measure
         cs.step(broken)
 
 
-@pytest.mark.parametrize(
-    "change",
-    [
-        {"p1": np.array([1e300, 1e300])},
-        {"p2": np.array([-1e300, 0.0])},
-        {"dq": np.array([1e200, -1e200, 1e200])},
-        {"force_xy": np.array([1e308, -1e308])},
-        {"q": np.array([1.0, 0.0, -0.5])},  # straight knee: J singular
-    ],
-    ids=["p1-huge", "p2-huge", "dq-huge", "force-huge", "straight-knee"],
-)
 @pytest.mark.parametrize("name", sorted(PAPER_CONTROLLERS))
-def test_no_nan_command_from_extreme_finite_measurements(
-    leg, hydraulics, paper, gains, first_measurement, name, change
+def test_huge_chamber_pressures_saturate_the_valves_towards_a_lower_load(
+    leg, hydraulics, paper, gains, first_measurement, name
 ):
-    """Finite but absurd sensor values give a finite, saturated command or an error; never a
-    NaN command."""
+    """P1 = 1e300 Pa in both chambers 1: F_L = A1 P1 - A2 P2 is far above any desired load,
+    so the force loop (L1, Eq. 28) commands a huge negative voltage, clipped at -u_lim."""
     cs = ControllerSet(name, leg, hydraulics, paper, gains)
     cs.initialise(first_measurement)
     with np.errstate(all="ignore"):
-        try:
-            u = cs.step(first_measurement._replace(t=1e-3, **change))
-        except (ExodynError, np.linalg.LinAlgError):
-            return
-    assert np.all(np.isfinite(u))
-    assert np.all(np.abs(u) <= hydraulics.valve_limit)
+        u = cs.step(first_measurement._replace(t=1e-3, p1=np.array([1e300, 1e300])))
+    assert np.array_equal(u, [-hydraulics.valve_limit] * 2)
+    assert np.all(cs.signals()["u_cmd"] < -1e100)
+
+
+@pytest.mark.parametrize("name", sorted(PAPER_CONTROLLERS))
+def test_a_huge_negative_chamber_2_pressure_saturates_only_its_valve(
+    leg, hydraulics, paper, gains, first_measurement, name
+):
+    """P2 = -1e300 Pa at the knee: its F_L is huge, its valve saturates at -u_lim; the hip
+    (P2 = 0 instead of its rest value, a finite excess load) gets a finite negative command."""
+    cs = ControllerSet(name, leg, hydraulics, paper, gains)
+    cs.initialise(first_measurement)
+    with np.errstate(all="ignore"):
+        u = cs.step(first_measurement._replace(t=1e-3, p2=np.array([-1e300, 0.0])))
+    assert u[0] == -hydraulics.valve_limit
+    assert -hydraulics.valve_limit < u[1] < 0.0
+    assert u[1] == cs.signals()["u_cmd"][1]  # not clipped
+
+
+@pytest.mark.parametrize(
+    ("change", "pattern"),
+    [
+        ({"dq": np.array([1e200, -1e200, 1e200])}, r"^tau\[0\] = -?inf must be finite"),
+        ({"force_xy": np.array([1e308, -1e308])}, r"^tau\[0\] = nan must be finite"),
+    ],
+    ids=["dq-huge", "force-huge"],
+)
+@pytest.mark.parametrize("name", sorted(PAPER_CONTROLLERS))
+def test_overflowing_measurements_stop_at_the_first_adaptation_law(
+    leg, hydraulics, paper, gains, first_measurement, name, change, pattern
+):
+    """Finite measurements whose products overflow (|dq| = 1e200 rad/s, |F| = 1e308 N) make
+    the first adaptation law's input tau non-finite; the projection names it, no command."""
+    cs = ControllerSet(name, leg, hydraulics, paper, gains)
+    cs.initialise(first_measurement)
+    with np.errstate(all="ignore"), pytest.raises(NonFiniteError, match=pattern):
+        cs.step(first_measurement._replace(t=1e-3, **change))
+
+
+@pytest.mark.xfail(
+    strict=True,
+    raises=np.linalg.LinAlgError,
+    reason="a straight knee (singular J) raises numpy's LinAlgError, not a KinematicsError",
+)
+@pytest.mark.parametrize("name", sorted(PAPER_CONTROLLERS))
+def test_a_straight_knee_measurement_is_a_kinematics_error(
+    leg, hydraulics, paper, gains, first_measurement, name
+):
+    """q = (1, 0, -0.5) rad: the knee straight, J singular; an exodyn error names the pose."""
+    cs = ControllerSet(name, leg, hydraulics, paper, gains)
+    cs.initialise(first_measurement)
+    with pytest.raises(KinematicsError, match="singular|straight"):
+        cs.step(first_measurement._replace(t=1e-3, q=np.array([1.0, 0.0, -0.5])))
 
 
 # ============================================================================ full plant
@@ -266,8 +303,11 @@ def _closed_form_force(K1: float, Gamma1: float, adaptive: bool, t: np.ndarray) 
 
 @pytest.fixture(scope="module")
 def full_runs():
-    """Set 1 for DURATION s with each of the paper's sets (Python backend, RK4, 20 substeps)."""
-    return {name: simulate("set1", name, duration=DURATION) for name in PAPER_CONTROLLERS}
+    """Set 1 for DURATION s with each of the paper's sets (native backend, RK4, 20 substeps)."""
+    return {
+        name: simulate("set1", name, duration=DURATION, backend="native")
+        for name in PAPER_CONTROLLERS
+    }
 
 
 def test_full_plant_runs_are_bounded_and_follow_the_high_level(full_runs, gains):

@@ -34,7 +34,18 @@ from exodyn.native_config import (
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 
 from ..controller_log import ControllerLog
-from ..loop import PLANT_SIGNALS, SIGNAL_NAMES, Setup, controller_signals, make_result, measure
+from ..loop import (
+    INTEGRATORS,
+    PLANT_SIGNALS,
+    SIGNAL_NAMES,
+    Setup,
+    available_memory,
+    check_run_size,
+    controller_signals,
+    make_result,
+    measure,
+    run_size_message,
+)
 from ..result import SimulationResult
 from ..scenario import Scenario
 
@@ -177,6 +188,24 @@ def failure_exception(setup: Setup, report: dict) -> Exception:
     return SimulationError(report["message"])  # pragma: no cover - no other kinds
 
 
+def _out_of_memory(sc: Scenario) -> ParameterError:
+    """The error of a native allocation failure: the same as :func:`sim.loop.check_run_size`'s."""
+    available = available_memory()
+    have = "" if available is None else f", more than the {available / 1e9:.3g} GB available"
+    return ParameterError(
+        f"run refused: {run_size_message(sc, 'native')}{have} (the native loop could not "
+        f"allocate it); shorten the duration or raise dt"
+    )
+
+
+def _run_chunk(sim, n: int, sc: Scenario) -> dict:
+    """``sim.run(n)``, a native allocation failure (std::bad_alloc) made a clear error."""
+    try:
+        return sim.run(n)
+    except MemoryError as exc:
+        raise _out_of_memory(sc) from exc
+
+
 def run_native(
     setup: Setup,
     progress: Callable[[int, int], None] | None = None,
@@ -184,17 +213,30 @@ def run_native(
 ) -> SimulationResult:
     """Run the closed loop in C++ (``exodyn._native.Simulator``); same result as
     :func:`sim.loop.run_python` (``backend="native"``)."""
+    if integrator not in INTEGRATORS:
+        raise ParameterError(
+            f"integrator must be one of {', '.join(INTEGRATORS)} (the native backend: rk4), "
+            f"got {integrator!r}"
+        )
     if integrator != "rk4":
         raise ParameterError(
             f"the native backend integrates with fixed-step RK4 only, got integrator="
             f"{integrator!r}; use backend='python' for integrator='radau'"
+        )
+    if progress is not None and not callable(progress):
+        raise ParameterError(
+            f"progress must be None or a callable progress(k, n), got {progress!r}"
         )
     native = load_native()
     if not isinstance(setup.controller, str):
         return run_native_plant(setup, progress=progress)
     sc = setup.scenario
     dt = sc.dt
-    sim = native.Simulator(native_config(setup))
+    check_run_size(sc, "native")
+    try:
+        sim = native.Simulator(native_config(setup))
+    except MemoryError as exc:
+        raise _out_of_memory(sc) from exc
     n_steps = sim.n_steps
     status, message, error = "complete", "", None
     wall0 = _time.perf_counter()
@@ -202,10 +244,10 @@ def run_native(
     reported = 0
     try:
         if progress is None:
-            report = sim.run(n_steps + 1)
+            report = _run_chunk(sim, n_steps + 1, sc)
         else:
             while report["status"] == "running":
-                report = sim.run(PROGRESS_CHUNK)
+                report = _run_chunk(sim, PROGRESS_CHUNK, sc)
                 if report["periods"] > reported:
                     reported = int(report["periods"])
                     progress(reported, n_steps)
