@@ -63,6 +63,7 @@ __all__ = [
     "OutputFolderError",
     "SimulationResult",
     "column_names",
+    "publish_folder",
     "software_versions",
 ]
 
@@ -222,7 +223,7 @@ RESULT_LAYOUT = FolderLayout(
 )
 
 
-def _publish(partial: Path, folder: Path, existing: bool, what: str) -> None:
+def publish_folder(partial: Path, folder: Path, existing: bool, what: str) -> None:
     """Rename the written folder ``partial`` to ``folder`` (replacing it if ``existing``).
 
     When another process saved to ``folder`` at the same time, the first rename wins and this
@@ -490,7 +491,7 @@ class SimulationResult:
             except BaseException:
                 shutil.rmtree(partial, ignore_errors=True)
                 raise
-            _publish(partial, folder, existing, what)
+            publish_folder(partial, folder, existing, what)
         return folder
 
     def _write_files(self, folder: Path) -> None:

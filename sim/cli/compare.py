@@ -16,6 +16,7 @@ from arc.controller_set import PAPER_CONTROLLERS
 from .. import report
 from ..result import SimulationResult
 from ..scenario import load_scenario
+from ..shutdown import deferred_signals
 from .options import (
     add_model_options,
     add_run_options,
@@ -23,8 +24,17 @@ from .options import (
     check_duration,
     controller_list_arg,
 )
-from .output import RUN_MARKER, StagedFolder, check_output_folder, run_record, save_runs, write_json
-from .runs import RunOutcome, RunSpec, exit_code, metrics_dict, run_all
+from .output import (
+    COMPARE_LAYOUT,
+    RUN_MARKER,
+    StagedFolder,
+    check_output_folder,
+    run_entries,
+    run_record,
+    save_runs,
+    write_json,
+)
+from .runs import RunOutcome, RunSpec, exit_code, run_all
 
 __all__ = ["add_parser", "compare_command"]
 
@@ -53,9 +63,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def _labelled(outcomes: Sequence[RunOutcome]) -> dict[str, SimulationResult]:
-    """The runs with a result, by the paper's controller label."""
+    """The runs with a result, by the paper's controller label (marked when not complete)."""
     return {
-        report.controller_label(o.spec.controller): o.result
+        report.marked_label(o.spec.controller, o.status): o.result
         for o in outcomes
         if o.result is not None
     }
@@ -64,9 +74,9 @@ def _labelled(outcomes: Sequence[RunOutcome]) -> dict[str, SimulationResult]:
 def compare_command(args: argparse.Namespace) -> int:
     """``exodyn compare``: run the controller sets on one scenario, print and write the table."""
     prog = "exodyn compare"
-    check_duration(args.scenario, args.duration)
+    check_duration(args.scenario, args.duration, args.backend)
     if args.out is not None:
-        check_output_folder(args.out, args.force, RUN_MARKER)
+        check_output_folder(args.out, args.force, COMPARE_LAYOUT)
     specs = [
         RunSpec(
             args.scenario,
@@ -82,36 +92,39 @@ def compare_command(args: argparse.Namespace) -> int:
         for name in args.controllers
     ]
     outcomes, interrupted = run_all(specs, args, prog)
-    metrics = {o.spec.controller: m for o in outcomes if (m := metrics_dict(o.result)) is not None}
+    metrics = run_entries(outcomes)
     name = load_scenario(args.scenario).name
     print(report.format_text_table(metrics, title=f"{name}, interface {args.interface}"))
     if args.out is not None:
-        staged = StagedFolder(args.out)
-        try:
-            out = staged.path
-            # The paper's numbers go beside ours only for its own sets and interface.
-            paper = (
-                report.PAPER_TABLE_TEXT.get(args.scenario) if args.interface == "paper" else None
-            )
-            markdown = report.format_markdown_table(metrics, paper_text=paper)
-            if paper is not None:
-                markdown += (
-                    f"\n\n'paper': Table {report.TABLE_NUMBERS[args.scenario]} of the paper "
-                    f"(T = 10 s, K = 1 N/m).\n"
+        with deferred_signals():  # a Ctrl-C now: the output is finished first
+            staged = StagedFolder(args.out)
+            try:
+                out = staged.path
+                # The paper's numbers go beside ours only for its own sets and interface.
+                paper = (
+                    report.PAPER_TABLE_TEXT.get(args.scenario)
+                    if args.interface == "paper"
+                    else None
                 )
-            (out / "table.md").write_text(markdown.rstrip("\n") + "\n", encoding="utf-8")
-            (out / "table.csv").write_text(report.format_csv_table(metrics), encoding="utf-8")
-            write_json(out / "metrics.json", metrics)
-            save_runs(outcomes, out)
-            results = _labelled(outcomes)
-            if results:
-                from ..plotting import plot_comparison
+                markdown = report.format_markdown_table(metrics, paper_text=paper)
+                if paper is not None:
+                    markdown += (
+                        f"\n\n'paper': Table {report.TABLE_NUMBERS[args.scenario]} of the paper "
+                        f"(T = 10 s, K = 1 N/m).\n"
+                    )
+                (out / "table.md").write_text(markdown.rstrip("\n") + "\n", encoding="utf-8")
+                (out / "table.csv").write_text(report.format_csv_table(metrics), encoding="utf-8")
+                write_json(out / "metrics.json", metrics)
+                save_runs(outcomes, out)
+                results = _labelled(outcomes)
+                if results:
+                    from ..plotting import plot_comparison
 
-                plot_comparison(results, out / "figure.png")
-            write_json(out / RUN_MARKER, run_record("compare", args, outcomes))
-            staged.publish()
-        except BaseException:
-            staged.discard()
-            raise
+                    plot_comparison(results, out / "figure.png")
+                write_json(out / RUN_MARKER, run_record("compare", args, outcomes))
+                staged.publish()
+            except BaseException:
+                staged.discard()
+                raise
         print(f"written to {args.out}")
     return exit_code(outcomes, interrupted)

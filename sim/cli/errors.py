@@ -2,7 +2,8 @@
 
 Exit codes: 0 success; 1 a run diverged (its partial result is saved with ``--out``); 2 a usage
 error (bad name, bad value, output folder in the way; one line on stderr, no traceback); 130
-interrupted with Ctrl-C (what was computed is saved with ``--out``).
+interrupted with Ctrl-C, 143 stopped by SIGTERM (``kill``): both end a run as Ctrl-C does, what
+was computed is saved with ``--out`` (status ``interrupted``).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ __all__ = [
     "EXIT_FAILED",
     "EXIT_USAGE",
     "EXIT_INTERRUPTED",
+    "EXIT_TERMINATED",
     "UsageError",
     "error",
     "note",
@@ -25,6 +27,7 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM
 
 
 class UsageError(ExodynError):

@@ -10,8 +10,9 @@ from collections.abc import Sequence
 import exodyn
 from exodyn.errors import ExodynError
 
+from ..shutdown import Terminated, exit_code_of, sigterm_as_interrupt
 from . import compare, optimise, paper, simulate, sweep, tune, view
-from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, error, note
+from .errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, error, note
 
 __all__ = ["COMMANDS", "COMMAND_NAMES", "build_parser", "main"]
 
@@ -27,7 +28,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="exodyn",
         description="Simulation and three-level adaptive robust interaction-force control of an "
         "underactuated hydraulic stance-leg exoskeleton.",
-        epilog="Exit codes: 0 success, 1 a run diverged, 2 usage error, 130 interrupted.",
+        epilog="Exit codes: 0 success, 1 a run diverged, 2 usage error, 130 interrupted "
+        "(Ctrl-C), 143 terminated (SIGTERM); an interrupted run is saved as status interrupted.",
     )
     parser.add_argument("--version", action="version", version=f"exodyn {exodyn.__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -79,10 +81,14 @@ def _main(argv: Sequence[str] | None) -> int:
     args.argv = arguments
     prog = f"exodyn {args.command}"
     try:
-        return args.handler(args)
-    except KeyboardInterrupt:
-        note(prog, "interrupted by the user")
-        return EXIT_INTERRUPTED
+        with sigterm_as_interrupt():  # SIGTERM ends a run as Ctrl-C does (exit 143)
+            return args.handler(args)
+    except KeyboardInterrupt as exc:
+        note(
+            prog,
+            "terminated (SIGTERM)" if isinstance(exc, Terminated) else "interrupted by the user",
+        )
+        return exit_code_of(exc)
     except (ExodynError, FileExistsError) as exc:
         error(prog, str(exc))
         return EXIT_USAGE

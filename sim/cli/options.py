@@ -15,7 +15,8 @@ from exodyn.interface import INTERFACE_PRESETS
 from exodyn.leg import load_leg
 
 from .. import report
-from ..scenario import SCENARIO_NAMES, load_scenario
+from ..loop import check_run_size
+from ..scenario import MAX_DURATION, SCENARIO_NAMES, load_scenario
 from .errors import UsageError
 
 __all__ = [
@@ -48,7 +49,7 @@ INTEGRATORS: tuple[str, ...] = ("rk4", "radau")
 
 
 def duration_arg(text: str) -> float:
-    """A simulated duration in s: a finite number > 0."""
+    """A simulated duration in s: a finite number in (0, 1e5] (a scenario file's range)."""
     try:
         value = float(text)
     except ValueError:
@@ -58,6 +59,11 @@ def duration_arg(text: str) -> float:
     if not (math.isfinite(value) and value > 0.0):
         raise argparse.ArgumentTypeError(
             f"invalid duration {text!r}: expected a finite number of seconds > 0"
+        )
+    if value > MAX_DURATION:
+        raise argparse.ArgumentTypeError(
+            f"invalid duration {text!r}: at most {MAX_DURATION:g} s (the longest run a scenario "
+            f"file may ask for)"
         )
     return value
 
@@ -164,8 +170,9 @@ def positive_arg(text: str) -> float:
     return number
 
 
-def check_duration(scenario: str, duration: float | None) -> float:
-    """The duration a run of ``scenario`` will have; at least one control period."""
+def check_duration(scenario: str, duration: float | None, backend: str | None = None) -> float:
+    """The duration a run of ``scenario`` will have: at least one control period, a whole
+    number of them; with ``backend``, a run that fits (:func:`sim.loop.check_run_size`)."""
     sc = load_scenario(scenario)
     value = sc.duration if duration is None else duration
     if int(round(value / sc.dt)) < 1:
@@ -173,6 +180,13 @@ def check_duration(scenario: str, duration: float | None) -> float:
             f"argument --duration: {value:g} s is shorter than one control period "
             f"({sc.dt:g} s) of scenario {sc.name}; give at least {sc.dt:g} s"
         )
+    try:
+        if duration is not None:
+            sc = sc.with_duration(duration)
+        if backend is not None:
+            check_run_size(sc, backend)
+    except ParameterError as exc:
+        raise UsageError(f"argument --duration: {exc}") from None
     return value
 
 

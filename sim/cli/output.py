@@ -1,16 +1,24 @@
 """Output of the command line: checks of output folders and files, folders staged next to their
 destination and renamed into place, JSON files, and the run record (:data:`RUN_MARKER`).
 
-An output folder is never overwritten without ``--force``, and even with it only a folder that
-holds earlier exodyn output is replaced. Folders are written next to their destination and
-renamed into place at the end, so a crash leaves the previous folder (or none), never a
-half-written one.
+Every output path is checked before the first run starts (:func:`check_output_folder`,
+:func:`check_output_file`): a path that is a file where a folder is wanted (or the reverse),
+whose parent is a file, that cannot be written, or that is the current folder is a usage error
+(exit 2, one line), not a traceback after the runs. An output folder is never overwritten
+without ``--force``, and even with it only a folder that exodyn wrote is replaced: its marker
+(``meta.json`` of a result, :data:`RUN_MARKER` of compare and paper) and nothing but the
+entries exodyn writes there (:data:`COMPARE_LAYOUT`, :data:`PAPER_LAYOUT`,
+:data:`sim.result.RESULT_LAYOUT`); the entries it does not recognise are named. Folders are
+written next to their destination and renamed into place at the end with SIGINT and SIGTERM
+held, so an interruption or a crash leaves the previous folder (or none), never a half-written
+one or a hidden temporary.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import uuid
 from collections.abc import Sequence
@@ -18,16 +26,28 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from ..result import software_versions
+from arc.controller_set import CONTROLLER_NAMES
+
+from .. import report
+from ..result import (
+    RESULT_LAYOUT,
+    FolderLayout,
+    OutputFolderError,
+    publish_folder,
+    software_versions,
+)
 from .errors import UsageError
 from .runs import RunOutcome
 
 __all__ = [
+    "COMPARE_LAYOUT",
+    "PAPER_LAYOUT",
     "RUN_MARKER",
     "StagedFolder",
     "check_output_file",
     "check_output_folder",
     "run_record",
+    "run_entries",
     "save_runs",
     "write_json",
 ]
@@ -36,42 +56,86 @@ __all__ = [
 #: ``--force`` replaces only such a folder); it records the command, settings and run statuses.
 RUN_MARKER = "run.json"
 
+_RUNS = {name: RESULT_LAYOUT for name in CONTROLLER_NAMES}
 
-def check_output_folder(folder: Path, force: bool, marker: str) -> None:
-    """Raise :class:`UsageError` unless ``folder`` may be written.
+#: What ``exodyn compare --out DIR`` writes.
+COMPARE_LAYOUT = FolderLayout(
+    marker=RUN_MARKER,
+    format="exodyn-compare",
+    files=frozenset({"table.md", "table.csv", "metrics.json", "figure.png"}),
+    folders=_RUNS,
+)
 
-    It may if it does not exist, is an empty folder, or (with ``force``) holds earlier exodyn
-    output, recognised by the file ``marker`` in it (``meta.json`` for a saved run,
-    :data:`RUN_MARKER` for compare and paper).
+#: What ``exodyn paper --out DIR`` writes.
+PAPER_LAYOUT = FolderLayout(
+    marker=RUN_MARKER,
+    format="exodyn-paper",
+    files=frozenset(
+        {"report.md", "metrics.json", "predictions.json", "paper_tables.json"}
+        | {f"table{n}.{ext}" for n in report.TABLE_NUMBERS.values() for ext in ("md", "csv")}
+        | {f"figure{n}.png" for n in report.FIGURE_NUMBERS.values()}
+    ),
+    folders={s: FolderLayout(None, None, frozenset(), _RUNS) for s in report.PAPER_SETS},
+)
+
+#: The layout of each output folder kind, by the marker file's name.
+LAYOUTS = {"meta.json": RESULT_LAYOUT, "compare": COMPARE_LAYOUT, "paper": PAPER_LAYOUT}
+
+
+def _check_writable(path: Path, what: str) -> None:
+    """Raise :class:`UsageError` unless ``path`` can be created or replaced: its nearest
+    existing ancestor must be a folder this process may write into."""
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise UsageError(f"{what} {path}: {parent} is a file, not a folder; choose another path")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{what} {path}: the folder {parent} is not writable; choose another")
+
+
+def check_output_folder(folder: Path, force: bool, layout: FolderLayout | str) -> None:
+    """Raise :class:`UsageError` unless ``folder`` may be written (before any run starts).
+
+    It may if it is not the current folder (or one of its parents), its parent can be
+    written, and it does not exist, is an empty folder, or (with ``force``) is a folder that
+    exodyn wrote with this ``layout`` (a :class:`~sim.result.FolderLayout`, or ``"meta.json"``,
+    ``"compare"``, ``"paper"``).
     """
-    if not folder.exists():
-        return
-    if not folder.is_dir():
-        raise UsageError(f"output {folder} exists and is a file, not a folder; choose another")
-    if not any(folder.iterdir()):
-        return
-    if not force:
+    if isinstance(layout, str):
+        layout = LAYOUTS[layout]
+    resolved = folder.resolve()
+    if resolved == Path.cwd().resolve() or resolved in Path.cwd().resolve().parents:
         raise UsageError(
-            f"output folder {folder} exists and is not empty; pass --force to replace it, or "
-            f"choose another folder"
+            f"output folder {folder} is the current folder (or holds it); give a new folder "
+            f"name, e.g. --out {folder / 'run'}"
         )
-    if not (folder / marker).is_file():
-        raise UsageError(
-            f"output folder {folder} is not empty and holds no earlier exodyn output (no "
-            f"{marker}), so it is not replaced even with --force; choose another folder"
-        )
+    _check_writable(folder, "output folder")
+    if folder.is_dir() and any(folder.iterdir()) and not os.access(folder, os.W_OK | os.X_OK):
+        raise UsageError(f"output folder {folder} is not writable; choose another folder")
+    hint = "" if force else "pass --force"
+    try:
+        layout.check_replaceable(folder, "the output", hint)
+    except OutputFolderError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def check_output_file(path: Path, force: bool) -> None:
-    """Raise :class:`UsageError` unless the file ``path`` may be written."""
+    """Raise :class:`UsageError` unless the file ``path`` may be written (before any run)."""
     if path.is_dir():
         raise UsageError(f"{path} is a folder; give a file name")
     if path.exists() and not force:
         raise UsageError(f"{path} exists; pass --force to replace it, or choose another file")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UsageError(f"{path} is not writable; choose another file")
+    _check_writable(path, "output file")
 
 
 class StagedFolder:
-    """A hidden folder next to ``destination`` that :meth:`publish` renames into place."""
+    """A hidden folder next to ``destination`` that :meth:`publish` renames into place.
+
+    Write into it inside :func:`sim.shutdown.deferred_signals`, so that an interruption while
+    writing finishes the output first."""
 
     def __init__(self, destination: Path) -> None:
         self.destination = destination
@@ -80,19 +144,10 @@ class StagedFolder:
         self.path.mkdir()
 
     def publish(self) -> Path:
-        """Replace ``destination`` by the staged folder (the previous one is removed)."""
+        """Replace ``destination`` by the staged folder (the previous one is removed); when
+        another process published there meanwhile, raise :class:`OutputFolderError`."""
         dest = self.destination
-        if dest.exists():
-            previous = dest.parent / f".{dest.name}.previous-{uuid.uuid4().hex[:12]}"
-            dest.rename(previous)
-            try:
-                self.path.rename(dest)
-            except BaseException:
-                previous.rename(dest)
-                raise
-            shutil.rmtree(previous, ignore_errors=True)
-        else:
-            self.path.rename(dest)
+        publish_folder(self.path, dest, dest.exists(), "the output")
         return dest
 
     def discard(self) -> None:
@@ -130,6 +185,23 @@ def run_record(kind: str, args: argparse.Namespace, outcomes: Sequence[RunOutcom
             for o in outcomes
         ],
     }
+
+
+def run_entries(outcomes: Sequence[RunOutcome]) -> dict[str, dict[str, Any]]:
+    """The top-level ``metrics.json`` of compare (one set of paper): by controller, the run's
+    ``status`` (complete, diverged, interrupted), ``message`` and its ``x``/``y`` metrics
+    (None when it has none), so that a partial run is never mistaken for a complete one."""
+    from .runs import metrics_dict
+
+    entries: dict[str, dict[str, Any]] = {}
+    for o in outcomes:
+        metrics = metrics_dict(o.result) or {}
+        entries[o.spec.controller] = {
+            "status": o.status,
+            "message": o.message,
+            **{axis: metrics.get(axis) for axis in report.AXES},
+        }
+    return entries
 
 
 def save_runs(outcomes: Sequence[RunOutcome], folder: Path) -> None:

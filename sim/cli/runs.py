@@ -25,7 +25,8 @@ from .. import report
 from ..loop import simulate
 from ..progress import DISPLAY_DELAY, progress_bar
 from ..result import SimulationResult
-from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, UsageError, note
+from ..shutdown import last_signal
+from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, UsageError, note
 from .options import check_duration
 
 __all__ = [
@@ -139,16 +140,36 @@ def run_one(spec: RunSpec, progress: Callable[[int, int], None] | None = None) -
     return RunOutcome(spec, result, result.status, str(result.meta.get("message", "")))
 
 
-def _ignore_sigint() -> None:
-    """Worker initialiser: ignore Ctrl-C outside a run (it is handled inside :func:`run_one`)."""
+#: In a worker process: set by the main process when the user interrupts (Ctrl-C, SIGTERM).
+_STOP: Any = None
+
+#: Message of a run that a Ctrl-C stopped before it began.
+NOT_STARTED = "not started: interrupted before this run began"
+
+
+def _init_worker(stop: Any) -> None:
+    """Worker initialiser: ignore Ctrl-C outside a run (it is handled inside :func:`run_one`),
+    and keep the main process's stop event."""
+    global _STOP
+    _STOP = stop
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _check_stop(k: int, n: int) -> None:
+    """Progress callback in a worker: stop the run (as a Ctrl-C would) once the stop is set."""
+    if _STOP is not None and _STOP.is_set():
+        raise KeyboardInterrupt
+
+
 def _run_in_worker(spec: RunSpec) -> RunOutcome:
-    """:func:`run_one` in a worker process: Ctrl-C interrupts the run, as in the main process."""
+    """:func:`run_one` in a worker process: Ctrl-C interrupts the run, as in the main process;
+    a run that comes up after the user interrupted does not start, and a running one stops at
+    its next progress report once the main process sets the stop event."""
+    if _STOP is not None and _STOP.is_set():
+        return RunOutcome(spec, None, "interrupted", NOT_STARTED)
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        return run_one(spec)
+        return run_one(spec, _check_stop)
     except KeyboardInterrupt:
         return RunOutcome(spec, None, "interrupted", "interrupted by the user")
     finally:
@@ -232,7 +253,10 @@ def _run_in_parallel(
 
     outcomes: dict[RunSpec, RunOutcome] = {}
     context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=jobs, mp_context=context, initializer=_ignore_sigint)
+    stop = context.Event()
+    pool = ProcessPoolExecutor(
+        max_workers=jobs, mp_context=context, initializer=_init_worker, initargs=(stop,)
+    )
     futures: dict[Future[RunOutcome], RunSpec] = {}
     interrupted = False
     bar = tqdm(
@@ -251,7 +275,10 @@ def _run_in_parallel(
             if not args.quiet or outcome.status != "complete":
                 bar.write(f"{prog}: {summary(outcome)}", file=sys.stderr)
     except KeyboardInterrupt:
+        # no new run: queued ones return at once, running ones stop at their next progress
+        # report (a SIGTERM reaches only this process, a Ctrl-C the workers too)
         interrupted = True
+        stop.set()
         for future in futures:
             future.cancel()
         try:
@@ -266,7 +293,11 @@ def _run_in_parallel(
     finally:
         bar.close()
         pool.shutdown(wait=not interrupted, cancel_futures=True)
-    ordered = [outcomes[spec] for spec in specs if spec in outcomes]
+    ordered = [
+        outcomes[spec]
+        for spec in specs
+        if spec in outcomes and outcomes[spec].message != NOT_STARTED
+    ]
     errors = [o for o in ordered if o.status == "error"]
     if errors:
         raise UsageError(errors[0].message)
@@ -285,10 +316,10 @@ def run_all(
 
 
 def exit_code(outcomes: Sequence[RunOutcome], interrupted: bool = False) -> int:
-    """130 if interrupted, 1 if a run did not complete, else 0."""
+    """130 if interrupted by Ctrl-C (143 by SIGTERM), 1 if a run did not complete, else 0."""
     statuses = {o.status for o in outcomes}
     if interrupted or "interrupted" in statuses:
-        return EXIT_INTERRUPTED
+        return EXIT_TERMINATED if last_signal() == signal.SIGTERM else EXIT_INTERRUPTED
     if statuses - {"complete"}:
         return EXIT_FAILED
     return EXIT_OK

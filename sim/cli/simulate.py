@@ -15,6 +15,8 @@ from exodyn.errors import ExodynError
 
 from .. import report
 from ..progress import progress_bar
+from ..result import PLOT_FILE, RESULT_LAYOUT
+from ..shutdown import deferred_signals
 from .errors import UsageError, error, note
 from .options import (
     add_model_options,
@@ -69,12 +71,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def simulate_command(args: argparse.Namespace) -> int:
     """``exodyn simulate``: check every output first, run, print the table, save and draw."""
     prog = "exodyn simulate"
-    duration = check_duration(args.scenario, args.duration)
+    duration = check_duration(args.scenario, args.duration, args.backend)
     if args.out is not None:
-        check_output_folder(args.out, args.force, "meta.json")
+        check_output_folder(args.out, args.force, RESULT_LAYOUT)
     plot_path = None
     if args.plot:
-        plot_path = args.out / "result.png" if args.out is not None else Path(DEFAULT_PLOT_FILE)
+        plot_path = args.out / PLOT_FILE if args.out is not None else Path(DEFAULT_PLOT_FILE)
         if args.out is None:
             check_output_file(plot_path, args.force)
     view = None
@@ -120,15 +122,16 @@ def simulate_command(args: argparse.Namespace) -> int:
             print(result.metrics().table())
         except ExodynError as exc:
             note(prog, f"no metrics for this run: {exc}")
-        if args.out is not None:
-            result.save(args.out, force=args.force)
-            print(f"saved to {args.out}")
-        if plot_path is not None:
-            result.plot(plot_path)
-            print(f"plot: {plot_path}")
-        if view is not None and args.html is not None:
-            view.write_html(result, args.html)
-            print(f"3-D replay: {args.html}")
+        with deferred_signals():  # a Ctrl-C or SIGTERM now: the outputs are finished first
+            if args.out is not None:
+                result.save(args.out, force=args.force)
+                print(f"saved to {args.out}")
+            if plot_path is not None:
+                result.plot(plot_path)
+                print(f"plot: {plot_path}")
+            if view is not None and args.html is not None:
+                view.write_html(result, args.html)
+                print(f"3-D replay: {args.html}")
         if view is not None and args.view:
             view.view_live(result, open_browser=True)
             if sys.stdin is not None and sys.stdin.isatty():

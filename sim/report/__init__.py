@@ -56,7 +56,13 @@ from .rankings import (
     ranking_sentence,
 )
 from .reproduction import paper_report
-from .tables import format_csv_table, format_markdown_table, format_text_table, format_value
+from .tables import (
+    format_csv_table,
+    format_markdown_table,
+    format_text_table,
+    format_value,
+    marked_label,
+)
 
 __all__ = [
     "AXES",
@@ -70,6 +76,7 @@ __all__ = [
     "PAPER_TABLE_TEXT",
     "PAPER_TABLES",
     "controller_label",
+    "marked_label",
     "format_value",
     "format_text_table",
     "format_markdown_table",

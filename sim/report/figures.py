@@ -11,6 +11,7 @@ import numpy as np
 from exodyn.errors import ParameterError
 
 from .paper_numbers import AXES, controller_label
+from .tables import marked_label
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -31,7 +32,9 @@ def plot_set_figure(
 ) -> Figure:
     """Per-controller interaction force, as the paper's Figures 5-7 (a)-(c) show it.
 
-    One panel per controller with F_hm on x and y (N) against t (s), and optionally a last panel:
+    One panel per controller with F_hm on x and y (N) against t (s), titled with the controller
+    (marked ``[diverged]`` or ``[interrupted]`` when the run did not complete), and optionally a
+    last panel:
     ``extra="theta_q"`` the change of the middle-level estimates of the adaptive (C2) runs
     (Figure 5d), ``extra="tau_ez"`` the wearer's torque of every run, N m (Figure 6d).
 
@@ -59,7 +62,7 @@ def plot_set_figure(
         force = result["F_hm"]
         for j, axis in enumerate(AXES):
             ax.plot(result.time, force[:, j], label=f"$F_{{hm,{axis}}}$")
-        ax.set_title(f"({letters[i]}) interaction force, {controller_label(controller)}")
+        ax.set_title(f"({letters[i]}) interaction force, {marked_label(controller, result.status)}")
         ax.set_ylabel("N")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize="small")
@@ -70,7 +73,8 @@ def plot_set_figure(
             for k, (controller, result) in enumerate(results.items()):
                 if "tau_ez" in result:
                     tau = np.asarray(result["tau_ez"]).reshape(result.time.size, -1)[:, 0]
-                    ax.plot(result.time, tau, color=f"C{k}", label=controller_label(controller))
+                    label = marked_label(controller, result.status)
+                    ax.plot(result.time, tau, color=f"C{k}", label=label)
             ax.set_title(f"({letter}) torque provided by the wearer $\\tau_{{ez}}$")
             ax.set_ylabel("N m")
         else:

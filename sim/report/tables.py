@@ -1,4 +1,9 @@
-"""The paper's table layout (Table 1) as text, Markdown and CSV, from metrics dicts."""
+"""The paper's table layout (Table 1) as text, Markdown and CSV, from metrics dicts.
+
+A controller's entry may carry the ``"status"`` of its run (``complete``, ``diverged``,
+``interrupted``, as the top-level ``metrics.json`` of compare and paper does); the row of a
+run that did not complete is marked in every table (``FARC + C2 + L1 [diverged]``, and a
+``status`` column in the CSV), so that its partial metrics are never read as a full run's."""
 
 from __future__ import annotations
 
@@ -10,6 +15,8 @@ from .paper_numbers import AXES, FORCE_KEYS, PAPER_CONTROLLER_ORDER, controller_
 
 __all__ = [
     "entry",
+    "marked_label",
+    "row_label",
     "format_value",
     "format_text_table",
     "format_markdown_table",
@@ -41,6 +48,25 @@ def entry(metrics: Mapping[str, Any] | None, controller: str, axis: str, key: st
     return None if value is None else float(value)
 
 
+def marked_label(controller: str, status: str | None = "complete") -> str:
+    """The paper's label of ``controller``, with ``[status]`` when the run did not complete."""
+    label = controller_label(controller)
+    return label if status in (None, "complete") else f"{label} [{status}]"
+
+
+def row_label(metrics: Mapping[str, Any], controller: str) -> str:
+    """The row label of ``controller`` in a table of ``metrics`` (marked by its status)."""
+    value = metrics.get(controller)
+    status = value.get("status") if isinstance(value, Mapping) else None
+    return marked_label(controller, status)
+
+
+def _status(metrics: Mapping[str, Any], controller: str) -> str:
+    value = metrics.get(controller)
+    status = value.get("status") if isinstance(value, Mapping) else None
+    return "complete" if status is None else str(status)
+
+
 def table_controllers(metrics: Mapping[str, Any], order: Sequence[str] | None) -> list[str]:
     """Controllers of ``metrics`` in table order: those of ``order`` (default: the paper's row
     order) first, then the others as they come."""
@@ -55,7 +81,7 @@ def format_text_table(
     """The paper's Table 1 layout as fixed-width text: one row per axis and controller,
     columns [F]_M, [F]_F, L2[F] (N) and u_M (V)."""
     controllers = table_controllers(metrics, order)
-    width = max([len("controller"), *(len(controller_label(c)) for c in controllers)])
+    width = max([len("controller"), *(len(row_label(metrics, c)) for c in controllers)])
     lines = [title] if title else []
     lines.append(
         f"{'axis':<8}{'controller':<{width}}  "
@@ -67,7 +93,7 @@ def format_text_table(
                 f"{format_value(entry(metrics, controller, axis, k), k):>10}" for k in FORCE_KEYS
             )
             label = f"{axis} axis" if i == 0 else ""
-            lines.append(f"{label:<8}{controller_label(controller):<{width}}  {cells}")
+            lines.append(f"{label:<8}{row_label(metrics, controller):<{width}}  {cells}")
     return "\n".join(lines)
 
 
@@ -113,7 +139,7 @@ def format_markdown_table(
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for axis in AXES:
         for controller in controllers:
-            row = [axis, controller_label(controller)]
+            row = [axis, row_label(metrics, controller)]
             for key in FORCE_KEYS:
                 row.append(format_value(entry(metrics, controller, axis, key), key))
                 if paper is not None:
@@ -135,14 +161,15 @@ def format_markdown_table(
 
 
 def format_csv_table(metrics: Mapping[str, Any], *, order: Sequence[str] | None = None) -> str:
-    """The table as CSV: ``axis,controller,F_max_N,F_final_N,F_l2_N,u_max_V``, one row per
-    axis and controller, values in ``%.17g`` (empty when missing); ends with a newline."""
-    lines = ["axis,controller,F_max_N,F_final_N,F_l2_N,u_max_V"]
+    """The table as CSV: ``axis,controller,F_max_N,F_final_N,F_l2_N,u_max_V,status``, one row
+    per axis and controller, values in ``%.17g`` (empty when missing), ``status`` the run's
+    (``complete`` when the entry has none); ends with a newline."""
+    lines = ["axis,controller,F_max_N,F_final_N,F_l2_N,u_max_V,status"]
     for axis in AXES:
         for controller in table_controllers(metrics, order):
             cells = []
             for key in FORCE_KEYS:
                 value = entry(metrics, controller, axis, key)
                 cells.append("" if value is None else f"{value:.17g}")
-            lines.append(",".join([axis, controller, *cells]))
+            lines.append(",".join([axis, controller, *cells, _status(metrics, controller)]))
     return "\n".join(lines) + "\n"

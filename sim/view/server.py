@@ -27,9 +27,17 @@ _LIVE: meshcat.Visualizer | None = None
 
 # meshcat's server (meshcat.servers.zmqserver) binds ZeroMQ to 127.0.0.1 but its web server
 # (tornado's Application.listen without an address) to every interface; this runs it with the
-# web server on 127.0.0.1 too.
+# web server on 127.0.0.1 too. Its stdin is a pipe from this process: the pipe closes when this
+# process ends, however it ends (exit, SIGTERM, SIGKILL, a crash), and the server then exits
+# instead of staying behind as an orphan holding the ports.
 _SERVER_SCRIPT = """
+import os
 import sys
+import threading
+def _exit_with_parent():
+    sys.stdin.buffer.read()  # returns at end of file: the process that started us has ended
+    os._exit(0)
+threading.Thread(target=_exit_with_parent, daemon=True).start()
 import tornado.web
 _listen = tornado.web.Application.listen
 def _loopback_listen(self, port, address=None, **kwargs):
@@ -47,7 +55,8 @@ def start_server(timeout: float = 30.0) -> meshcat.Visualizer:
     The server is a subprocess (meshcat's ``meshcat.servers.zmqserver``, with its web server
     bound to 127.0.0.1 instead of every interface): ZeroMQ on tcp://127.0.0.1:6000 or the next
     free port, the page on http://127.0.0.1:7000/static/ or the next free port. Stop it with
-    :func:`close_server` (:func:`close_live` for the shared one); it is killed at exit too.
+    :func:`close_server` (:func:`close_live` for the shared one); it is killed at exit too,
+    and it ends by itself when this process ends in any other way (its stdin pipe closes).
     """
     import select
     import subprocess
@@ -60,7 +69,7 @@ def start_server(timeout: float = 30.0) -> meshcat.Visualizer:
     proc = subprocess.Popen(
         [sys.executable, "-u", "-c", _SERVER_SCRIPT],
         bufsize=0,  # unbuffered: select() then sees every line that readline() has not read
-        stdin=subprocess.DEVNULL,
+        stdin=subprocess.PIPE,  # held open until this process ends: see _SERVER_SCRIPT
         stdout=subprocess.PIPE,
         stderr=stderr,
         env=env,
@@ -107,8 +116,9 @@ def _kill(proc: Any) -> None:
     if proc.poll() is None:
         proc.kill()
     proc.wait(timeout=10)
-    if proc.stdout is not None:
-        proc.stdout.close()
+    for pipe in (proc.stdin, proc.stdout):
+        if pipe is not None:
+            pipe.close()
 
 
 def live_visualizer() -> meshcat.Visualizer:
