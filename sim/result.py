@@ -200,8 +200,8 @@ class FolderLayout:
                 reasons.append(f"entries exodyn did not write: {listed}")
             raise OutputFolderError(
                 f"cannot save {what} to {folder}: it is not a folder exodyn wrote "
-                f"({'; '.join(reasons)}), so it is not replaced even with force; move those "
-                f"entries or choose another folder"
+                f"({'; '.join(reasons)}), so it is not replaced even with --force (force=True); "
+                f"move those entries or choose another folder"
             )
         return True
 

@@ -179,14 +179,14 @@ def test_check_output_folder(tmp_path):
     cli.check_output_folder(tmp_path / "new", False, "meta.json")
     (tmp_path / "empty").mkdir()
     cli.check_output_folder(tmp_path / "empty", False, "meta.json")
-    full = tmp_path / "full"
-    full.mkdir()
-    (full / "meta.json").write_text("{}")
+    full = SimulationResult.load(synthetic_result().save(tmp_path / "full")).save(
+        tmp_path / "full2"
+    )
     with pytest.raises(cli.UsageError, match="--force"):
         cli.check_output_folder(full, False, "meta.json")
     cli.check_output_folder(full, True, "meta.json")
-    with pytest.raises(cli.UsageError, match="no run.json"):
-        cli.check_output_folder(full, True, "run.json")
+    with pytest.raises(cli.UsageError, match=r"no exodyn output marker \(run.json with format"):
+        cli.check_output_folder(full, True, "compare")
     (tmp_path / "file").write_text("x")
     with pytest.raises(cli.UsageError, match="is a file"):
         cli.check_output_folder(tmp_path / "file", True, "meta.json")
@@ -225,14 +225,6 @@ def test_tune_help_shows_all_its_options(capsys):
     ):
         assert re.search(rf"^\s+{option}\b", out, re.MULTILINE), (option, out)
     assert "(default: 10 60 500)" in " ".join(out.split())  # the paper's example, Sec. 4.1
-
-
-def test_missing_view_module_is_a_clear_error(capsys, monkeypatch, tmp_path):
-    monkeypatch.setitem(sys.modules, "sim.view", None)  # import sim.view now fails
-    code, _, err = run(capsys, "simulate", "--html", str(tmp_path / "r.html"))
-    assert code == cli.EXIT_USAGE
-    assert_one_line_error(err, "sim.view")
-    assert not (tmp_path / "r.html").exists()
 
 
 def test_python_dash_m_sim_cli():
@@ -313,13 +305,27 @@ def test_interrupted_compare_keeps_the_finished_runs(capsys, monkeypatch, tmp_pa
     assert [r["status"] for r in record["runs"]] == ["complete", "interrupted"]
 
 
-def test_unavailable_backend_is_a_usage_error(capsys):
+def test_unavailable_backend_is_a_usage_error(capsys, monkeypatch):
+    # As where the extension is not built: importing it fails, whatever is installed here.
+    import importlib
+
+    from exodyn.errors import BackendUnavailableError
+    from sim.backends import native
+
+    real_import = importlib.import_module
+
+    def no_extension(name, *args, **kwargs):
+        if name == "exodyn._native":
+            raise ImportError("No module named 'exodyn._native'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(native.importlib, "import_module", no_extension)
+    with pytest.raises(BackendUnavailableError, match="the native backend is not available"):
+        native.load_native()
     code, out, err = run(capsys, "simulate", "--backend", "native", "--duration", SHORT, "--quiet")
-    if code == 0:  # the native backend is built and available here
-        assert "[F]_M" in out
-        return
     assert code == cli.EXIT_USAGE
-    assert_one_line_error(err, "native")
+    assert_one_line_error(err, "native backend is not available", "exodyn._native")
+    assert out == ""
 
 
 # --------------------------------------------------------------------------------------------
@@ -404,11 +410,12 @@ def test_compare_writes_what_it_promises(capsys, tmp_path):
 
     metrics = json.loads((out_dir / "metrics.json").read_text())
     assert list(metrics) == list(PAPER_CONTROLLERS)  # exactly the public contract
-    for by_axis in metrics.values():
-        assert list(by_axis) == ["x", "y"]
-        for values in by_axis.values():
-            assert list(values) == ["max", "final", "l2", "u_max"]
-            assert all(isinstance(v, float) and math.isfinite(v) for v in values.values())
+    for entry in metrics.values():
+        assert list(entry) == ["status", "message", "x", "y"]
+        assert entry["status"] == "complete" and entry["message"] == ""
+        for axis in ("x", "y"):
+            assert list(entry[axis]) == ["max", "final", "l2", "u_max"]
+            assert all(isinstance(v, float) and math.isfinite(v) for v in entry[axis].values())
 
     rows = list(csv.DictReader(io.StringIO((out_dir / "table.csv").read_text())))
     assert len(rows) == 6
@@ -575,7 +582,7 @@ def test_tables_text_markdown_csv():
     assert "| x | FARC + C1 + L1 | n/a | 3.04e-2 | n/a |" in markdown
     assert "| y | FSMC + C3 + L1 | 1.11e-3 | 7.83e-4 | 1.11e-3 |" in markdown
     rows = list(csv.reader(io.StringIO(report.format_csv_table(ours))))
-    assert rows[0] == ["axis", "controller", "F_max_N", "F_final_N", "F_l2_N", "u_max_V"]
+    assert rows[0] == ["axis", "controller", "F_max_N", "F_final_N", "F_l2_N", "u_max_V", "status"]
     assert rows[1][:2] == ["x", "farc-c2-l1"] and float(rows[1][4]) == 1.657e-4
     assert report.format_value(None) == "n/a" and report.format_value(float("nan")) == "n/a"
     assert report.format_value(16.15, "u_max") == "16.15"
@@ -703,3 +710,286 @@ def test_progress_bar_only_for_long_runs():
     assert progress_bar("a", duration=10.0).enabled
     assert not progress_bar("a", duration=10.0, quiet=True).enabled
     assert not progress_bar("a", duration=0.01).enabled
+
+
+# --------------------------------------------------------------------------------------------
+# Reliability: outputs checked first, --force, SIGTERM, parallel Ctrl-C, partial runs marked
+# --------------------------------------------------------------------------------------------
+
+
+def never_run(monkeypatch) -> list:
+    """Make any run fail the test; return the list of calls (stays empty)."""
+    calls: list = []
+
+    def refuse(*args, **kwargs):
+        calls.append(args)
+        raise AssertionError("a run started although an output path is unusable")
+
+    monkeypatch.setattr(cli.runs, "simulate", refuse)
+    return calls
+
+
+@pytest.mark.parametrize("command", ["simulate", "compare", "paper"])
+def test_output_paths_are_checked_before_the_first_run(capsys, monkeypatch, tmp_path, command):
+    calls = never_run(monkeypatch)
+    file = tmp_path / "file"
+    file.write_text("x")
+    cases = [
+        (file, "is a file, not a folder"),
+        (file / "sub", f"{file} is a file, not a folder"),
+        (Path("."), "is the current folder"),
+    ]
+    monkeypatch.chdir(tmp_path)
+    for out, needle in cases:
+        code, _, err = run(capsys, command, "--out", str(out), "--duration", SHORT, "--quiet")
+        assert code == cli.EXIT_USAGE, (out, err)
+        assert_one_line_error(err, needle)
+    assert calls == []
+
+
+def test_html_and_plot_paths_are_checked_before_the_run(capsys, monkeypatch, tmp_path):
+    calls = never_run(monkeypatch)
+    file = tmp_path / "file"
+    file.write_text("x")
+    code, _, err = run(capsys, "simulate", "--html", str(file / "r.html"), "--duration", SHORT)
+    assert code == cli.EXIT_USAGE
+    assert_one_line_error(err, "is a file, not a folder")
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "exodyn_result.png").mkdir()
+    code, _, err = run(capsys, "simulate", "--plot", "--duration", SHORT)
+    assert code == cli.EXIT_USAGE
+    assert_one_line_error(err, "is a folder")
+    assert calls == []
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write into a read-only folder")
+def test_a_read_only_output_location_is_refused_before_the_run(capsys, monkeypatch, tmp_path):
+    calls = never_run(monkeypatch)
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    locked.chmod(0o500)
+    try:
+        code, _, err = run(capsys, "simulate", "--out", str(locked / "run"), "--duration", SHORT)
+    finally:
+        locked.chmod(0o700)
+    assert code == cli.EXIT_USAGE
+    assert_one_line_error(err, "is not writable")
+    assert calls == []
+
+
+def test_force_keeps_files_the_user_added_to_a_compare_folder(capsys, tmp_path):
+    out_dir = tmp_path / "cmp"
+    args = ("compare", "--controllers", "farc-c2-l1", "--duration", SHORT, "--quiet")
+    assert run(capsys, *args, "--out", str(out_dir))[0] == 0
+    (out_dir / "notes.txt").write_text("mine")
+    (out_dir / "farc-c2-l1" / "draft.tex").write_text("mine too")
+    code, _, err = run(capsys, *args, "--out", str(out_dir), "--force")
+    assert code == cli.EXIT_USAGE
+    assert_one_line_error(err, "entries exodyn did not write: farc-c2-l1/draft.tex, notes.txt")
+    assert (out_dir / "notes.txt").read_text() == "mine"
+    assert (out_dir / "farc-c2-l1" / "draft.tex").read_text() == "mine too"
+    # the folder as exodyn wrote it is replaced
+    (out_dir / "notes.txt").unlink()
+    (out_dir / "farc-c2-l1" / "draft.tex").unlink()
+    assert run(capsys, *args, "--out", str(out_dir), "--force")[0] == 0
+
+
+def test_a_run_json_the_user_wrote_is_no_marker(capsys, tmp_path):
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    (folder / "run.json").write_text('{"format": "my-own"}')
+    (folder / "table.md").write_text("my table")
+    code, _, err = run(capsys, "compare", "--out", str(folder), "--force", "--duration", SHORT)
+    assert code == cli.EXIT_USAGE
+    assert_one_line_error(err, "entries exodyn did not write: run.json")
+    assert (folder / "table.md").read_text() == "my table"
+
+
+def test_duration_above_the_scenario_limit_on_the_command_line(capsys):
+    code, _, err = run(capsys, "simulate", "--duration", "1e9")
+    assert code == cli.EXIT_USAGE
+    assert_one_line_error(err, "--duration", "at most 100000 s")
+
+
+def test_a_run_too_large_for_memory_is_refused_before_it_starts(capsys, monkeypatch):
+    import sim.loop
+
+    calls = never_run(monkeypatch)
+    monkeypatch.setattr(sim.loop, "available_memory", lambda: 1_000_000_000)
+    code, _, err = run(capsys, "simulate", "--duration", "1e4", "--backend", "native")
+    assert code == cli.EXIT_USAGE
+    assert_one_line_error(err, "--duration", "16.8 GB of memory", "more than the 1 GB available")
+    assert calls == []
+
+
+def test_a_utf16_scenario_file_is_a_clear_error(capsys, tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_bytes((ROOT / "sim" / "scenarios" / "set1.toml").read_text().encode("utf-16"))
+    code, _, err = run(capsys, "simulate", "--scenario", str(path))
+    assert code == cli.EXIT_USAGE
+    assert_one_line_error(err, str(path), "not a UTF-8 text file")
+    assert "invalid scenario_arg value" not in err
+
+
+def test_view_of_a_corrupt_signals_file(capsys, tmp_path):
+    folder = synthetic_result().save(tmp_path / "run")
+    (folder / "signals.npz").write_bytes(np.random.default_rng(1).bytes(2048))
+    code, _, err = run(capsys, "view", str(folder), "--html", str(tmp_path / "v.html"))
+    assert code == cli.EXIT_USAGE
+    assert_one_line_error(err, "signals.npz is corrupt or not a NumPy .npz archive")
+    assert "pickle" not in err
+
+
+def test_a_diverged_run_is_marked_in_compare_outputs(capsys, monkeypatch, tmp_path):
+    def fake(scenario, controller, *args, **kwargs):
+        result = synthetic_result(controller=controller)
+        if controller != "fsmc-c3-l1":
+            return result
+        partial = synthetic_result(controller=controller, status="diverged")
+        error = SimulationError("t = 0.042000 s: pressure P1 of the knee left its range")
+        error.result = partial
+        raise error
+
+    monkeypatch.setattr(cli.runs, "simulate", fake)
+    out_dir = tmp_path / "cmp"
+    code, out, _ = run(capsys, "compare", "--out", str(out_dir), "--quiet")
+    assert code == cli.EXIT_FAILED
+    assert "FSMC + C3 + L1 [diverged]" in out and "FARC + C2 + L1 [" not in out
+    metrics = json.loads((out_dir / "metrics.json").read_text())
+    assert metrics["fsmc-c3-l1"]["status"] == "diverged"
+    assert metrics["fsmc-c3-l1"]["message"].startswith("t = 0.042000 s: pressure P1")
+    assert metrics["farc-c2-l1"]["status"] == "complete"
+    markdown = (out_dir / "table.md").read_text()
+    assert markdown.count("FSMC + C3 + L1 [diverged]") == 2  # both axes
+    rows = list(csv.DictReader(io.StringIO((out_dir / "table.csv").read_text())))
+    assert {r["controller"]: r["status"] for r in rows}["fsmc-c3-l1"] == "diverged"
+
+
+def test_figures_mark_a_run_that_did_not_complete():
+    results = {
+        "farc-c2-l1": synthetic_result(),
+        "fsmc-c3-l1": synthetic_result(controller="fsmc-c3-l1", status="interrupted"),
+    }
+    fig = report.plot_set_figure(results)
+    titles = [ax.get_title() for ax in fig.axes]
+    assert titles == [
+        "(a) interaction force, FARC + C2 + L1",
+        "(b) interaction force, FSMC + C3 + L1 [interrupted]",
+    ]
+
+
+def test_a_worker_after_ctrl_c_starts_no_run(monkeypatch):
+    import threading
+
+    calls = never_run(monkeypatch)
+    stop = threading.Event()
+    monkeypatch.setattr(cli.runs, "_STOP", stop)
+    spec = cli.RunSpec("set1", "farc-c2-l1", duration=0.01, backend="native")
+    stop.set()
+    outcome = cli.runs._run_in_worker(spec)
+    assert outcome.status == "interrupted" and outcome.result is None
+    assert outcome.message == cli.runs.NOT_STARTED
+    assert calls == []
+
+
+def test_a_running_worker_stops_at_its_next_progress_report(monkeypatch):
+    # the native loop reports every PROGRESS_CHUNK periods: the stop set before the run ends
+    # it after the first chunk, with the partial result
+    import threading
+
+    from sim.backends.native import PROGRESS_CHUNK
+
+    stop = threading.Event()
+    stop.set()
+    monkeypatch.setattr(cli.runs, "_STOP", stop)
+    outcome = cli.runs.run_one(
+        cli.RunSpec("set1", "farc-c2-l1", duration=2.0, backend="native"), cli.runs._check_stop
+    )
+    assert outcome.status == "interrupted"
+    assert outcome.result.time.size == PROGRESS_CHUNK
+
+
+def _spawn_exodyn(*argv: str, **kwargs) -> subprocess.Popen:
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+    }
+    return subprocess.Popen(
+        [sys.executable, "-m", "sim.cli", *argv],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+        **kwargs,
+    )
+
+
+def test_sigterm_during_a_run_saves_the_partial_result(tmp_path):
+    import signal
+
+    out_dir = tmp_path / "run"
+    proc = _spawn_exodyn(
+        "simulate", "--duration", "100", "--backend", "native", "--out", str(out_dir)
+    )
+    # the progress bar (drawn after 1 s of running) shows the loop has started
+    seen = ""
+    while "step" not in seen:
+        char = proc.stderr.read(1)
+        assert char, seen
+        seen += char
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert "Traceback" not in err
+    result = SimulationResult.load(out_dir)
+    assert result.status == "interrupted"
+    assert 0.0 < result.duration < 100.0
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]  # no hidden temporary left
+
+
+def _spawned_workers(pid: int) -> list[int]:
+    """The worker processes (multiprocessing spawn_main) whose parent is ``pid``."""
+    workers = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmdline = (entry / "cmdline").read_bytes()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid and b"spawn_main" in cmdline and b"resource_tracker" not in cmdline:
+            workers.append(int(entry.name))
+    return workers
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the workers in /proc")
+def test_paper_in_parallel_stops_at_ctrl_c(tmp_path):
+    import signal
+
+    out_dir = tmp_path / "paper"
+    proc = _spawn_exodyn(
+        "paper",
+        "--jobs",
+        "2",
+        "--sets",
+        "set1,set2",
+        "--duration",
+        "100",
+        "--backend",
+        "native",
+        "--quiet",
+        "--out",
+        str(out_dir),
+    )
+    while not _spawned_workers(proc.pid):  # the pool is up: the runs are being submitted
+        assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)  # to the main process only: the workers see the stop
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == cli.EXIT_INTERRUPTED, err
+    assert "Traceback" not in err
+    record = json.loads((out_dir / cli.RUN_MARKER).read_text())
+    # 6 runs of 100 s: none completed, at most the two that were running are recorded
+    assert len(record["runs"]) <= 2
+    assert all(r["status"] == "interrupted" for r in record["runs"])

@@ -292,7 +292,9 @@ def _run_in_parallel(
             pass
     finally:
         bar.close()
-        pool.shutdown(wait=not interrupted, cancel_futures=True)
+        # the workers end promptly (queued runs return at once, running ones stop at their
+        # next progress report): wait, so that none is left starting up after this process
+        pool.shutdown(wait=True, cancel_futures=True)
     ordered = [
         outcomes[spec]
         for spec in specs

@@ -82,9 +82,6 @@ def simulate_command(args: argparse.Namespace) -> int:
     view = None
     if args.view or args.html is not None:
         view = load_view()
-        for name in ("view_live",) * args.view + ("write_html",) * (args.html is not None):
-            if not hasattr(view, name):
-                raise UsageError(f"the 3-D view module sim.view has no function {name}()")
         if args.html is not None:
             check_output_file(args.html, args.force)
 

@@ -39,19 +39,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def load_view() -> Any:
-    """Import :mod:`sim.view` (written separately) or raise a clear :class:`UsageError`."""
+    """Import :mod:`sim.view`; a third-party package it needs that is missing (meshcat, ...)
+    is a clear :class:`UsageError`."""
     try:
-        view = importlib.import_module(VIEW_MODULE)
+        return importlib.import_module(VIEW_MODULE)
     except ModuleNotFoundError as exc:
-        if exc.name == VIEW_MODULE:
-            raise UsageError(
-                "--view and --html need the 3-D view (module sim.view), which this "
-                "installation does not have"
-            ) from None
         raise UsageError(
             f"--view and --html need the package {exc.name!r}, which is not installed ({exc})"
         ) from None
-    return view
 
 
 def view_command(args: argparse.Namespace) -> int:
