@@ -5,6 +5,10 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import signal
+import subprocess
+import sys
+import time
 import warnings
 from pathlib import Path
 
@@ -200,3 +204,44 @@ def test_unreachable_pose_divergence_reports_the_real_time_in_both_backends(tmp_
         # the failing period starts at the last logged sample
         assert result.time[-1] == pytest.approx(time, abs=5e-7)
     assert np.array_equal(errors["native"].result["t"], errors["python"].result["t"])
+
+
+# ---------------------------------------------------------------------------------------------
+# Shutdown: the live view's Meshcat server ends with the process that started it
+# ---------------------------------------------------------------------------------------------
+
+
+def _alive(pid: int) -> bool:
+    """Whether ``pid`` runs (a zombie, ended but not yet reaped, counts as ended)."""
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="watches the server in /proc")
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
+def test_the_meshcat_server_ends_with_its_process_however_it_ends(signum):
+    script = (
+        "import time\n"
+        "from sim.view.server import start_server\n"
+        "vis = start_server()\n"
+        "print(vis.window.server_proc.pid, flush=True)\n"
+        "time.sleep(600)\n"
+    )
+    parent = subprocess.Popen(
+        [sys.executable, "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        line = parent.stdout.readline()
+        assert line.strip().isdigit(), parent.stderr.read()
+        server = int(line)
+        assert _alive(server)
+    finally:
+        parent.send_signal(signum)
+        parent.wait(timeout=60)
+    deadline = time.monotonic() + 60  # a guard against hanging, not a measurement
+    while _alive(server) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(server), f"the Meshcat server {server} outlived its parent ({signum!r})"
