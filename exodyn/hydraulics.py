@@ -105,6 +105,8 @@ def load_hydraulic_params(path: str | Path | None = None) -> HydraulicParams:
             raise ParameterError(f"{p}: missing table [{key}]")
     knee = from_mapping(CylinderMount, data["knee"], str(p), "knee")
     hip = from_mapping(CylinderMount, data["hip"], str(p), "hip")
+    if not isinstance(data["hydraulics"], dict):
+        raise ParameterError(f"{p}: [hydraulics] must be a table, got {data['hydraulics']!r}")
     main = dict(data["hydraulics"])
     for key in ("knee", "hip"):  # fields of HydraulicParams, but set only by their own tables
         if key in main:
