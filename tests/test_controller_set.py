@@ -276,11 +276,6 @@ def test_overflowing_measurements_stop_at_the_first_adaptation_law(
         cs.step(first_measurement._replace(t=1e-3, **change))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=np.linalg.LinAlgError,
-    reason="a straight knee (singular J) raises numpy's LinAlgError, not a KinematicsError",
-)
 @pytest.mark.parametrize("name", sorted(PAPER_CONTROLLERS))
 def test_a_straight_knee_measurement_is_a_kinematics_error(
     leg, hydraulics, paper, gains, first_measurement, name
