@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import collections
 import contextlib
+import copy
 import io
 import math
 import os
@@ -231,9 +232,10 @@ def mutated_document(draw: st.DrawFn, text: str) -> bytes:
             del parent[path[-1]]
         elif kind == "add":
             target = parent if isinstance(parent, dict) else doc
-            target[draw(st.sampled_from(["colour", "speed", "dt", "payload"]))] = draw(BAD_VALUES)
+            key = draw(st.sampled_from(["colour", "speed", "dt", "payload"]))
+            target[key] = copy.deepcopy(draw(BAD_VALUES))  # never the shared sample itself
         else:
-            parent[path[-1]] = draw(BAD_VALUES)
+            parent[path[-1]] = copy.deepcopy(draw(BAD_VALUES))
     return to_toml(doc).encode()
 
 
