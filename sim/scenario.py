@@ -199,6 +199,14 @@ def _vector(v: Any, n: int, where: str, **kw: Any) -> tuple[float, ...]:
     return tuple(_number(x, f"{where}[{i}]", **kw) for i, x in enumerate(v))
 
 
+def _table(data: dict[str, Any], key: str, src: str) -> dict[str, Any]:
+    """The optional table ``[key]`` of a scenario file ({} when absent)."""
+    value = data.get(key, {})
+    if not isinstance(value, dict):
+        raise ParameterError(f"{src}: [{key}] must be a table, got {value!r}")
+    return value
+
+
 def _trajectory(tab: Any, dim: int, where: str, base: Path) -> Trajectory:
     if not isinstance(tab, dict):
         raise ParameterError(f"{where}: must be a table, got {tab!r}")
@@ -289,13 +297,13 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
     leg = _leg(data.get("leg"), f"{src}: key 'leg'", path.parent)
     human = _trajectory(data["human"], 2, f"{src}: [human]", path.parent)
     posture = _trajectory(data["posture"], 1, f"{src}: [posture]", path.parent)
-    itf = data.get("interface", {})
+    itf = _table(data, "interface", src)
     if set(itf) - {"damping"}:
         raise ParameterError(
             f"{src}: [interface] unknown key(s) {sorted(set(itf) - {'damping'})}; allowed: damping"
         )
     damping = _vector(itf.get("damping", [0.0, 0.0]), 2, f"{src}: [interface].damping", lo=0.0)
-    plant = dict(data.get("plant", {}))
+    plant = dict(_table(data, "plant", src))
     allowed_plant = {"added_payload_mass", "bulk_modulus", "damping"}
     if set(plant) - allowed_plant:
         raise ParameterError(
@@ -331,7 +339,7 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
                 ),
             )
         )
-    nz = data.get("noise", {})
+    nz = _table(data, "noise", src)
     allowed_noise = {"force", "position", "velocity", "pressure", "seed"}
     if set(nz) - allowed_noise:
         raise ParameterError(
@@ -343,7 +351,7 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
     noise = NoiseSpec(
         **{k: _number(nz[k], f"{src}: [noise].{k}", lo=0.0) for k in nz if k != "seed"}, seed=seed
     )
-    smp = data.get("sampling", {})
+    smp = _table(data, "sampling", src)
     if set(smp) - {"dt", "substeps"}:
         raise ParameterError(
             f"{src}: [sampling] unknown key(s) {sorted(set(smp) - {'dt', 'substeps'})}; allowed: dt, substeps"

@@ -245,3 +245,12 @@ def test_the_meshcat_server_ends_with_its_process_however_it_ends(signum):
     while _alive(server) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not _alive(server), f"the Meshcat server {server} outlived its parent ({signum!r})"
+
+
+@pytest.mark.parametrize("table", ["interface", "plant", "noise", "sampling"])
+def test_a_scenario_table_given_as_a_value_is_named(tmp_path, table):
+    # found by tests/test_fuzz.py: `plant = nan` raised a TypeError
+    path = tmp_path / "s.toml"
+    path.write_text(f"{table} = nan\n" + SET1_TEXT)
+    with pytest.raises(ParameterError, match=rf"s.toml: \[{table}\] must be a table, got nan"):
+        load_scenario(path)
