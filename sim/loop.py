@@ -35,6 +35,7 @@ from exodyn.plant import Plant
 from .controller_log import ControllerLog
 from .result import SimulationResult
 from .scenario import MAX_DURATION, Scenario, load_scenario
+from .shutdown import interrupted_by
 
 __all__ = [
     "INTEGRATORS",
@@ -389,7 +390,7 @@ def run_python(
     except KeyboardInterrupt:
         status, message = (
             "interrupted",
-            f"interrupted by the user at t = {len(logs['t']) * dt:.3f} s",
+            f"interrupted by {interrupted_by()} at t = {len(logs['t']) * dt:.3f} s",
         )
     wall = _time.perf_counter() - wall0
     logs = {**logs, **ctrl_log.arrays(len(logs["t"]))}

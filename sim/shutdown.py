@@ -24,6 +24,7 @@ __all__ = [
     "Terminated",
     "deferred_signals",
     "exit_code_of",
+    "interrupted_by",
     "last_signal",
     "sigterm_as_interrupt",
 ]
@@ -45,6 +46,12 @@ def _in_main_thread() -> bool:
 def last_signal() -> int | None:
     """The signal that raised the last :class:`Terminated` (``SIGTERM``), or None."""
     return _last_signal[-1] if _last_signal else None
+
+
+def interrupted_by() -> str:
+    """Who interrupted a run, for its message: ``"SIGTERM"`` when a :class:`Terminated` was
+    raised in the current :func:`sigterm_as_interrupt` block, else ``"the user"`` (Ctrl-C)."""
+    return "SIGTERM" if last_signal() == signal.SIGTERM else "the user"
 
 
 def exit_code_of(exc: BaseException) -> int:

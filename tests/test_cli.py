@@ -944,6 +944,7 @@ def test_sigterm_during_a_run_saves_the_partial_result(tmp_path):
     result = SimulationResult.load(out_dir)
     assert result.status == "interrupted"
     assert 0.0 < result.duration < 100.0
+    assert result.meta["message"].startswith("interrupted by SIGTERM at t = ")
     assert [p.name for p in tmp_path.iterdir()] == ["run"]  # no hidden temporary left
 
 

@@ -48,6 +48,7 @@ from ..loop import (
 )
 from ..result import SimulationResult
 from ..scenario import Scenario
+from ..shutdown import interrupted_by
 
 __all__ = [
     "PROGRESS_CHUNK",
@@ -263,7 +264,7 @@ def run_native(
     logs = sim.logs()
     n_logged = len(logs["t"])
     if status == "interrupted":
-        message = f"interrupted by the user at t = {n_logged * dt:.3f} s"
+        message = f"interrupted by {interrupted_by()} at t = {n_logged * dt:.3f} s"
     elif report["status"] == "diverged":
         error = failure_exception(setup, report)
         status, message = "diverged", str(error)
