@@ -226,6 +226,8 @@ def mutated_document(draw: st.DrawFn, text: str) -> bytes:
     doc = tomllib.loads(text)
     for _ in range(draw(st.integers(1, 2))):
         paths = _paths(doc)
+        if not paths:  # the first mutation dropped the only table
+            break
         path = draw(st.sampled_from(paths))
         parent = _parent(doc, path)
         if kind == "drop":
