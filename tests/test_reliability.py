@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import sim.backends.native
 import sim.loop
 from exodyn.errors import ParameterError, SimulationError
 from sim.backends import run_native
@@ -170,8 +171,8 @@ def test_a_native_allocation_failure_is_the_same_clear_error(monkeypatch):
     # As if the memory check had passed: the native loop's log cannot be allocated
     # (1e12 samples), std::bad_alloc in C++ becomes the check's error, not a MemoryError.
     setup = build_setup(load_scenario("set1"))
-    setup.scenario = dataclasses.replace(setup.scenario, duration=1e9)
-    monkeypatch.setattr(sim.loop, "check_run_size", lambda sc, backend: None)
+    setup = dataclasses.replace(setup, scenario=dataclasses.replace(setup.scenario, duration=1e9))
+    monkeypatch.setattr(sim.backends.native, "check_run_size", lambda sc, backend: None)
     with pytest.raises(
         ParameterError,
         match=r"^run refused: duration 1e\+09 s .*the native loop could not allocate",
