@@ -309,8 +309,8 @@ def test_unavailable_backend_is_a_usage_error(capsys, monkeypatch):
     # As where the extension is not built: importing it fails, whatever is installed here.
     import importlib
 
+    from exodyn import native_config
     from exodyn.errors import BackendUnavailableError
-    from sim.backends import native
 
     real_import = importlib.import_module
 
@@ -319,9 +319,9 @@ def test_unavailable_backend_is_a_usage_error(capsys, monkeypatch):
             raise ImportError("No module named 'exodyn._native'")
         return real_import(name, *args, **kwargs)
 
-    monkeypatch.setattr(native.importlib, "import_module", no_extension)
+    monkeypatch.setattr(native_config.importlib, "import_module", no_extension)
     with pytest.raises(BackendUnavailableError, match="the native backend is not available"):
-        native.load_native()
+        native_config.load_native()
     code, out, err = run(capsys, "simulate", "--backend", "native", "--duration", SHORT, "--quiet")
     assert code == cli.EXIT_USAGE
     assert_one_line_error(err, "native backend is not available", "exodyn._native")
