@@ -35,9 +35,20 @@ from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 
 from ..controller_log import ControllerLog
 from ..integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES
-from ..loop import PLANT_SIGNALS, SIGNAL_NAMES, Setup, controller_signals, make_result, measure
+from ..loop import (
+    PLANT_SIGNALS,
+    SIGNAL_NAMES,
+    Setup,
+    available_memory,
+    check_run_size,
+    controller_signals,
+    make_result,
+    measure,
+    run_size_message,
+)
 from ..result import SimulationResult
 from ..scenario import Scenario
+from ..shutdown import interrupted_by
 
 __all__ = [
     "PROGRESS_CHUNK",
@@ -182,6 +193,24 @@ def failure_exception(setup: Setup, report: dict) -> Exception:
     return SimulationError(report["message"])  # pragma: no cover - no other kinds
 
 
+def _out_of_memory(sc: Scenario) -> ParameterError:
+    """The error of a native allocation failure: the same as :func:`sim.loop.check_run_size`'s."""
+    available = available_memory()
+    have = "" if available is None else f", more than the {available / 1e9:.3g} GB available"
+    return ParameterError(
+        f"run refused: {run_size_message(sc, 'native')}{have} (the native loop could not "
+        f"allocate it); shorten the duration or raise dt"
+    )
+
+
+def _run_chunk(sim, n: int, sc: Scenario) -> dict:
+    """``sim.run(n)``, a native allocation failure (std::bad_alloc) made a clear error."""
+    try:
+        return sim.run(n)
+    except MemoryError as exc:
+        raise _out_of_memory(sc) from exc
+
+
 def run_native(
     setup: Setup,
     progress: Callable[[int, int], None] | None = None,
@@ -194,12 +223,20 @@ def run_native(
             f"the native backend integrates with 'rk45' or 'rk4', got integrator="
             f"{integrator!r}; use backend='python' for integrator='radau'"
         )
+    if progress is not None and not callable(progress):
+        raise ParameterError(
+            f"progress must be None or a callable progress(k, n), got {progress!r}"
+        )
     native = load_native()
     if not isinstance(setup.controller, str):
         return run_native_plant(setup, progress=progress, integrator=integrator)
     sc = setup.scenario
     dt = sc.dt
-    sim = native.Simulator(native_config(setup, integrator=integrator))
+    check_run_size(sc, "native")
+    try:
+        sim = native.Simulator(native_config(setup, integrator=integrator))
+    except MemoryError as exc:
+        raise _out_of_memory(sc) from exc
     n_steps = sim.n_steps
     status, message, error = "complete", "", None
     wall0 = _time.perf_counter()
@@ -207,10 +244,10 @@ def run_native(
     reported = 0
     try:
         if progress is None:
-            report = sim.run(n_steps + 1)
+            report = _run_chunk(sim, n_steps + 1, sc)
         else:
             while report["status"] == "running":
-                report = sim.run(PROGRESS_CHUNK)
+                report = _run_chunk(sim, PROGRESS_CHUNK, sc)
                 if report["periods"] > reported:
                     reported = int(report["periods"])
                     progress(reported, n_steps)
@@ -227,7 +264,7 @@ def run_native(
     logs = sim.logs()
     n_logged = len(logs["t"])
     if status == "interrupted":
-        message = f"interrupted by the user at t = {n_logged * dt:.3f} s"
+        message = f"interrupted by {interrupted_by()} at t = {n_logged * dt:.3f} s"
     elif report["status"] == "diverged":
         error = failure_exception(setup, report)
         status, message = "diverged", str(error)
