@@ -38,7 +38,7 @@ from .controller_log import ControllerLog
 from .integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES, INTEGRATORS, Rk45
 from .result import SimulationResult
 from .scenario import MAX_DURATION, Scenario, load_scenario
-from .shutdown import interrupted_by
+from .shutdown import forget_last_signal, interrupted_by
 
 __all__ = [
     "INTEGRATORS",
@@ -346,6 +346,7 @@ def run_python(
     logs: dict[str, list] = {k: [] for k in PLANT_SIGNALS}
     ctrl_log = ControllerLog(name, PLANT_SIGNALS)
     status, message, error = "complete", "", None
+    forget_last_signal()  # this run's interruption is named by what happens during it
     wall0 = _time.perf_counter()
     changes = list(setup.payload_legs)
     h = dt / sub

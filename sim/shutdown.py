@@ -48,6 +48,12 @@ def last_signal() -> int | None:
     return _last_signal[-1] if _last_signal else None
 
 
+def forget_last_signal() -> None:
+    """Forget the signal of an earlier :class:`Terminated`: a run calls this when it starts, so
+    that its own interruption is named by what happened during it."""
+    _last_signal.clear()
+
+
 def interrupted_by() -> str:
     """Who interrupted a run, for its message: ``"SIGTERM"`` when a :class:`Terminated` was
     raised in the current :func:`sigterm_as_interrupt` block, else ``"the user"`` (Ctrl-C)."""

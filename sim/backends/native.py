@@ -34,7 +34,7 @@ from exodyn.native_config import (
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 
 from ..controller_log import ControllerLog
-from ..integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES
+from ..integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES, INTEGRATORS
 from ..loop import (
     PLANT_SIGNALS,
     SIGNAL_NAMES,
@@ -48,7 +48,7 @@ from ..loop import (
 )
 from ..result import SimulationResult
 from ..scenario import Scenario
-from ..shutdown import interrupted_by
+from ..shutdown import forget_last_signal, interrupted_by
 
 __all__ = [
     "PROGRESS_CHUNK",
@@ -218,6 +218,10 @@ def run_native(
 ) -> SimulationResult:
     """Run the closed loop in C++ (``exodyn._native.Simulator``); same result as
     :func:`sim.loop.run_python` (``backend="native"``)."""
+    if integrator not in INTEGRATORS:
+        raise ParameterError(
+            f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}, got {integrator!r}"
+        )
     if integrator not in ("rk45", "rk4"):
         raise ParameterError(
             f"the native backend integrates with 'rk45' or 'rk4', got integrator="
@@ -239,6 +243,7 @@ def run_native(
         raise _out_of_memory(sc) from exc
     n_steps = sim.n_steps
     status, message, error = "complete", "", None
+    forget_last_signal()  # this run's interruption is named by what happens during it
     wall0 = _time.perf_counter()
     report: dict = {"status": "running"}
     reported = 0
@@ -323,6 +328,7 @@ def run_native_plant(
     ctrl_log = ControllerLog(name, PLANT_SIGNALS)
     status, message, error = "complete", "", None
     t = 0.0
+    forget_last_signal()  # this run's interruption is named by what happens during it
     wall0 = _time.perf_counter()
     try:
         try:
@@ -356,7 +362,7 @@ def run_native_plant(
     final_leg = setup.payload_legs[applied - 1][1] if applied else setup.plant.leg
     logs = stepper.logs()
     if status == "interrupted":
-        message = f"interrupted by the user at t = {len(logs['t']) * dt:.3f} s"
+        message = f"interrupted by {interrupted_by()} at t = {len(logs['t']) * dt:.3f} s"
     logs = {**logs, **ctrl_log.arrays(len(logs["t"]))}
     stats = _stats(stepper.integrator_stats(), integrator)
     result = make_result(setup, logs, "native", status, message, wall, integrator, final_leg, stats)
