@@ -1,14 +1,15 @@
-"""Ziegler-Nichols tuning of C1 (Eq. 35): the analysis of the step experiment.
+"""Ziegler-Nichols tuning of C1 (Eq. 35): the experiment's controller and the analysis.
 
-The experiment itself (DESIGN section 5, docs/c1_tuning.md) runs the plant and lives with the
-step loop, in :mod:`sim.zn_experiment` (``python -m sim.zn_experiment``): the full plant (Set 1
-pose, the human held at x_h(0), ideal sensors, RK4 substeps, controller at t_s with zero-order
-hold) with the low level L1 of the controller sets, a middle level that is C1's PID with P only
-on the tested axis and a PD holding the other, and a step of 10 µm of x_m on the tested axis.
+The experiment (docs/design.md §5, docs/c1_tuning.md) is run by :mod:`sim.zn_experiment`
+(``python -m sim.zn_experiment``): each trial is one run of the common step loop
+(:func:`sim.run`) on the plant of the setup it is given, with the human held at x_h(0), and with
+:class:`ZNStepController` as the controller: the low level L1 of the controller sets, a middle
+level that is C1's PID with P only on the tested axis and a PD holding the other, and a step of
+10 µm of x_m on the tested axis.
 
-This module holds the computation on its runs, independent of how they are produced:
-for a gain k the back position error on the tested axis rings at the loop's dominant mode; the
-growth rate sigma of its peak amplitudes (1/s, > 0 growing) is estimated by
+This module holds that controller and the computation on the runs, independent of how they are
+produced: for a gain k the back position error on the tested axis rings at the loop's dominant
+mode; the growth rate sigma of its peak amplitudes (1/s, > 0 growing) is estimated by
 :func:`oscillation_metrics`. The ultimate gain Ku is the smallest k with sigma = 0: k is doubled
 (or halved) from ``k0`` until sigma changes sign, then bisected geometrically until the bracket
 is within ``rel_tol`` (1 %), and Ku is the zero of sigma interpolated linearly in log k inside
@@ -28,6 +29,12 @@ from typing import Protocol
 import numpy as np
 
 from exodyn.errors import ParameterError
+from exodyn.hydraulics import HydraulicParams
+from exodyn.leg import StanceLeg
+
+from .base import Measurement, check_measurement
+from .low_level import ForceTrackingController, ForceTrackingGains
+from .middle_level import PIDGains, PIDMotionController
 
 __all__ = [
     "ZN_PID_FACTORS",
@@ -35,6 +42,7 @@ __all__ = [
     "find_extrema",
     "oscillation_metrics",
     "zn_pid",
+    "ZNStepController",
     "StepRun",
     "StepExperiment",
     "UltimateGain",
@@ -155,18 +163,111 @@ def oscillation_metrics(
     return Oscillation(sigma, period, int(te.size), tuple(tm.tolist()), tuple(amp.tolist()))
 
 
+# ---------------------------------------------------------------------------------- controller
+class ZNStepController:
+    """The controller of the ZN step experiment, an :class:`arc.Controller` (docs/c1_tuning.md).
+
+    * Middle level: C1's :class:`~arc.middle_level.PIDMotionController` (Eq. 35) with, on the
+      tested ``axis``, Kp = ``k`` and Ki = Kd = Vf = 0 (P only), and on the other axis a PD
+      holding it, Kp = ``hold_kp`` (N/m), Kd = ``hold_kd`` (N s/m). The integral term starts at
+      G_ea(q0) and stays there (Ki = 0): it is the gravity/holding term.
+    * Low level: L1 (:class:`~arc.low_level.ForceTrackingController`, Eq. 22-26) with
+      ``low_gains`` (adaptation on, as in the controller sets).
+    * Set-point: no high level and no observer: x_m = x_e(0) from the first measurement
+      (forward kinematics of the nominal ``leg``), dx_m = ddx_m = 0, plus ``step`` (m) on the
+      tested axis from the first sample on (t = 0+). L1 starts from the torque that holds
+      x_e(0), so the step starts the ringing and the leg does not sag.
+
+    ``initialise`` builds both levels afresh, so the same object run twice gives the same run.
+    ``signals`` logs x_m, z2 (= x_ea - x_m), z3 (= dx_ea), z4, tau_actd, F_Ld, u_cmd (before
+    the valve limit) and theta_u.
+    """
+
+    name = "zn-step"
+
+    def __init__(
+        self,
+        leg: StanceLeg,
+        hydraulics: HydraulicParams,
+        low_gains: ForceTrackingGains,
+        dt: float,
+        axis: str,
+        k: float,
+        hold_kp: float,
+        hold_kd: float,
+        step: float = 10e-6,
+    ) -> None:
+        if axis not in AXES:
+            raise ParameterError(f"axis must be one of {AXES}, got {axis!r}")
+        if not (math.isfinite(step)):
+            raise ParameterError(f"step = {step} m must be finite")
+        i = AXES.index(axis)
+        kp, kd = [0.0, 0.0], [0.0, 0.0]
+        kp[i], kp[1 - i], kd[1 - i] = float(k), float(hold_kp), float(hold_kd)
+        # PIDGains validates the gains (finite, >= 0) and names the one that is not
+        self.gains = PIDGains(Kp=tuple(kp), Ki=(0.0, 0.0), Kd=tuple(kd), Vf=(0.0, 0.0))
+        self.leg, self.hydraulics, self.low_gains = leg, hydraulics, low_gains
+        self.dt = float(dt)
+        self.axis, self.k, self.step_size = axis, float(k), float(step)
+        self.x_m = np.zeros(2)
+        self.tau_actd = np.zeros(2)
+        self.middle: PIDMotionController | None = None
+        self.low: ForceTrackingController | None = None
+
+    def initialise(self, measurement: Measurement) -> None:
+        """Fresh levels; x_m = x_e(0) + the step; L1 from the torque holding x_e(0)."""
+        m = measurement
+        check_measurement(m)
+        self.middle = PIDMotionController(self.leg, self.gains, self.dt)
+        self.low = ForceTrackingController(self.hydraulics, self.low_gains, self.dt)
+        zero = np.zeros(2)
+        self.x_m = self.leg.back_pose(m.q)[:2].copy()
+        self.middle.initialise(m.q, m.dq)
+        tau0, _ = self.middle.step(m.q, m.dq, self.x_m, zero, zero, commit=False)
+        self.low.initialise(tau0, m.q)
+        self.tau_actd = tau0
+        self.x_m[AXES.index(self.axis)] += self.step_size  # the step, at t = 0+
+
+    def step(self, measurement: Measurement) -> np.ndarray:
+        """One sample: P (tested axis) / PD (held axis) force, then L1 -> u (V), shape (2,)."""
+        m = measurement
+        if self.middle is None or self.low is None:
+            raise ParameterError("ZNStepController.step before initialise")
+        check_measurement(m)
+        zero = np.zeros(2)
+        self.tau_actd, _ = self.middle.step(m.q, m.dq, self.x_m, zero, zero)
+        return self.low.step(self.tau_actd, m.q, m.dq, m.p1, m.p2).copy()
+
+    def signals(self) -> dict[str, np.ndarray]:
+        """The logged signals of the last step (see the class docstring)."""
+        mid, low = self.middle, self.low
+        if mid is None or low is None:
+            raise ParameterError("ZNStepController.signals before initialise")
+        return {
+            "x_m": self.x_m.copy(),
+            "z2": mid.z2.copy(),
+            "z3": mid.z3.copy(),
+            "z4": low.z4.copy(),
+            "tau_actd": self.tau_actd.copy(),
+            "F_Ld": low.F_Ld.copy(),
+            "u_cmd": low.u_cmd.copy(),
+            "theta_u": low.theta.copy(),
+        }
+
+
 # ---------------------------------------------------------------------------------- experiment
 @dataclass
 class StepRun:
-    """One run of the experiment: plant-rate samples of the tested axis error and the
-    per-sample maxima of the valve command."""
+    """One trial of the experiment: the logged samples of the error x_ea - x_m (every control
+    period t_s, up to the first sample past the amplitude limit if the trial passed it) and the
+    largest valve command before the valve limit."""
 
     axis: str
     k: float
-    t: np.ndarray  # s, every RK4 substep
+    t: np.ndarray  # s, the logged samples (every t_s)
     error: np.ndarray  # (n, 2) x_ea - x_m, m
     u_cmd_max: float  # V
-    status: str  # complete | stopped (amplitude limit) | diverged
+    status: str  # complete | stopped (past the amplitude limit) | diverged
     message: str = ""
     wall_time: float = 0.0
 

@@ -1,22 +1,19 @@
 """The Ziegler-Nichols experiment on the plant (Eq. 35): ``python -m sim.zn_experiment``.
 
-The experiment (DESIGN section 5, docs/c1_tuning.md): the full plant (Set 1 pose, the human
-held at x_h(0), ideal sensors, RK4 substeps, controller at t_s with zero-order hold) with
+The experiment (docs/design.md §5, docs/c1_tuning.md) runs the setup it is given (default
+Set 1 with farc-c1-l1) with the human held at x_h(0), ideal sensors and no payload change; its
+controller is :class:`arc.zn_tuning.ZNStepController` (L1 as in the controller sets, C1's PID
+with P only on the tested axis and a PD holding the other, a 10 µm step of x_m on the tested
+axis at t = 0+).
 
-* the low level L1 exactly as in the controller sets (default gains, adaptation on);
-* a middle level that is C1's :class:`~arc.middle_level.PIDMotionController` with, on the tested
-  axis, Kp = k and Ki = Kd = Vf = 0 (P only), and on the other axis a PD holding it
-  (Kp = m omega², Kd = 2 xi m omega with m = sup lambda_max(M_ea), omega = omega_d2 of the gain
-  rule, xi = 1). The integral term is C1's initial value G_ea(q0) and stays there (Ki = 0): it
-  is the gravity/holding term;
-* no high level and no observer: x_m = x_e(0) (dx_m = ddx_m = 0), plus a step of 10 µm on the
-  tested axis from the first sample on (t = 0+).
-
-Each period is the step loop's (:mod:`sim.loop`): the measurement of :func:`sim.loop.measure`,
-the commands held over the RK4 substeps of :meth:`~exodyn.plant.Plant.rk4_step`, the state
-checked by :meth:`~exodyn.plant.Plant.check_state`; the experiment logs the error at every
-substep and stops once it clearly grows. The analysis of the runs (growth rate, the search for
-the ultimate gain, the ZN formulas) is :mod:`arc.zn_tuning`.
+Each trial is one run of the common step loop, :func:`sim.run` (measurement, controller at t_s
+with zero-order hold, RK4 substeps, the state checks, the valve limit: the same loop as every
+other run, in either backend), on a new :class:`~sim.loop.Setup` made from the given one by
+``dataclasses.replace``; the given setup is not changed. The estimator reads the logged signals
+of the result: the error x_ea - x_m of the tested axis at every control period (x_e and the
+controller's x_m), up to the first sample whose error exceeds ``stop_amplitude`` steps (a trial
+that grows past it is "stopped": its later, larger swings are not used). The analysis (growth
+rate, the search for the ultimate gain, the ZN formulas) is :mod:`arc.zn_tuning`.
 """
 
 from __future__ import annotations
@@ -25,30 +22,68 @@ import argparse
 import dataclasses
 import json
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 
 from arc.gains import default_gains, load_design_inputs
-from arc.low_level import ForceTrackingController
-from arc.middle_level import PIDGains, PIDMotionController
-from arc.zn_tuning import AXES, StepRun, UltimateGain, find_ultimate_gain
+from arc.middle_level import PIDGains
+from arc.zn_tuning import AXES, StepRun, UltimateGain, ZNStepController, find_ultimate_gain
 from exodyn.errors import ParameterError, SimulationError
 from exodyn.interface import load_interface_params
 from exodyn.leg import load_leg
 from exodyn.plant import Plant
 from exodyn.trajectory import SinusoidTrajectory
 
-from .loop import Setup, build_setup, measure, simulate
+from .loop import Setup, build_setup, run, simulate
+from .result import SimulationResult
+from .scenario import NoiseSpec, Scenario
 
-__all__ = ["PAPER_VF", "ZNExperiment", "closed_loop_check", "plot_ultimate", "main"]
+__all__ = [
+    "PAPER_VF",
+    "ZNExperiment",
+    "held_scenario",
+    "closed_loop_check",
+    "plot_ultimate",
+    "main",
+]
 
 PAPER_VF = 100.0  # N s/m, the paper's velocity feed-forward (Sec. 4.1)
 
 
+def held_scenario(
+    scenario: Scenario, duration: float, substeps: int | None = None, name: str = "zn-step"
+) -> Scenario:
+    """``scenario`` with the human held at x_h(0), no sensor noise, no payload change, and the
+    given ``duration`` (s) and ``substeps``: the scenario of one trial (``scenario`` itself is
+    not changed, :class:`~sim.scenario.Scenario` is frozen)."""
+    xh0 = tuple(float(v) for v in scenario.human.evaluate(0.0)[0])
+    sub = int(scenario.substeps if substeps is None else substeps)
+    definition = {
+        k: v for k, v in scenario.definition.items() if k not in ("noise", "payload_change")
+    }
+    sampling = {**definition.get("sampling", {}), "dt": scenario.dt, "substeps": sub}
+    definition.update(name=name, human={"offset": list(xh0)}, sampling=sampling)
+    return dataclasses.replace(
+        scenario,
+        name=name,
+        description=f"ZN step trial on {scenario.name}: human held at x_h(0)",
+        human=SinusoidTrajectory(offset=xh0),
+        payload_changes=(),
+        noise=NoiseSpec(),
+        substeps=sub,
+        definition=definition,
+    ).with_duration(duration)
+
+
 class ZNExperiment:
-    """The ZN step experiment on the Set 1 plant (see the module docstring)."""
+    """The ZN step experiment on a setup's plant (see the module docstring).
+
+    ``setup`` (default: built for ``scenario`` with farc-c1-l1) gives the plant, the nominal
+    model, the sampling time and the gains; it is not changed. ``substeps`` (default the
+    scenario's) are the RK4 substeps of every trial; ``backend`` is the backend of
+    :func:`sim.run` (None: the default, the native plant with this Python controller when the
+    extension is built)."""
 
     def __init__(
         self,
@@ -59,89 +94,96 @@ class ZNExperiment:
         hold_damping: float = 1.0,
         stop_amplitude: float = 20.0,
         setup: Setup | None = None,
+        backend: str | None = None,
     ) -> None:
-        """``setup`` (default: built for ``scenario`` with farc-c1-l1) gives the plant, the
-        nominal model and the gains; it is not changed (the experiment runs its own plant with
-        the human held at x_h(0))."""
         self.setup = setup if setup is not None else build_setup(scenario, "farc-c1-l1")
         sc = self.setup.scenario
-        base = self.setup.plant
-        xh0 = base.human.evaluate(0.0)[0]
-        held = SinusoidTrajectory(offset=tuple(float(v) for v in xh0))  # human held
-        self.plant = Plant(base.leg, base.hydraulics, base.interface, held, base.posture)
         self.dt = sc.dt
         self.substeps = int(substeps if substeps is not None else sc.substeps)
+        if self.substeps < 1:
+            raise ParameterError(f"substeps = {self.substeps} must be >= 1")
         self.step_size = float(step)
-        g = self.setup.gains
-        m = g.rule["m_ea_max"]
+        self.backend = backend
+        m = self.setup.gains.rule["m_ea_max"]
         w = float(hold_omega if hold_omega is not None else _rule_omega_d2())
-        self.hold_kp = m * w * w
-        self.hold_kd = 2.0 * hold_damping * m * w
+        self.hold_kp = m * w * w  # N/m, PD holding the other axis: m omega^2
+        self.hold_kd = 2.0 * hold_damping * m * w  # N s/m, 2 xi m omega
         self.stop_amplitude = float(stop_amplitude)  # in steps (at least 1 µm)
 
-    def run(self, axis: str, k: float, duration: float = 0.3) -> StepRun:
-        """Simulate ``duration`` s with P gain k (N/m) on ``axis``; stops early once the error
-        exceeds ``stop_amplitude`` steps (clearly growing)."""
-        if axis not in AXES:
-            raise ParameterError(f"axis must be one of {AXES}, got {axis!r}")
-        i = AXES.index(axis)
-        o = 1 - i
+    def controller(self, axis: str, k: float) -> ZNStepController:
+        """The trial's controller: P gain ``k`` (N/m) on ``axis``, the holding PD on the other."""
         s = self.setup
-        plant = self.plant
-        Kp, Kd = [0.0, 0.0], [0.0, 0.0]
-        Kp[i], Kp[o], Kd[o] = float(k), self.hold_kp, self.hold_kd
-        gains = PIDGains(Kp=tuple(Kp), Ki=(0.0, 0.0), Kd=tuple(Kd), Vf=(0.0, 0.0))
-        mid = PIDMotionController(s.nominal_leg, gains, self.dt)
-        low = ForceTrackingController(s.nominal_hydraulics, s.gains.low, self.dt)
-        x = plant.initial_state(0.0)
-        m0, out = measure(plant, 0.0, x, None, s.scenario)  # ideal sensors
-        x_m = out.x_e[:2].copy()
-        zero = np.zeros(2)
-        mid.initialise(out.q, out.dq)
-        tau0, _ = mid.step(out.q, out.dq, x_m, zero, zero, commit=False)
-        low.initialise(tau0, out.q)
-        x_m[i] += self.step_size  # the step, at t = 0+
-        dt, sub = self.dt, self.substeps
-        h = dt / sub
-        n_steps = int(round(duration / dt))
-        ts = [0.0]
-        errs = [x[2:4] - x_m]
-        u_max = 0.0
-        status, message = "complete", ""
-        limit = self.stop_amplitude * max(self.step_size, 1e-6)
-        wall0 = time.perf_counter()
+        return ZNStepController(
+            s.nominal_leg,
+            s.nominal_hydraulics,
+            s.gains.low,
+            self.dt,
+            axis,
+            k,
+            self.hold_kp,
+            self.hold_kd,
+            self.step_size,
+        )
+
+    def trial_setup(self, axis: str, k: float, duration: float = 0.3) -> Setup:
+        """The setup of one trial: the given setup's plant with the human held at x_h(0)
+        (:func:`held_scenario`), no payload change, and :meth:`controller` ``(axis, k)``; a new
+        frozen :class:`~sim.loop.Setup` (``dataclasses.replace``), the given one unchanged."""
+        s = self.setup
+        sc = held_scenario(s.scenario, duration, self.substeps)
+        p = s.plant
+        plant = Plant(p.leg, p.hydraulics, p.interface, sc.human, p.posture)
+        return dataclasses.replace(
+            s, scenario=sc, controller=self.controller(axis, k), plant=plant, payload_legs=()
+        )
+
+    def trial(self, axis: str, k: float, duration: float = 0.3) -> SimulationResult:
+        """One trial, one call of :func:`sim.run`: its result (a diverged trial's partial
+        result, status ``diverged``, instead of the exception)."""
         try:
-            for n in range(n_steps):
-                t = n * dt
-                m, out = measure(plant, t, x, None, s.scenario) if n > 0 else (m0, out)
-                tau, _ = mid.step(m.q, m.dq, x_m, zero, zero)
-                u = low.step(tau, m.q, m.dq, m.p1, m.p2)
-                u_max = max(u_max, float(np.max(np.abs(low.u_cmd))))
-                for j in range(sub):
-                    tj = t + j * h
-                    x = plant.rk4_step(tj, x, u, h)
-                    ts.append(tj + h)
-                    errs.append(x[2:4] - x_m)
-                plant.check_state(t + dt, x, s.pressure_margin)
-                if abs(x[2 + i] - x_m[i]) > limit:
-                    status = "stopped"
-                    message = f"|error| > {limit:g} m at t = {t + dt:.4f} s"
-                    break
+            return run(self.trial_setup(axis, k, duration), backend=self.backend)
         except SimulationError as exc:
-            status, message = "diverged", str(exc)
+            return exc.result  # type: ignore[attr-defined]
+
+    def step_run(self, result: SimulationResult, axis: str, k: float) -> StepRun:
+        """What the estimator reads of a trial's result: t and x_ea - x_m (logged x_e and the
+        controller's x_m, every t_s) up to and including the first sample past
+        ``stop_amplitude`` steps (status ``stopped``), and max |u_cmd| over those samples."""
+        i = AXES.index(axis)
+        sig = result.signals
+        t = sig["t"]
+        err = sig["x_e"][:, :2] - sig["x_m"]
+        u_cmd = sig["u_cmd"]
+        status, message = result.meta["status"], result.meta["message"]
+        limit = self.stop_amplitude * max(self.step_size, 1e-6)
+        past = np.flatnonzero(np.abs(err[:, i]) > limit)
+        if past.size:
+            n = int(past[0]) + 1
+            t, err, u_cmd = t[:n], err[:n], u_cmd[:n]
+            message = f"|error| > {limit:g} m at t = {t[-1]:.4f} s" + (
+                f" ({status}: {message})" if status != "complete" else ""
+            )
+            status = "stopped"
         return StepRun(
             axis,
             float(k),
-            np.asarray(ts),
-            np.asarray(errs),
-            u_max,
+            t.copy(),
+            err.copy(),
+            float(np.max(np.abs(u_cmd))) if u_cmd.size else 0.0,
             status,
             message,
-            time.perf_counter() - wall0,
+            float(result.meta["wall_time"]),
         )
 
+    def run(self, axis: str, k: float, duration: float = 0.3) -> StepRun:
+        """Trial of ``duration`` s with P gain k (N/m) on ``axis``, as the estimator reads it
+        (:meth:`step_run`)."""
+        if axis not in AXES:
+            raise ParameterError(f"axis must be one of {AXES}, got {axis!r}")
+        return self.step_run(self.trial(axis, k, duration), axis, k)
+
     def growth_rate(self, axis: str, k: float, duration: float = 0.3) -> tuple[float, StepRun]:
-        """sigma (1/s) for gain k; +inf for a run stopped or diverged before enough peaks."""
+        """sigma (1/s) for gain k; +inf for a trial stopped or diverged before enough peaks."""
         r = self.run(axis, k, duration)
         try:
             return r.oscillation().growth_rate, r
@@ -193,7 +235,7 @@ def closed_loop_check(
 # ---------------------------------------------------------------------------------- CLI
 def _search(args: tuple[str, dict]) -> tuple[UltimateGain, StepRun]:
     axis, kw = args
-    exp = ZNExperiment(substeps=kw.pop("substeps"), step=kw.pop("step"))
+    exp = ZNExperiment(substeps=kw.pop("substeps"), step=kw.pop("step"), backend=kw.pop("backend"))
     runs: list[StepRun] = []
     res = find_ultimate_gain(axis, experiment=exp, keep_run=runs, **kw)
     return res, runs[0]
@@ -206,13 +248,13 @@ def plot_ultimate(runs: list[StepRun], results: list[UltimateGain], path: str | 
     import matplotlib.pyplot as plt
 
     fig, axs = plt.subplots(len(runs), 1, figsize=(8, 2.8 * len(runs)), squeeze=False)
-    for ax, run, res in zip(axs[:, 0], runs, results, strict=True):
-        i = AXES.index(run.axis)
-        ax.plot(run.t * 1e3, run.error[:, i] * 1e6, lw=1.0, label=f"tested axis {run.axis}")
-        ax.plot(run.t * 1e3, run.error[:, 1 - i] * 1e6, lw=0.8, label="held axis (PD)")
+    for ax, trial, res in zip(axs[:, 0], runs, results, strict=True):
+        i = AXES.index(trial.axis)
+        ax.plot(trial.t * 1e3, trial.error[:, i] * 1e6, lw=1.0, label=f"tested axis {trial.axis}")
+        ax.plot(trial.t * 1e3, trial.error[:, 1 - i] * 1e6, lw=0.8, label="held axis (PD)")
         ax.set_ylabel("x_ea - x_m (µm)")
         ax.set_title(
-            f"axis {run.axis}: P gain k = Ku = {res.Ku:.4g} N/m, Tu = {res.Tu * 1e3:.3f} ms, "
+            f"axis {trial.axis}: P gain k = Ku = {res.Ku:.4g} N/m, Tu = {res.Tu * 1e3:.3f} ms, "
             f"peak ratio/cycle = {res.ratio_per_cycle_at_Ku:.4f}",
             fontsize=9,
         )
@@ -240,6 +282,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plot", metavar="PNG", help="save the oscillation at Ku to this file")
     p.add_argument("--serial", action="store_true", help="search the axes one after the other")
     p.add_argument(
+        "--backend",
+        default=None,
+        help="backend of sim.run for every trial (default: native plant with the Python "
+        "controller when the extension is built, else python)",
+    )
+    p.add_argument(
         "--check",
         type=float,
         metavar="SECONDS",
@@ -249,7 +297,10 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     axes = AXES if a.axis == "both" else (a.axis,)
     kw = {"k0": a.k0, "rel_tol": a.tol, "duration": a.duration, "log": True}
-    jobs = [(ax, {**kw, "substeps": a.substeps, "step": a.step * 1e-6}) for ax in axes]
+    jobs = [
+        (ax, {**kw, "substeps": a.substeps, "step": a.step * 1e-6, "backend": a.backend})
+        for ax in axes
+    ]
     if len(jobs) > 1 and not a.serial:
         from concurrent.futures import ProcessPoolExecutor
 

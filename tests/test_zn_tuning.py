@@ -1,10 +1,14 @@
-"""Tests of the Ziegler-Nichols tuning of C1 (arc.zn_tuning): the peak/growth-rate estimator and
-the ZN formulas on synthetic signals with known rate and period, the bracket-and-bisect search
-on a synthetic sigma(k), the stored [c1] gains against the stored Ku/Tu, and a short run of the
-plant experiment (no full search here: that is `python -m sim.zn_experiment`, minutes)."""
+"""Tests of the Ziegler-Nichols tuning of C1 (arc.zn_tuning, sim.zn_experiment): the
+peak/growth-rate estimator and the ZN formulas on synthetic signals with known rate and period,
+the bracket-and-bisect search on a synthetic sigma(k), the stored [c1] gains against the stored
+Ku/Tu, and the plant experiment: each trial is one run of the common loop (sim.run) equal to a
+run of the same controller object on a setup built independently, the given setup is not
+changed, and the full search on the native plant finds the stored Ku and Tu on both axes."""
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 import math
 
 import numpy as np
@@ -161,13 +165,23 @@ def test_stored_c1_gains_are_zn_of_the_stored_ultimate_gain_and_period():
 
 
 # ---------------------------------------------------------------------- the plant experiment
+def _native_or_skip() -> None:
+    from sim.backends import native_available
+
+    ok, reason = native_available()
+    if not ok:
+        pytest.skip(reason)
+
+
 def test_experiment_holds_the_leg_and_applies_the_step():
     from sim.zn_experiment import ZNExperiment
 
-    exp = ZNExperiment(substeps=10)
-    still = ZNExperiment(step=0.0, substeps=10)
+    _native_or_skip()
+    exp = ZNExperiment(substeps=10, backend="native")
+    still = ZNExperiment(step=0.0, substeps=10, backend="native")
     r0 = still.run("x", 2.0e6, duration=0.01)
     assert r0.status == "complete"
+    assert r0.t.shape == (11,)  # the logged samples, every t_s = 1 ms
     assert np.max(np.abs(r0.error)) < 1e-9  # G_ea(q0) holds the leg: no drop at t = 0
     r = exp.run("y", 2.0e6, duration=0.01)
     assert r.error[0, 1] == pytest.approx(-10e-6, rel=1e-9)  # the 10 µm step at t = 0+
@@ -175,23 +189,141 @@ def test_experiment_holds_the_leg_and_applies_the_step():
     assert r.error[-1, 1] > -10e-6  # moving towards x_m
 
 
+def test_held_scenario_holds_the_human_and_leaves_the_scenario_as_it_was():
+    from sim.scenario import NoiseSpec, PayloadChange, load_scenario
+    from sim.zn_experiment import held_scenario
+
+    base = load_scenario("set2")
+    sc = dataclasses.replace(
+        base, payload_changes=(PayloadChange(0.1, 6.0),), noise=NoiseSpec(force=0.1, seed=3)
+    )
+    before = {f.name: getattr(sc, f.name) for f in dataclasses.fields(sc)}
+    definition = copy.deepcopy(sc.definition)
+    held = held_scenario(sc, 0.25, substeps=7)
+    # a new scenario; this one as it was (the same objects, its definition unchanged)
+    assert all(getattr(sc, k) is v for k, v in before.items())
+    assert sc.definition == definition and held.definition["human"] == {"offset": [*xh0_of(sc)]}
+    assert (held.duration, held.substeps, held.dt) == (0.25, 7, sc.dt)
+    assert held.payload_changes == () and not held.noise.active
+    assert held.posture is sc.posture and held.plant_overrides == sc.plant_overrides
+    xh0 = sc.human.evaluate(0.0)[0]
+    for t in (0.0, 0.1, 0.25, 3.0):
+        pos, vel, acc = held.human.evaluate(t)
+        np.testing.assert_array_equal(pos, xh0)
+        assert not np.any(vel) and not np.any(acc)
+    assert np.ptp([sc.human.evaluate(t)[0] for t in (0.0, 1.0, 2.0)], axis=0).max() > 1e-3
+
+
+def xh0_of(sc) -> tuple[float, ...]:
+    return tuple(float(v) for v in sc.human.evaluate(0.0)[0])
+
+
+def _setup_fields(setup) -> dict:
+    """What a run of ``setup`` reads of it: every field (the plant's by its parts)."""
+    p = setup.plant
+    return {
+        **{f.name: getattr(setup, f.name) for f in dataclasses.fields(setup) if f.name != "plant"},
+        "plant": (p.leg, p.hydraulics, p.interface, p.human, p.posture),
+        "parameters": setup.parameters(),
+        "leg_params": setup.plant.leg.params,
+        "human_path": [tuple(p.human.evaluate(t)[0]) for t in np.linspace(0.0, 2.0, 9)],
+    }
+
+
 def test_experiment_does_not_change_the_setup_it_is_given():
-    from sim.loop import build_setup
+    from sim import build_setup, run
+    from sim.scenario import load_scenario
     from sim.zn_experiment import ZNExperiment
 
-    setup = build_setup("set1", "farc-c1-l1")
-    human, before = setup.plant.human, setup.parameters()
-    t = np.linspace(0.0, 2.0, 9)
-    path = np.array([human.evaluate(ti)[0] for ti in t])
-    exp = ZNExperiment(substeps=10, setup=setup)
-    r = exp.run("y", 2.0e6, duration=0.005)
-    assert r.status == "complete"
-    assert setup.plant.human is human and setup.parameters() == before
-    np.testing.assert_array_equal(np.array([human.evaluate(ti)[0] for ti in t]), path)
-    # the experiment's own plant holds the human at x_h(0); the setup's moves (Set 1 sways)
-    held = np.array([exp.plant.human.evaluate(ti)[0] for ti in t])
-    np.testing.assert_array_equal(held, np.repeat(path[:1], t.size, axis=0))
-    assert np.ptp(path, axis=0).max() > 1e-3
+    _native_or_skip()
+    setup = build_setup(load_scenario("set1").with_duration(0.1), "farc-c1-l1")
+    fields = _setup_fields(setup)
+    first = run(setup, backend="native")
+    exp = ZNExperiment(substeps=10, setup=setup, backend="native")
+    assert exp.run("y", 2.0e6, duration=0.02).status == "complete"
+    assert exp.run("x", 4.0e6, duration=0.3).status == "stopped"  # (diverges in the loop)
+    after = _setup_fields(setup)
+    assert after.keys() == fields.keys()
+    for key, value in fields.items():
+        if key in ("parameters", "leg_params", "human_path", "scenario"):
+            assert after[key] == value, key
+        elif key == "plant":
+            assert all(a is b for a, b in zip(after[key], value, strict=True))
+        else:
+            assert after[key] is value, key
+    again = run(setup, backend="native")
+    for name, sig in first.signals.items():
+        np.testing.assert_array_equal(again.signals[name], sig, err_msg=name)
+    # the trial's plant holds the human at x_h(0); the setup's moves (Set 1 sways)
+    trial = exp.trial_setup("y", 2.0e6, duration=0.02)
+    assert trial.plant is not setup.plant and trial.scenario is not setup.scenario
+    xh0 = setup.plant.human.evaluate(0.0)[0]
+    np.testing.assert_array_equal(trial.plant.human.evaluate(1.0)[0], xh0)
+    assert np.max(np.abs(setup.plant.human.evaluate(1.0)[0] - xh0)) > 1e-3
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_a_trial_is_one_run_of_the_common_loop(backend):
+    """The trial through the experiment equals sim.run of the same controller object on a
+    setup built by sim.build_setup from the held scenario (the plant built from scratch)."""
+    from sim import build_setup, run
+    from sim.zn_experiment import ZNExperiment, held_scenario
+
+    if backend == "native":
+        _native_or_skip()
+    exp = ZNExperiment(substeps=5, backend=backend)
+    trial = exp.trial_setup("x", 2.5e6, duration=0.04)
+    res = exp.trial("x", 2.5e6, duration=0.04)
+    ctrl = trial.controller  # the same controller object, run directly
+    sc = held_scenario(exp.setup.scenario, 0.04, substeps=5)
+    direct = run(build_setup(sc, ctrl), backend=backend)
+    assert res.meta["status"] == direct.meta["status"] == "complete"
+    assert res.controller == direct.controller == "zn-step" and res.backend == direct.backend
+    assert set(res.signals) == set(direct.signals)
+    for name, sig in direct.signals.items():
+        np.testing.assert_array_equal(res.signals[name], sig, err_msg=name)
+    # what the estimator reads is the logged x_e minus the controller's logged x_m
+    r = exp.step_run(res, "x", 2.5e6)
+    np.testing.assert_array_equal(r.t, direct.signals["t"])
+    np.testing.assert_array_equal(r.error, direct.signals["x_e"][:, :2] - direct.signals["x_m"])
+    # C1's own error z2 (Eq. 35) from the forward kinematics of the measured q: to roundoff
+    np.testing.assert_allclose(r.error, direct.signals["z2"], rtol=0.0, atol=1e-15)
+
+
+def test_a_growing_trial_is_read_up_to_the_first_sample_past_the_limit():
+    from sim.zn_experiment import ZNExperiment
+
+    _native_or_skip()
+    exp = ZNExperiment(substeps=10, backend="native")
+    res = exp.trial("x", 4.0e6, duration=0.3)  # far above Ku: grows until the loop stops it
+    assert res.meta["status"] == "diverged"
+    r = exp.step_run(res, "x", 4.0e6)
+    assert r.status == "stopped" and r.message.startswith("|error| > 0.0002 m at t = ")
+    err = res.signals["x_e"][:, 0] - res.signals["x_m"][:, 0]
+    n = r.t.size
+    assert np.all(np.abs(err[: n - 1]) <= 200e-6) and abs(err[n - 1]) > 200e-6
+    assert n < res.signals["t"].size  # the loop ran on past the limit: those samples not read
+    assert r.u_cmd_max == np.max(np.abs(res.signals["u_cmd"][:n]))
+    assert exp.growth_rate("x", 4.0e6)[0] > 10.0
+
+
+def test_the_search_on_the_plant_finds_the_stored_ultimate_gain_and_period():
+    """The full ZN search (defaults of python -m sim.zn_experiment, native plant + the Python
+    controller) against the stored [c1] Ku and Tu of gains.toml, on both axes. Tolerance
+    1e-4 relative: the stored values have 5 significant digits (rounding <= 2.3e-5); the
+    measured differences are <= 2.3e-5 (docs/c1_tuning.md)."""
+    from sim.zn_experiment import ZNExperiment
+
+    _native_or_skip()
+    c1 = load_design_inputs()["c1"]
+    exp = ZNExperiment(substeps=20, backend="native")
+    for i, axis in enumerate(("x", "y")):
+        res = find_ultimate_gain(axis, k0=5.0e5, rel_tol=0.01, duration=0.3, experiment=exp)
+        assert res.Ku == pytest.approx(c1["Ku"][i], rel=1e-4), axis
+        assert res.Tu == pytest.approx(c1["Tu"][i], rel=1e-4), axis
+        lo, hi = res.bracket
+        assert lo < res.Ku < hi and hi / lo <= 1.01
+        assert abs(res.ratio_per_cycle_at_Ku - 1.0) < 1e-4  # neither grows nor decays at Ku
 
 
 def test_search_needs_an_experiment():
