@@ -99,7 +99,7 @@ def test_classic_zn_pid_values():
     # the textbook form: Ti = Tu / 2, Td = Tu / 8
     assert kp / ki == pytest.approx(Tu / 2, rel=1e-14)
     assert kd / kp == pytest.approx(Tu / 8, rel=1e-14)
-    # DESIGN's placeholder numbers for Ku = 2.9e6, Tu = 18.5 ms
+    # the placeholder numbers of docs/design.md §5 for Ku = 2.9e6, Tu = 18.5 ms
     assert (kp, ki, kd) == pytest.approx((1.74e6, 1.88e8, 4.02e3), rel=2e-3)
 
 
@@ -158,7 +158,7 @@ def test_stored_c1_gains_are_zn_of_the_stored_ultimate_gain_and_period():
         assert c1["Ki"][i] == pytest.approx(ki, rel=1e-3)
         assert c1["Kd"][i] == pytest.approx(kd, rel=1e-3)
     assert c1["Vf"] == [100.0, 100.0]  # the paper's velocity feed-forward
-    # the measured values are in the range DESIGN section 5 expects on this plant
+    # the measured values are in the range docs/design.md §5 expects on this plant
     assert all(2.5e6 < k < 3.3e6 for k in c1["Ku"])
     assert all(0.016 < t < 0.021 for t in c1["Tu"])
     PIDGains(Kp=tuple(c1["Kp"]), Ki=tuple(c1["Ki"]), Kd=tuple(c1["Kd"]), Vf=tuple(c1["Vf"]))
