@@ -139,11 +139,16 @@ class ZNExperiment:
 
     def trial(self, axis: str, k: float, duration: float = 0.3) -> SimulationResult:
         """One trial, one call of :func:`sim.run`: its result (a diverged trial's partial
-        result, status ``diverged``, instead of the exception)."""
+        result, status ``diverged``, instead of the exception). A trial interrupted by Ctrl-C
+        (the loop's partial result, status ``interrupted``) raises KeyboardInterrupt: the
+        search stops rather than read it as a short trial."""
         try:
-            return run(self.trial_setup(axis, k, duration), backend=self.backend)
+            result = run(self.trial_setup(axis, k, duration), backend=self.backend)
         except SimulationError as exc:
             return exc.result  # type: ignore[attr-defined]
+        if result.meta["status"] == "interrupted":
+            raise KeyboardInterrupt(result.meta["message"])
+        return result
 
     def step_run(self, result: SimulationResult, axis: str, k: float) -> StepRun:
         """What the estimator reads of a trial's result: t and x_ea - x_m (logged x_e and the

@@ -280,8 +280,10 @@ def test_a_trial_is_one_run_of_the_common_loop(backend):
     assert res.meta["status"] == direct.meta["status"] == "complete"
     assert res.controller == direct.controller == "zn-step" and res.backend == direct.backend
     assert set(res.signals) == set(direct.signals)
+    again = run(build_setup(sc, ctrl), backend=backend)  # initialise resets the object
     for name, sig in direct.signals.items():
         np.testing.assert_array_equal(res.signals[name], sig, err_msg=name)
+        np.testing.assert_array_equal(again.signals[name], sig, err_msg=name)
     # what the estimator reads is the logged x_e minus the controller's logged x_m
     r = exp.step_run(res, "x", 2.5e6)
     np.testing.assert_array_equal(r.t, direct.signals["t"])
