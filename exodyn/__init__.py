@@ -20,9 +20,12 @@ from .errors import (
     SimulationError,
 )
 from .hydraulics import (
+    HYDRAULIC_PRESETS,
     Cylinder,
     CylinderMount,
     HydraulicParams,
+    effective_bulk_modulus,
+    friction_force,
     load_hydraulic_params,
     orifice_flows,
     signed_root,
@@ -39,7 +42,14 @@ from .leg import (
     load_leg,
     load_leg_params,
 )
-from .plant import STATE_NAMES, STATE_SIZE, Plant, PlantOutputs
+from .plant import (
+    STATE_NAMES,
+    STATE_SIZE,
+    STATE_SIZE_WITH_SPOOL,
+    VALVE_STATE_NAMES,
+    Plant,
+    PlantOutputs,
+)
 from .trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 
 try:
@@ -56,6 +66,7 @@ __all__ = [
     "Cylinder",
     "CylinderMount",
     "ExodynError",
+    "HYDRAULIC_PRESETS",
     "HydraulicParams",
     "InterfaceParams",
     "KinematicsError",
@@ -67,13 +78,17 @@ __all__ = [
     "PlantOutputs",
     "STATE_NAMES",
     "STATE_SIZE",
+    "STATE_SIZE_WITH_SPOOL",
     "SampledTrajectory",
     "ShapeError",
     "SimulationError",
     "SinusoidTrajectory",
     "StanceLeg",
     "Trajectory",
+    "VALVE_STATE_NAMES",
     "default_urdf_path",
+    "effective_bulk_modulus",
+    "friction_force",
     "interaction_force",
     "load_hydraulic_params",
     "load_interface_params",

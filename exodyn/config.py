@@ -17,7 +17,14 @@ from typing import Any, TypeVar
 
 from .errors import ParameterError
 
-__all__ = ["param", "from_mapping", "read_toml", "validate_instance", "as_plain_dict"]
+__all__ = [
+    "param",
+    "from_mapping",
+    "check_value",
+    "read_toml",
+    "validate_instance",
+    "as_plain_dict",
+]
 
 T = TypeVar("T")
 
@@ -109,6 +116,18 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], source: str, section: st
         return cls(**kwargs)
     except ParameterError as exc:
         raise ParameterError(f"{source}: {exc}") from exc
+
+
+def check_value(cls: type, key: str, value: Any, source: str, section: str = "") -> Any:
+    """Check one key of the dataclass ``cls`` on its own (range, type), as :func:`from_mapping`
+    does; returns the checked value. For partial overrides of a parameter set."""
+    prefix = f"{section}." if section else ""
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    if key not in fields:
+        raise ParameterError(
+            f"{source}: unknown key '{prefix}{key}'; allowed keys: {', '.join(sorted(fields))}"
+        )
+    return _check_field(fields[key], value, f"{source}: key '{prefix}{key}'")
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

@@ -12,6 +12,20 @@ idx   symbol             meaning
 8-9   x_5a = P2          rod-side pressures [knee, hip] (Pa)
 ====  =================  ======================================================
 
+With the servo-valve spool modelled (``valve_bandwidth`` > 0, docs/design.md §7) four entries
+follow, and the first 10 never change:
+
+====  =================  ======================================================
+10-11 x_v                spool positions [knee, hip] (V, the command's unit)
+12-13 dx_v/dt            spool velocities [knee, hip] (V/s)
+====  =================  ======================================================
+
+d²x_v/dt² = omega_v² (u - x_v) - 2 zeta_v omega_v dx_v/dt with u the saturated command, and the
+orifice law uses x_v in place of u. The spool starts at rest at the command of the first control
+period (x_v(0) = u(0), the controller's first step; sim/loop.py sets it), so that a run starts
+in the same state as the ideal plant's. :meth:`Plant.initial_state` takes that command as
+``valve_command`` (default 0: closed valve).
+
 The back posture x_ez(t) is not a state: the wearer holds it on its prescribed trajectory
 (Eq. 5) with the torque tau_ez of Eq. (7), an output of the plant.
 """
@@ -30,9 +44,20 @@ from .interface import InterfaceParams
 from .leg import StanceLeg
 from .trajectory import Trajectory
 
-__all__ = ["Plant", "PlantOutputs", "STATE_SIZE", "STATE_NAMES", "STATE_SLICES"]
+__all__ = [
+    "Plant",
+    "PlantOutputs",
+    "STATE_SIZE",
+    "STATE_SIZE_WITH_SPOOL",
+    "STATE_NAMES",
+    "VALVE_STATE_NAMES",
+    "STATE_SLICES",
+]
 
+#: Entries of the plant state without spool dynamics (the ideal plant).
 STATE_SIZE = 10
+#: Entries with the spool modelled: the 10 of the ideal plant, then x_v (2) and dx_v/dt (2).
+STATE_SIZE_WITH_SPOOL = 14
 STATE_SLICES = {
     "x1a": slice(0, 2),
     "x_ea": slice(2, 4),
@@ -52,6 +77,7 @@ STATE_NAMES = (
     "P2_knee",
     "P2_hip",
 )
+VALVE_STATE_NAMES = ("x_v_knee", "x_v_hip", "dx_v_knee", "dx_v_hip")
 
 
 class PlantOutputs(NamedTuple):
@@ -70,6 +96,8 @@ class PlantOutputs(NamedTuple):
     cylinder_force: np.ndarray  # (2,) F_L
     piston_position: np.ndarray  # (2,) x_L
     ddx_ez: float
+    friction_force: np.ndarray  # (2,) F_f, N (zero without friction), docs/design.md §7
+    valve_position: np.ndarray  # (2,) x_v, V (= u without spool dynamics)
 
 
 class Plant:
@@ -98,6 +126,10 @@ class Plant:
         )
         self._K = np.asarray(interface.stiffness, dtype=float)
         self._Bhm = np.asarray(interface.damping, dtype=float)
+        self._spool = hydraulics.has_spool
+        self._friction = hydraulics.has_friction
+        self.state_size = STATE_SIZE_WITH_SPOOL if self._spool else STATE_SIZE
+        self.state_names = STATE_NAMES + (VALVE_STATE_NAMES if self._spool else ())
 
     # ------------------------------------------------------------------ core
     def _evaluate(self, t: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, PlantOutputs]:
@@ -110,22 +142,43 @@ class Plant:
         J = leg.jacobian(q)
         dq = np.linalg.solve(J, dx_e)
         F = self._K * (xh - x_e[:2]) + self._Bhm * (dxh - dx_e[:2])
-        dstate = np.empty(STATE_SIZE)
+        spool = self._spool
+        dstate = np.empty(self.state_size)
         tau = np.empty(2)
         FL = np.empty(2)
         xL = np.empty(2)
+        Ff = np.zeros(2)
         for i, cyl in enumerate(self.cylinders):
             qi, dqi = q[i + 1], dq[i + 1]
             arm = cyl.moment_arm(qi)
             xl = cyl.length(qi) - cyl.l_retracted
             dxl = arm * dqi
             p1, p2 = x[6 + i], x[8 + i]
-            dp1, dp2 = cyl.pressure_rates(xl, dxl, p1, p2, float(u[i]))
+            # the orifice law sees the spool position x_v (docs/design.md §7), u without spool
+            xv = float(x[10 + i]) if spool else float(u[i])
+            dp1, dp2 = cyl.pressure_rates(xl, dxl, p1, p2, xv)
             dstate[6 + i] = dp1
             dstate[8 + i] = dp2
             FL[i] = cyl.A1 * p1 - cyl.A2 * p2
-            tau[i] = FL[i] * arm
+            if self._friction:
+                # the seals' friction opposes the piston motion: tau = (F_L - F_f) dl/dq (§7)
+                Ff[i] = cyl.friction_force(dxl)
+                tau[i] = (FL[i] - Ff[i]) * arm
+            else:
+                tau[i] = FL[i] * arm
             xL[i] = xl
+        if spool:
+            # d²x_v/dt² = omega_v² (u - x_v) - 2 zeta_v omega_v dx_v/dt (docs/design.md §7)
+            hp = self.hydraulics
+            w = hp.valve_bandwidth
+            zw2 = 2.0 * hp.valve_damping * w
+            w2 = w * w
+            for i in range(2):
+                dstate[10 + i] = x[12 + i]
+                dstate[12 + i] = w2 * (float(u[i]) - x[10 + i]) - zw2 * x[12 + i]
+            xv_out = x[10:12].copy()
+        else:
+            xv_out = np.array(u, dtype=float)
         ddx_ea, tau_ez = leg.constrained_acceleration_unchecked(q, dq, tau, F, float(ddxz[0]))
         dstate[0:2] = F
         dstate[2:4] = x[4:6]
@@ -144,6 +197,8 @@ class Plant:
             FL,
             xL,
             float(ddxz[0]),
+            Ff,
+            xv_out,
         )
         return dstate, out
 
@@ -159,8 +214,8 @@ class Plant:
         return x + (h / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
     def derivatives_unchecked(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """:meth:`derivatives` without the input checks (``x`` a float array of shape (10,),
-        ``u`` of shape (2,)): the hot path of integrators that own their state."""
+        """:meth:`derivatives` without the input checks (``x`` a float array of shape
+        (:attr:`state_size`,), ``u`` of shape (2,)): the hot path of integrators that own their state."""
         return self._evaluate(t, x, u)[0]
 
     def evaluate_unchecked(
@@ -175,23 +230,33 @@ class Plant:
         return Plant(leg, self.hydraulics, self.interface, self.human, self.posture)
 
     def derivatives(self, t: float, state: np.ndarray, u: np.ndarray) -> np.ndarray:
-        """d(state)/dt at time t (s) for valve commands u = [u_knee, u_hip] (V); see module doc."""
-        state = as_vector(state, STATE_SIZE, "state")
+        """d(state)/dt at time t (s) for valve commands u = [u_knee, u_hip] (V); see module doc.
+
+        ``state`` has :attr:`state_size` entries (10, or 14 with the spool modelled)."""
+        state = as_vector(state, self.state_size, "state")
         u = as_vector(u, 2, "u")
         return self._evaluate(float(t), state, u)[0]
 
     def outputs(self, t: float, state: np.ndarray, u: np.ndarray | None = None) -> PlantOutputs:
         """Measured and logged quantities at (t, state); tau_ez depends on the valve commands only
         through the pressures, so ``u`` defaults to closed valves."""
-        state = as_vector(state, STATE_SIZE, "state")
+        state = as_vector(state, self.state_size, "state")
         u = np.zeros(2) if u is None else as_vector(u, 2, "u")
         return self._evaluate(float(t), state, u)[1]
 
     # ------------------------------------------------------------------ set-up and checks
-    def initial_state(self, t0: float = 0.0, rod_pressure: float | None = None) -> np.ndarray:
+    def initial_state(
+        self,
+        t0: float = 0.0,
+        rod_pressure: float | None = None,
+        valve_command: np.ndarray | None = None,
+    ) -> np.ndarray:
         """State at rest at x_e(t0) = [x_h(t0), x_ezd(t0)] with zero interaction force, chamber
         pressures at static equilibrium: P2 = Ps/2, P1 from the required cylinder force
-        (DESIGN section 6). The cylinder torques make ddx_ea = 0 at t0."""
+        (docs/design.md §6). The cylinder torques make ddx_ea = 0 at t0.
+
+        With the spool modelled, the spool rests at ``valve_command`` (V, default 0): x_v =
+        valve_command, dx_v/dt = 0 (docs/design.md §7; the loop passes the first command)."""
         hp = self.hydraulics
         p2 = hp.supply_pressure / 2.0 if rod_pressure is None else float(rod_pressure)
         if not (hp.tank_pressure <= p2 <= hp.supply_pressure):
@@ -207,7 +272,9 @@ class Plant:
         M = cd.cart.M_x
         # B_ea tau = G_ea + M_az ddx_ez (at rest, F = 0, ddx_ea = 0), Eq. (7)
         tau = np.linalg.solve(cd.B_ea, cd.G_ea + M[:2, 2] * ddxz[0])
-        x = np.zeros(STATE_SIZE)
+        x = np.zeros(self.state_size)
+        if self._spool and valve_command is not None:
+            x[10:12] = as_vector(valve_command, 2, "valve_command")
         x[2:4] = x_e[:2]
         for i, cyl in enumerate(self.cylinders):
             arm = cyl.moment_arm(q[i + 1])
@@ -226,7 +293,7 @@ class Plant:
     def check_state(self, t: float, state: np.ndarray, pressure_margin: float = 1.0e6) -> None:
         """Raise :class:`SimulationError` naming the time and the signal if the state is not
         physical: NaN/inf, a piston outside its stroke, a pressure outside [0, Ps + margin]."""
-        names = STATE_NAMES
+        names = self.state_names
         bad = ~np.isfinite(state)
         if np.any(bad):
             which = [names[i] for i in np.flatnonzero(bad)]

@@ -33,7 +33,7 @@ from exodyn.plant import Plant
 
 from .controller_log import ControllerLog
 from .result import SimulationResult
-from .scenario import Scenario, load_scenario
+from .scenario import HYDRAULIC_OVERRIDES, Scenario, load_scenario
 
 __all__ = [
     "Setup",
@@ -45,6 +45,8 @@ __all__ = [
     "make_result",
     "SIGNAL_NAMES",
     "PLANT_SIGNALS",
+    "OPTIONAL_SIGNALS",
+    "signal_names",
 ]
 
 #: Signals the controller set reports (ControllerSet.signals()), logged as they are.
@@ -80,6 +82,17 @@ SIGNAL_NAMES = (
 #: The signals the loop logs whatever the controller: the plant's outputs and the applied
 #: command u (a controller's own signals are logged beside them under their names).
 PLANT_SIGNALS = tuple(k for k in SIGNAL_NAMES if k not in CONTROLLER_SIGNALS)
+#: Signals logged only when their effect is on (docs/design.md §7): the cylinder friction force
+#: F_f (N, knee and hip) with friction, the spool position x_v (V) with spool dynamics.
+OPTIONAL_SIGNALS = ("F_f", "x_v")
+
+
+def signal_names(plant: Plant) -> tuple[str, ...]:
+    """The signals a run of ``plant`` logs: :data:`SIGNAL_NAMES`, then ``F_f`` with friction
+    and ``x_v`` with the spool modelled."""
+    hp = plant.hydraulics
+    extra = (("F_f",) if hp.has_friction else ()) + (("x_v",) if hp.has_spool else ())
+    return SIGNAL_NAMES + extra
 
 
 @dataclass(frozen=True)
@@ -162,7 +175,7 @@ def build_setup(
     controller: str | Controller = "farc-c2-l1",
     interface: str | InterfaceParams = "paper",
     leg: StanceLeg | str | Path | None = None,
-    hydraulics: HydraulicParams | None = None,
+    hydraulics: HydraulicParams | str | None = None,
     gains: ControllerGains | None = None,
 ) -> Setup:
     """Build the plant and the nominal model for a scenario (scenario differences applied to the
@@ -174,12 +187,21 @@ def build_setup(
     leg.toml), or None for the scenario's ``leg`` (the default leg if it names none).
     ``gains``: None for the rule of Eq. (34) over the scenario's own workspace
     (:func:`arc.gains.gain_workspace`; the paper's box, hence the packaged gains, for a
-    scenario inside it)."""
+    scenario inside it).
+    ``hydraulics``: the true plant's hydraulic parameters, a :class:`HydraulicParams`, a preset
+    name (``"ideal"``, the default, or ``"realistic"``) or a TOML file (see
+    :func:`exodyn.load_hydraulic_params`). The controllers' nominal model keeps the same
+    cylinders and valve with every effect of docs/design.md §7 off (Eq. 12-13); the scenario's
+    ``[plant]`` hydraulic keys change the true plant only."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if leg is None:
         leg = sc.leg
     nominal_leg = leg if isinstance(leg, StanceLeg) else load_leg(leg)
-    nominal_h = hydraulics if hydraulics is not None else load_hydraulic_params()
+    if hydraulics is None or isinstance(hydraulics, str):
+        true_h = load_hydraulic_params(hydraulics)
+    else:
+        true_h = hydraulics
+    nominal_h = true_h.ideal()
     itf = load_interface_params(interface) if isinstance(interface, str) else interface
     plant_itf = itf.with_damping(sc.interface_damping)
     ov = sc.plant_overrides
@@ -187,11 +209,15 @@ def build_setup(
     leg_changes = {k: ov[k] for k in ("added_payload_mass", "damping") if k in ov}
     if leg_changes:
         plant_leg = nominal_leg.with_params(**leg_changes)
-    plant_h = nominal_h
-    if "bulk_modulus" in ov:
+    plant_h = true_h
+    hyd_changes = {k: v for k, v in ov.items() if k in HYDRAULIC_OVERRIDES}
+    if hyd_changes:
         from dataclasses import replace
 
-        plant_h = replace(nominal_h, bulk_modulus=ov["bulk_modulus"])
+        try:
+            plant_h = replace(true_h, **hyd_changes)
+        except ParameterError as exc:
+            raise ParameterError(f"{sc.source}: [plant]: {exc}") from exc
     plant = Plant(plant_leg, plant_h, plant_itf, sc.human, sc.posture)
     payload_legs = tuple(
         (ch.time, plant_leg.with_params(added_payload_mass=ch.added_payload_mass))
@@ -243,8 +269,9 @@ def run_python(
     x = plant.initial_state(0.0)
     m, out = measure(plant, 0.0, x, rng, sc)
     ctrl.initialise(m)
-    logs: dict[str, list] = {k: [] for k in PLANT_SIGNALS}
-    ctrl_log = ControllerLog(name, PLANT_SIGNALS)
+    names = PLANT_SIGNALS + signal_names(plant)[len(SIGNAL_NAMES) :]  # + F_f, x_v (§7)
+    logs: dict[str, list] = {k: [] for k in names}
+    ctrl_log = ControllerLog(name, names)
     status, message, error = "complete", "", None
     wall0 = _time.perf_counter()
     changes = list(setup.payload_legs)
@@ -258,6 +285,11 @@ def run_python(
                 m, out = measure(plant, t, x, rng, sc)
             u_cmd = check_command(ctrl.step(m), name, t)
             u = np.clip(u_cmd, -limit, limit)  # the valves saturate (L1 does so already)
+            if k == 0 and plant.hydraulics.has_spool:
+                # the spool starts at rest at the first command (docs/design.md §7)
+                x[10:12] = u
+                x[12:14] = 0.0
+                out = out._replace(valve_position=x[10:12].copy())
             _log(logs, t, out, u)
             ctrl_log.append(controller_signals(ctrl, u_cmd), t)
             if k == n_steps:
@@ -268,7 +300,9 @@ def run_python(
             else:
                 from scipy.integrate import solve_ivp
 
-                scale = np.array([1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1e-6, 1.0, 1.0, 1.0, 1.0])
+                scale = np.array(
+                    [1e-6] * 6 + [1.0] * 4 + [1e-3, 1e-3, 1.0, 1.0][: plant.state_size - 10]
+                )
                 sol = solve_ivp(
                     lambda tt, xx, u=u, plant=plant: plant.derivatives_unchecked(tt, xx, u),
                     (t, t + dt),
@@ -325,6 +359,10 @@ def _log(logs: dict[str, list], t: float, out: object, u: np.ndarray) -> None:
     logs["F_L"].append(out.cylinder_force)
     logs["x_L"].append(out.piston_position)
     logs["u"].append(u.copy())
+    if "F_f" in logs:
+        logs["F_f"].append(out.friction_force)
+    if "x_v" in logs:
+        logs["x_v"].append(out.valve_position)
 
 
 def make_result(

@@ -21,6 +21,11 @@ The same three statistics are given for the Cartesian tracking error :math:`x_h 
 does not depend on the interface stiffness, and, when logged, for the wearer's torque
 :math:`\\tau_{ez}` (N m). For each valve, :class:`ValveMetrics` adds the peak of the commanded
 voltage before saturation and the time spent saturated.
+
+:class:`HydraulicMetrics` (docs/design.md §7) gives, per chamber, the time spent below the tank
+pressure (``low_pressure_time``, s, held from one sample to the next as the saturation time),
+and per cylinder the peak friction force :math:`\\max_k |F_f|` (N, when ``F_f`` is logged) and
+the spool's peak lag behind the command :math:`\\max_k |u - x_v|` (V, when ``x_v`` is logged).
 """
 
 from __future__ import annotations
@@ -39,11 +44,13 @@ __all__ = [
     "AxisMetrics",
     "SignalStatistics",
     "ValveMetrics",
+    "HydraulicMetrics",
     "Metrics",
     "peak",
     "final_value",
     "l2_norm",
     "saturation_time",
+    "low_pressure_time",
     "signal_statistics",
     "compute_metrics",
 ]
@@ -239,6 +246,26 @@ def saturation_time(
     return held if u.ndim == 2 else float(held)
 
 
+def low_pressure_time(t: object, pressure: object, tank_pressure: float) -> float | np.ndarray:
+    """Time a chamber spends below the tank pressure, per column, s (docs/design.md §7).
+
+    Sample ``k`` counts when :math:`P(t_k) < P_r`; as in :func:`saturation_time` it contributes
+    :math:`t_{k+1} - t_k` and the last sample nothing.
+
+    Args:
+        t: Sample times, shape (N,), s, strictly increasing, N >= 2.
+        pressure: Chamber pressures, shape (N,) or (N, k), Pa.
+        tank_pressure: :math:`P_r`, Pa.
+    """
+    time = _time(t)
+    p = _series(pressure, time.size, "pressure")
+    if not np.isfinite(tank_pressure):
+        raise ParameterError(f"tank_pressure must be finite in Pa, got {tank_pressure!r}")
+    below = p < tank_pressure
+    held = np.diff(time) @ below[:-1]
+    return held if p.ndim == 2 else float(held)
+
+
 # --------------------------------------------------------------------------------------------
 # Result types
 # --------------------------------------------------------------------------------------------
@@ -307,6 +334,30 @@ class ValveMetrics:
 
 
 @dataclass(frozen=True)
+class HydraulicMetrics:
+    """Chamber pressures, friction and spool lag of the two cylinders (docs/design.md §7).
+
+    Attributes:
+        tank_pressure: :math:`P_r`, Pa.
+        low_pressure_time: Time below :math:`P_r` per chamber, s, keys ``P1_knee``,
+            ``P1_hip``, ``P2_knee``, ``P2_hip`` (cap side P1, rod side P2).
+        friction_force_max: :math:`\\max_k |F_f|` per cylinder (``knee``, ``hip``), N; None
+            when ``F_f`` was not logged (no friction).
+        spool_lag_max: :math:`\\max_k |u - x_v|` per cylinder, V; None when ``x_v`` was not
+            logged (no spool dynamics).
+    """
+
+    tank_pressure: float
+    low_pressure_time: dict[str, float]
+    friction_force_max: dict[str, float] | None
+    spool_lag_max: dict[str, float] | None
+
+    def as_dict(self) -> dict[str, Any]:
+        """Return the fields as a plain dict."""
+        return asdict(self)
+
+
+@dataclass(frozen=True)
 class Metrics:
     """All performance indexes of one run.
 
@@ -320,6 +371,7 @@ class Metrics:
         wearer_torque: Statistics of :math:`\\tau_{ez}`, N m; None when not logged.
         duration: :math:`T = t_{N-1} - t_0`, s.
         samples: Number of samples N.
+        hydraulics: :class:`HydraulicMetrics`; None without ``P1``, ``P2`` or a tank pressure.
     """
 
     x: AxisMetrics
@@ -331,6 +383,7 @@ class Metrics:
     wearer_torque: SignalStatistics | None
     duration: float
     samples: int
+    hydraulics: HydraulicMetrics | None = None
 
     @property
     def saturation_time(self) -> tuple[float | None, float | None]:
@@ -352,7 +405,10 @@ class Metrics:
              "valves": {"knee": {"applied_max", "command_max", "saturation_time"},
                         "hip": {...}},                                  # V, V, s
              "wearer_torque": {"max", "final", "l2"} or None,           # N m
-             "duration": T, "samples": N}                               # s, -
+             "duration": T, "samples": N,                               # s, -
+             "hydraulics": {"tank_pressure", "low_pressure_time": {"P1_knee", ...},
+                            "friction_force_max": {"knee", "hip"} or None,
+                            "spool_lag_max": {"knee", "hip"} or None} or None}  # Pa, s, N, V
 
         The ``"x"`` and ``"y"`` entries, with exactly those four keys, are a public contract.
         """
@@ -364,6 +420,7 @@ class Metrics:
             "wearer_torque": None if self.wearer_torque is None else self.wearer_torque.as_dict(),
             "duration": self.duration,
             "samples": self.samples,
+            "hydraulics": None if self.hydraulics is None else self.hydraulics.as_dict(),
         }
 
     def table(self) -> str:
@@ -415,16 +472,23 @@ def _statistics(time: np.ndarray, v: np.ndarray) -> SignalStatistics:
     )
 
 
-def compute_metrics(signals: Mapping[str, object], *, valve_limit: float | None = None) -> Metrics:
+def compute_metrics(
+    signals: Mapping[str, object],
+    *,
+    valve_limit: float | None = None,
+    tank_pressure: float | None = None,
+) -> Metrics:
     """Compute every performance index of a run from its logged signals.
 
     Args:
         signals: Logged time series, first axis = sample index. Needs ``t`` (N,) s,
             ``F_hm`` (N, 2) N, ``u`` (N, 2) V (knee, hip), ``x_h`` (N, 2) m and ``x_e`` (N, 3)
             [m, m, rad]; uses ``u_cmd`` (N, 2) V and ``tau_ez`` (N,) N m when present; ignores
-            any other entry.
+            any other entry. With ``tank_pressure``, ``P1`` and ``P2`` (N, 2) Pa give
+            :class:`HydraulicMetrics`, with ``F_f`` (N, 2) N and ``x_v`` (N, 2) V when logged.
         valve_limit: Valve saturation limit, V. When None, saturation is read from the
             difference between ``u_cmd`` and ``u``.
+        tank_pressure: :math:`P_r`, Pa, for the hydraulic metrics (None: none computed).
 
     Returns:
         :class:`Metrics`.
@@ -472,6 +536,32 @@ def compute_metrics(signals: Mapping[str, object], *, valve_limit: float | None 
             raise ShapeError(f"tau_ez must have shape ({n},), got shape {tau.shape}")
         wearer = _statistics(time, tau)
 
+    hydraulics = None
+    if tank_pressure is not None and "P1" in signals and "P2" in signals:
+        p1 = _series(signals["P1"], n, "P1", 2)
+        p2 = _series(signals["P2"], n, "P2", 2)
+        low1 = low_pressure_time(time, p1, tank_pressure)
+        low2 = low_pressure_time(time, p2, tank_pressure)
+        friction = None
+        if "F_f" in signals:
+            ff = np.max(np.abs(_series(signals["F_f"], n, "F_f", 2)), axis=0)
+            friction = {"knee": float(ff[0]), "hip": float(ff[1])}
+        lag = None
+        if "x_v" in signals:
+            dv = np.max(np.abs(u - _series(signals["x_v"], n, "x_v", 2)), axis=0)
+            lag = {"knee": float(dv[0]), "hip": float(dv[1])}
+        hydraulics = HydraulicMetrics(
+            tank_pressure=float(tank_pressure),
+            low_pressure_time={
+                "P1_knee": float(low1[0]),
+                "P1_hip": float(low1[1]),
+                "P2_knee": float(low2[0]),
+                "P2_hip": float(low2[1]),
+            },
+            friction_force_max=friction,
+            spool_lag_max=lag,
+        )
+
     return Metrics(
         x=axes[0],
         y=axes[1],
@@ -482,4 +572,5 @@ def compute_metrics(signals: Mapping[str, object], *, valve_limit: float | None 
         wearer_torque=wearer,
         duration=float(time[-1] - time[0]),
         samples=int(n),
+        hydraulics=hydraulics,
     )

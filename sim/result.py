@@ -281,7 +281,9 @@ class SimulationResult:
             valve_limit: Valve saturation limit, V; by default saturation is read from the
                 difference between ``u_cmd`` and ``u``.
         """
-        return compute_metrics(self.signals, valve_limit=valve_limit)
+        hyd = self.parameters.get("plant", {}).get("hydraulics", {})
+        tank = hyd.get("tank_pressure") if isinstance(hyd, dict) else None
+        return compute_metrics(self.signals, valve_limit=valve_limit, tank_pressure=tank)
 
     def plot(self, path: str | os.PathLike[str] | None = None, *, show: bool = False) -> Figure:
         """Plot the run (see :func:`sim.plotting.plot_result`); save a PNG when ``path`` given."""

@@ -20,8 +20,9 @@ A scenario is a TOML file (the paper's Sets 1-4 ship with the package as ``set1`
     damping = [0.07, 0.07]
     [plant]                            # optional: the true plant differs from the nominal model
     added_payload_mass = 2.72          # kg
-    bulk_modulus = 7e8                 # Pa
     damping = [0.5, 1.0, 1.0]          # N m s/rad
+    bulk_modulus = 7e8                 # Pa; any scalar of [hydraulics] (HydraulicParams), e.g.
+    valve_bandwidth = 2639.0           # rad/s (docs/design.md §7), flow_gain, air_fraction, ...
     [[payload_change]]                 # optional: payload added (kg) in the plant from a time on
     time = 5.0
     added_payload_mass = 5.0
@@ -39,12 +40,13 @@ A scenario is a TOML file (the paper's Sets 1-4 ship with the package as ``set1`
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from exodyn.config import read_toml
+from exodyn.config import check_value, read_toml
 from exodyn.errors import ModelError, ParameterError
+from exodyn.hydraulics import CylinderMount, HydraulicParams
 from exodyn.leg import LEG_NAMES, leg_urdf_path
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 
@@ -54,10 +56,16 @@ __all__ = [
     "PayloadChange",
     "load_scenario",
     "SCENARIO_NAMES",
+    "HYDRAULIC_OVERRIDES",
     "scenario_path",
 ]
 
 _DIR = Path(__file__).parent / "scenarios"
+#: [plant] keys that override a hydraulic parameter of the true plant only: every scalar field
+#: of :class:`~exodyn.hydraulics.HydraulicParams` (the cylinder mounts excepted).
+HYDRAULIC_OVERRIDES: tuple[str, ...] = tuple(
+    f.name for f in fields(HydraulicParams) if f.type not in ("CylinderMount", CylinderMount)
+)
 SCENARIO_NAMES = ("set1", "set2", "set3", "set4")
 _TOP_KEYS = {
     "name",
@@ -254,7 +262,7 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
         )
     damping = _vector(itf.get("damping", [0.0, 0.0]), 2, f"{src}: [interface].damping", lo=0.0)
     plant = dict(data.get("plant", {}))
-    allowed_plant = {"added_payload_mass", "bulk_modulus", "damping"}
+    allowed_plant = {"added_payload_mass", "damping", *HYDRAULIC_OVERRIDES}
     if set(plant) - allowed_plant:
         raise ParameterError(
             f"{src}: [plant] unknown key(s) {sorted(set(plant) - allowed_plant)}; allowed: {sorted(allowed_plant)}"
@@ -263,10 +271,9 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
         plant["added_payload_mass"] = _number(
             plant["added_payload_mass"], f"{src}: [plant].added_payload_mass", lo=0.0, hi=1e3
         )
-    if "bulk_modulus" in plant:
-        plant["bulk_modulus"] = _number(
-            plant["bulk_modulus"], f"{src}: [plant].bulk_modulus", lo=0.0, hi=1e11, lo_open=True
-        )
+    for key in HYDRAULIC_OVERRIDES:
+        if key in plant:  # the ranges of [hydraulics]; consistency checked when applied
+            plant[key] = check_value(HydraulicParams, key, plant[key], src, "plant")
     if "damping" in plant:
         plant["damping"] = _vector(plant["damping"], 3, f"{src}: [plant].damping", lo=0.0)
     changes = []

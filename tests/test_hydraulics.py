@@ -18,6 +18,8 @@ Run with ``pytest -s`` to see the measured worst errors.
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -323,3 +325,251 @@ def test_inconsistent_hydraulic_parameters_are_rejected():
         ParameterError, match=r"key 'bulk_modulus' = -1 is out of range; allowed \(0, 1e\+11\] Pa"
     ):
         HydraulicParams(bulk_modulus=-1)
+
+
+# ============================================================================ docs/design.md §7
+# Oracles: the realistic values of docs/design.md §7; Armstrong-Helouvry's Stribeck curve
+# evaluated from its pieces; the mixture bulk modulus of oil with entrained air re-derived as a
+# compliance sum; the fluid mass V rho(P) with d rho/dP = rho / beta(P), rho by quadrature; the
+# steady pressures of a locked piston between two orifices and the leakage, solved by brentq.
+REALISTIC = {
+    "valve_bandwidth": 2 * math.pi * 600,
+    "valve_damping": 0.7,
+    "coulomb_friction": 20.0,
+    "static_friction": 30.0,
+    "stribeck_velocity": 0.01,
+    "friction_smoothing_velocity": 1e-3,
+    "viscous_friction": 500.0,
+    "internal_leakage": 2e-13,
+    "air_fraction": 1e-3,
+}
+
+
+def test_presets_ideal_and_realistic(params, tmp_path):
+    """``ideal`` is the default with every effect off; ``realistic`` is the §7 table with the
+    ideal plant's cylinders and valve; a file path loads the same."""
+    ideal = load_hydraulic_params("ideal")
+    assert ideal == params and ideal.is_ideal and not ideal.has_spool
+    real = load_hydraulic_params("realistic")
+    for key, value in REALISTIC.items():
+        assert getattr(real, key) == pytest.approx(value, rel=1e-15), key
+    assert not real.is_ideal and real.has_spool and real.has_friction
+    assert real.ideal() == ideal  # only the §7 effects differ
+    from exodyn.hydraulics import HYDRAULIC_PRESETS
+
+    path = tmp_path / "mine.toml"
+    src = (Path(exodyn_params_dir()) / HYDRAULIC_PRESETS["realistic"]).read_text()
+    path.write_text(src.replace("air_fraction = 1.0e-3", "air_fraction = 2.0e-3"))
+    mine = load_hydraulic_params(path)
+    assert mine.air_fraction == 2e-3 and mine.valve_bandwidth == real.valve_bandwidth
+    assert load_hydraulic_params(str(path)) == mine
+    with pytest.raises(ParameterError, match=r"parameter file not found: .*nor a hydraulic preset"):
+        load_hydraulic_params("realistik")
+
+
+def exodyn_params_dir() -> str:
+    import exodyn.hydraulics as h
+
+    return str(Path(h.__file__).parent / "params")
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        (
+            "valve_bandwidth = -1.0",
+            r"key 'hydraulics\.valve_bandwidth' = -1\.0 is out of range; allowed \[0, 1e\+06\] rad/s",
+        ),
+        (
+            "air_fraction = 0.9",
+            r"key 'hydraulics\.air_fraction' = 0\.9 is out of range; allowed \[0, 0\.5\]",
+        ),
+        (
+            "internal_leakage = -2e-13",
+            r"key 'hydraulics\.internal_leakage' = -2e-13 is out of range",
+        ),
+        (
+            "valve_damping = 11.0",
+            r"key 'hydraulics\.valve_damping' = 11\.0 is out of range; allowed \[0, 10\]",
+        ),
+        (
+            "coulomb_friction = 40.0",
+            r"static_friction = 30\.0 N must be >= coulomb_friction = 40\.0 N",
+        ),
+        (
+            "stribeck_velocity = 0.0",
+            r"stribeck_velocity = 0\.0 m/s must be > 0 when static_friction = 30\.0 N > coulomb_friction = 20\.0 N",
+        ),
+        (
+            "friction_smoothing_velocity = 0.0",
+            r"friction_smoothing_velocity = 0\.0 m/s must be > 0",
+        ),
+        ("viscous_friction = true", r"key 'hydraulics\.viscous_friction': expected a number"),
+    ],
+)
+def test_effect_parameters_are_validated_with_file_and_key(tmp_path, line, message):
+    src = (Path(exodyn_params_dir()) / "hydraulics_realistic.toml").read_text()
+    key = line.split(" = ")[0]
+    lines = [line if ln.startswith(key + " ") else ln for ln in src.splitlines()]
+    path = tmp_path / "bad.toml"
+    path.write_text("\n".join(lines))
+    with pytest.raises(ParameterError, match=re.escape(str(path)) + r": .*" + message):
+        load_hydraulic_params(path)
+
+
+def stribeck_oracle(v: float) -> float:
+    """F_f(v) of §7 from the realistic values, assembled from its three pieces."""
+    p = REALISTIC
+    coulomb = p["coulomb_friction"] * math.tanh(v / p["friction_smoothing_velocity"])
+    excess = p["static_friction"] - p["coulomb_friction"]
+    stribeck = excess * math.exp(-((v / p["stribeck_velocity"]) ** 2))
+    stribeck *= math.tanh(v / p["friction_smoothing_velocity"])
+    return coulomb + stribeck + p["viscous_friction"] * v
+
+
+def test_friction_force_is_the_stribeck_curve():
+    """Odd in v; zero at rest; near F_s just past the smoothing zone (breakaway); F_c + b_v v
+    far beyond v_s; the formula everywhere; zero when friction is off."""
+    from exodyn.hydraulics import friction_force
+
+    real = load_hydraulic_params("realistic")
+    vs = np.r_[np.linspace(-0.2, 0.2, 401), np.geomspace(1e-6, 1.0, 60)]
+    worst = max(
+        abs(friction_force(v, real) - stribeck_oracle(v)) / max(abs(stribeck_oracle(v)), 1e-9)
+        for v in vs
+    )
+    assert worst < 1e-14
+    for v in vs:
+        assert friction_force(-v, real) == -friction_force(v, real)
+    assert friction_force(0.0, real) == 0.0
+    assert friction_force(5e-3, real) == pytest.approx(
+        (20 + 10 * math.exp(-0.25)) * math.tanh(5.0) + 2.5, rel=1e-14
+    )
+    assert friction_force(0.1, real) == pytest.approx(20.0 + 50.0, rel=1e-12)  # exp(-100) ~ 0
+    # the breakaway peak sits between v_t and v_s and approaches F_s + b_v v
+    peak = max(friction_force(v, real) for v in np.linspace(1e-4, 0.01, 2000))
+    assert 29.0 < peak < 30.0 + 500.0 * 0.01
+    assert friction_force(0.05, load_hydraulic_params()) == 0.0
+
+
+def beta_oracle(p: float, eps: float) -> float:
+    """Oil with entrained air as a compliance sum (per unit liquid volume at P): liquid
+    1/beta_e, free air of volume fraction a(P) = eps (p0/P)^(1/n) with polytropic compliance
+    a/(n P), less the air's share of the liquid term; beta(P) = 1 / (1/beta_e + a/(n P) - a/beta_e)."""
+    if p <= 0.0:
+        return 0.0
+    a = eps * (1.0e5 / p) ** (1 / 1.4)
+    return 1.0 / (1.0 / BETA + a / (1.4 * p) - a / BETA)
+
+
+def test_effective_bulk_modulus_against_its_formula():
+    from exodyn.hydraulics import effective_bulk_modulus
+
+    real = load_hydraulic_params("realistic")
+    ps = np.r_[-1e5, 0.0, np.geomspace(1.0, 2e7, 200)]
+    for p in ps:
+        assert effective_bulk_modulus(p, real) == pytest.approx(beta_oracle(p, 1e-3), rel=1e-12)
+    # the air's effect: beta at the tank pressure is a sixth of beta_e, at 5 MPa 0.6 % below it
+    assert effective_bulk_modulus(1e5, real) == pytest.approx(
+        BETA / (1 + 1e-3 * (5000 - 1)), rel=1e-14
+    )
+    assert 0.99 < effective_bulk_modulus(5e6, real) / BETA < 0.995
+    b = [effective_bulk_modulus(p, real) for p in np.geomspace(1.0, 2e7, 200)]
+    assert np.all(np.diff(b) > 0.0)  # stiffer as the air is compressed; beta -> 0 as P -> 0
+    assert effective_bulk_modulus(1.0, real) < 1.0  # as soft as a gas: ~ n P / (eps (p0/P)^(1/n))
+    ideal = load_hydraulic_params()
+    assert effective_bulk_modulus(-5.0, ideal) == BETA  # no air: beta_e, whatever P
+
+
+def _effects(**kw) -> HydraulicParams:
+    from dataclasses import replace
+
+    return replace(load_hydraulic_params(), **kw)
+
+
+def test_chamber_mass_with_entrained_air_and_leakage(cylinder):
+    """d(rho V)/dt = rho Q with d rho/dP = rho / beta(P): integrate the code's pressure ODE with
+    air and leakage and a prescribed piston motion and command, and check
+    Delta[V rho(P)] = int rho(P) (Q_valve -/+ Q_li) dt per chamber, rho(P) = exp(int_p0^P
+    dp/beta(p)) by quadrature. The run takes P1 down to the low-pressure range where the air
+    counts."""
+    from scipy.integrate import quad
+
+    hp = _effects(air_fraction=1e-3, internal_leakage=2e-13)
+    cyl = Cylinder(getattr(hp, cylinder.name), hp, cylinder.name)
+    x_l = lambda t: 0.05 + 0.004 * math.sin(2 * math.pi * t)  # noqa: E731
+    dx_l = lambda t: 0.008 * math.pi * math.cos(2 * math.pi * t)  # noqa: E731
+    u_of = lambda t: -1.0 + 0.5 * math.sin(6 * math.pi * t)  # noqa: E731
+    p_start = np.array([1.0e6, 5.0e6])
+
+    def log_rho(p: float) -> float:
+        return quad(lambda s: 1.0 / beta_oracle(s, 1e-3), 1.0e6, p, epsabs=0, epsrel=1e-13)[0]
+
+    def rhs(t, y):
+        p1, p2 = y[0], y[1]
+        u = u_of(t)
+        dp1, dp2 = cyl.pressure_rates(x_l(t), dx_l(t), p1, p2, u)
+        q1, q2 = flows_oracle(u, p1, p2)
+        ql = 2e-13 * (p1 - p2)
+        r1, r2 = math.exp(log_rho(p1)), math.exp(log_rho(p2))
+        return [dp1, dp2, r1 * (q1 - ql), r2 * (q2 + ql)]
+
+    sol = solve_ivp(
+        rhs,
+        (0.0, 0.5),
+        [*p_start, 0, 0],
+        method="DOP853",
+        rtol=1e-13,
+        atol=[1e-6, 1e-6, 1e-24, 1e-24],
+    )
+    assert sol.status == 0
+    pT = sol.y[:2, -1]
+    v0, vT = np.array(volumes_oracle(x_l(0.0))), np.array(volumes_oracle(x_l(0.5)))
+    mass = vT * np.exp([log_rho(pT[0]), log_rho(pT[1])]) - v0 * np.exp(
+        [log_rho(p_start[0]), log_rho(p_start[1])]
+    )
+    rel = np.abs(mass - sol.y[2:, -1]) / np.abs(sol.y[2:, -1])
+    print(
+        f"\n[{cyl.name} chamber mass with air] rel {rel.max():.1e}; P1 in "
+        f"[{sol.y[0].min():.3g}, {sol.y[0].max():.3g}] Pa"
+    )
+    assert sol.y[0].min() < 3e5  # low pressures, where beta(P) << beta_e
+    assert rel.max() < 1e-9
+    # the same oracle with beta_e (no air) is off by far more: the test sees the air
+    lin = vT * np.exp((pT - 1e6) / BETA) - v0 * np.exp((p_start - 1e6) / BETA)
+    assert np.max(np.abs(lin - sol.y[2:, -1]) / np.abs(sol.y[2:, -1])) > 100 * rel.max()
+
+
+def test_locked_piston_leakage_reaches_the_steady_flow(cylinder):
+    """Piston locked, valve open at u > 0: supply -> cap chamber -> leakage across the piston ->
+    rod chamber -> tank. At steady state the valve flow equals C_li (P1 - P2) in both chambers;
+    with the orifices' square roots, P1 + P2 = Ps + Pr and kq u sqrt(Ps - P1) = C_li (2 P1 -
+    Ps - Pr) (brentq). Without leakage both chambers go to the port pressures."""
+    from scipy.optimize import brentq
+
+    c_li, u = 2e-13, 0.5
+    hp = _effects(internal_leakage=c_li)
+    cyl = Cylinder(getattr(hp, cylinder.name), hp, cylinder.name)
+    x = 0.03
+    sol = solve_ivp(
+        lambda t, y: cyl.pressure_rates(x, 0.0, y[0], y[1], u),
+        (0.0, 3.0),
+        [5e6, 5e6],
+        method="Radau",
+        rtol=1e-12,
+        atol=1e-6,
+    )
+    p1, p2 = sol.y[:, -1]
+    p1_star = brentq(
+        lambda p: KQ * u * math.sqrt(PS - p) - c_li * (2 * p - PS - PR), PR, PS, xtol=1e-9
+    )
+    p2_star = PS + PR - p1_star
+    q1, q2 = flows_oracle(u, p1, p2)
+    print(f"\n[{cyl.name} locked piston] P1 {p1:.9g} (oracle {p1_star:.9g}), P2 {p2:.9g} Pa")
+    assert p1 == pytest.approx(p1_star, rel=1e-9) and p2 == pytest.approx(p2_star, rel=1e-9)
+    assert q1 == pytest.approx(c_li * (p1 - p2), rel=1e-7)
+    assert -q2 == pytest.approx(c_li * (p1 - p2), rel=1e-7)
+    assert cyl.leakage_flow(p1, p2) == c_li * (p1 - p2)
+    dp1, dp2 = cyl.pressure_rates(x, 0.0, p1_star, p2_star, u)
+    assert abs(dp1) < 1e-6 * PS and abs(dp2) < 1e-6 * PS  # the oracle's point is steady
+    assert 3e6 < p1_star - p2_star < 9e6  # a real leak, not a closed piston
