@@ -95,6 +95,16 @@ def hydraulics_config(hp: HydraulicParams) -> dict:
         "flow_gain": hp.flow_gain,
         "laminar_pressure_drop": hp.laminar_pressure_drop,
         "valve_limit": hp.valve_limit,
+        # docs/design.md §7
+        "valve_bandwidth": hp.valve_bandwidth,
+        "valve_damping": hp.valve_damping,
+        "coulomb_friction": hp.coulomb_friction,
+        "static_friction": hp.static_friction,
+        "stribeck_velocity": hp.stribeck_velocity,
+        "friction_smoothing_velocity": hp.friction_smoothing_velocity,
+        "viscous_friction": hp.viscous_friction,
+        "internal_leakage": hp.internal_leakage,
+        "air_fraction": hp.air_fraction,
     }
 
 

@@ -76,6 +76,15 @@ inline HydParams parse_hyd(const nb::dict &d, const std::string &w) {
   p.kq = get_f(d, "flow_gain", w);
   p.dp0 = get_f(d, "laminar_pressure_drop", w);
   p.valve_limit = get_f(d, "valve_limit", w);
+  p.wv = get_f(d, "valve_bandwidth", w);
+  p.zv = get_f(d, "valve_damping", w);
+  p.Fc = get_f(d, "coulomb_friction", w);
+  p.Fs = get_f(d, "static_friction", w);
+  p.vs = get_f(d, "stribeck_velocity", w);
+  p.vt = get_f(d, "friction_smoothing_velocity", w);
+  p.bv = get_f(d, "viscous_friction", w);
+  p.cli = get_f(d, "internal_leakage", w);
+  p.eps = get_f(d, "air_fraction", w);
   return p;
 }
 
@@ -97,6 +106,7 @@ std::array<Cylinder, 2> parse_cylinders(const nb::list &l, const HydParams &hp,
     c.phi0 = get_f(d, "phi0", wi);
     c.l_ret = get_f(d, "l_retracted", wi);
     c.hp = hp;
+    c.ideal_chambers = hp.cli == 0.0 && hp.eps == 0.0;
   }
   return out;
 }

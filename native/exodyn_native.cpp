@@ -146,7 +146,7 @@ NB_MODULE(_native, m) {
            "message, t, index, values.")
       .def("time_pieces", &Simulator::time_pieces, "t"_a, "states"_a, "u"_a, "n"_a,
            "Seconds per call (measured in C++, std::chrono, n calls cycling through the K\n"
-           "given t (K,), states (K, 10), u (K, 2)) of the pieces of one plant derivative:\n"
+           "given t (K,), states (K, 10 or 14), u (K, 2)) of the pieces of one plant derivative:\n"
            "ik, crba, coriolis, gravity, nle, jacobian, jacobian_dot, floor (just the Pinocchio\n"
            "calls one derivative makes), floor_reference (those of the Python reference's\n"
            "derivative), projection (Eq. 3 from M, C, G, J, dJ/dt),\n"
@@ -157,7 +157,7 @@ NB_MODULE(_native, m) {
            "t, force_xy, tau_ez, q, dq, p1, p2; each pass re-initialises on row 0. Rewinds\n"
            "the simulator afterwards. For benchmarks/.")
       .def("logs", &Simulator::logs, "The logged signals so far (sim.loop.SIGNAL_NAMES).")
-      .def("state", &Simulator::state, "The current plant state (10,).")
+      .def("state", &Simulator::state, "The current plant state (10,), or (14,) with the spool modelled.")
       .def_prop_ro("n_steps", &Simulator::n_steps);
 
   nb::class_<PlantStepper>(

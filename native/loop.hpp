@@ -19,12 +19,15 @@ namespace exodyn {
 // ---------------------------------------------------------------------------------------------
 enum Sig {
   S_t, S_x_h, S_x_e, S_F_hm, S_tau_ez, S_q, S_dq, S_P1, S_P2, S_F_L, S_u, S_u_cmd, S_theta_F,
-  S_theta_q, S_theta_u, S_z1a, S_z2, S_z3, S_z4, S_x_m, S_dx_m, S_tau_actd, S_F_Ld, S_x_L, S_COUNT
+  S_theta_q, S_theta_u, S_z1a, S_z2, S_z3, S_z4, S_x_m, S_dx_m, S_tau_actd, S_F_Ld, S_x_L,
+  S_F_f, S_x_v,  // sim/loop.py OPTIONAL_SIGNALS: logged only with friction / with the spool
+  S_COUNT
 };
 static const char *kSigNames[S_COUNT] = {
     "t",  "x_h",     "x_e",     "F_hm",     "tau_ez",  "q",   "dq",   "P1",
     "P2", "F_L",     "u",       "u_cmd",    "theta_F", "theta_q", "theta_u", "z1a",
-    "z2", "z3",      "z4",      "x_m",      "dx_m",    "tau_actd", "F_Ld", "x_L"};
+    "z2", "z3",      "z4",      "x_m",      "dx_m",    "tau_actd", "F_Ld", "x_L",
+    "F_f", "x_v"};
 
 
 // ---------------------------------------------------------------------------------------------
@@ -60,7 +63,7 @@ class Simulator {
     margin_ = get_f(cfg, "pressure_margin", w);
     if (!(dt_ > 0.0) || substeps_ < 1 || n_steps_ < 0)
       throw std::invalid_argument("exodyn._native.Simulator: need dt > 0, substeps >= 1, n_steps >= 0");
-    x0_ = get_v(cfg, "x0", w, 10);
+    x0_ = get_v(cfg, "x0", w, plant_.n_state());
 
     const nb::dict nz = get_d(cfg, "noise", w);
     noise_active_ = nb::cast<bool>(item(nz, "active", "noise"));
@@ -77,16 +80,27 @@ class Simulator {
   }
 
   // --- single pieces, for the equivalence tests -------------------------------------------
-  Vec10 derivatives(double t, const Vec10 &x, const Vec2 &u) {
-    Vec10 d;
-    call_guarded([&] { plant_.evaluate(t, x, u, d, nullptr); });
-    return d;
+  // the plant state from Python: 10 entries, 14 with the spool (Plant.state_size)
+  State state_arg(const VecX &x, const char *what) const {
+    if (x.size() != plant_.n_state())
+      throw std::invalid_argument(std::string("exodyn._native.Simulator.") + what + ": state has " +
+                                  std::to_string(x.size()) + " entries, expected " +
+                                  std::to_string(plant_.n_state()));
+    return State(x);
   }
 
-  nb::dict outputs(double t, const Vec10 &x, const Vec2 &u) {
-    Vec10 d;
+  VecX derivatives(double t, const VecX &x, const Vec2 &u) {
+    const State xs = state_arg(x, "derivatives");
+    State d;
+    call_guarded([&] { plant_.evaluate(t, xs, u, d, nullptr); });
+    return VecX(d);
+  }
+
+  nb::dict outputs(double t, const VecX &x, const Vec2 &u) {
+    const State xs = state_arg(x, "outputs");
+    State d;
     PlantOutputs o;
-    call_guarded([&] { plant_.evaluate(t, x, u, d, &o); });
+    call_guarded([&] { plant_.evaluate(t, xs, u, d, &o); });
     nb::dict r;
     r["x_e"] = o.x_e;
     r["dx_e"] = o.dx_e;
@@ -101,11 +115,14 @@ class Simulator {
     r["cylinder_force"] = o.cylinder_force;
     r["piston_position"] = o.piston_position;
     r["ddx_ez"] = o.ddx_ez;
+    r["friction_force"] = o.friction_force;
+    r["valve_position"] = o.valve_position;
     return r;
   }
 
-  void check_state(double t, const Vec10 &x) {
-    call_guarded([&] { plant_.check_state(t, x, margin_); });
+  void check_state(double t, const VecX &x) {
+    const State xs = state_arg(x, "check_state");
+    call_guarded([&] { plant_.check_state(t, xs, margin_); });
   }
 
   std::tuple<Vec2, Eigen::Matrix<double, 2, 4>, Eigen::Matrix<double, 2, 3>> regressor(
@@ -209,6 +226,7 @@ class Simulator {
     nb::dict d;
     const size_t n = static_cast<size_t>(n_logged_);
     for (int s = 0; s < S_COUNT; ++s) {
+      if (!logged(static_cast<Sig>(s))) continue;
       const size_t cols = static_cast<size_t>(cols_[static_cast<size_t>(s)]);
       if (s == S_t || s == S_tau_ez)
         d[kSigNames[s]] = to_numpy(logs_[static_cast<size_t>(s)], {n});
@@ -218,7 +236,7 @@ class Simulator {
     return d;
   }
 
-  Vec10 state() const { return x_; }
+  VecX state() const { return VecX(x_); }
   long n_steps() const { return n_steps_; }
 
  private:
@@ -228,7 +246,7 @@ class Simulator {
   ControllerSet ctrl_;
   double dt_ = 1e-3, margin_ = 1e6;
   long substeps_ = 20, n_steps_ = 0;
-  Vec10 x0_ = Vec10::Zero(), x_ = Vec10::Zero();
+  State x0_, x_;
   bool noise_active_ = false;
   std::array<double, 4> sigma_{};  // force, position, velocity, pressure
   MatXR noise_;
@@ -256,12 +274,19 @@ class Simulator {
     parse_controller_set(c, legs_[0].get(), dt_, ctrl_);  // controller_config.hpp
     const Middle &m = ctrl_.middle;
     const int nq = (m.kind == Middle::C1) ? 0 : 9;
-    cols_ = {1, 2, 3, 2, 1, 3, 3, 2, 2, 2, 2, 2, 4, nq, 4, 2, 2, 2, 2, 2, 2, 2, 2, 2};
+    cols_ = {1, 2, 3, 2, 1, 3, 3, 2, 2, 2, 2, 2, 4, nq, 4, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2};
+  }
+
+  // sim/loop.py signal_names: F_f with friction, x_v with the spool (docs/design.md §7)
+  bool logged(Sig s) const {
+    if (s == S_F_f) return plant_.hp.has_friction();
+    if (s == S_x_v) return plant_.hp.has_spool();
+    return true;
   }
 
   // sim/loop.py measure
   void measure(double t) {
-    Vec10 d;
+    State d;
     plant_.evaluate(t, x_, Vec2::Zero(), d, &out_);
     meas_.t = t;
     meas_.force_xy = out_.force_xy;
@@ -312,6 +337,8 @@ class Simulator {
     push(S_dx_m, ctrl_.dxm_hat);
     push(S_tau_actd, ctrl_.tau_actd);
     push(S_F_Ld, ctrl_.low.F_Ld);
+    if (logged(S_F_f)) push(S_F_f, out_.friction_force);
+    if (logged(S_x_v)) push(S_x_v, out_.valve_position);
     ++n_logged_;
   }
 
@@ -320,7 +347,7 @@ class Simulator {
     const double h = dt_ / static_cast<double>(substeps_);
     const double hh = 0.5 * h;
     const double h6 = h / 6.0;
-    Vec10 k1, k2, k3, k4, xs;
+    State k1, k2, k3, k4, xs;
     for (long j = 0; j < substeps_; ++j) {
       const double tj = t + static_cast<double>(j) * h;
       plant_.evaluate(tj, x_, u, k1, nullptr);
@@ -330,7 +357,7 @@ class Simulator {
       plant_.evaluate(tj + 0.5 * h, xs, u, k3, nullptr);
       xs = x_ + h * k3;
       plant_.evaluate(tj + h, xs, u, k4, nullptr);
-      Vec10 sum = k1 + 2.0 * k2;
+      State sum = k1 + 2.0 * k2;
       sum = sum + 2.0 * k3;
       sum = sum + k4;
       x_ = x_ + h6 * sum;
@@ -346,6 +373,14 @@ class Simulator {
       try {
         if (k_ > 0) measure(t);
         const Vec2 u = ctrl_.step(meas_);
+        if (k_ == 0 && plant_.hp.has_spool()) {
+          // the spool starts at rest at the first command (docs/design.md §7, sim/loop.py)
+          x_[10] = u[0];
+          x_[11] = u[1];
+          x_[12] = 0.0;
+          x_[13] = 0.0;
+          out_.valve_position = u;
+        }
         log(t, u);
         if (k_ == n_steps_) {
           status_ = "complete";

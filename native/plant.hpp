@@ -20,10 +20,12 @@ struct PlantOutputs {
   Vec2 p1 = Vec2::Zero(), p2 = Vec2::Zero(), cylinder_force = Vec2::Zero(),
        piston_position = Vec2::Zero();
   double ddx_ez = 0.0;
+  Vec2 friction_force = Vec2::Zero(), valve_position = Vec2::Zero();  // docs/design.md §7
 };
 
-static const char *kStateNames[10] = {"int_F_x", "int_F_y", "x_ex",    "x_ey",    "dx_ex",
-                                      "dx_ey",   "P1_knee", "P1_hip",  "P2_knee", "P2_hip"};
+static const char *kStateNames[14] = {"int_F_x",  "int_F_y", "x_ex",      "x_ey",    "dx_ex",
+                                      "dx_ey",    "P1_knee", "P1_hip",    "P2_knee", "P2_hip",
+                                      "x_v_knee", "x_v_hip", "dx_v_knee", "dx_v_hip"};
 
 class Plant {
  public:
@@ -35,8 +37,14 @@ class Plant {
   // benchmarks only (Simulator.time_pieces): the Eq. (7) solve in the reference's order
   bool reference_order = false;
 
+  // Plant.state_size: 10, 14 with the spool modelled (docs/design.md §7)
+  Eigen::Index n_state() const { return hp.has_spool() ? 14 : 10; }
+
   // Plant._evaluate
-  void evaluate(double t, const Vec10 &x, const Vec2 &u, Vec10 &dstate, PlantOutputs *out) {
+  void evaluate(double t, const State &x, const Vec2 &u, State &dstate, PlantOutputs *out) {
+    const bool spool = hp.has_spool();
+    const bool friction = hp.has_friction();
+    dstate.resize(spool ? 14 : 10);
     double xz, dxz, ddxz;
     posture.evaluate_cached(t, &xz, &dxz, &ddxz);
     double xh[2], dxh[2], ah[2];
@@ -49,6 +57,7 @@ class Plant {
     Vec2 F;
     for (int i = 0; i < 2; ++i) F[i] = K[i] * (xh[i] - x_e[i]) + Bhm[i] * (dxh[i] - dx_e[i]);
     Vec2 tau, FL, xL;
+    Vec2 Ff = Vec2::Zero();
     for (int i = 0; i < 2; ++i) {
       const Cylinder &c = cyl[static_cast<size_t>(i)];
       const double qi = q[i + 1], dqi = dq[i + 1];
@@ -59,12 +68,30 @@ class Plant {
       const double dxl = arm * dqi;
       const double p1 = x[6 + i], p2 = x[8 + i];
       double dp1, dp2;
-      c.pressure_rates(xl, dxl, p1, p2, u[i], dp1, dp2);
+      // the orifice law sees the spool position x_v (docs/design.md §7), u without spool
+      const double xv = spool ? x[10 + i] : u[i];
+      c.pressure_rates(xl, dxl, p1, p2, xv, dp1, dp2);
       dstate[6 + i] = dp1;
       dstate[8 + i] = dp2;
       FL[i] = c.A1 * p1 - c.A2 * p2;
-      tau[i] = FL[i] * arm;
+      if (friction) {
+        // tau = (F_L - F_f) dl/dq (§7)
+        Ff[i] = friction_force(dxl, hp);
+        tau[i] = (FL[i] - Ff[i]) * arm;
+      } else {
+        tau[i] = FL[i] * arm;
+      }
       xL[i] = xl;
+    }
+    if (spool) {
+      // d²x_v/dt² = omega_v² (u - x_v) - 2 zeta_v omega_v dx_v/dt (docs/design.md §7)
+      const double w = hp.wv;
+      const double zw2 = 2.0 * hp.zv * w;
+      const double w2 = w * w;
+      for (int i = 0; i < 2; ++i) {
+        dstate[10 + i] = x[12 + i];
+        dstate[12 + i] = w2 * (u[i] - x[10 + i]) - zw2 * x[12 + i];
+      }
     }
     Vec2 ddx_ea;
     double tau_ez;
@@ -92,11 +119,13 @@ class Plant {
       out->cylinder_force = FL;
       out->piston_position = xL;
       out->ddx_ez = ddxz;
+      out->friction_force = Ff;
+      out->valve_position = spool ? Vec2(x[10], x[11]) : u;
     }
   }
 
   // Plant.check_state: throws a "state" failure naming the time and the signal
-  void check_state(double t, const Vec10 &x, double margin) const {
+  void check_state(double t, const State &x, double margin) const {
     auto fail = [&](const std::string &msg) {
       StepFailure f("state", "t = " + fmt("%.6f", t) + " s: " + msg);
       f.t = t;
@@ -104,7 +133,7 @@ class Plant {
       throw f;
     };
     std::string bad;
-    for (int i = 0; i < 10; ++i) {
+    for (Eigen::Index i = 0; i < x.size(); ++i) {
       if (!std::isfinite(x[i])) bad += std::string(bad.empty() ? "" : ", ") + "'" + kStateNames[i] + "'";
     }
     if (!bad.empty()) fail("non-finite state [" + bad + "]");

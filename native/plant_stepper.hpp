@@ -22,10 +22,14 @@
 namespace exodyn {
 
 // The plant signals a PlantStepper logs (sim/loop.py SIGNAL_NAMES without the controller's).
-enum PlantSig { P_t, P_x_h, P_x_e, P_F_hm, P_tau_ez, P_q, P_dq, P_P1, P_P2, P_F_L, P_u, P_x_L, P_COUNT };
-static const char *kPlantSigNames[P_COUNT] = {"t",  "x_h", "x_e", "F_hm", "tau_ez", "q",
-                                              "dq", "P1",  "P2",  "F_L",  "u",      "x_L"};
-static const int kPlantSigCols[P_COUNT] = {1, 2, 3, 2, 1, 3, 3, 2, 2, 2, 2, 2};
+// F_f and x_v only with friction / with the spool (sim/loop.py signal_names, docs/design.md §7).
+enum PlantSig {
+  P_t, P_x_h, P_x_e, P_F_hm, P_tau_ez, P_q, P_dq, P_P1, P_P2, P_F_L, P_u, P_x_L, P_F_f, P_x_v,
+  P_COUNT
+};
+static const char *kPlantSigNames[P_COUNT] = {"t",  "x_h", "x_e", "F_hm", "tau_ez", "q",   "dq",
+                                              "P1", "P2",  "F_L", "u",    "x_L",    "F_f", "x_v"};
+static const int kPlantSigCols[P_COUNT] = {1, 2, 3, 2, 1, 3, 3, 2, 2, 2, 2, 2, 2, 2};
 
 class PlantStepper {
  public:
@@ -56,7 +60,7 @@ class PlantStepper {
     if (!(dt_ > 0.0) || substeps_ < 1 || n_steps_ < 0)
       throw std::invalid_argument(
           "exodyn._native.PlantStepper: need dt > 0, substeps >= 1, n_steps >= 0");
-    x0_ = get_v(cfg, "x0", w, 10);
+    x0_ = get_v(cfg, "x0", w, plant_.n_state());
     const nb::dict nz = get_d(cfg, "noise", w);
     noise_active_ = nb::cast<bool>(item(nz, "active", "noise"));
     if (noise_active_) {
@@ -95,7 +99,7 @@ class PlantStepper {
                                   std::to_string(n_steps_) + " periods advanced)");
     const double t = time();
     if (k_ > 0) apply_changes(t);
-    Vec10 d;
+    State d;
     plant_.evaluate(t, x_, Vec2::Zero(), d, &out_);
     meas_ = Measurement{t, out_.force_xy, out_.tau_ez, out_.q, out_.dq, out_.p1, out_.p2};
     if (noise_active_) {
@@ -121,6 +125,14 @@ class PlantStepper {
                                   "period " + std::to_string(k_) + " first");
     const double t = time();
     apply_changes(t);
+    if (k_ == 0 && plant_.hp.has_spool()) {
+      // the spool starts at rest at the first command (docs/design.md §7, sim/loop.py)
+      x_[10] = u[0];
+      x_[11] = u[1];
+      x_[12] = 0.0;
+      x_[13] = 0.0;
+      out_.valve_position = u;
+    }
     log(t, u);
     const long k = k_++;
     if (k == n_steps_) return false;
@@ -136,6 +148,8 @@ class PlantStepper {
     nb::dict d;
     const size_t n = static_cast<size_t>(n_logged_);
     for (int s = 0; s < P_COUNT; ++s) {
+      if ((s == P_F_f && !plant_.hp.has_friction()) || (s == P_x_v && !plant_.hp.has_spool()))
+        continue;
       const auto &v = logs_[static_cast<size_t>(s)];
       if (s == P_t || s == P_tau_ez)
         d[kPlantSigNames[s]] = to_numpy(v, {n});
@@ -149,7 +163,7 @@ class PlantStepper {
   long period() const { return k_; }
   long n_steps() const { return n_steps_; }
   long changes_applied() const { return static_cast<long>(change_idx_); }
-  Vec10 state() const { return x_; }
+  VecX state() const { return VecX(x_); }
 
  private:
   std::vector<std::unique_ptr<Leg>> legs_;  // 0: plant, 1..: after each payload change
@@ -157,7 +171,7 @@ class PlantStepper {
   Plant plant_;
   double dt_ = 1e-3, margin_ = 1e6;
   long substeps_ = 20, n_steps_ = 0;
-  Vec10 x0_ = Vec10::Zero(), x_ = Vec10::Zero();
+  State x0_, x_;
   bool noise_active_ = false;
   std::array<double, 4> sigma_{};  // force, position, velocity, pressure
   MatXR noise_;
@@ -192,6 +206,8 @@ class PlantStepper {
     push(P_F_L, out_.cylinder_force);
     push(P_x_L, out_.piston_position);
     push(P_u, u);
+    if (plant_.hp.has_friction()) push(P_F_f, out_.friction_force);
+    if (plant_.hp.has_spool()) push(P_x_v, out_.valve_position);
     ++n_logged_;
   }
 
@@ -201,7 +217,7 @@ class PlantStepper {
     const double h = dt_ / static_cast<double>(substeps_);
     const double hh = 0.5 * h;
     const double h6 = h / 6.0;
-    Vec10 k1, k2, k3, k4, xs;
+    State k1, k2, k3, k4, xs;
     for (long j = 0; j < substeps_; ++j) {
       const double tj = t + static_cast<double>(j) * h;
       plant_.evaluate(tj, x_, u, k1, nullptr);
@@ -211,7 +227,7 @@ class PlantStepper {
       plant_.evaluate(tj + 0.5 * h, xs, u, k3, nullptr);
       xs = x_ + h * k3;
       plant_.evaluate(tj + h, xs, u, k4, nullptr);
-      Vec10 sum = k1 + 2.0 * k2;
+      State sum = k1 + 2.0 * k2;
       sum = sum + 2.0 * k3;
       sum = sum + k4;
       x_ = x_ + h6 * sum;

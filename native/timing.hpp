@@ -15,20 +15,20 @@ namespace exodyn {
 // the current plant leg; q and dq come from the state as in Plant._evaluate.
 inline nb::dict Simulator::time_pieces(const VecX &times, const MatXR &states, const MatXR &inputs, long n) {
   const Eigen::Index K = times.size();
-  if (K < 1 || states.rows() != K || states.cols() != 10 || inputs.rows() != K ||
+  if (K < 1 || states.rows() != K || states.cols() != plant_.n_state() || inputs.rows() != K ||
       inputs.cols() != 2 || n < 1)
     throw std::invalid_argument("exodyn._native.Simulator.time_pieces: need times (K,), states "
                                 "(K, 10), u (K, 2) with K >= 1 and n >= 1");
   Leg &leg = *plant_.leg;
   std::vector<Vec3> qs, dqs, xes;
   std::vector<Mat3> Js;
-  std::vector<Vec10> xs;
+  std::vector<State> xs;
   std::vector<Vec2> us;
   call_guarded([&] {
     for (Eigen::Index k = 0; k < K; ++k) {
       double xz, dxz, ddxz;
       plant_.posture.evaluate(times[k], &xz, &dxz, &ddxz);
-      const Vec10 x = states.row(k).transpose();
+      const State x = states.row(k).transpose();
       const Vec3 x_e(x[2], x[3], xz), dx_e(x[4], x[5], dxz);
       const Vec3 q = leg.ik(x_e);
       const Mat3 J = leg.jacobian(q);
@@ -97,13 +97,13 @@ inline nb::dict Simulator::time_pieces(const VecX &times, const MatXR &states, c
         sink += tz;
       });
       timeit("derivative", [&](size_t k) {
-        Vec10 d;
+        State d;
         plant_.evaluate(times[static_cast<Eigen::Index>(k)], xs[k], us[k], d, nullptr);
         sink += d[4];
       });
       plant_.reference_order = true;
       timeit("derivative_reference", [&](size_t k) {
-        Vec10 d;
+        State d;
         plant_.evaluate(times[static_cast<Eigen::Index>(k)], xs[k], us[k], d, nullptr);
         sink += d[4];
       });

@@ -61,7 +61,13 @@ from exodyn.interface import InterfaceParams  # noqa: E402
 from exodyn.leg import LegParams, load_leg  # noqa: E402
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory  # noqa: E402
 from sim import backends  # noqa: E402
-from sim.loop import SIGNAL_NAMES, build_setup, run_python, simulate  # noqa: E402
+from sim.loop import (  # noqa: E402
+    OPTIONAL_SIGNALS,
+    SIGNAL_NAMES,
+    build_setup,
+    run_python,
+    simulate,
+)
 from sim.scenario import NoiseSpec, PayloadChange, load_scenario  # noqa: E402
 
 TOL = 1e-9
@@ -97,8 +103,9 @@ def both(sc, controller: str, **kw):
 def differences(ref: dict, nat: dict) -> dict[str, float]:
     """max|native - python| / scale per signal (scale: see the module docstring)."""
     out = {}
-    assert set(nat) == set(ref) == set(SIGNAL_NAMES)
-    for name in SIGNAL_NAMES:
+    assert set(nat) == set(ref)
+    assert set(SIGNAL_NAMES) <= set(ref) <= set(SIGNAL_NAMES) | set(OPTIONAL_SIGNALS)
+    for name in ref:
         a, b = ref[name], nat[name]
         assert a.shape == b.shape, (name, a.shape, b.shape)
         assert a.dtype == b.dtype == np.float64
@@ -108,6 +115,8 @@ def differences(ref: dict, nat: dict) -> dict[str, float]:
         scale = float(np.max(np.abs(a)))
         if name in OPERANDS:
             scale = max(scale, float(np.max(np.abs(OPERANDS[name](ref)))))
+        if name == "x_v":  # the spool follows the command: on the command's full scale
+            scale = max(scale, VALVE_LIMIT)
         out[name] = float(np.max(np.abs(a - b))) / max(scale, 1e-300)
     return out
 
@@ -477,3 +486,130 @@ def test_ctrl_c_during_one_native_call():
     n = len(result.signals["t"])
     assert 0 < n < 60001
     assert all(len(v) == n for v in result.signals.values())
+
+
+# ------------------------------------------------------------------------------ docs/design.md §7
+# The realistic plant (spool, friction, leakage, air: the state has 14 entries, F_f and x_v are
+# logged) on both backends: every combination of Sets 1-4 and the paper's controller sets, 2 s at
+# 2 substeps, with both interface presets (the ideal preset is the "paper" runs above). x_v is
+# compared on the command's full scale, as u. Measured worst: 1.9e-10 (tau_ez, F_f).
+@pytest.mark.parametrize("interface", ["paper", "cuff"])
+@pytest.mark.parametrize("controller", PAPER_CONTROLLERS)
+@pytest.mark.parametrize("set_name", SETS)
+def test_realistic_plant_closed_loop_matches_python(set_name, controller, interface):
+    ref, nat = both(
+        scenario(set_name, 2.0), controller, interface=interface, hydraulics="realistic"
+    )
+    assert ref.status == "complete"
+    assert tuple(ref.signals) == (*SIGNAL_NAMES, "F_f", "x_v")
+    assert nat.signals["x_v"].shape == nat.signals["F_f"].shape == (2001, 2)
+    assert_equivalent(ref, nat)
+    spool = float(np.max(np.abs(ref.signals["x_v"] - nat.signals["x_v"])))
+    assert spool <= 1e-8 * float(np.max(np.abs(ref.signals["x_v"])))
+    assert nat.metrics().as_dict()["hydraulics"] == pytest.approx(
+        ref.metrics().as_dict()["hydraulics"], rel=1e-8
+    )
+
+
+def test_ideal_cuff_closed_loop_matches_python():
+    ref, nat = both(scenario("set1", 2.0), "farc-c1-l1", interface="cuff")
+    assert tuple(ref.signals) == SIGNAL_NAMES  # no optional signal in the ideal plant
+    assert_equivalent(ref, nat)
+
+
+@pytest.mark.parametrize(
+    "effects",
+    [
+        {"valve_bandwidth": 2 * np.pi * 600, "valve_damping": 0.7},
+        {
+            "coulomb_friction": 20.0,
+            "static_friction": 30.0,
+            "stribeck_velocity": 0.01,
+            "friction_smoothing_velocity": 1e-3,
+            "viscous_friction": 500.0,
+        },
+        {"internal_leakage": 2e-13},
+        {"air_fraction": 1e-3},
+        "realistic",
+    ],
+    ids=["spool", "friction", "leakage", "air", "realistic"],
+)
+def test_plant_derivatives_with_each_effect(effects):
+    """Simulator.derivatives with the variable state length against Plant.derivatives at random
+    states, low chamber pressures included (where entrained air acts), per block of two."""
+    from exodyn.hydraulics import load_hydraulic_params
+
+    hp = (
+        load_hydraulic_params(effects)
+        if isinstance(effects, str)
+        else dataclasses.replace(load_hydraulic_params(), **effects)
+    )
+    setup = build_setup(load_scenario("set3"), "farc-c2-l1", "cuff", hydraulics=hp)
+    sim = _native.Simulator(backends.native_config(setup))
+    plant = setup.plant
+    n = plant.state_size
+    assert n == (14 if hp.has_spool else 10)
+    x0 = plant.initial_state(0.0)
+    assert sim.state().shape == (n,)
+    rng = np.random.default_rng(n + len(str(effects)))
+    worst = np.zeros(n // 2)
+    for _ in range(200):
+        x = x0.copy()
+        x[0:2] = rng.normal(scale=1e-3, size=2)
+        x[2:4] += rng.normal(scale=0.01, size=2)
+        x[4:6] = rng.normal(scale=0.1, size=2)
+        x[6:10] = 10.0 ** rng.uniform(2.0, 7.0, 4)  # 100 Pa to 10 MPa
+        if n == 14:
+            x[10:12] = rng.uniform(-10.0, 10.0, 2)
+            x[12:14] = rng.normal(scale=1e4, size=2)
+        u = rng.uniform(-10.0, 10.0, 2)
+        t = float(rng.uniform(0.0, 10.0))
+        ref = plant.derivatives(t, x, u)
+        nat = sim.derivatives(t, x, u)
+        assert nat.shape == (n,)
+        for j in range(n // 2):
+            blk = slice(2 * j, 2 * j + 2)
+            scale = np.max(np.abs(ref[blk]))
+            worst[j] = max(worst[j], np.max(np.abs(ref[blk] - nat[blk])) / scale)
+        out, nat_out = plant.outputs(t, x, u), sim.outputs(t, x, u)
+        np.testing.assert_allclose(
+            nat_out["friction_force"], out.friction_force, rtol=1e-12, atol=0
+        )
+        np.testing.assert_array_equal(nat_out["valve_position"], out.valve_position)
+    assert np.all(worst <= DERIVATIVE_TOL), worst
+    with pytest.raises(ValueError, match=rf"state has {n - 1} entries, expected {n}"):
+        sim.derivatives(0.0, x0[:-1], np.zeros(2))
+
+
+def test_entrained_air_keeps_the_pressure_positive_on_both_backends(tmp_path):
+    """FARC+C1+L1, cuff, Set 1 with a 2 cm, 1 Hz human motion, 0.5 s: the ideal plant's hip cap
+    chamber falls below 0 Pa (both backends stop at the same time with the same message); with
+    entrained air only, both complete with every pressure positive and equal to 1e-9."""
+    from exodyn.hydraulics import load_hydraulic_params
+    from sim.scenario import scenario_path
+
+    src = scenario_path("set1").read_text()
+    src = src.replace("amplitude = [[0.01, 0.01]]", "amplitude = [[0.02, 0.02]]")
+    src = src.replace("omega = [1.5707963267948966]", f"omega = [{2 * np.pi!r}]")
+    path = tmp_path / "fast.toml"
+    path.write_text(src)
+    # 0.5 s: the motion later straightens the knee (a pose out of reach) with or without air
+    sc = load_scenario(str(path)).with_duration(0.5)
+    with pytest.raises(SimulationError) as info:
+        backends.run_native(build_setup(sc, "farc-c1-l1", "cuff"))
+    with pytest.raises(SimulationError) as ref_info:
+        run_python(build_setup(sc, "farc-c1-l1", "cuff"))
+    e_py = ref_info.value
+    assert "pressure P1_hip = -" in str(e_py) and str(info.value) == str(e_py)
+    air = dataclasses.replace(load_hydraulic_params(), air_fraction=1e-3)
+    ref, nat = both(sc, "farc-c1-l1", interface="cuff", hydraulics=air)
+    assert ref.status == nat.status == "complete"
+    assert ref.signals["P1"].min() > 0.0 and nat.signals["P1"].min() > 0.0
+    # While the hip cap chamber sits at a few kPa (0.25-0.3 s; oil and air nearly a gas) the C1
+    # loop amplifies the rounding floor: the two backends' u differ by 1e-11 of full scale
+    # before and 1.2e-9 after; one ulp in the Python reference's initial P1_hip grows the same
+    # way (3e-15 -> 2.6e-10). Hence 1e-8 here (the packaged sets above meet 1e-9).
+    assert_equivalent(ref, nat, tol=1e-8)
+    low = nat.metrics().hydraulics.low_pressure_time
+    print(f"ideal stops at {e_py.result.time[-1]:.3f} s; with air low_pressure_time {low}")
+    assert low["P1_hip"] > 0.1 and low["P1_knee"] == 0.0

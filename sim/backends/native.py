@@ -34,7 +34,15 @@ from exodyn.native_config import (
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 
 from ..controller_log import ControllerLog
-from ..loop import PLANT_SIGNALS, SIGNAL_NAMES, Setup, controller_signals, make_result, measure
+from ..loop import (
+    OPTIONAL_SIGNALS,
+    PLANT_SIGNALS,
+    Setup,
+    controller_signals,
+    make_result,
+    measure,
+    signal_names,
+)
 from ..result import SimulationResult
 from ..scenario import Scenario
 
@@ -234,7 +242,7 @@ def run_native(
         error = SimulationError(f"t = {float(report['t']):.6f} s: {type(cause).__name__}: {cause}")
         error.__cause__ = cause
         status, message = "diverged", str(error)
-    logs = {k: logs[k] for k in SIGNAL_NAMES}
+    logs = {k: logs[k] for k in signal_names(setup.plant)}
     result = make_result(setup, logs, "native", status, message, wall, "rk4", final_leg)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
@@ -261,7 +269,7 @@ def run_native_plant(
     ctrl = setup.make_controller() if controller is None else controller
     name = setup.controller_name
     limit = setup.nominal_hydraulics.valve_limit
-    ctrl_log = ControllerLog(name, PLANT_SIGNALS)
+    ctrl_log = ControllerLog(name, PLANT_SIGNALS + OPTIONAL_SIGNALS)
     status, message, error = "complete", "", None
     t = 0.0
     wall0 = _time.perf_counter()
