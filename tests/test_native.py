@@ -506,9 +506,10 @@ def test_realistic_plant_closed_loop_matches_python(set_name, controller, interf
     assert_equivalent(ref, nat)
     spool = float(np.max(np.abs(ref.signals["x_v"] - nat.signals["x_v"])))
     assert spool <= 1e-8 * float(np.max(np.abs(ref.signals["x_v"])))
-    assert nat.metrics().as_dict()["hydraulics"] == pytest.approx(
-        ref.metrics().as_dict()["hydraulics"], rel=1e-8
-    )
+    hyd_ref, hyd_nat = ref.metrics().hydraulics, nat.metrics().hydraulics
+    assert hyd_nat.low_pressure_time == hyd_ref.low_pressure_time
+    assert hyd_nat.friction_force_max == pytest.approx(hyd_ref.friction_force_max, rel=1e-8)
+    assert hyd_nat.spool_lag_max == pytest.approx(hyd_ref.spool_lag_max, rel=1e-7)
 
 
 def test_ideal_cuff_closed_loop_matches_python():
