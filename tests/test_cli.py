@@ -703,3 +703,33 @@ def test_progress_bar_only_for_long_runs():
     assert progress_bar("a", duration=10.0).enabled
     assert not progress_bar("a", duration=10.0, quiet=True).enabled
     assert not progress_bar("a", duration=0.01).enabled
+
+
+# ------------------------------------------------------------------ --hydraulics (§7)
+def test_simulate_hydraulics_preset_and_file(capsys, tmp_path):
+    """``--hydraulics realistic`` runs the realistic plant (metrics.json reports friction and
+    spool lag); a file works the same; an unknown name fails on the option with exit 2."""
+    import exodyn.hydraulics
+
+    out = tmp_path / "real"
+    common = ("--duration", "0.05", "--interface", "cuff", "--quiet")
+    code, stdout, _ = run(
+        capsys, "simulate", "--hydraulics", "realistic", "--out", str(out), *common
+    )
+    assert code == 0 and "L2[F]" in stdout
+    hyd = json.loads((out / "metrics.json").read_text())["hydraulics"]
+    assert hyd["friction_force_max"]["knee"] > 0.0 and hyd["spool_lag_max"]["hip"] > 0.0
+    params = json.loads((out / "parameters.json").read_text())
+    assert params["plant"]["hydraulics"]["air_fraction"] == 1e-3
+    assert params["nominal"]["hydraulics"]["air_fraction"] == 0.0  # controllers: ideal model
+    src = Path(exodyn.hydraulics.__file__).parent / "params" / "hydraulics_realistic.toml"
+    mine = tmp_path / "mine.toml"
+    mine.write_text(src.read_text().replace("air_fraction = 1.0e-3", "air_fraction = 2.0e-3"))
+    out2 = tmp_path / "mine"
+    code, _, _ = run(capsys, "simulate", "--hydraulics", str(mine), "--out", str(out2), *common)
+    assert code == 0
+    params = json.loads((out2 / "parameters.json").read_text())
+    assert params["plant"]["hydraulics"]["air_fraction"] == 2e-3
+    code, _, err = run(capsys, "simulate", "--hydraulics", "realistik", "--duration", SHORT)
+    assert code == cli.EXIT_USAGE
+    assert_one_line_error(err, "--hydraulics", "realistik", "ideal, realistic")

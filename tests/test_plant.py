@@ -601,8 +601,9 @@ def test_spool_states_checked_and_started_at_the_first_command():
         plant.check_state(0.2, x)
     with pytest.raises(ShapeError, match=r"state must have shape \(14,\), got shape \(10,\)"):
         plant.derivatives(0.0, x[:10], np.zeros(2))
-    setup.scenario = setup.scenario.with_duration(0.03)
-    r = run_python(setup)
+    r = run_python(
+        build_setup(setup.scenario.with_duration(0.03), "farc-c2-l1", "cuff", hydraulics=hp)
+    )
     assert r["x_v"].shape == r["u"].shape == (31, 2) and "F_f" not in r.signals
     np.testing.assert_array_equal(r["x_v"][0], r["u"][0])
     lag = np.abs(r["u"] - r["x_v"]).max(axis=0)
@@ -707,3 +708,47 @@ def test_entrained_air_keeps_the_pressure_positive(fast_motion):
     assert r["P1"][:, 1].min() < 1e4  # it does go where the ideal plant failed
     low = r.metrics().hydraulics.low_pressure_time
     assert low["P1_hip"] > 0.05 and low["P1_knee"] == 0.0
+
+
+def _scenario_with_plant(tmp_path, lines: str) -> str:
+    from sim.scenario import scenario_path
+
+    path = tmp_path / "mine.toml"
+    path.write_text(scenario_path("set1").read_text() + "\n[plant]\n" + lines + "\n")
+    return str(path)
+
+
+def test_scenario_plant_table_overrides_hydraulics_of_the_true_plant_only(tmp_path):
+    """[plant] changes any hydraulic scalar of the true plant (a valve 30 % slower, a flow gain
+    20 % off, entrained air); the controllers' nominal model stays the ideal plant's."""
+    from sim.loop import build_setup
+
+    path = _scenario_with_plant(
+        tmp_path, "valve_bandwidth = 2639.0\nflow_gain = 1.6e-9\nair_fraction = 1e-3"
+    )
+    setup = build_setup(path, "farc-c2-l1", "cuff", hydraulics="realistic")
+    hp = setup.plant.hydraulics
+    assert (hp.valve_bandwidth, hp.flow_gain, hp.air_fraction) == (2639.0, 1.6e-9, 1e-3)
+    assert hp.coulomb_friction == 20.0  # the rest of the realistic preset
+    assert setup.nominal_hydraulics == load_hydraulic_params("ideal")
+    assert setup.plant.state_size == 14
+    bad = _scenario_with_plant(tmp_path, "valve_bandwidth = -5.0")
+    with pytest.raises(
+        ParameterError,
+        match=re.escape(bad)
+        + r": key 'plant\.valve_bandwidth' = -5\.0 is out of range; allowed \[0, 1e\+06\] rad/s",
+    ):
+        build_setup(bad)
+    unknown = _scenario_with_plant(tmp_path, "valve_bandwith = 100.0")
+    with pytest.raises(ParameterError, match=r"\[plant\] unknown key\(s\) \['valve_bandwith'\]"):
+        build_setup(unknown)
+    # consistent with the hydraulics it is applied to: F_c above the ideal plant's F_s = 0
+    clash = _scenario_with_plant(tmp_path, "coulomb_friction = 40.0")
+    with pytest.raises(
+        ParameterError,
+        match=re.escape(clash)
+        + r": \[plant\]: static_friction = 0\.0 N must be >= coulomb_friction = 40\.0 N",
+    ):
+        build_setup(clash)
+    with pytest.raises(ParameterError, match=r"static_friction = 30\.0 N must be >= coulomb"):
+        build_setup(clash, hydraulics="realistic")  # 40 N is above the realistic F_s too
