@@ -427,7 +427,9 @@ def simulate(
 
     ``backend``: ``"python"`` (the reference), ``"native"`` (the compiled loop, same result),
     another registered name (:mod:`sim.backends`) or None for
-    :func:`sim.backends.default_backend` (native when it is built)."""
+    :func:`sim.backends.default_backend` (native when it is built). ``setup_kwargs`` go to
+    :func:`build_setup`, e.g. ``hydraulics="realistic"`` (a preset, a TOML file or a
+    :class:`~exodyn.hydraulics.HydraulicParams`: the true plant's hydraulics, docs/design.md §7)."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if duration is not None:
         sc = sc.with_duration(duration)
