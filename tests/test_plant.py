@@ -491,11 +491,11 @@ ZERO_MAGNITUDES = {
 
 
 @pytest.mark.parametrize("shapes", [{}, ZERO_MAGNITUDES], ids=["defaults", "shapes set"])
-def test_every_effect_zero_is_bit_for_bit_the_ideal_plant(leg, hydraulics, shapes):
+def test_every_effect_zero_is_bit_for_bit_the_ideal_plant(leg, x_h0, hydraulics, shapes):
     hp = _effects(hydraulics, **shapes)
     assert hp.is_ideal and not hp.has_spool and not hp.has_friction
     human = SinusoidTrajectory(
-        offset=X_H0, amplitude=((0.01, 0.01),), omega=(math.pi / 2,), phase=(-math.pi / 2,)
+        offset=x_h0, amplitude=((0.01, 0.01),), omega=(math.pi / 2,), phase=(-math.pi / 2,)
     )
     plant = Plant(leg, hp, load_interface_params("cuff"), human, SET3_POSTURE)
     assert plant.state_size == STATE_SIZE
@@ -549,18 +549,18 @@ def spool_step_oracle(t: np.ndarray, step: float, w: float, zeta: float):
 
 
 @pytest.mark.parametrize("zeta", [0.7, 0.25])
-def test_spool_step_response_is_the_second_order_closed_form(leg, hydraulics, zeta):
+def test_spool_step_response_is_the_second_order_closed_form(leg, x_h0, hydraulics, zeta):
     """The plant's spool states under a held step command (RK4 of the plant, h = 1e-5 s) against
     the underdamped closed form; the first 10 entries keep their layout and the orifice law
     sees x_v: at t = 0 (x_v = 0) the pressures do not move although u = 0.05 V."""
     w = 2 * math.pi * 600
     hp = _effects(hydraulics, valve_bandwidth=w, valve_damping=zeta)
-    plant = make_plant(leg, hp, "paper", SET1_POSTURE)
+    plant = make_plant(leg, hp, "paper", SET1_POSTURE, x_h0=x_h0)
     assert plant.state_size == 14
     assert plant.state_names[10:] == ("x_v_knee", "x_v_hip", "dx_v_knee", "dx_v_hip")
     x = plant.initial_state()
     np.testing.assert_array_equal(x[10:], 0.0)
-    ideal = make_plant(leg, hydraulics, "paper", SET1_POSTURE).initial_state()
+    ideal = make_plant(leg, hydraulics, "paper", SET1_POSTURE, x_h0=x_h0).initial_state()
     np.testing.assert_array_equal(x[:10], ideal)
     u = np.array([0.05, -0.03])
     d0 = plant.derivatives(0.0, x, u)
@@ -621,7 +621,7 @@ def friction_oracle(v: float, hp) -> float:
     return level * s + hp.viscous_friction * v
 
 
-def test_friction_work_in_the_passive_power_balance(leg, hydraulics):
+def test_friction_work_in_the_passive_power_balance(leg, x_h0, hydraulics):
     """Valves closed, friction on (realistic values, no other effect): over 1 s,
     Delta(T + V_g + 1/2 K |x_h - x_e|^2 + E_fluid) = -int dq^T B dq dt - int sum F_f v dt,
     v = dl/dq dq/dt the piston velocity, F_f the Stribeck formula (oracle), to 1e-6 of the
@@ -637,7 +637,7 @@ def test_friction_work_in_the_passive_power_balance(leg, hydraulics):
         viscous_friction=real.viscous_friction,
     )
     assert hp.has_friction and not hp.has_spool
-    plant = make_plant(leg, hp, "cuff", SET1_POSTURE)
+    plant = make_plant(leg, hp, "cuff", SET1_POSTURE, x_h0=x_h0)
     x0 = displaced_start(plant)
     u = np.zeros(2)
 
