@@ -118,16 +118,14 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], source: str, section: st
         raise ParameterError(f"{source}: {exc}") from exc
 
 
-def check_value(cls: type, key: str, value: Any, source: str, section: str = "") -> Any:
+def check_value(cls: type, key: str, value: Any, where: str) -> Any:
     """Check one key of the dataclass ``cls`` on its own (range, type), as :func:`from_mapping`
-    does; returns the checked value. For partial overrides of a parameter set."""
-    prefix = f"{section}." if section else ""
+    does, and return the checked value; ``where`` names the file and the key in an error (e.g.
+    ``"file.toml: [plant].flow_gain"``). For partial overrides of a parameter set."""
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     if key not in fields:
-        raise ParameterError(
-            f"{source}: unknown key '{prefix}{key}'; allowed keys: {', '.join(sorted(fields))}"
-        )
-    return _check_field(fields[key], value, f"{source}: key '{prefix}{key}'")
+        raise ParameterError(f"{where}: unknown key; allowed keys: {', '.join(sorted(fields))}")
+    return _check_field(fields[key], value, where)
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

@@ -417,6 +417,7 @@ def simulate(
     backend: str | None = None,
     integrator: str = "rk4",
     progress: Callable[[int, int], None] | None = None,
+    hydraulics: HydraulicParams | str | None = None,
     **setup_kwargs: object,
 ) -> SimulationResult:
     """Run one scenario with one controller and return the result.
@@ -427,13 +428,20 @@ def simulate(
 
     ``backend``: ``"python"`` (the reference), ``"native"`` (the compiled loop, same result),
     another registered name (:mod:`sim.backends`) or None for
-    :func:`sim.backends.default_backend` (native when it is built). ``setup_kwargs`` go to
-    :func:`build_setup`, e.g. ``hydraulics="realistic"`` (a preset, a TOML file or a
-    :class:`~exodyn.hydraulics.HydraulicParams`: the true plant's hydraulics, docs/design.md §7)."""
+    :func:`sim.backends.default_backend` (native when it is built). ``hydraulics``: the true
+    plant's hydraulics, a preset (``"ideal"``, the default, or ``"realistic"``), a TOML file or a
+    :class:`~exodyn.hydraulics.HydraulicParams` (docs/design.md §7; the controllers keep the
+    ideal model). ``setup_kwargs`` go to :func:`build_setup` (``leg``, ``gains``)."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     if duration is not None:
         sc = sc.with_duration(duration)
-    setup = build_setup(sc, controller, interface, **setup_kwargs)  # type: ignore[arg-type]
+    setup = build_setup(
+        sc,
+        controller,
+        interface,
+        hydraulics=hydraulics,
+        **setup_kwargs,  # type: ignore[arg-type]
+    )
     return run(setup, backend=backend, integrator=integrator, progress=progress)
 
 

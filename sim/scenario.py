@@ -273,7 +273,7 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
         )
     for key in HYDRAULIC_OVERRIDES:
         if key in plant:  # the ranges of [hydraulics]; consistency checked when applied
-            plant[key] = check_value(HydraulicParams, key, plant[key], src, "plant")
+            plant[key] = check_value(HydraulicParams, key, plant[key], f"{src}: [plant].{key}")
     if "damping" in plant:
         plant["damping"] = _vector(plant["damping"], 3, f"{src}: [plant].damping", lo=0.0)
     changes = []

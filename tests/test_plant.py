@@ -736,7 +736,7 @@ def test_scenario_plant_table_overrides_hydraulics_of_the_true_plant_only(tmp_pa
     with pytest.raises(
         ParameterError,
         match=re.escape(bad)
-        + r": key 'plant\.valve_bandwidth' = -5\.0 is out of range; allowed \[0, 1e\+06\] rad/s",
+        + r": \[plant\]\.valve_bandwidth = -5\.0 is out of range; allowed \[0, 1e\+06\] rad/s",
     ):
         build_setup(bad)
     unknown = _scenario_with_plant(tmp_path, "valve_bandwith = 100.0")
