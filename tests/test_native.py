@@ -614,3 +614,16 @@ def test_entrained_air_keeps_the_pressure_positive_on_both_backends(tmp_path):
     low = nat.metrics().hydraulics.low_pressure_time
     print(f"ideal stops at {e_py.result.time[-1]:.3f} s; with air low_pressure_time {low}")
     assert low["P1_hip"] > 0.1 and low["P1_knee"] == 0.0
+
+
+def test_realistic_plant_in_the_plant_stepper_matches_python():
+    """The compiled plant with the Python controller (run_native_plant, PlantStepper) on the
+    realistic preset: 14 states, F_f and x_v logged, equal to the reference to 1e-9."""
+    sc = scenario("set1", 0.3)
+    ref = run_python(build_setup(sc, "farc-c2-l1", "cuff", hydraulics="realistic"))
+    nat = backends.native.run_native_plant(
+        build_setup(sc, "farc-c2-l1", "cuff", hydraulics="realistic")
+    )
+    assert tuple(nat.signals) == tuple(ref.signals) == (*SIGNAL_NAMES, "F_f", "x_v")
+    np.testing.assert_array_equal(nat.signals["x_v"][0], nat.signals["u"][0])
+    assert_equivalent(ref, nat)
