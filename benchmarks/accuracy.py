@@ -92,10 +92,15 @@ def metric_deviation(ref: dict, other: dict) -> tuple[float, str]:
 
 
 def compare(
-    scenario: str, controller: str, interface: str, duration: float, floor: bool = False
+    scenario: str,
+    controller: str,
+    interface: str,
+    duration: float,
+    floor: bool = False,
+    hydraulics: str = "ideal",
 ) -> dict:
     """One case: rk4 and rk45 on the native backend, side by side (and rk4 with 40 substeps
-    with ``floor``)."""
+    with ``floor``); ``hydraulics``: the true plant's preset or file (docs/design.md §7)."""
     import dataclasses
 
     from sim.loop import simulate
@@ -104,7 +109,9 @@ def compare(
     sc = load_scenario(scenario).with_duration(duration)
     runs = {}
     for integ in ("rk4", "rk45"):
-        runs[integ] = simulate(sc, controller, interface, backend="native", integrator=integ)
+        runs[integ] = simulate(
+            sc, controller, interface, backend="native", integrator=integ, hydraulics=hydraulics
+        )
     a, b = runs["rk4"], runs["rk45"]
     sd, sw = signal_deviation(a.signals, b.signals)
     own = {k: a.signals[k] for k in OPERANDS}
@@ -118,6 +125,7 @@ def compare(
             interface,
             backend="native",
             integrator="rk4",
+            hydraulics=hydraulics,
         )
         extra["floor_signal_deviation"] = signal_deviation(a.signals, c.signals)[0]
         extra["floor_own_peak"] = signal_deviation(
@@ -133,6 +141,7 @@ def compare(
         "scenario": scenario,
         "controller": controller,
         "interface": interface,
+        "hydraulics": hydraulics,
         "duration": duration,
         "status": [a.meta["status"], b.meta["status"]],
         "signal_deviation": sd,
@@ -155,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenarios", nargs="*", default=list(SCENARIOS))
     p.add_argument("--controllers", nargs="*", default=list(CONTROLLERS))
     p.add_argument("--interfaces", nargs="*", default=list(INTERFACES))
+    p.add_argument("--hydraulics", default="ideal", help="preset or TOML file (default ideal)")
     p.add_argument("--floor", action="store_true", help="also rk4 with 2x the substeps")
     p.add_argument("--out", type=Path, help="write the cases as JSON there")
     args = p.parse_args(argv)
@@ -168,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
     for s in args.scenarios:
         for c in args.controllers:
             for i in args.interfaces:
-                r = compare(s, c, i, args.duration, args.floor)
+                r = compare(s, c, i, args.duration, args.floor, args.hydraulics)
                 rows.append(r)
                 fl = (
                     f" {r['floor_signal_deviation']:.1e}, {r['floor_own_peak']:.1e}, "

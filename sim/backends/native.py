@@ -36,8 +36,8 @@ from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
 from ..controller_log import ControllerLog
 from ..integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES, INTEGRATORS
 from ..loop import (
+    OPTIONAL_SIGNALS,
     PLANT_SIGNALS,
-    SIGNAL_NAMES,
     Setup,
     available_memory,
     check_run_size,
@@ -45,6 +45,7 @@ from ..loop import (
     make_result,
     measure,
     run_size_message,
+    signal_names,
 )
 from ..result import SimulationResult
 from ..scenario import Scenario
@@ -282,7 +283,7 @@ def run_native(
         error = SimulationError(f"t = {float(report['t']):.6f} s: {type(cause).__name__}: {cause}")
         error.__cause__ = cause
         status, message = "diverged", str(error)
-    logs = {k: logs[k] for k in SIGNAL_NAMES}
+    logs = {k: logs[k] for k in signal_names(setup.plant)}
     stats = _stats(final, integrator)
     result = make_result(setup, logs, "native", status, message, wall, integrator, final_leg, stats)
     if error is not None:
@@ -325,7 +326,7 @@ def run_native_plant(
     ctrl = setup.make_controller() if controller is None else controller
     name = setup.controller_name
     limit = setup.nominal_hydraulics.valve_limit
-    ctrl_log = ControllerLog(name, PLANT_SIGNALS)
+    ctrl_log = ControllerLog(name, PLANT_SIGNALS + OPTIONAL_SIGNALS)
     status, message, error = "complete", "", None
     t = 0.0
     forget_last_signal()  # this run's interruption is named by what happens during it
