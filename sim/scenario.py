@@ -32,6 +32,13 @@ A scenario is a TOML file (the paper's Sets 1-4 ship with the package as ``set1`
     velocity = 1e-4                    # rad/s
     pressure = 1e3                     # Pa
     seed = 0
+    [sensors]                          # optional: sensors (docs/design.md §8, sim/sensors.py)
+    seed = 0                           # noise seed (or [noise].seed, not both)
+    [sensors.force]                    # force, torque, position, velocity, pressure
+    noise = 0.03                       # standard deviation (or [noise].force, not both), N
+    bias = 0.0                         # N
+    resolution = 0.0625                # quantisation step, N (0 = none)
+    delay = 1                          # control samples
     [sampling]
     dt = 1e-3                          # control period t_s, s
     substeps = 20                      # RK4 plant steps per control period
@@ -49,6 +56,8 @@ from exodyn.errors import ModelError, ParameterError
 from exodyn.hydraulics import CylinderMount, HydraulicParams
 from exodyn.leg import LEG_NAMES, leg_urdf_path
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
+
+from .sensors import SensorSuite, parse_sensors_table
 
 __all__ = [
     "Scenario",
@@ -78,6 +87,7 @@ _TOP_KEYS = {
     "plant",
     "payload_change",
     "noise",
+    "sensors",
     "sampling",
 }
 
@@ -122,6 +132,31 @@ class Scenario:
     definition: dict = field(default_factory=dict)
     #: The URDF of the leg the scenario is written for (key ``leg``), None for the default leg.
     leg: str | None = None
+    sensors: SensorSuite = field(default_factory=SensorSuite)
+
+    @property
+    def sensor_suite(self) -> SensorSuite:
+        """The sensors of a run (docs/design.md §8): :attr:`sensors` with the noise of the
+        ``[noise]`` table (:attr:`noise`) for the quantities it gives (> 0), and its seed when
+        it gives a noise."""
+        n = self.noise
+        given = {
+            q: getattr(n, q)
+            for q in ("force", "position", "velocity", "pressure")
+            if getattr(n, q) > 0.0
+        }
+        if not given:
+            return self.sensors
+        return self.sensors.with_noise(seed=n.seed, **given)
+
+    def with_sensors(self, sensors: SensorSuite) -> Scenario:
+        """The same scenario measured by ``sensors`` alone (its ``[noise]`` and ``[sensors]``
+        replaced)."""
+        from dataclasses import replace
+
+        definition = {k: v for k, v in self.definition.items() if k not in ("noise", "sensors")}
+        definition["sensors"] = sensors.as_dict()
+        return replace(self, noise=NoiseSpec(), sensors=sensors, definition=definition)
 
     def with_duration(self, duration: float) -> Scenario:
         if not (math.isfinite(duration) and duration > 0):
@@ -308,6 +343,26 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
     noise = NoiseSpec(
         **{k: _number(nz[k], f"{src}: [noise].{k}", lo=0.0) for k in nz if k != "seed"}, seed=seed
     )
+    sensors = parse_sensors_table(data.get("sensors", {}), src)
+    both = [
+        q
+        for q in ("force", "position", "velocity", "pressure")
+        if q in nz and "noise" in data.get("sensors", {}).get(q, {})
+    ]
+    if both:
+        raise ParameterError(
+            f"{src}: the noise of {', '.join(both)} is given twice, in [noise] and in "
+            f"[sensors.{both[0]}].noise; give it once"
+        )
+    if "seed" in nz and "seed" in data.get("sensors", {}) and nz["seed"] != sensors.seed:
+        raise ParameterError(
+            f"{src}: two noise seeds, [noise].seed = {nz['seed']} and [sensors].seed = "
+            f"{sensors.seed}; give one"
+        )
+    if "seed" in nz and "seed" not in data.get("sensors", {}):
+        from dataclasses import replace as _replace
+
+        sensors = _replace(sensors, seed=seed)
     smp = data.get("sampling", {})
     if set(smp) - {"dt", "substeps"}:
         raise ParameterError(
@@ -334,4 +389,5 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
         source=src,
         definition=data,
         leg=leg,
+        sensors=sensors,
     )
