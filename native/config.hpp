@@ -5,6 +5,7 @@
 #include "hydraulics.hpp"
 #include "leg.hpp"
 #include "projection.hpp"
+#include "sensors.hpp"
 #include "trajectory.hpp"
 
 #include <nanobind/eigen/dense.h>
@@ -147,6 +148,36 @@ inline Projection parse_proj(const nb::dict &d, const std::string &w, long n) {
   p.upper = get_v(d, "upper", w, n);
   p.rate = get_v(d, "rate", w, n);
   return p;
+}
+
+// sim/backends native_config "sensors": one table per quantity (noise, bias, resolution,
+// delay), noise_active and the noise draws (n_steps + 1 rows, 12 or 13 columns: sim/sensors.py).
+inline Sensors parse_sensors(const nb::dict &d, long n_steps, const std::string &w) {
+  static const char *names[Sensors::COUNT] = {"force", "position", "velocity", "pressure", "torque"};
+  static const int first[Sensors::COUNT] = {0, 2, 5, 8, 12};
+  Sensors s;
+  for (int i = 0; i < Sensors::COUNT; ++i) {
+    const nb::dict c = get_d(d, names[i], w);
+    const std::string wi = w + "." + names[i];
+    SensorChannel &ch = s.ch[static_cast<size_t>(i)];
+    ch.noise = get_f(c, "noise", wi);
+    ch.bias = get_f(c, "bias", wi);
+    ch.resolution = get_f(c, "resolution", wi);
+    ch.delay = nb::cast<long>(item(c, "delay", wi));
+    ch.first = first[i];
+    if (!(ch.noise >= 0.0) || !(ch.resolution >= 0.0) || ch.delay < 0 || !std::isfinite(ch.bias))
+      throw std::invalid_argument("exodyn._native.Simulator: " + wi +
+                                  ": need noise >= 0, resolution >= 0, delay >= 0, finite bias");
+  }
+  s.noise_active = nb::cast<bool>(item(d, "noise_active", w));
+  if (s.noise_active) {
+    s.samples = get_m(d, "samples", w);
+    const long cols = s.ch[Sensors::TORQUE].noise > 0.0 ? 13 : 12;
+    if (s.samples.rows() != n_steps + 1 || s.samples.cols() != cols)
+      throw std::invalid_argument("exodyn._native.Simulator: " + w + " samples must have shape "
+                                  "(n_steps + 1, " + std::to_string(cols) + ")");
+  }
+  return s;
 }
 
 }  // namespace exodyn

@@ -65,15 +65,7 @@ class Simulator {
       throw std::invalid_argument("exodyn._native.Simulator: need dt > 0, substeps >= 1, n_steps >= 0");
     x0_ = get_v(cfg, "x0", w, plant_.n_state());
 
-    const nb::dict nz = get_d(cfg, "noise", w);
-    noise_active_ = nb::cast<bool>(item(nz, "active", "noise"));
-    if (noise_active_) {
-      const VecX sig = get_v(nz, "sigma", "noise", 4);
-      for (int i = 0; i < 4; ++i) sigma_[static_cast<size_t>(i)] = sig[i];
-      noise_ = get_m(nz, "samples", "noise");
-      if (noise_.rows() != n_steps_ + 1 || noise_.cols() != 12)
-        throw std::invalid_argument("exodyn._native.Simulator: noise samples must have shape (n_steps + 1, 12)");
-    }
+    sensors_ = parse_sensors(get_d(cfg, "sensors", w), n_steps_, "sensors");
 
     parse_controller(get_d(cfg, "controller", w));
     reset();
@@ -180,8 +172,8 @@ class Simulator {
 
 
   // --- the closed loop -------------------------------------------------------------------
-  // Start a run: state x0, payload changes rewound, first measurement (noise row 0),
-  // controller initialised, logs cleared.
+  // Start a run: state x0, payload changes rewound, sensor delay lines emptied, first
+  // measurement (noise row 0), controller initialised, logs cleared.
   void reset() {
     x_ = x0_;
     k_ = 0;
@@ -192,6 +184,7 @@ class Simulator {
     for (auto &v : logs_) v.clear();
     for (auto &v : logs_) v.reserve(static_cast<size_t>(n_steps_ + 1) * 4);
     n_logged_ = 0;
+    sensors_.reset();
     call_guarded([&] {
       measure(0.0);
       ctrl_.initialise(meas_);
@@ -247,9 +240,7 @@ class Simulator {
   double dt_ = 1e-3, margin_ = 1e6;
   long substeps_ = 20, n_steps_ = 0;
   State x0_, x_;
-  bool noise_active_ = false;
-  std::array<double, 4> sigma_{};  // force, position, velocity, pressure
-  MatXR noise_;
+  Sensors sensors_;  // bias, noise, quantisation, delay of the measured quantities
   long k_ = 0, n_logged_ = 0;
   size_t change_idx_ = 0;
   std::string status_ = "running";
@@ -284,7 +275,7 @@ class Simulator {
     return true;
   }
 
-  // sim/loop.py measure
+  // sim/loop.py measure: the plant's outputs through the sensors (sim/sensors.py)
   void measure(double t) {
     State d;
     plant_.evaluate(t, x_, Vec2::Zero(), d, &out_);
@@ -295,14 +286,7 @@ class Simulator {
     meas_.dq = out_.dq;
     meas_.p1 = out_.p1;
     meas_.p2 = out_.p2;
-    if (noise_active_) {
-      const auto w = noise_.row(k_);
-      for (int i = 0; i < 2; ++i) meas_.force_xy[i] = out_.force_xy[i] + sigma_[0] * w[i];
-      for (int i = 0; i < 3; ++i) meas_.q[i] = out_.q[i] + sigma_[1] * w[2 + i];
-      for (int i = 0; i < 3; ++i) meas_.dq[i] = out_.dq[i] + sigma_[2] * w[5 + i];
-      for (int i = 0; i < 2; ++i) meas_.p1[i] = out_.p1[i] + sigma_[3] * w[8 + i];
-      for (int i = 0; i < 2; ++i) meas_.p2[i] = out_.p2[i] + sigma_[3] * w[10 + i];
-    }
+    sensors_.apply(k_, meas_.force_xy, meas_.tau_ez, meas_.q, meas_.dq, meas_.p1, meas_.p2);
   }
 
   template <typename V>

@@ -1,4 +1,5 @@
-"""Command line of exodyn: ``exodyn simulate | compare | paper | tune | view | sweep | optimise``.
+"""Command line of exodyn: ``exodyn simulate | compare | paper | tune | view | sweep | optimise |
+study``.
 
 One module per command, named after it; the options several commands share are defined once in
 :mod:`sim.cli.options`.
@@ -24,6 +25,8 @@ sweep       a parameter sweep or Monte Carlo study from a spec, on Dask distribu
             (:mod:`sim.cli.sweep`, :mod:`sim.sweep`)
 optimise    CMA-ES over the gain rule's design inputs: ``gains.toml``, ``history.csv``,
             ``convergence.png`` (:mod:`sim.cli.optimise`, :mod:`sim.optimise`)
+study       ``study layers``: every controller set under the ladder ideal -> realistic plant and
+            sensors, the slowest clean spool of each, ``report.md`` (:mod:`sim.cli.study`)
 ==========  ====================================================================================
 
 The parser and the entry point are in :mod:`sim.cli.main`, the runs in :mod:`sim.cli.runs`, the

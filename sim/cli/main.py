@@ -10,14 +10,14 @@ from collections.abc import Sequence
 import exodyn
 from exodyn.errors import ExodynError
 
-from . import compare, optimise, paper, simulate, sweep, tune, view
+from . import compare, optimise, paper, simulate, study, sweep, tune, view
 from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, error, note
 
 __all__ = ["COMMANDS", "COMMAND_NAMES", "build_parser", "main"]
 
 #: The command modules, in the order ``exodyn --help`` lists them; each is named after its
 #: command and has ``add_parser(sub)``.
-COMMANDS = (simulate, compare, paper, tune, view, sweep, optimise)
+COMMANDS = (simulate, compare, paper, tune, view, sweep, optimise, study)
 COMMAND_NAMES: tuple[str, ...] = tuple(module.__name__.rsplit(".", 1)[1] for module in COMMANDS)
 
 
