@@ -166,6 +166,27 @@ class Simulator {
     return s;
   }
 
+  // sim/sensors.py SensorChain.apply over a sequence of true values, with a fresh copy of the
+  // run's sensors (noise row k for row k): rows [F (2), tau_ez, q (3), dq (3), P1 (2), P2 (2)].
+  MatXR sensor_sequence(const MatXR &truth) const {
+    if (truth.cols() != 13)
+      throw std::invalid_argument("exodyn._native.Simulator.sensor_sequence: need 13 columns");
+    if (sensors_.noise_active && truth.rows() > sensors_.samples.rows())
+      throw std::invalid_argument("exodyn._native.Simulator.sensor_sequence: more rows than noise samples");
+    Sensors s = sensors_;
+    s.reset();
+    MatXR out(truth.rows(), 13);
+    for (Eigen::Index k = 0; k < truth.rows(); ++k) {
+      const auto r = truth.row(k);
+      Vec2 F(r[0], r[1]), p1(r[9], r[10]), p2(r[11], r[12]);
+      double tau = r[2];
+      Vec3 q(r[3], r[4], r[5]), dq(r[6], r[7], r[8]);
+      s.apply(static_cast<long>(k), F, tau, q, dq, p1, p2);
+      out.row(k) << F[0], F[1], tau, q[0], q[1], q[2], dq[0], dq[1], dq[2], p1[0], p1[1], p2[0], p2[1];
+    }
+    return out;
+  }
+
   // --- timing, for benchmarks/ (defined in timing.hpp) ----------------------------------
   nb::dict time_pieces(const VecX &times, const MatXR &states, const MatXR &inputs, long n);
   double time_controller(const MatXR &meas, long passes);

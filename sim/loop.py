@@ -34,6 +34,7 @@ from exodyn.plant import Plant
 from .controller_log import ControllerLog
 from .result import SimulationResult
 from .scenario import HYDRAULIC_OVERRIDES, Scenario, load_scenario
+from .sensors import SensorChain, SensorSuite, load_sensors, noise_width
 
 __all__ = [
     "Setup",
@@ -42,6 +43,7 @@ __all__ = [
     "run",
     "run_python",
     "measure",
+    "sensor_rng",
     "make_result",
     "SIGNAL_NAMES",
     "PLANT_SIGNALS",
@@ -177,6 +179,7 @@ def build_setup(
     leg: StanceLeg | str | Path | None = None,
     hydraulics: HydraulicParams | str | None = None,
     gains: ControllerGains | None = None,
+    sensors: SensorSuite | str | None = None,
 ) -> Setup:
     """Build the plant and the nominal model for a scenario (scenario differences applied to the
     plant only).
@@ -192,8 +195,13 @@ def build_setup(
     name (``"ideal"``, the default, or ``"realistic"``) or a TOML file (see
     :func:`exodyn.load_hydraulic_params`). The controllers' nominal model keeps the same
     cylinders and valve with every effect of docs/design.md §7 off (Eq. 12-13); the scenario's
-    ``[plant]`` hydraulic keys change the true plant only."""
+    ``[plant]`` hydraulic keys change the true plant only.
+    ``sensors``: a :class:`~sim.sensors.SensorSuite`, a preset name (``ideal``, ``realistic``)
+    or a sensor file; it replaces the scenario's ``[noise]`` and ``[sensors]`` (None: keep
+    them)."""
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    if sensors is not None:
+        sc = sc.with_sensors(load_sensors(sensors))
     if leg is None:
         leg = sc.leg
     nominal_leg = leg if isinstance(leg, StanceLeg) else load_leg(leg)
@@ -232,22 +240,36 @@ def build_setup(
 
 
 def measure(
-    plant: Plant, t: float, x: np.ndarray, rng: np.random.Generator | None, sc: Scenario
+    plant: Plant,
+    t: float,
+    x: np.ndarray,
+    rng: np.random.Generator | None,
+    sc: Scenario,
+    sensors: SensorChain | None = None,
 ) -> tuple[Measurement, object]:
-    """The controller's measurement of the plant at (t, x) and the plant's outputs; with
-    ``rng``, the sensor noise of the scenario added (one draw per sample, order below)."""
+    """The controller's measurement of the plant at (t, x) and the plant's outputs.
+
+    The true outputs pass through the scenario's sensors (docs/design.md §8,
+    :mod:`sim.sensors`): bias, noise (with ``rng``: one draw of
+    :func:`~sim.sensors.noise_width` standard normals per sample, [F (2), q (3), dq (3),
+    P1 (2), P2 (2)] and tau_ez last when it has noise), quantisation, then the delay lines of
+    ``sensors``, the run's :class:`~sim.sensors.SensorChain` fed every sample in order (None:
+    a fresh chain, for a single first sample)."""
     out = plant.outputs(t, x)
-    q, dq, F, p1, p2 = out.q, out.dq, out.force_xy, out.p1, out.p2
-    if rng is not None:
-        # one draw of 12 standard normals per sample: [F (2), q (3), dq (3), P1 (2), P2 (2)]
-        n = sc.noise
-        w = rng.standard_normal(12)
-        F = F + n.force * w[0:2]
-        q = q + n.position * w[2:5]
-        dq = dq + n.velocity * w[5:8]
-        p1 = p1 + n.pressure * w[8:10]
-        p2 = p2 + n.pressure * w[10:12]
-    return Measurement(t, F, out.tau_ez, q, dq, p1, p2), out
+    suite = sc.sensor_suite
+    if suite.is_exact:
+        return Measurement(t, out.force_xy, out.tau_ez, out.q, out.dq, out.p1, out.p2), out
+    w = rng.standard_normal(noise_width(suite)) if rng is not None else None
+    chain = sensors if sensors is not None else SensorChain(suite)
+    F, tau, q, dq, p1, p2 = chain.apply(out.force_xy, out.tau_ez, out.q, out.dq, out.p1, out.p2, w)
+    return Measurement(t, F, tau, q, dq, p1, p2), out
+
+
+def sensor_rng(sc: Scenario) -> np.random.Generator | None:
+    """The noise generator of a run of ``sc``: seeded with its sensors' seed, None without
+    noise."""
+    suite = sc.sensor_suite
+    return np.random.default_rng(suite.seed) if suite.noise_active else None
 
 
 def run_python(
@@ -265,9 +287,10 @@ def run_python(
     ctrl = setup.make_controller()
     name = setup.controller_name
     limit = setup.nominal_hydraulics.valve_limit
-    rng = np.random.default_rng(sc.noise.seed) if sc.noise.active else None
+    rng = sensor_rng(sc)
+    chain = SensorChain(sc.sensor_suite)
     x = plant.initial_state(0.0)
-    m, out = measure(plant, 0.0, x, rng, sc)
+    m, out = measure(plant, 0.0, x, rng, sc, chain)
     ctrl.initialise(m)
     names = PLANT_SIGNALS + signal_names(plant)[len(SIGNAL_NAMES) :]  # + F_f, x_v (§7)
     logs: dict[str, list] = {k: [] for k in names}
@@ -282,7 +305,7 @@ def run_python(
             while changes and t >= changes[0][0] - 1e-12:
                 plant = plant.with_leg(changes.pop(0)[1])
             if k > 0:
-                m, out = measure(plant, t, x, rng, sc)
+                m, out = measure(plant, t, x, rng, sc, chain)
             u_cmd = check_command(ctrl.step(m), name, t)
             u = np.clip(u_cmd, -limit, limit)  # the valves saturate (L1 does so already)
             if k == 0 and plant.hydraulics.has_spool:

@@ -8,7 +8,8 @@ differ. The native loop mirrors the Python reference operation by operation;
 docs/native_backend.md states the bounds.
 
 Python stays the orchestrator: it builds the plant, the gains and the initial state, draws the
-sensor noise (one ``standard_normal(12)`` per sample, precomputed here with the same generator),
+sensor noise (one ``standard_normal(12)`` per sample, 13 with torque noise, precomputed here
+with the same generator; bias, quantisation and delay are applied in C++, native/sensors.hpp),
 and passes them to ``exodyn._native.Simulator`` as one config dict (:func:`native_config`),
 built from the public description of each object (their parameters and read-only properties).
 """
@@ -41,10 +42,12 @@ from ..loop import (
     controller_signals,
     make_result,
     measure,
+    sensor_rng,
     signal_names,
 )
 from ..result import SimulationResult
 from ..scenario import Scenario
+from ..sensors import SENSOR_QUANTITIES, noise_width
 
 __all__ = [
     "PROGRESS_CHUNK",
@@ -97,14 +100,34 @@ def _trajectory_config(traj: Trajectory, what: str) -> dict:
 
 
 def noise_samples(scenario: Scenario, n_steps: int) -> np.ndarray | None:
-    """The sensor noise of a run: row k is the ``rng.standard_normal(12)`` draw that
-    :func:`sim.loop.run_python` makes for sample k ([F (2), q (3), dq (3), P1 (2), P2 (2)]);
-    shape (n_steps + 1, 12), or None without noise. One (n + 1, 12) draw of the same
-    ``Generator`` gives the same numbers as n + 1 draws of 12."""
-    if not scenario.noise.active:
+    """The sensor noise of a run: row k is the ``rng.standard_normal(w)`` draw that
+    :func:`sim.loop.run_python` makes for sample k ([F (2), q (3), dq (3), P1 (2), P2 (2)],
+    then tau_ez when it has noise: w = 12 or 13, :func:`sim.sensors.noise_width`); shape
+    (n_steps + 1, w), or None without noise. One (n + 1, w) draw of the same ``Generator``
+    gives the same numbers as n + 1 draws of w."""
+    suite = scenario.sensor_suite
+    rng = sensor_rng(scenario)
+    if rng is None:
         return None
-    rng = np.random.default_rng(scenario.noise.seed)
-    return rng.standard_normal((n_steps + 1, 12))
+    return rng.standard_normal((n_steps + 1, noise_width(suite)))
+
+
+def _sensors_config(scenario: Scenario, n_steps: int) -> dict:
+    # sim/sensors.py: each quantity's noise, bias, resolution, delay, and the noise draws
+    suite = scenario.sensor_suite
+    noise = noise_samples(scenario, n_steps)
+    cfg: dict = {
+        q: {
+            "noise": float(suite.spec(q).noise),
+            "bias": float(suite.spec(q).bias),
+            "resolution": float(suite.spec(q).resolution),
+            "delay": int(suite.spec(q).delay),
+        }
+        for q in SENSOR_QUANTITIES
+    }
+    cfg["noise_active"] = noise is not None
+    cfg["samples"] = noise if noise is not None else np.zeros((0, 12))
+    return cfg
 
 
 def native_config(setup: Setup, x0: np.ndarray | None = None) -> dict:
@@ -125,11 +148,9 @@ def native_config(setup: Setup, x0: np.ndarray | None = None) -> dict:
         ctrl = setup.controller_set()
         # What run_python does before its loop, so that a bad start (an initial estimate
         # outside its bounds, ...) raises the reference's own error here.
-        rng = np.random.default_rng(sc.noise.seed) if sc.noise.active else None
+        rng = sensor_rng(sc)
         ctrl.initialise(measure(plant, 0.0, np.asarray(x0, dtype=float), rng, sc)[0])
         controller = {"controller": controller_config(ctrl)}
-    noise = noise_samples(sc, n_steps)
-    n = sc.noise
     return {
         "nominal_leg": _leg_config(setup.nominal_leg),
         "plant_leg": _leg_config(plant.leg),
@@ -149,11 +170,7 @@ def native_config(setup: Setup, x0: np.ndarray | None = None) -> dict:
         "n_steps": n_steps,
         "pressure_margin": float(setup.pressure_margin),
         "x0": _f(x0),
-        "noise": {
-            "active": noise is not None,
-            "sigma": _f([n.force, n.position, n.velocity, n.pressure]),
-            "samples": noise if noise is not None else np.zeros((0, 12)),
-        },
+        "sensors": _sensors_config(sc, n_steps),
         **controller,
     }
 

@@ -25,6 +25,7 @@ __all__ = [
     "add_model_options",
     "add_run_options",
     "add_scenario_option",
+    "add_sensors_option",
     "check_duration",
     "controller_arg",
     "controller_list_arg",
@@ -35,6 +36,7 @@ __all__ = [
     "leg_arg",
     "positive_arg",
     "scenario_arg",
+    "sensors_arg",
     "set_list_arg",
 ]
 
@@ -91,6 +93,17 @@ def scenario_arg(text: str) -> str:
     """A packaged scenario name (set1..set4) or a scenario TOML file, loaded to validate it."""
     try:
         load_scenario(text)
+    except ExodynError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def sensors_arg(text: str) -> str:
+    """A sensor preset (ideal, realistic) or a sensor TOML file, loaded to validate it."""
+    from ..sensors import load_sensors
+
+    try:
+        load_sensors(text)
     except ExodynError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
     return text
@@ -193,6 +206,21 @@ def add_scenario_option(
         help=help
         or f"packaged scenario ({', '.join(SCENARIO_NAMES)}) or a scenario TOML file "
         f"(default: {default})",
+    )
+
+
+def add_sensors_option(parser: argparse.ArgumentParser) -> None:
+    """``--sensors NAME|FILE``: the sensors (docs/design.md §8) in place of the scenario's."""
+    from ..sensors import SENSOR_PRESETS
+
+    parser.add_argument(
+        "--sensors",
+        type=sensors_arg,
+        default=None,
+        metavar="NAME|FILE",
+        help=f"sensors: a preset ({', '.join(SENSOR_PRESETS)}) or a TOML file with a [sensors] "
+        "table (bias, noise, resolution, delay per quantity); replaces the scenario's [noise] "
+        "and [sensors] (default: the scenario's)",
     )
 
 

@@ -52,6 +52,7 @@ class RunSpec:
     leg: str | None = None
     hydraulics: str | None = None
     gains: str | None = None
+    sensors: str | None = None
 
     def model(self) -> dict[str, Any]:
         """The ``leg``, ``hydraulics`` and ``gains`` arguments of :func:`sim.simulate` for
@@ -115,6 +116,7 @@ def run_one(spec: RunSpec, progress: Callable[[int, int], None] | None = None) -
             integrator=spec.integrator,
             progress=progress,
             **spec.model(),
+            sensors=spec.sensors,
         )
     except SimulationError as exc:
         return RunOutcome(spec, getattr(exc, "result", None), "diverged", str(exc))

@@ -20,6 +20,7 @@ from .options import (
     add_model_options,
     add_run_options,
     add_scenario_option,
+    add_sensors_option,
     check_duration,
     controller_arg,
 )
@@ -51,6 +52,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     add_run_options(p)
     add_model_options(p)
+    add_sensors_option(p)
     p.add_argument(
         "--out", type=Path, metavar="DIR", help="save the result (signals, metrics.json, ...) there"
     )
@@ -96,12 +98,14 @@ def simulate_command(args: argparse.Namespace) -> int:
         leg=args.leg,
         hydraulics=args.hydraulics,
         gains=args.gains,
+        sensors=args.sensors,
     )
     if not args.quiet:
         note(
             prog,
             f"{args.scenario}, {report.controller_label(args.controller)}, interface "
-            f"{args.interface}, T = {duration:g} s, backend {args.backend}",
+            f"{args.interface}, T = {duration:g} s, backend {args.backend}"
+            + (f", sensors {args.sensors}" if args.sensors else ""),
         )
     bar = progress_bar(
         f"{args.scenario} {args.controller}",
