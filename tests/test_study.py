@@ -1,0 +1,267 @@
+"""The layer study (sim/study.py): the ladder's definition, the run records (saturated and
+diverged runs kept and marked; the saturated fraction against its closed form), the bisection
+against a known boundary, the linear L1 loop against the continuous closed form, an independent
+zero-order-hold discretisation and its own two stability criteria, the report's verdicts on
+metrics built to a known answer, and the command on a short run."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from arc.controller_set import CONTROLLER_NAMES
+from exodyn.errors import ParameterError
+from exodyn.hydraulics import load_hydraulic_params
+from sim import study
+from sim.result import SimulationResult
+from sim.sensors import SensorSuite, load_sensors
+
+K4, BETA_RATIO, GAMMA3, DT = 100.0, 10.0, 2.5e5, 1e-3  # the rule's L1 gains (Section 4.1)
+
+
+# ------------------------------------------------------------------------- the ladder
+def test_each_rung_adds_exactly_its_effect_to_the_ideal_plant() -> None:
+    ideal = load_hydraulic_params("ideal")
+    real = load_hydraulic_params("realistic")
+    rungs = {r.name: r for r in study.ladder()}
+    assert tuple(rungs) == study.CONDITIONS
+    for name, names in study.EFFECT_FIELDS.items():
+        hp = rungs[name].hydraulics
+        for f in dataclasses.fields(hp):
+            expected = getattr(real if f.name in names else ideal, f.name)
+            assert getattr(hp, f.name) == expected, (name, f.name)
+        assert rungs[name].sensors.is_exact
+    assert rungs["ideal"].hydraulics == ideal and rungs["ideal"].sensors.is_exact
+    assert rungs["sensors"].hydraulics == ideal
+    assert rungs["sensors"].sensors == load_sensors("realistic")
+    assert rungs["all"].hydraulics == real and rungs["all"].sensors == load_sensors("realistic")
+    assert rungs["valve"].hydraulics.has_spool and not rungs["friction"].hydraulics.has_spool
+
+
+# ------------------------------------------------------------------------- run records
+def _result(u_cmd: np.ndarray, t: np.ndarray, status: str = "complete") -> SimulationResult:
+    n = t.size
+    signals = {
+        "t": t,
+        "F_hm": np.column_stack([np.sin(t), np.cos(t)]),
+        "u": np.clip(u_cmd, -10.0, 10.0),
+        "u_cmd": u_cmd,
+        "x_h": np.zeros((n, 2)),
+        "x_e": np.zeros((n, 3)),
+    }
+    return SimulationResult(
+        signals=signals,
+        scenario={"name": "synthetic"},
+        parameters={},
+        controller="farc-c2-l1",
+        backend="python",
+        meta={"status": status, "message": "", "valve_limit": 10.0, "wall_time": 0.0},
+    )
+
+
+def test_a_limit_cycle_that_completes_is_flagged_saturated() -> None:
+    # u_cmd = 12 sin(2 pi t) over whole periods: |u_cmd| > 10 V a fraction
+    # 1 - (2/pi) asin(10/12) = 0.3728 of the time
+    t = np.linspace(0.0, 4.0, 40001)
+    u = np.column_stack([12.0 * np.sin(2 * np.pi * t), np.zeros_like(t)])
+    rec = study._record(_result(u, t), "complete", "")
+    expected = 1.0 - 2.0 / math.pi * math.asin(10.0 / 12.0)
+    assert rec.status == "saturated"
+    assert rec.saturation_fraction == pytest.approx(expected, abs=1e-3)
+    d = rec.as_dict()
+    assert d["saturated"] is True and d["x"]["l2"] > 0 and "limit" in d["message"]
+    # below the 5 % criterion: clean
+    small = np.column_stack([10.0 * np.sin(2 * np.pi * t) + 0.02, np.zeros_like(t)])
+    ok = study._record(_result(small, t), "complete", "")
+    assert ok.status == "complete" and ok.clean and 0 < ok.saturation_fraction < 0.05
+
+
+def test_a_diverged_run_is_kept_with_its_partial_metrics() -> None:
+    t = np.linspace(0.0, 0.5, 501)
+    rec = study._record(_result(np.zeros((t.size, 2)), t, "diverged"), "diverged", "P < 0")
+    assert rec.status == "diverged" and rec.message == "P < 0"
+    assert rec.metrics is not None and rec.duration == pytest.approx(0.5)
+    assert study._record(None, "diverged", "x").as_dict()["x"] is None
+
+
+# ------------------------------------------------------------------------- bisection
+def test_bisection_finds_a_known_boundary_to_the_bracket_ratio() -> None:
+    boundary = 2 * math.pi * 437.0
+    calls: list[float] = []
+
+    def status_at(w: float) -> str:
+        calls.append(w)
+        return "complete" if w >= boundary else "saturated"
+
+    res = study.bisect_bandwidth(status_at, "farc-c2-l1", steps=8)
+    lo, hi = study.BANDWIDTH_RANGE
+    ratio = (hi / lo) ** (1 / 2**8)
+    assert res.highest_failing < boundary <= res.lowest_clean
+    assert res.lowest_clean / res.highest_failing == pytest.approx(ratio, rel=1e-9)
+    assert len(calls) == len(res.evaluations) == 2 + 8
+    assert res.as_dict()["lowest_clean_hz"] == pytest.approx(res.lowest_clean / (2 * math.pi))
+
+
+def test_bisection_reports_both_ends_of_the_range() -> None:
+    top = study.bisect_bandwidth(lambda w: "diverged")
+    assert top.lowest_clean is None and top.highest_failing == study.BANDWIDTH_RANGE[1]
+    assert len(top.evaluations) == 1
+    bottom = study.bisect_bandwidth(lambda w: "complete")
+    assert bottom.highest_failing is None and bottom.lowest_clean == study.BANDWIDTH_RANGE[0]
+    with pytest.raises(ParameterError, match="0 < lo < hi"):
+        study.bisect_bandwidth(lambda w: "complete", bounds=(10.0, 1.0))
+
+
+# ------------------------------------------------------------------------- the linear loop
+def test_linear_loop_tends_to_the_continuous_closed_form() -> None:
+    # L(s) = (Kp + Gamma3 / s) / s, Kp = K4 beta_ratio: |L| = 1 at
+    # w_c^2 = (Kp^2 + sqrt(Kp^4 + 4 Gamma3^2)) / 2, PM = atan(Kp w_c / Gamma3); the zero-order
+    # hold at t_s adds about w_c t_s / 2 of lag
+    kp = K4 * BETA_RATIO
+    wc = math.sqrt((kp**2 + math.sqrt(kp**4 + 4 * GAMMA3**2)) / 2)
+    pm = math.atan(kp * wc / GAMMA3)
+    fine = study.l1_loop_margins(K4, BETA_RATIO, GAMMA3, 1e-6)
+    assert fine.crossover == pytest.approx(wc, rel=1e-3)
+    assert fine.phase_margin == pytest.approx(pm - wc * 1e-6 / 2, abs=2e-3)
+    coarse = study.l1_loop_margins(K4, BETA_RATIO, GAMMA3, DT)
+    assert coarse.phase_margin == pytest.approx(pm - coarse.crossover * DT / 2, abs=math.radians(3))
+    assert 40.0 < coarse.phase_margin_deg < 50.0
+
+
+def test_linear_loop_response_against_a_direct_zoh_discretisation() -> None:
+    from scipy.linalg import expm
+
+    w_v, zeta = 2 * math.pi * 600, 0.7
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -(w_v**2), -2 * zeta * w_v]])
+    B = np.array([0.0, 0.0, w_v**2])
+    M = np.zeros((4, 4))
+    M[:3, :3], M[:3, 3] = A * DT, B * DT
+    E = expm(M)
+    omega = np.array([50.0, 500.0, 1000.0, 2500.0])
+    got = study.l1_loop_response(omega, K4, BETA_RATIO, GAMMA3, DT, w_v, zeta)
+    for wi, g in zip(omega, got, strict=True):
+        z = np.exp(1j * wi * DT)
+        P = np.array([1.0, 0.0, 0.0]) @ np.linalg.solve(z * np.eye(3) - E[:3, :3], E[:3, 3])
+        C = K4 * BETA_RATIO + GAMMA3 * DT / (z - 1.0)
+        assert g == pytest.approx(C * P, rel=1e-9)
+    plain = study.l1_loop_response(omega, K4, BETA_RATIO, GAMMA3, DT)
+    z = np.exp(1j * omega * DT)
+    np.testing.assert_allclose(plain, (K4 * BETA_RATIO + GAMMA3 * DT / (z - 1)) * DT / (z - 1))
+
+
+def test_stability_boundary_is_where_the_phase_margin_vanishes() -> None:
+    w_est = study.linear_bandwidth_estimate(K4, BETA_RATIO, GAMMA3, DT, 0.7)
+    # closed-loop poles on the unit circle <=> zero phase margin (two independent criteria)
+    m = study.l1_loop_margins(K4, BETA_RATIO, GAMMA3, DT, w_est, 0.7)
+    assert abs(m.phase_margin_deg) < 0.5
+    assert study.l1_closed_loop_radius(K4, BETA_RATIO, GAMMA3, DT, 1.05 * w_est) < 1.0
+    assert study.l1_closed_loop_radius(K4, BETA_RATIO, GAMMA3, DT, 0.95 * w_est) > 1.0
+    # the small-lag estimate 2 zeta w_c / PM0 is within 10 %
+    m0 = study.l1_loop_margins(K4, BETA_RATIO, GAMMA3, DT)
+    assert 2 * 0.7 * m0.crossover / m0.phase_margin == pytest.approx(w_est, rel=0.1)
+
+
+def test_gain_factor_puts_the_boundary_at_the_valve() -> None:
+    w_v = 2 * math.pi * 100.0
+    f = study.gain_factor_for_valve(w_v, K4, BETA_RATIO, GAMMA3, DT)
+    assert 0.0 < f < 1.0
+    at = study.linear_bandwidth_estimate(K4 * f, BETA_RATIO, GAMMA3 * f * f, DT, 0.7)
+    assert at == pytest.approx(w_v, rel=1e-3)
+    # K4 and beta_e/beta_emin enter as a product
+    alt = study.linear_bandwidth_estimate(K4, BETA_RATIO * f, GAMMA3 * f * f, DT, 0.7)
+    assert alt == pytest.approx(at, rel=1e-9)
+    # the proportional part alone is unstable behind a 100 Hz spool: Gamma3 cannot fix it
+    assert study.l1_closed_loop_radius(K4, BETA_RATIO, 0.0, DT, w_v) > 1.0
+    assert study.gain_factor_for_valve(w_v, K4, BETA_RATIO, GAMMA3, DT, scale_gamma=False) is None
+    assert study.gain_factor_for_valve(2 * math.pi * 2000.0, K4, BETA_RATIO, GAMMA3, DT) == 1.0
+
+
+# ------------------------------------------------------------------------- the report
+def _metrics(l2: dict[str, float], status: dict[str, str] | None = None) -> dict:
+    status = status or {}
+    return {
+        c: {
+            "status": status.get(c, "complete"),
+            "x": {"max": 1.0, "final": 0.0, "l2": v, "u_max": 1.0},
+            "y": {"max": 1.0, "final": 0.0, "l2": v, "u_max": 1.0},
+        }
+        for c, v in l2.items()
+    }
+
+
+def test_layer_spreads_and_the_verdicts() -> None:
+    high_sets = {c: (1.0 if c.startswith("farc") else 4.0) * (1.0 + 0.01 * i)
+                 for i, c in enumerate(CONTROLLER_NAMES)}  # fmt: skip
+    mid_sets = {c: {"c1": 10.0, "c2": 1.0, "c3": 3.0}[c.split("-")[1]] for c in CONTROLLER_NAMES}
+    s = study.layer_spreads(_metrics(high_sets), "x")
+    assert s["high"]["c2"] == pytest.approx(4.0 * 1.04 / 1.01)
+    assert s["middle"]["farc"] == pytest.approx(1.02)
+    s2 = study.layer_spreads(_metrics(mid_sets), "y")
+    assert s2["middle"]["fsmc"] == pytest.approx(10.0) and s2["high"]["c1"] == 1.0
+    assert s2["middle_c2_c3"]["farc"] == pytest.approx(3.0)
+    metrics = {"ideal": _metrics(high_sets), "valve": _metrics(mid_sets)}
+    text = study.study_report(metrics)
+    ideal_line = next(line for line in text.splitlines() if line.startswith("- **ideal**"))
+    valve_line = next(line for line in text.splitlines() if "+ valve dynamics**" in line)
+    assert "the **high level** sets the force" in ideal_line
+    assert "the **middle level** sets the force" in valve_line
+    # ranking C2 < C3 < C1: holds in "valve" (1 < 3 < 10), breaks in "ideal" (FSMC+C3 > FARC+C1)
+    rank = text.split("## The paper's ranking")[1]
+    assert "- + valve dynamics: x holds" in rank
+    assert "- ideal: x breaks" in rank
+
+
+def test_not_clean_runs_are_left_out_of_the_spreads_and_named() -> None:
+    l2 = {c: 1.0 for c in CONTROLLER_NAMES}
+    l2["farc-c2-l1"] = 100.0
+    m = _metrics(l2, {"farc-c2-l1": "saturated"})
+    assert study.layer_spreads(m, "x")["middle"]["farc"] == 1.0
+    text = study.study_report({"valve": m})
+    assert "Not clean: FARC + C2 + L1 saturated" in text
+    assert "(not clean: FARC + C2 + L1)" in text
+    table = study.study_table({"valve": m})
+    assert "| 1.00e2 (sat.) |" in table
+
+
+# ------------------------------------------------------------------------- a real run
+def test_run_case_on_the_valve_rung_and_the_command(tmp_path: Path) -> None:
+    from sim.backends import native_available
+
+    if not native_available()[0]:
+        pytest.skip("native backend not built")
+    rungs = {r.name: r for r in study.ladder()}
+    r = rungs["valve"]
+    rec = study.run_case(
+        study.StudyCase("valve", "fsmc-c3-l1", "set1", "cuff", r.hydraulics, r.sensors, 0.2, "native")
+    )  # fmt: skip
+    assert rec.status == "complete" and rec.saturation_fraction == 0.0
+    assert rec.hydraulics["spool_lag_max"] is not None
+    # a spool far too slow for L1 (20 Hz): kept and marked, never dropped
+    slow = dataclasses.replace(r.hydraulics, valve_bandwidth=2 * math.pi * 20.0)
+    bad = study.run_case(
+        study.StudyCase("valve", "fsmc-c3-l1", "set1", "cuff", slow, SensorSuite(), 0.5, "native")
+    )
+    assert bad.status in ("saturated", "diverged") and bad.metrics is not None
+
+    from sim.cli import main
+
+    out = tmp_path / "layers"
+    code = main(["study", "layers", "--duration", "0.05", "--backend", "native", "--out",
+                 str(out), "--quiet", "--steps", "1"])  # fmt: skip
+    assert code == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert tuple(metrics) == study.CONDITIONS
+    for cond in metrics.values():
+        assert tuple(cond) == CONTROLLER_NAMES
+        for rec in cond.values():
+            assert set(rec) >= {"status", "x", "y", "saturated"}
+            assert set(rec["x"]) >= {"max", "l2"}
+    assert (out / "figure.png").stat().st_size > 0
+    report = (out / "report.md").read_text()
+    assert "## Which level sets the force" in report and "Linear estimate" in report
+    assert len(json.loads((out / "bandwidth.json").read_text())) == len(CONTROLLER_NAMES)
