@@ -61,7 +61,7 @@ from arc.controller_set import CONTROLLER_NAMES, parse_controller_name
 from exodyn.errors import ExodynError, ParameterError, SimulationError
 from exodyn.hydraulics import HydraulicParams, load_hydraulic_params
 
-from .report import AXES, controller_label, format_value, ranking_holds
+from .report import AXES, closed_form_prediction, controller_label, format_value, ranking_holds
 from .sensors import SensorSuite, load_sensors
 
 __all__ = [
@@ -69,6 +69,7 @@ __all__ = [
     "BANDWIDTH_STEPS",
     "CONDITIONS",
     "CONDITION_LABELS",
+    "CLOSED_FORM_TOLERANCE",
     "EFFECT_FIELDS",
     "PAPER_RANKING",
     "SATURATION_FRACTION",
@@ -85,6 +86,7 @@ __all__ = [
     "l1_loop_response",
     "ladder",
     "layer_spreads",
+    "closed_form_ratios",
     "linear_bandwidth_estimate",
     "run_case",
     "run_cases",
@@ -125,6 +127,9 @@ EFFECT_FIELDS: dict[str, tuple[str, ...]] = {
 #: A run whose valve sits at its limit for more than this fraction of its duration is
 #: ``saturated`` (docs/design.md §7).
 SATURATION_FRACTION = 0.05
+#: A run whose L2[F] is within this fraction of the high level's closed form (x_e = x_m) has its
+#: force set by the high level (docs/design.md §6).
+CLOSED_FORM_TOLERANCE = 0.05
 #: The spool bandwidths the bisection searches between, rad/s (2 pi 50 Hz, 2 pi 2 kHz).
 BANDWIDTH_RANGE: tuple[float, float] = (2 * math.pi * 50.0, 2 * math.pi * 2000.0)
 #: Bisection steps: the ratio of the final bracket is 40^(1/2^steps) (1.4 % for 8).
@@ -201,6 +206,9 @@ class RunRecord:
         hydraulics: The run's hydraulic metrics (``low_pressure_time``, ...) when reported.
         duration: Simulated time reached, s.
         wall_time: s.
+        closed_form: ``{"x": {"max", "final", "l2"}, "y": ...}`` (N) of the force the high
+            level alone predicts with x_e = x_m (docs/design.md §6,
+            :func:`sim.report.closed_form_prediction`) over the same samples.
     """
 
     status: str
@@ -210,6 +218,7 @@ class RunRecord:
     hydraulics: dict[str, Any] | None = None
     duration: float = 0.0
     wall_time: float = 0.0
+    closed_form: dict[str, dict[str, float]] | None = None
 
     @property
     def clean(self) -> bool:
@@ -229,15 +238,20 @@ class RunRecord:
             "x": m.get("x"),
             "y": m.get("y"),
             "hydraulics": self.hydraulics,
+            "closed_form": self.closed_form,
             "duration": self.duration,
             "wall_time": self.wall_time,
         }
 
 
 def _record(result: Any, status: str, message: str) -> RunRecord:
-    metrics = hyd = frac = None
+    metrics = hyd = frac = closed = None
     duration = 0.0
     if result is not None:
+        try:
+            closed = closed_form_prediction(result)
+        except ExodynError:
+            closed = None
         t = result.signals.get("t")
         duration = float(t[-1] - t[0]) if t is not None and len(t) else 0.0
         try:
@@ -258,7 +272,7 @@ def _record(result: Any, status: str, message: str) -> RunRecord:
             f"{100 * SATURATION_FRACTION:g} %)"
         )
     wall = float(result.meta.get("wall_time", 0.0)) if result is not None else 0.0
-    return RunRecord(status, message, frac, metrics, hyd, duration, wall)
+    return RunRecord(status, message, frac, metrics, hyd, duration, wall, closed)
 
 
 def run_case(case: StudyCase) -> RunRecord:
@@ -658,7 +672,19 @@ def study_table(metrics: Mapping[str, Any], controllers: Sequence[str] | None = 
 
 
 def _fmt_spread(v: float | None) -> str:
-    return "n/a" if v is None else f"{v:.3g}x"
+    return "n/a" if v is None else f"{v:.4g}x"
+
+
+def closed_form_ratios(condition_metrics: Mapping[str, Any], axis: str) -> dict[str, float | None]:
+    """L2[F] of each run over the L2[F] the high level alone predicts (x_e = x_m, docs/design.md
+    §6) on ``axis``: 1 when the middle and low levels add nothing to the force."""
+    out: dict[str, float | None] = {}
+    for c, rec in condition_metrics.items():
+        v = _l2(condition_metrics, c, axis, False)
+        cf = (rec.get("closed_form") or {}).get(axis) or {}
+        ref = cf.get("l2")
+        out[c] = v / ref if v is not None and ref else None
+    return out
 
 
 def study_report(
@@ -675,11 +701,14 @@ def study_report(
         lines.append(", ".join(f"{k} {v}" for k, v in settings.items() if v is not None) + ".")
         lines.append("")
     lines += [
-        "Spread = max / min of L2[F] over clean runs. *Across middle levels*: C1, C2, C3 under "
-        "one high level (C1 runs with the paper's own high-level gains under FARC, so C2 vs C3, "
-        "with the same high-level gains, is given too). *Across high levels*: FARC vs FSMC "
-        "under one middle level. A run that is not clean (saturated or diverged) is left out of "
-        "the spreads and named.",
+        "Two measures, both from L2[F]. *Closed-form ratio*: a run's L2[F] over the L2[F] the "
+        "high level alone predicts with x_e = x_m (docs/design.md §6) from the same human motion "
+        f"and the run's own high-level gains; within {100 * CLOSED_FORM_TOLERANCE:g} % of 1 the "
+        "high level sets the force, above it the middle and low levels add their tracking "
+        "error. *Spread*: max / min of L2[F] over clean runs, across the middle levels under one "
+        "high level (C1 runs with the paper's own high-level gains, so C2 vs C3, with the same "
+        "gains, is the clean comparison) and across the high levels under one middle level. A "
+        "run that is not clean (saturated or diverged) is left out and named.",
         "",
         "## Which level sets the force",
         "",
@@ -687,36 +716,47 @@ def study_report(
     for cond in [c for c in CONDITIONS if c in metrics]:
         cm = metrics[cond]
         bad = [f"{controller_label(c)} {r.get('status')}" for c, r in cm.items() if r.get("status") != "complete"]  # fmt: skip
+        clean = [c for c, r in cm.items() if r.get("status") == "complete"]
         parts = []
-        verdicts = []
+        high_sets: set[str] = set(clean)
+        excess: dict[str, float] = {}
         for axis in AXES:
+            ratios = closed_form_ratios(cm, axis)
+            for c in clean:
+                r = ratios.get(c)
+                if r is None:
+                    high_sets.discard(c)
+                elif abs(r - 1.0) > CLOSED_FORM_TOLERANCE:
+                    high_sets.discard(c)
+                    excess[c] = max(excess.get(c, 0.0), r)
             s = layer_spreads(cm, axis)
-            mid = {h: v for h, v in s["middle_c2_c3"].items() if v is not None}
-            high = {m: v for m, v in s["high"].items() if v is not None}
-            text = (
-                f"{axis}: across middle levels "
+            parts.append(
+                f"{axis}: L2[F] / closed form "
+                + ", ".join(
+                    f"{controller_label(c)} {ratios[c]:.4f}" for c in clean if ratios.get(c)
+                )
+                + "; spread across middle levels "
                 + ", ".join(f"{h.upper()} {_fmt_spread(v)}" for h, v in s["middle"].items())
                 + " (C2 vs C3: "
                 + ", ".join(f"{h.upper()} {_fmt_spread(v)}" for h, v in s["middle_c2_c3"].items())
-                + "); across high levels "
+                + "), across high levels "
                 + ", ".join(f"{m.upper()} {_fmt_spread(v)}" for m, v in s["high"].items())
             )
-            parts.append(text)
-            if mid and high:
-                mid_med = float(np.median(list(mid.values())))
-                high_med = float(np.median(list(high.values())))
-                verdicts.append("high" if high_med > mid_med else "middle")
-        if verdicts and all(v == verdicts[0] for v in verdicts):
-            verdict = f"the **{verdicts[0]} level** sets the force"
-        elif verdicts:
-            verdict = "the axes disagree (" + ", ".join(f"{a}: {v}" for a, v in zip(AXES, verdicts, strict=False)) + ")"  # fmt: skip
+        if not clean:
+            verdict = "no clean run"
+        elif not excess and high_sets:
+            verdict = "the **high level** sets the force of every clean run"
         else:
-            verdict = "too few clean runs to say"
-        lines.append(
-            f"- **{CONDITION_LABELS.get(cond, cond)}**: {verdict}. " + "; ".join(parts) + "."
-        )
+            verdict = (
+                "the **high level** sets the force of "
+                + (", ".join(controller_label(c) for c in clean if c in high_sets) or "none")
+                + "; the **middle and low levels** add to "
+                + ", ".join(f"{controller_label(c)} (up to {r:.3g}x)" for c, r in excess.items())
+            )
+        lines.append(f"- **{CONDITION_LABELS.get(cond, cond)}**: {verdict}.")
+        lines += [f"  - {p}." for p in parts]
         if bad:
-            lines.append(f"  Not clean: {', '.join(bad)}.")
+            lines.append(f"  - Not clean: {', '.join(bad)}.")
     lines += ["", "## The paper's ranking FARC+C2+L1 < FSMC+C3+L1 < FARC+C1+L1 (L2[F])", ""]
     for cond in [c for c in CONDITIONS if c in metrics]:
         cm = metrics[cond]
@@ -926,7 +966,7 @@ def run_study(
         "interface": interface,
         "duration": duration if duration is not None else sc.duration,
         "backend": backend,
-        "bandwidth_range_hz": [b / (2 * math.pi) for b in bounds] if bandwidth else None,
+        "bandwidth_range_hz": [round(b / (2 * math.pi), 6) for b in bounds] if bandwidth else None,
         "bisection_steps": steps if bandwidth else None,
     }
     return StudyResult(metrics, searches, linear, settings)

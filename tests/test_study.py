@@ -182,13 +182,19 @@ def test_gain_factor_puts_the_boundary_at_the_valve() -> None:
 
 
 # ------------------------------------------------------------------------- the report
-def _metrics(l2: dict[str, float], status: dict[str, str] | None = None) -> dict:
+def _metrics(
+    l2: dict[str, float],
+    status: dict[str, str] | None = None,
+    closed: dict[str, float] | None = None,
+) -> dict:
     status = status or {}
+    closed = closed or l2
     return {
         c: {
             "status": status.get(c, "complete"),
             "x": {"max": 1.0, "final": 0.0, "l2": v, "u_max": 1.0},
             "y": {"max": 1.0, "final": 0.0, "l2": v, "u_max": 1.0},
+            "closed_form": {axis: {"l2": closed[c]} for axis in ("x", "y")},
         }
         for c, v in l2.items()
     }
@@ -204,12 +210,20 @@ def test_layer_spreads_and_the_verdicts() -> None:
     s2 = study.layer_spreads(_metrics(mid_sets), "y")
     assert s2["middle"]["fsmc"] == pytest.approx(10.0) and s2["high"]["c1"] == 1.0
     assert s2["middle_c2_c3"]["farc"] == pytest.approx(3.0)
-    metrics = {"ideal": _metrics(high_sets), "valve": _metrics(mid_sets)}
+    # the high level's closed form explains every run of "ideal"; in "valve" C1's and C3's
+    # runs are 10 and 3 times their closed form (the C2 runs' value)
+    metrics = {
+        "ideal": _metrics(high_sets),
+        "valve": _metrics(mid_sets, closed={c: 1.0 for c in CONTROLLER_NAMES}),
+    }
     text = study.study_report(metrics)
     ideal_line = next(line for line in text.splitlines() if line.startswith("- **ideal**"))
     valve_line = next(line for line in text.splitlines() if "+ valve dynamics**" in line)
-    assert "the **high level** sets the force" in ideal_line
-    assert "the **middle level** sets the force" in valve_line
+    assert "the **high level** sets the force of every clean run" in ideal_line
+    assert "the **high level** sets the force of FARC + C2 + L1, FSMC + C2 + L1" in valve_line
+    assert "FARC + C1 + L1 (up to 10x)" in valve_line and "FSMC + C3 + L1 (up to 3x)" in valve_line
+    ratios = study.closed_form_ratios(metrics["valve"], "x")
+    assert ratios["farc-c1-l1"] == pytest.approx(10.0) and ratios["fsmc-c2-l1"] == 1.0
     # ranking C2 < C3 < C1: holds in "valve" (1 < 3 < 10), breaks in "ideal" (FSMC+C3 > FARC+C1)
     rank = text.split("## The paper's ranking")[1]
     assert "- + valve dynamics: x holds" in rank
@@ -241,6 +255,8 @@ def test_run_case_on_the_valve_rung_and_the_command(tmp_path: Path) -> None:
     )  # fmt: skip
     assert rec.status == "complete" and rec.saturation_fraction == 0.0
     assert rec.hydraulics["spool_lag_max"] is not None
+    # the high level's closed form (x_e = x_m) explains FSMC + C3 + L1's force
+    assert rec.metrics["x"]["l2"] == pytest.approx(rec.closed_form["x"]["l2"], rel=0.05)
     # a spool far too slow for L1 (20 Hz): kept and marked, never dropped
     slow = dataclasses.replace(r.hydraulics, valve_bandwidth=2 * math.pi * 20.0)
     bad = study.run_case(
