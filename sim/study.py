@@ -984,6 +984,13 @@ def plot_study(metrics: Mapping[str, Any], path: Any) -> Any:
     ctrls = list(next(iter(metrics.values()), {}).keys())
     fig, axes = plt.subplots(len(AXES), 1, figsize=(11, 7), sharex=True)
     width = 0.8 / max(1, len(ctrls))
+    values = [
+        v
+        for cond in conds
+        for rec in metrics[cond].values()
+        for axis in AXES
+        if (v := ((rec or {}).get(axis) or {}).get("l2")) is not None and v > 0 and math.isfinite(v)
+    ]
     for ax, axis in zip(axes, AXES, strict=True):
         for j, ctrl in enumerate(ctrls):
             xs, ys, hatch, div = [], [], [], []
@@ -1003,6 +1010,8 @@ def plot_study(metrics: Mapping[str, Any], path: Any) -> Any:
                 if d:
                     ax.plot(bar.get_x() + bar.get_width() / 2, bar.get_height() * 1.5, "kx")
         ax.set_yscale("log")
+        if values:
+            ax.set_ylim(min(values) / 3.0, max(values) * 4.0)
         ax.set_ylabel(f"L2[F] {axis} (N)")
         ax.grid(True, axis="y", which="both", alpha=0.3)
     axes[-1].set_xticks(range(len(conds)), [CONDITION_LABELS.get(c, c) for c in conds])
