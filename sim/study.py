@@ -687,6 +687,39 @@ def closed_form_ratios(condition_metrics: Mapping[str, Any], axis: str) -> dict[
     return out
 
 
+def _bandwidth_by_level(bandwidths: Sequence[Mapping[str, Any]]) -> str:
+    # which level the spool requirement depends on: max / min of the slowest clean spool over
+    # the middle levels under one high level, and over the high levels under one middle level
+    found = {
+        parse_controller_name(b["controller"])[:2]: b["lowest_clean"]
+        for b in bandwidths
+        if b.get("lowest_clean") is not None
+    }
+    highs = sorted({h for h, _ in found})
+    mids = sorted({m for _, m in found})
+    by_mid = {h: _spread(found.get((h, m)) for m in mids) for h in highs}
+    by_high = {m: _spread(found.get((h, m)) for h in highs) for m in mids}
+    mid_hz = ", ".join(
+        f"{m.upper()} "
+        + "/".join(f"{found[(h, m)] / (2 * math.pi):.0f}" for h in highs if (h, m) in found)
+        + " Hz"
+        for m in mids
+    )
+    text = (
+        "Spread of the slowest clean spool across middle levels: "
+        + ", ".join(f"{h.upper()} {_fmt_spread(v)}" for h, v in by_mid.items())
+        + "; across high levels: "
+        + ", ".join(f"{m.upper()} {_fmt_spread(v)}" for m, v in by_high.items())
+        + f" (by middle level, {'/'.join(h.upper() for h in highs)}: {mid_hz})."
+    )
+    mid_vals = [v for v in by_mid.values() if v is not None]
+    high_vals = [v for v in by_high.values() if v is not None]
+    if mid_vals and high_vals:
+        which = "middle" if max(mid_vals) > max(high_vals) else "high"
+        text += f" The spool the loops need depends on the **{which} level**."
+    return text
+
+
 def study_report(
     metrics: Mapping[str, Any],
     bandwidths: Sequence[Mapping[str, Any]] | None = None,
@@ -779,9 +812,11 @@ def study_report(
             f"complete and no valve at its limit more than {100 * SATURATION_FRACTION:g} % of "
             "the time.",
             "",
-            "| controller | slowest clean (Hz) | fastest not clean (Hz) | runs |",
-            "|---|---|---|---|",
+            "| controller | slowest clean (Hz) | fastest not clean (Hz) | linear estimate (Hz) "
+            "| runs |",
+            "|---|---|---|---|---|",
         ]
+        lin_hz = None if not linear else linear.get("boundary_hz")
         for b in bandwidths:
             lc = b.get("lowest_clean_hz")
             hf = b.get("highest_failing_hz")
@@ -790,8 +825,11 @@ def study_report(
                 + ("none up to the top of the range" if lc is None else f"{lc:.0f}")
                 + " | "
                 + ("none down to the bottom of the range" if hf is None else f"{hf:.0f}")
+                + " | "
+                + ("n/a" if lin_hz is None else f"{lin_hz:.0f}")
                 + f" | {len(b.get('evaluations', []))} |"
             )
+        lines += ["", _bandwidth_by_level(bandwidths)]
     if linear:
         lines += ["", "## Linear estimate from the L1 loop", ""]
         lines.append(linear["text"])
@@ -892,9 +930,11 @@ def linear_summary(
         elif g < 1.0:
             line += f"; Gamma3 alone would need a factor {g:.2g}"
         if worst is not None:
+            f_sim = min(1.0, 2 * math.pi * float(hz) / worst)
             line += (
-                f"; scaled from the simulation's slowest clean spool, the factor on K4 is "
-                f"{min(1.0, 2 * math.pi * float(hz) / worst):.2f}"
+                f"; scaling the loop's bandwidth with the simulation's boundary instead suggests "
+                f"K4 times {f_sim:.2f} with Gamma3 times {f_sim * f_sim:.2f} (an extrapolation: "
+                f"check it with a run)"
             )
         text.append(line + ".")
     return {

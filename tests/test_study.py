@@ -267,17 +267,19 @@ def test_run_case_on_the_valve_rung_and_the_command(tmp_path: Path) -> None:
     from sim.cli import main
 
     out = tmp_path / "layers"
+    two = ("farc-c2-l1", "fsmc-c1-l1")
     code = main(["study", "layers", "--duration", "0.05", "--backend", "native", "--out",
-                 str(out), "--quiet", "--steps", "1"])  # fmt: skip
+                 str(out), "--quiet", "--steps", "1", "--controllers", ",".join(two)])  # fmt: skip
     assert code == 0
     metrics = json.loads((out / "metrics.json").read_text())
     assert tuple(metrics) == study.CONDITIONS
     for cond in metrics.values():
-        assert tuple(cond) == CONTROLLER_NAMES
+        assert tuple(cond) == two
         for rec in cond.values():
             assert set(rec) >= {"status", "x", "y", "saturated"}
             assert set(rec["x"]) >= {"max", "l2"}
     assert (out / "figure.png").stat().st_size > 0
     report = (out / "report.md").read_text()
     assert "## Which level sets the force" in report and "Linear estimate" in report
-    assert len(json.loads((out / "bandwidth.json").read_text())) == len(CONTROLLER_NAMES)
+    assert len(json.loads((out / "bandwidth.json").read_text())) == len(two)
+    assert "Spread of the slowest clean spool" in report

@@ -24,6 +24,7 @@ from .options import (
     BACKENDS,
     add_scenario_option,
     check_duration,
+    controller_list_arg,
     duration_arg,
     jobs_arg,
 )
@@ -56,6 +57,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         default="cuff",
         help="interface stiffness preset (default: cuff, K = 1e4 N/m: with the paper's K = 1 N/m "
         "realistic force sensing swamps the force)",
+    )
+    lay.add_argument(
+        "--controllers",
+        type=controller_list_arg,
+        default=study.CONTROLLER_NAMES,
+        metavar="A,B,...",
+        help="controller sets (default: all six, FARC/FSMC x C1/C2/C3 x L1)",
     )
     lay.add_argument(
         "--duration",
@@ -110,7 +118,7 @@ def layers_command(args: argparse.Namespace) -> int:
         from .errors import UsageError
 
         raise UsageError(f"argument --steps: {args.steps} must be an integer in [1, 30]")
-    n_ctrl = len(study.CONTROLLER_NAMES)
+    n_ctrl = len(args.controllers)
     bars: dict[str, tqdm] = {}
 
     def progress(stage: str, done: int, total: int) -> None:
@@ -136,6 +144,7 @@ def layers_command(args: argparse.Namespace) -> int:
         args.interface,
         args.duration,
         args.backend,
+        controllers=args.controllers,
         jobs=args.jobs,
         bandwidth=not args.no_bandwidth,
         steps=args.steps,
