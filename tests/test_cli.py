@@ -104,13 +104,13 @@ def test_no_command_is_a_usage_error(capsys):
 def test_no_command_lists_every_command(capsys):
     _, _, err = run(capsys)
     line = next(line for line in err.splitlines() if "error:" in line)
-    assert (
-        line
-        == "exodyn: error: choose a command: simulate, compare, paper, tune, view, sweep or optimise"
+    assert line == (
+        "exodyn: error: choose a command: simulate, compare, paper, tune, view, sweep, optimise "
+        "or study"
     )
     code, out, _ = run(capsys, "--help")
     assert code == cli.EXIT_OK
-    for command in ("simulate", "compare", "paper", "tune", "view"):
+    for command in ("simulate", "compare", "paper", "tune", "view", "study"):
         assert re.search(rf"^\s+{command}\s", out, re.MULTILINE), (command, out)
 
 
