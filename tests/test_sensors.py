@@ -408,3 +408,14 @@ def test_native_equals_python_with_every_effect_on_every_quantity() -> None:
     nat = run_native(build_setup(sc, "farc-c2-l1", "cuff"))
     assert ref.status == nat.status == "complete"
     _assert_equivalent(ref, nat)
+
+
+def test_sensor_spec_checks_its_ranges() -> None:
+    with pytest.raises(ParameterError, match=r"SensorSpec: key 'noise' = -0\.1 is out of range"):
+        SensorSpec(noise=-0.1)
+    with pytest.raises(ParameterError, match=r"delay = 2\.0 is out of range; allowed an integer"):
+        SensorSpec(delay=2.0)
+    with pytest.raises(ParameterError, match=r"seed = -1 must be an integer >= 0"):
+        SensorSuite(seed=-1)
+    with pytest.raises(ParameterError, match=r"unknown sensor quantity 'gyro'"):
+        SensorSuite().spec("gyro")
