@@ -110,7 +110,7 @@ def test_no_command_lists_every_command(capsys):
     )
     code, out, _ = run(capsys, "--help")
     assert code == cli.EXIT_OK
-    for command in ("simulate", "compare", "paper", "tune", "view", "study"):
+    for command in ("simulate", "compare", "paper", "tune", "view", "sweep", "optimise", "study"):
         assert re.search(rf"^\s+{command}\s", out, re.MULTILINE), (command, out)
 
 
