@@ -61,23 +61,16 @@ class PlantStepper {
       throw std::invalid_argument(
           "exodyn._native.PlantStepper: need dt > 0, substeps >= 1, n_steps >= 0");
     x0_ = get_v(cfg, "x0", w, plant_.n_state());
-    const nb::dict nz = get_d(cfg, "noise", w);
-    noise_active_ = nb::cast<bool>(item(nz, "active", "noise"));
-    if (noise_active_) {
-      const VecX sig = get_v(nz, "sigma", "noise", 4);
-      for (int i = 0; i < 4; ++i) sigma_[static_cast<size_t>(i)] = sig[i];
-      noise_ = get_m(nz, "samples", "noise");
-      if (noise_.rows() != n_steps_ + 1 || noise_.cols() != 12)
-        throw std::invalid_argument(
-            "exodyn._native.PlantStepper: noise samples must have shape (n_steps + 1, 12)");
-    }
+    sensors_ = parse_sensors(get_d(cfg, "sensors", w), n_steps_, "sensors");
     reset();
   }
   PlantStepper(const PlantStepper &) = delete;
   PlantStepper &operator=(const PlantStepper &) = delete;
 
-  // Rewind to t = 0: state x0, payload changes undone, logs cleared.
+  // Rewind to t = 0: state x0, payload changes undone, sensor delay lines emptied, logs
+  // cleared.
   void reset() {
+    sensors_.reset();
     x_ = x0_;
     k_ = 0;
     change_idx_ = 0;
@@ -97,19 +90,16 @@ class PlantStepper {
     if (k_ > n_steps_)
       throw std::invalid_argument("exodyn._native.PlantStepper.measure: the run is over (" +
                                   std::to_string(n_steps_) + " periods advanced)");
+    if (measured_ == k_)  // measured already: the same sample (the delay lines advance once)
+      return nb::make_tuple(meas_.t, meas_.force_xy, meas_.tau_ez, meas_.q, meas_.dq, meas_.p1,
+                            meas_.p2);
     const double t = time();
     if (k_ > 0) apply_changes(t);
     State d;
     plant_.evaluate(t, x_, Vec2::Zero(), d, &out_);
     meas_ = Measurement{t, out_.force_xy, out_.tau_ez, out_.q, out_.dq, out_.p1, out_.p2};
-    if (noise_active_) {
-      const auto w = noise_.row(k_);
-      for (int i = 0; i < 2; ++i) meas_.force_xy[i] = out_.force_xy[i] + sigma_[0] * w[i];
-      for (int i = 0; i < 3; ++i) meas_.q[i] = out_.q[i] + sigma_[1] * w[2 + i];
-      for (int i = 0; i < 3; ++i) meas_.dq[i] = out_.dq[i] + sigma_[2] * w[5 + i];
-      for (int i = 0; i < 2; ++i) meas_.p1[i] = out_.p1[i] + sigma_[3] * w[8 + i];
-      for (int i = 0; i < 2; ++i) meas_.p2[i] = out_.p2[i] + sigma_[3] * w[10 + i];
-    }
+    // the sensors (sim/sensors.py, native/sensors.hpp): bias, noise row k, quantisation, delay
+    sensors_.apply(k_, meas_.force_xy, meas_.tau_ez, meas_.q, meas_.dq, meas_.p1, meas_.p2);
     measured_ = k_;
     return nb::make_tuple(meas_.t, meas_.force_xy, meas_.tau_ez, meas_.q, meas_.dq, meas_.p1,
                           meas_.p2);
@@ -172,9 +162,7 @@ class PlantStepper {
   double dt_ = 1e-3, margin_ = 1e6;
   long substeps_ = 20, n_steps_ = 0;
   State x0_, x_;
-  bool noise_active_ = false;
-  std::array<double, 4> sigma_{};  // force, position, velocity, pressure
-  MatXR noise_;
+  Sensors sensors_;  // bias, noise, quantisation, delay of the measured quantities
   long k_ = 0, n_logged_ = 0, measured_ = -1;
   size_t change_idx_ = 0;
   Measurement meas_;

@@ -419,3 +419,23 @@ def test_sensor_spec_checks_its_ranges() -> None:
         SensorSuite(seed=-1)
     with pytest.raises(ParameterError, match=r"unknown sensor quantity 'gyro'"):
         SensorSuite().spec("gyro")
+
+
+def test_plant_stepper_measures_through_the_same_sensors() -> None:
+    # the compiled plant with the Python controller (run_native_plant, PlantStepper): every
+    # effect on every quantity (pressure resolution excepted, see above), equal to the reference
+    from sim.backends.native import run_native_plant
+
+    suite = SensorSuite(
+        force=SensorSpec(noise=0.02, bias=0.1, resolution=0.05, delay=2),
+        torque=SensorSpec(noise=0.01, bias=-0.2, resolution=0.01, delay=3),
+        position=SensorSpec(noise=1e-5, bias=1e-4, resolution=1e-5, delay=1),
+        velocity=SensorSpec(noise=1e-3, bias=-1e-3, resolution=1e-4, delay=1),
+        pressure=SensorSpec(noise=2e3, bias=1e4, delay=2),
+        seed=4,
+    )
+    sc = _short(0.3).with_sensors(suite)
+    ref = run_python(build_setup(sc, "fsmc-c3-l1", "cuff"))
+    nat = run_native_plant(build_setup(sc, "fsmc-c3-l1", "cuff"))
+    assert ref.status == nat.status == "complete"
+    _assert_equivalent(ref, nat)
