@@ -81,15 +81,7 @@ class Simulator {
                                   integ + "'");
     }
 
-    const nb::dict nz = get_d(cfg, "noise", w);
-    noise_active_ = nb::cast<bool>(item(nz, "active", "noise"));
-    if (noise_active_) {
-      const VecX sig = get_v(nz, "sigma", "noise", 4);
-      for (int i = 0; i < 4; ++i) sigma_[static_cast<size_t>(i)] = sig[i];
-      noise_ = get_m(nz, "samples", "noise");
-      if (noise_.rows() != n_steps_ + 1 || noise_.cols() != 12)
-        throw std::invalid_argument("exodyn._native.Simulator: noise samples must have shape (n_steps + 1, 12)");
-    }
+    sensors_ = parse_sensors(get_d(cfg, "sensors", w), n_steps_, "sensors");
 
     parse_controller(get_d(cfg, "controller", w));
     reset();
@@ -193,14 +185,35 @@ class Simulator {
     return s;
   }
 
+  // sim/sensors.py SensorChain.apply over a sequence of true values, with a fresh copy of the
+  // run's sensors (noise row k for row k): rows [F (2), tau_ez, q (3), dq (3), P1 (2), P2 (2)].
+  MatXR sensor_sequence(const MatXR &truth) const {
+    if (truth.cols() != 13)
+      throw std::invalid_argument("exodyn._native.Simulator.sensor_sequence: need 13 columns");
+    if (sensors_.noise_active && truth.rows() > sensors_.samples.rows())
+      throw std::invalid_argument("exodyn._native.Simulator.sensor_sequence: more rows than noise samples");
+    Sensors s = sensors_;
+    s.reset();
+    MatXR out(truth.rows(), 13);
+    for (Eigen::Index k = 0; k < truth.rows(); ++k) {
+      const auto r = truth.row(k);
+      Vec2 F(r[0], r[1]), p1(r[9], r[10]), p2(r[11], r[12]);
+      double tau = r[2];
+      Vec3 q(r[3], r[4], r[5]), dq(r[6], r[7], r[8]);
+      s.apply(static_cast<long>(k), F, tau, q, dq, p1, p2);
+      out.row(k) << F[0], F[1], tau, q[0], q[1], q[2], dq[0], dq[1], dq[2], p1[0], p1[1], p2[0], p2[1];
+    }
+    return out;
+  }
+
   // --- timing, for benchmarks/ (defined in timing.hpp) ----------------------------------
   nb::dict time_pieces(const VecX &times, const MatXR &states, const MatXR &inputs, long n);
   double time_controller(const MatXR &meas, long passes);
 
 
   // --- the closed loop -------------------------------------------------------------------
-  // Start a run: state x0, payload changes rewound, first measurement (noise row 0),
-  // controller initialised, logs cleared.
+  // Start a run: state x0, payload changes rewound, sensor delay lines emptied, first
+  // measurement (noise row 0), controller initialised, logs cleared.
   void reset() {
     x_ = x0_;
     k_ = 0;
@@ -213,6 +226,7 @@ class Simulator {
     n_logged_ = 0;
     rk45_.reset();
     rk4_evaluations_ = 0;
+    sensors_.reset();
     call_guarded([&] {
       measure(0.0);
       ctrl_.initialise(meas_);
@@ -276,9 +290,7 @@ class Simulator {
   Rk45<PlantState> rk45_;
   long rk4_evaluations_ = 0;
   State x0_, x_;
-  bool noise_active_ = false;
-  std::array<double, 4> sigma_{};  // force, position, velocity, pressure
-  MatXR noise_;
+  Sensors sensors_;  // bias, noise, quantisation, delay of the measured quantities
   long k_ = 0, n_logged_ = 0;
   size_t change_idx_ = 0;
   std::string status_ = "running";
@@ -313,7 +325,7 @@ class Simulator {
     return true;
   }
 
-  // sim/loop.py measure
+  // sim/loop.py measure: the plant's outputs through the sensors (sim/sensors.py)
   void measure(double t) {
     State d;
     plant_.evaluate(t, x_, Vec2::Zero(), d, &out_);
@@ -324,14 +336,7 @@ class Simulator {
     meas_.dq = out_.dq;
     meas_.p1 = out_.p1;
     meas_.p2 = out_.p2;
-    if (noise_active_) {
-      const auto w = noise_.row(k_);
-      for (int i = 0; i < 2; ++i) meas_.force_xy[i] = out_.force_xy[i] + sigma_[0] * w[i];
-      for (int i = 0; i < 3; ++i) meas_.q[i] = out_.q[i] + sigma_[1] * w[2 + i];
-      for (int i = 0; i < 3; ++i) meas_.dq[i] = out_.dq[i] + sigma_[2] * w[5 + i];
-      for (int i = 0; i < 2; ++i) meas_.p1[i] = out_.p1[i] + sigma_[3] * w[8 + i];
-      for (int i = 0; i < 2; ++i) meas_.p2[i] = out_.p2[i] + sigma_[3] * w[10 + i];
-    }
+    sensors_.apply(k_, meas_.force_xy, meas_.tau_ez, meas_.q, meas_.dq, meas_.p1, meas_.p2);
   }
 
   template <typename V>
