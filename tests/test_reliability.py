@@ -76,7 +76,9 @@ def test_progress_that_is_not_callable():
 
 @pytest.mark.parametrize("backend", ["native", "python"])
 def test_unknown_integrator_lists_the_valid_ones(backend):
-    with pytest.raises(ParameterError, match=r"integrator must be one of 'rk45', 'rk4', 'radau', got 'euler'"):
+    with pytest.raises(
+        ParameterError, match=r"integrator must be one of 'rk45', 'rk4', 'radau', got 'euler'"
+    ):
         simulate("set1", duration=0.01, backend=backend, integrator="euler")
 
 
