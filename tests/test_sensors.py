@@ -403,7 +403,9 @@ def test_native_equals_python_with_every_effect_on_every_quantity() -> None:
         pressure=SensorSpec(noise=2e3, bias=1e4, delay=2),  # resolution: see above
         seed=9,
     )
-    sc = _short(0.3).with_sensors(suite)
+    # 0.1 s: with errors this large the loop is unstable (the hip cap chamber drains below
+    # 0 Pa at 0.132 s with any integrator); what is compared here is the sensors' arithmetic
+    sc = _short(0.1).with_sensors(suite)
     ref = run_python(build_setup(sc, "farc-c2-l1", "cuff"))
     nat = run_native(build_setup(sc, "farc-c2-l1", "cuff"))
     assert ref.status == nat.status == "complete"
@@ -434,7 +436,9 @@ def test_plant_stepper_measures_through_the_same_sensors() -> None:
         pressure=SensorSpec(noise=2e3, bias=1e4, delay=2),
         seed=4,
     )
-    sc = _short(0.3).with_sensors(suite)
+    # 0.1 s: with errors this large the loop is unstable (the hip cap chamber drains below
+    # 0 Pa at 0.093 s here, 0.132 s with seed 9, with any integrator); what is compared here is the sensors' arithmetic
+    sc = _short(0.05).with_sensors(suite)
     ref = run_python(build_setup(sc, "fsmc-c3-l1", "cuff"))
     nat = run_native_plant(build_setup(sc, "fsmc-c3-l1", "cuff"))
     assert ref.status == nat.status == "complete"

@@ -43,6 +43,7 @@ __all__ = [
     "COMPARE_LAYOUT",
     "PAPER_LAYOUT",
     "RUN_MARKER",
+    "STUDY_LAYOUT",
     "StagedFolder",
     "check_output_file",
     "check_output_folder",
@@ -78,8 +79,23 @@ PAPER_LAYOUT = FolderLayout(
     folders={s: FolderLayout(None, None, frozenset(), _RUNS) for s in report.PAPER_SETS},
 )
 
+#: What ``exodyn study layers --out DIR`` writes.
+STUDY_LAYOUT = FolderLayout(
+    marker=RUN_MARKER,
+    format="exodyn-study-layers",
+    files=frozenset(
+        {"metrics.json", "bandwidth.json", "linear.json", "table.md", "report.md", "figure.png"}
+    ),
+    folders={},
+)
+
 #: The layout of each output folder kind, by the marker file's name.
-LAYOUTS = {"meta.json": RESULT_LAYOUT, "compare": COMPARE_LAYOUT, "paper": PAPER_LAYOUT}
+LAYOUTS = {
+    "meta.json": RESULT_LAYOUT,
+    "compare": COMPARE_LAYOUT,
+    "paper": PAPER_LAYOUT,
+    "study": STUDY_LAYOUT,
+}
 
 
 def _check_writable(path: Path, what: str) -> None:

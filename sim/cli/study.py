@@ -28,7 +28,7 @@ from .options import (
     duration_arg,
     jobs_arg,
 )
-from .output import RUN_MARKER, StagedFolder, check_output_folder, write_json
+from .output import RUN_MARKER, STUDY_LAYOUT, StagedFolder, check_output_folder, write_json
 
 __all__ = ["add_parser", "layers_command"]
 
@@ -113,7 +113,7 @@ def layers_command(args: argparse.Namespace) -> int:
 
     prog = "exodyn study layers"
     duration = check_duration(args.scenario, args.duration)
-    check_output_folder(args.out, args.force, RUN_MARKER)
+    check_output_folder(args.out, args.force, STUDY_LAYOUT)
     if args.steps < 1 or args.steps > 30:
         from .errors import UsageError
 
