@@ -275,6 +275,12 @@ def _record(result: Any, status: str, message: str) -> RunRecord:
     return RunRecord(status, message, frac, metrics, hyd, duration, wall, closed)
 
 
+#: The study integrates with fixed-step RK4 (20 substeps per period) on every rung: once the
+#: 600 Hz spool is modelled, rk45 at its tolerances takes about 130 steps per 1 ms period (10x
+#: the plant evaluations of RK4-20) for the same accuracy (docs/realistic_plant.md).
+STUDY_INTEGRATOR = "rk4"
+
+
 def run_case(case: StudyCase) -> RunRecord:
     """Run one case and say what came of it; never raises for a run that fails."""
     from .loop import simulate
@@ -288,6 +294,7 @@ def run_case(case: StudyCase) -> RunRecord:
             backend=case.backend,
             hydraulics=case.hydraulics,
             sensors=case.sensors,
+            integrator=STUDY_INTEGRATOR,
         )
     except SimulationError as exc:
         return _record(getattr(exc, "result", None), "diverged", str(exc))
