@@ -31,7 +31,7 @@ CONTROLLER_METHODS = ("initialise", "step", "signals")
 
 
 class Measurement(NamedTuple):
-    """What the sensors give the controller at one sample (DESIGN section 5), SI units.
+    """What the sensors give the controller at one sample (docs/design.md §5), SI units.
 
     force_xy: F_hm,xy from the back F/T sensor (N); tau_ez: wearer torque (N m);
     q, dq: joint encoders (rad, rad/s); p1, p2: chamber pressures [knee, hip] (Pa).

@@ -1,4 +1,4 @@
-"""High level: human motion intent inference, FARC and FSMC (Eq. 14-16; DESIGN section 5).
+"""High level: human motion intent inference, FARC and FSMC (Eq. 14-16; docs/design.md §5).
 
 The integral of the interaction force x_1a = int F_hm,xy dt is driven to x_1ad = 0 with the back
 position x_2a as virtual input. The control law of Eq. (14):

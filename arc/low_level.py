@@ -1,4 +1,4 @@
-"""Low level L1: adaptive robust cylinder force tracking (Eq. 22-26; DESIGN section 5).
+"""Low level L1: adaptive robust cylinder force tracking (Eq. 22-26; docs/design.md §5).
 
 Per cylinder, with z4 = F_L - F_Ld and F_Ld = h^-1 tau_actd:
 

@@ -14,7 +14,7 @@ C1 (Eq. 35), the Cartesian PID with velocity feed-forward:
 
     F_c = -Kp z2 - Ki int z2 dt - Kd dz2/dt + Vf dx_m_hat,   tau_actd = B_ea^-1 F_c
 
-whose integral term starts at G_ea(q0) so the leg does not drop at t = 0 (DESIGN section 5).
+whose integral term starts at G_ea(q0) so the leg does not drop at t = 0 (docs/design.md §5).
 """
 
 from __future__ import annotations

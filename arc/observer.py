@@ -1,4 +1,4 @@
-r"""Output differential observer of the high level (Sec. 3.2, after Eq. (16); DESIGN section 5).
+r"""Output differential observer of the high level (Sec. 3.2, after Eq. (16); docs/design.md §5).
 
 The inferred human motion intent :math:`x_m` (m) of Eq. (14) is passed through a third-order
 linear tracking differentiator so that the middle level (Eq. (17)-(19)) receives

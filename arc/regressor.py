@@ -8,7 +8,7 @@ rotational inertia about the body frame origin). The adapted vector beta holds t
 parameters of the back body (the back link with the payload merged in), i.e. the entries
 ``m, m c_x, m c_y, I_zz`` of the hip joint's body. By linearity a column of Y is the
 constrained Cartesian expression evaluated with that parameter raised by one unit, minus the
-nominal evaluation; f0 is the rest (DESIGN section 5).
+nominal evaluation; f0 is the rest (docs/design.md §5).
 
 The damping regressor Y_B (Eq. 18, ``B_xea x_3a = Y_B B_theta``) has column k equal to
 ``(J^-T e_k e_k^T J^-1)[a, :] dx_e``; the posture's part of dx_e is included.

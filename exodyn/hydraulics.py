@@ -1,4 +1,4 @@
-"""Valve-controlled double-acting cylinders (paper Eq. 1 and Eq. 12-13; DESIGN section 3).
+"""Valve-controlled double-acting cylinders (paper Eq. 1 and Eq. 12-13; docs/design.md §3).
 
 One cylinder drives each actuated joint (knee, hip). Chamber 1 is the cap side (area A1),
 chamber 2 the rod side (area A2). A positive cylinder force F_L = A1 P1 - A2 P2 extends the
@@ -88,7 +88,7 @@ class CylinderMount:
 
 @dataclass(frozen=True)
 class HydraulicParams:
-    """Parameters of the hydraulic actuation (DESIGN section 3), SI units."""
+    """Parameters of the hydraulic actuation (docs/design.md §3), SI units."""
 
     supply_pressure: float = param(10.0e6, lo=0.0, hi=1e9, lo_open=True, unit="Pa")
     tank_pressure: float = param(0.1e6, lo=0.0, hi=1e9, unit="Pa")
@@ -230,7 +230,7 @@ def _fields(obj: HydraulicParams) -> dict:
 
 
 def signed_root(dp: float | np.ndarray, laminar_dp: float) -> float | np.ndarray:
-    """Signed square root with a linear (laminar) zone, Eq. (1) orifice law (DESIGN section 3).
+    """Signed square root with a linear (laminar) zone, Eq. (1) orifice law (docs/design.md §3).
 
     ``s(dp) = sign(dp) sqrt(|dp|)`` for ``|dp| >= dp0`` and ``s(dp) = dp / sqrt(dp0)`` inside,
     continuous at ``|dp| = dp0`` (units: Pa^0.5 for dp in Pa).
@@ -289,7 +289,7 @@ def friction_force(v: float, params: HydraulicParams) -> float:
 
 
 def orifice_flows(u: float, p1: float, p2: float, params: HydraulicParams) -> tuple[float, float]:
-    """Flows into chambers 1 and 2 through the valve, m³/s (Eq. 1, corrected in DESIGN section 3).
+    """Flows into chambers 1 and 2 through the valve, m³/s (Eq. 1, corrected in docs/design.md §3).
 
     u >= 0: Q1 = kq u s(Ps - P1), Q2 = -kq u s(P2 - Pr);
     u <  0: Q1 = kq u s(P1 - Pr), Q2 = -kq u s(Ps - P2).
@@ -306,7 +306,7 @@ def orifice_flows(u: float, p1: float, p2: float, params: HydraulicParams) -> tu
 
 
 class Cylinder:
-    """Geometry and chamber dynamics of one cylinder (Eq. 1 and DESIGN section 3).
+    """Geometry and chamber dynamics of one cylinder (Eq. 1 and docs/design.md §3).
 
     Symbols: l cylinder length (m), x_L = l - l_retracted piston position in [0, stroke] (m),
     V1 = V_dead + A1 x_L, V2 = V_dead + A2 (stroke - x_L) chamber volumes (m³).

@@ -1,4 +1,4 @@
-"""Human-machine interface at the back (paper Eq. 1 first line; DESIGN section 4).
+"""Human-machine interface at the back (paper Eq. 1 first line; docs/design.md §4).
 
 F_hm,xy = K (x_h - x_e)_xy + D1, the paper's spring with unknown stiffness K, and in Set 4 the
 modelling error D1 = B_hm (dx_h/dt - dx_e/dt)_xy (a spring-damper).

@@ -1,6 +1,6 @@
 """The 3-DOF stance leg: URDF -> Pinocchio -> Cartesian form (Eq. 3) -> constrained form (Eq. 7).
 
-Coordinates (DESIGN section 1): sagittal plane, x forward, y up, joints about +z, gravity along
+Coordinates (docs/design.md §1): sagittal plane, x forward, y up, joints about +z, gravity along
 -y. Joints q = [q1 ankle (passive), q2 knee, q3 hip] in rad. Back pose
 x_e = [x_ex, x_ey, x_ez]: position of the back contact point (m) and x_ez = th3 - pi (rad),
 with th3 = q1 + q2 + q3 the absolute angle of the back segment.
@@ -79,7 +79,7 @@ def leg_urdf_path(name_or_file: str | Path) -> Path:
 
 @dataclass(frozen=True)
 class LegParams:
-    """Rigid-body parameters that the URDF does not carry (DESIGN sections 1-2)."""
+    """Rigid-body parameters that the URDF does not carry (docs/design.md §§1-2)."""
 
     gravity: float = param(9.81, lo=0.0, hi=100.0, unit="m/s^2")
     damping: tuple[float, float, float] = param(
@@ -210,7 +210,7 @@ class StanceLeg:
         return dJ6[[0, 1, 5], :].copy()
 
     def inverse_kinematics(self, x_e: np.ndarray) -> np.ndarray:
-        """q = invkine(x_e), analytic, knee branch q2 > 0 (DESIGN section 1)."""
+        """q = invkine(x_e), analytic, knee branch q2 > 0 (docs/design.md §1)."""
         x_e = as_vector(x_e, 3, "x_e")
         return self.inverse_kinematics_unchecked(x_e)
 
@@ -316,7 +316,7 @@ class StanceLeg:
         return CartesianDynamics(M_x, C_x, G_x, B_x, J, Ji)
 
     def constrained_dynamics(self, q: np.ndarray, dq: np.ndarray) -> ConstrainedDynamics:
-        """The 2-DOF partition of Eq. (7): M_ea, C_ea, G_ea, B_xea, B_ea (DESIGN section 4)."""
+        """The 2-DOF partition of Eq. (7): M_ea, C_ea, G_ea, B_xea, B_ea (docs/design.md §4)."""
         q = as_vector(q, 3, "q")
         dq = as_vector(dq, 3, "dq")
         return self.constrained_dynamics_unchecked(q, dq)

@@ -683,8 +683,7 @@ def _fmt_spread(v: float | None) -> str:
 
 
 def closed_form_ratios(condition_metrics: Mapping[str, Any], axis: str) -> dict[str, float | None]:
-    """L2[F] of each run over the L2[F] the high level alone predicts (x_e = x_m, docs/design.md
-    §6) on ``axis``: 1 when the middle and low levels add nothing to the force."""
+    """L2[F] of each run over the L2[F] the high level alone predicts (x_e = x_m, docs/design.md §6) on ``axis``: 1 when the middle and low levels add nothing to the force."""
     out: dict[str, float | None] = {}
     for c, rec in condition_metrics.items():
         v = _l2(condition_metrics, c, axis, False)

@@ -2,7 +2,7 @@
 
 Commands run in-process through :func:`sim.cli.main` on very short durations (the Python
 backend costs about 10-30 s of wall time per simulated second); the report functions are
-checked on synthetic metrics and against the closed forms of DESIGN section 6.
+checked on synthetic metrics and against the closed forms of docs/design.md §6.
 """
 
 from __future__ import annotations
@@ -614,7 +614,7 @@ def test_paper_report_on_synthetic_data():
 
 
 # --------------------------------------------------------------------------------------------
-# Closed forms (DESIGN section 6)
+# Closed forms (docs/design.md §6)
 # --------------------------------------------------------------------------------------------
 
 

@@ -6,13 +6,13 @@
   or a NaN in a measurement raise an error naming the quantity and its value; no command is NaN.
 * The paper's three sets closed on the full plant (native backend, Set 1, 2 s): with ideal
   sensors and a fast inner loop the interaction force follows from the high level alone
-  (DESIGN section 6), so the oracle is the high-level closed form F = K s² x_h / (s² + K K1 s +
+  (docs/design.md §6), so the oracle is the high-level closed form F = K s² x_h / (s² + K K1 s +
   K Gamma1) (FARC) or K s x_h / (s + K K1) (FSMC) with each set's gains, integrated by
   scipy.signal.lsim over the same horizon. The ranking FARC+C2+L1 < FSMC+C3+L1 < FARC+C1+L1 in
   L2 force on both axes follows.
 * Default gains: the rule of Eq. (34) with sup lambda_max(M_ea) over the scenarios' workspace,
   recomputed here with an independent algorithm (M_x = (J M^-1 J^T)^-1, Pinocchio's ABA-based
-  M^-1 instead of the CRBA) and checked against DESIGN's numbers.
+  M^-1 instead of the CRBA) and checked against the numbers of docs/design.md §§2, 5.
 
 Run with ``pytest -s`` to see the measured numbers.
 """
@@ -78,7 +78,7 @@ def gains(leg, paper):
 
 @pytest.fixture(scope="module")
 def first_measurement():
-    """The Set 1 plant at rest at t = 0 (DESIGN section 6), as the sensors see it."""
+    """The Set 1 plant at rest at t = 0 (docs/design.md §6), as the sensors see it."""
     setup = build_setup("set1", "farc-c2-l1")
     plant = setup.plant
     out = plant.outputs(0.0, plant.initial_state(0.0))
@@ -322,7 +322,7 @@ def test_full_plant_runs_are_bounded_and_follow_the_high_level(full_runs, gains)
             assert peak == pytest.approx(want_peak, rel=0.02)
         assert np.all(np.abs(result["u"]) <= 10.0)
         if name != "farc-c1-l1":
-            # DESIGN section 6: the ARC middle loop tracks x_m to below 1e-6 m
+            # docs/design.md §6: the ARC middle loop tracks x_m to below 1e-6 m
             assert np.max(np.abs(result["z2"])) < 1e-6
 
 
@@ -351,13 +351,13 @@ def _sup_lambda_max(leg, poses) -> float:
     )
 
 
-# DESIGN section 6: x_h = (-0.0499, 1.0869) + 0.01 sin(.) m; x_ez in [-1.759, -1.359] (Set 3)
+# docs/design.md §6: x_h = (-0.0499, 1.0869) + 0.01 sin(.) m; x_ez in [-1.759, -1.359] (Set 3)
 X_RANGE, Y_RANGE, Z_RANGE = (-0.0599, -0.0399), (1.0769, 1.0969), (-1.759, -1.359)
 
 
 def test_rule_bound_m_ea_max(gains, leg):
     """sup lambda_max(M_ea) over the scenarios' workspace box, by an independent algorithm, and
-    at least the sup along Set 3's own trajectory; DESIGN: about 35.2 kg."""
+    at least the sup along Set 3's own trajectory; docs/design.md §2: about 35.2 kg."""
     box = itertools.product(
         np.linspace(*X_RANGE, 5), np.linspace(*Y_RANGE, 5), np.linspace(*Z_RANGE, 9)
     )
@@ -384,7 +384,7 @@ def test_rule_gains_for_the_paper_interface(gains):
     assert r["Gamma2"] == pytest.approx(60.0**2 * m / 1.0, rel=1e-12)
     assert r["K4"] == pytest.approx(2 * 1.0 * 500.0 / 10.0)  # 100 1/s
     assert r["Gamma3"] == pytest.approx(500.0**2)
-    assert r["K3"] == pytest.approx(5.97e3, rel=0.01)  # DESIGN section 5
+    assert r["K3"] == pytest.approx(5.97e3, rel=0.01)  # docs/design.md §5
     assert r["Gamma2"] == pytest.approx(1.27e5, rel=0.01)
     # ... and the controllers receive them
     assert gains.high.K1 == (20.0, 20.0) and gains.high.Gamma1 == (0.0, 0.0, 100.0, 100.0)

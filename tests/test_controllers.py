@@ -13,7 +13,7 @@
   and for a constant external force d the static offset z2 = d / (K2 K3) of C3 (at rest
   z3 = K2 z2 and K3 z3 = d), which C2's Delta_3an adaptation removes.
 * FARC/FSMC (Eq. 14-16) with an ideal position servo (x_e = x_m, held over t_s) and
-  F = K (x_h - x_e): the closed forms of DESIGN section 6, F = K s² x_h / (s² + K K1 s + K Gamma1)
+  F = K (x_h - x_e): the closed forms of docs/design.md §6, F = K s² x_h / (s² + K K1 s + K Gamma1)
   (FARC) and F = K s x_h / (s + K K1) (FSMC), for a sinusoid, a ramp and a step of x_h.
 
 Run with ``pytest -s`` to see the measured numbers.
@@ -36,8 +36,8 @@ from exodyn.hydraulics import Cylinder, HydraulicParams, load_hydraulic_params
 from exodyn.interface import load_interface_params
 from exodyn.leg import StanceLeg, load_leg
 
-DT = 1e-3  # s, controller sampling time (DESIGN section 5)
-X_E0 = np.array([-0.0599, 1.0769, -1.759])  # Set 1 at t = 0: x_h(0), x_ez (DESIGN section 6)
+DT = 1e-3  # s, controller sampling time (docs/design.md §5)
+X_E0 = np.array([-0.0599, 1.0769, -1.759])  # Set 1 at t = 0: x_h(0), x_ez (docs/design.md §6)
 
 
 @pytest.fixture(scope="module")
@@ -321,7 +321,7 @@ def _closed_form(adaptive: bool, K1: float, Gamma1: float, K: float, s: complex)
 )
 def test_high_level_sinusoid_matches_the_closed_form(gains, adaptive, design_amplitude):
     """x_h = 0.01 sin(pi t/2 - pi/2): the steady force has the amplitude and phase of the
-    closed form (DESIGN section 6; 2.41e-4 N for FARC, 7.83e-4 N for FSMC)."""
+    closed form (docs/design.md §6; 2.41e-4 N for FARC, 7.83e-4 N for FSMC)."""
     K1, Gamma1 = gains.high.K1[0], gains.high.Gamma1[2]
     assert (K1, Gamma1) == (20.0, 100.0)
     A, w = 0.01, math.pi / 2

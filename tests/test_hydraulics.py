@@ -2,7 +2,7 @@
 
 Oracles, none of which calls the function it checks:
 
-* the orifice law re-stated as port physics (DESIGN section 3): the valve connects each chamber
+* the orifice law re-stated as port physics (docs/design.md §3): the valve connects each chamber
   to a port (u > 0: chamber 1 to supply, chamber 2 to tank; u < 0 the other way round) and the
   flow into the chamber is kq |u| s(p_port - p_chamber), s the signed root;
 * the cylinder length from the mount points as vectors, the moment arm by finite differences;
@@ -34,7 +34,7 @@ from exodyn.hydraulics import (
     signed_root,
 )
 
-# DESIGN section 3
+# docs/design.md §3
 PS, PR = 10.0e6, 0.1e6
 BETA = 7.0e8
 KQ = 2.0e-9
@@ -171,7 +171,7 @@ def test_orifice_flows_continuous_at_zero_command(params):
 # ============================================================================ geometry
 def test_length_from_mount_points_and_mid_stroke(cylinder):
     """l = |p_a - p_b| with p_a = a [1, 0], p_b = b [cos(q + phi0), sin(q + phi0)]; x_L(q_mid) is
-    mid-stroke (DESIGN section 3: knee 0.78 rad, hip -0.43 rad)."""
+    mid-stroke (docs/design.md §3: knee 0.78 rad, hip -0.43 rad)."""
     m = cylinder.mount
     for q in np.linspace(-2.5, 2.5, 41):
         pa = np.array([m.a, 0.0])
@@ -192,7 +192,7 @@ def test_moment_arm_is_the_derivative_of_length(cylinder):
 
 
 def test_volumes_force_and_torque(cylinder):
-    """V1, V2 (DESIGN section 3), F_L = A1 P1 - A2 P2, and tau = F_L dl/dq by virtual work:
+    """V1, V2 (docs/design.md §3), F_L = A1 P1 - A2 P2, and tau = F_L dl/dq by virtual work:
     the cylinder's power F_L dl/dt equals tau dq/dt, with dl/dt from finite differences."""
     for x in (0.0, 0.03, STROKE):
         assert cylinder.volumes(x) == pytest.approx(volumes_oracle(x), rel=1e-14)

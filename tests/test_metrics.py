@@ -120,7 +120,7 @@ def test_l2_is_a_weighted_rms(values: list[int], step: float, shift: float):
 
 
 # ---------------------------------------------------------------------------------------------
-# Paper Table 1 from the closed-form loop of DESIGN.md section 6
+# Paper Table 1 from the closed-form loop of docs/design.md §6
 # ---------------------------------------------------------------------------------------------
 
 

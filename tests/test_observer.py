@@ -1,4 +1,4 @@
-"""Tests of the output differential observer (arc/observer.py, Sec. 3.2, DESIGN section 5)."""
+"""Tests of the output differential observer (arc/observer.py, Sec. 3.2, docs/design.md §5)."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def foh_allowance(omega: float) -> float:
 
 
 def continuous_rhs(xi: np.ndarray, x: float, w: float = W) -> np.ndarray:
-    """The observer's continuous dynamics written out from DESIGN section 5 (one channel)."""
+    """The observer's continuous dynamics written out from docs/design.md §5 (one channel)."""
     e = x - xi[0]
     return np.array([xi[1] + 3.0 * w * e, xi[2] + 3.0 * w**2 * e, w**3 * e])
 

@@ -3,12 +3,12 @@
 Oracles:
 
 * the derivative assembled by hand from its parts (interface spring, cylinder force times the
-  finite-difference moment arm, DESIGN's chamber ODEs, the constrained form of Eq. 7);
+  finite-difference moment arm, the chamber ODEs of docs/design.md §3, the constrained form of Eq. 7);
 * a power balance of the passive plant (valves closed) over 1 s: the change of kinetic,
   gravitational, interface-spring and fluid-compression energy equals minus the damping
   dissipation plus the wearer's work, both integrated as extra states;
 * a closed chamber's pressure against the isothermal law P0 - beta ln(V/V0);
-* fixed-step RK4 at the default 5e-5 s (DESIGN section 6) against scipy's Radau at rtol 1e-10.
+* fixed-step RK4 at the default 5e-5 s (docs/design.md §6) against scipy's Radau at rtol 1e-10.
 
 Run with ``pytest -s`` to see the measured figures.
 """
@@ -29,7 +29,7 @@ from exodyn.leg import StanceLeg, load_leg
 from exodyn.plant import STATE_SIZE, Plant
 from exodyn.trajectory import SinusoidTrajectory
 
-DAMPING = np.diag([0.5, 1.0, 1.0])  # DESIGN section 2, N m s/rad
+DAMPING = np.diag([0.5, 1.0, 1.0])  # docs/design.md §2, N m s/rad
 X_H0 = (-0.0499 - 0.01, 1.0869 - 0.01)  # Set 1 human target at t = 0, held fixed here
 SET1_POSTURE = SinusoidTrajectory(offset=(-1.759,))
 SET3_POSTURE = SinusoidTrajectory(
@@ -84,7 +84,7 @@ def make_plant(leg, hydraulics, preset: str, posture, human=None, x_h0=X_H0) -> 
 
 
 def displaced_start(plant: Plant) -> np.ndarray:
-    """Static equilibrium of DESIGN section 6, then the back pushed 2 mm forward so it moves."""
+    """Static equilibrium of docs/design.md §6, then the back pushed 2 mm forward so it moves."""
     x0 = plant.initial_state()
     x0[2] += 0.002
     return x0
@@ -109,7 +109,7 @@ def test_initial_state_is_static_equilibrium(leg, x_h0, hydraulics):
 
 def test_derivatives_assemble_eq12_from_their_parts(leg, x_h0, hydraulics):
     """d(state)/dt against a hand assembly: F = K (x_h - x_e) + B_hm (dx_h - dx_e), torque
-    F_L dl/dq with dl/dq by finite differences, the chamber ODEs of DESIGN section 3 and the
+    F_L dl/dq with dl/dq by finite differences, the chamber ODEs of docs/design.md §3 and the
     constrained acceleration of Eq. (7)."""
     human = SinusoidTrajectory(
         offset=x_h0, amplitude=((0.01, 0.01),), omega=(math.pi / 2,), phase=(-math.pi / 2,)

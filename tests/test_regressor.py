@@ -24,7 +24,7 @@ from exodyn.leg import StanceLeg, load_leg
 
 RTOL = 1e-10  # relative to the size of the expression (forces of a few hundred N)
 N_STATES = 12
-BACK_LENGTH = 0.30  # m, hip to back contact (DESIGN section 2), where the payload sits
+BACK_LENGTH = 0.30  # m, hip to back contact (docs/design.md §2), where the payload sits
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +93,7 @@ def test_property3_f0_plus_Y_beta_is_the_constrained_expression(leg, regressor):
 
 def test_beta_nominal_is_the_back_body_planar_parameters(leg, regressor):
     """beta = [m, m cx, m cy, Izz] of the back link with the 20 kg payload merged in."""
-    m_link, c_link, izz_link, m_pay = 8.0, 0.15, 0.06, 20.0  # DESIGN section 2
+    m_link, c_link, izz_link, m_pay = 8.0, 0.15, 0.06, 20.0  # docs/design.md §2
     expected = [
         m_link + m_pay,
         m_link * c_link + m_pay * BACK_LENGTH,

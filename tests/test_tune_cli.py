@@ -27,7 +27,7 @@ def test_leg_bounds_enter_the_paper_arithmetic(capsys: pytest.CaptureFixture[str
     assert g["K3"] == pytest.approx(2 * 1.414 * 60 * m, rel=1e-12)
     assert g["Gamma2"] == pytest.approx(60**2 * m / 1.0, rel=1e-12)
     assert g["K1"] == pytest.approx(20.0) and g["Gamma1"] == pytest.approx(100.0)
-    assert 35.0 < m < 35.6  # DESIGN section 2: about 35.2 kg over Set 3
+    assert 35.0 < m < 35.6  # docs/design.md §2: about 35.2 kg over Set 3
 
 
 def test_cuff_interface_scales_the_high_level_by_one_over_k(

@@ -122,7 +122,7 @@ def test_damping_scales_only_the_proportional_gains():
 
 
 def test_this_legs_gamma2_from_design_notes():
-    """DESIGN: with only Delta_3an adapted (phi_3 = I), Gamma2 ~ 1.27e5 and K3 ~ 5.97e3 on
+    """docs/design.md §5: with only Delta_3an adapted (phi_3 = I), Gamma2 ~ 1.27e5 and K3 ~ 5.97e3 on
     this leg; both follow from one sup lambda_max(M_ea), consistently."""
     m_ea = 1.27e5 / 60**2
     gains = tune_gains(**paper(m_ea_max=m_ea, phi3_min=1.0))

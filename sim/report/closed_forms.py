@@ -12,7 +12,7 @@ interface :math:`F = (K + B s)(x_h - x_e)` per axis
         + K \Gamma_1} x_h, \qquad
     F_\mathrm{FSMC} = \frac{(K + B s) s}{(1 + B K_1) s + K K_1} x_h,
 
-which for :math:`B = 0` (Sets 1-3) are DESIGN's :math:`K s^2 x_h / (s^2 + K K_1 s + K\Gamma_1)`
+which for :math:`B = 0` (Sets 1-3) are the closed forms of docs/design.md §6, :math:`K s^2 x_h / (s^2 + K K_1 s + K\Gamma_1)`
 and :math:`K s x_h / (s + K K_1)`; the damper of Set 4 enters through :math:`B`.
 """
 

@@ -34,7 +34,7 @@ PAPER_SETS: tuple[str, ...] = ("set1", "set2", "set3", "set4")
 #: Row order of the paper's tables.
 PAPER_CONTROLLER_ORDER: tuple[str, ...] = ("farc-c1-l1", "farc-c2-l1", "fsmc-c3-l1")
 
-#: The ranking the paper reports, smallest L2[F] first (DESIGN section 6).
+#: The ranking the paper reports, smallest L2[F] first (docs/design.md §6).
 EXPECTED_RANKING: tuple[str, ...] = ("farc-c2-l1", "fsmc-c3-l1", "farc-c1-l1")
 
 #: The controller the ratios are taken against (the paper's proposed one).

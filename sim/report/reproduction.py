@@ -125,7 +125,7 @@ def paper_report(
     if isinstance(duration, int | float) and abs(float(duration) - 10.0) > 1e-9:
         out.append(
             f"- **Horizon.** These runs last T = {float(duration):g} s; the comparison with the "
-            "paper is made at T = 10 s (DESIGN section 6), the horizon at which the closed forms "
+            "paper is made at T = 10 s (docs/design.md §6), the horizon at which the closed forms "
             "give the paper's L2 values. Peaks, final values and L2 norms over a different "
             "horizon are not comparable with the paper's; the closed forms below are computed "
             "over the same T as the runs, so simulated against closed form still compares."
@@ -153,7 +153,7 @@ def paper_report(
         "steady state does not end at its peak: the closed forms give, at T = 10 s, "
         "[F]_F = 2.29e-4 N against [F]_M = 2.41e-4 N for FARC + C2 + L1 and 6.13e-5 N against "
         "7.83e-4 N for FSMC + C3 + L1. The paper's final values look like a reporting artefact "
-        f"(DESIGN section 6); ours are |F(T)| (equal to the peak within 1% in {our_equal} of "
+        f"(docs/design.md §6); ours are |F(T)| (equal to the peak within 1% in {our_equal} of "
         f"{our_rows} rows)."
     )
     out.append(
@@ -167,7 +167,7 @@ def paper_report(
     )
     out.append(
         "- **C1.** The paper's PID gains were tuned by Ziegler-Nichols on its own plant; ours "
-        "are tuned the same way on this plant (DESIGN section 5), so the C1 rows' y axis, peaks "
+        "are tuned the same way on this plant (docs/design.md §5), so the C1 rows' y axis, peaks "
         "and u_M are not expected to match the paper's. The C1 row's x-axis L2 is expected near "
         "the closed form (5.57e-3 N at T = 10 s)."
     )
