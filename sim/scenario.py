@@ -67,6 +67,7 @@ __all__ = [
     "load_scenario",
     "MAX_DURATION",
     "SCENARIO_NAMES",
+    "PACKAGED_SCENARIOS",
     "TimingWarning",
     "check_timing",
     "HYDRAULIC_OVERRIDES",
@@ -80,6 +81,9 @@ HYDRAULIC_OVERRIDES: tuple[str, ...] = tuple(
     f.name for f in fields(HydraulicParams) if f.type not in ("CylinderMount", CylinderMount)
 )
 SCENARIO_NAMES = ("set1", "set2", "set3", "set4")
+#: Every packaged scenario: the paper's Sets 1-4 and ``tall_set1`` (Set 1's motion on the
+#: packaged tall leg, ``urdf/tall_leg.urdf``).
+PACKAGED_SCENARIOS = (*SCENARIO_NAMES, "tall_set1")
 _TOP_KEYS = {
     "name",
     "description",
@@ -213,15 +217,15 @@ class TimingWarning(UserWarning):
 
 
 def scenario_path(name_or_file: str | Path) -> Path:
-    """Resolve a packaged scenario name (set1..set4) or a file path."""
+    """Resolve a packaged scenario name (:data:`PACKAGED_SCENARIOS`) or a file path."""
     s = str(name_or_file)
-    if s in SCENARIO_NAMES:
+    if s in PACKAGED_SCENARIOS:
         return _DIR / f"{s}.toml"
     p = Path(s)
     if p.is_file():
         return p
     raise ParameterError(
-        f"unknown scenario '{s}': not a packaged scenario ({', '.join(SCENARIO_NAMES)}) nor an existing file"
+        f"unknown scenario '{s}': not a packaged scenario ({', '.join(PACKAGED_SCENARIOS)}) nor an existing file"
     )
 
 

@@ -143,3 +143,15 @@ def test_missing_csv_and_unknown_scenario(tmp_path: Path) -> None:
         load_scenario(p)
     with pytest.raises(ParameterError, match="set1, set2, set3, set4"):
         load_scenario("set9")
+
+
+def test_the_tall_leg_scenario_loads_by_name_and_names_its_leg():
+    """``tall_set1`` is packaged (not one of the paper's sets): it loads by name, runs the
+    packaged tall leg, and the unknown-name message lists it."""
+    from sim.scenario import PACKAGED_SCENARIOS
+
+    sc = load_scenario("tall_set1")
+    assert "tall_set1" in PACKAGED_SCENARIOS and "tall_set1" not in SCENARIO_NAMES
+    assert Path(sc.leg).name == "tall_leg.urdf"
+    with pytest.raises(ParameterError, match=r"set4, tall_set1\) nor an existing file"):
+        load_scenario("nope")

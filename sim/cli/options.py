@@ -18,7 +18,7 @@ from .. import report
 from ..integrator import DEFAULT_INTEGRATOR
 from ..integrator import INTEGRATORS as _INTEGRATORS
 from ..loop import check_run_size
-from ..scenario import MAX_DURATION, SCENARIO_NAMES, load_scenario
+from ..scenario import MAX_DURATION, PACKAGED_SCENARIOS, load_scenario
 from .errors import UsageError
 
 __all__ = [
@@ -220,7 +220,7 @@ def add_scenario_option(
         default=default,
         metavar="NAME|FILE",
         help=help
-        or f"packaged scenario ({', '.join(SCENARIO_NAMES)}) or a scenario TOML file "
+        or f"packaged scenario ({', '.join(PACKAGED_SCENARIOS)}) or a scenario TOML file "
         f"(default: {default})",
     )
 
