@@ -15,6 +15,7 @@ import os
 import re
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -910,16 +911,14 @@ def test_a_running_worker_stops_at_its_next_progress_report(monkeypatch):
 
 
 def _spawn_exodyn(*argv: str, **kwargs) -> subprocess.Popen:
-    env = {
-        **os.environ,
-        "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-    }
+    """``python -m sim.cli ARGV`` as a user runs it: the installed package (with its compiled
+    extension), started outside the checkout so that its source tree does not shadow it."""
+    kwargs.setdefault("cwd", tempfile.gettempdir())
     return subprocess.Popen(
         [sys.executable, "-m", "sim.cli", *argv],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        env=env,
         **kwargs,
     )
 
