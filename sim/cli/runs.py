@@ -26,7 +26,7 @@ from ..integrator import DEFAULT_INTEGRATOR
 from ..loop import simulate
 from ..progress import DISPLAY_DELAY, progress_bar
 from ..result import SimulationResult
-from ..shutdown import last_signal
+from ..shutdown import deferred_signals, last_signal
 from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, UsageError, note
 from .options import check_duration
 
@@ -270,7 +270,11 @@ def _run_in_parallel(
         delay=DISPLAY_DELAY,
     )
     try:
-        futures = {pool.submit(_run_in_worker, spec): spec for spec in specs}
+        # a Ctrl-C while the pool starts its processes and its manager thread would leave the
+        # pool unable to shut down ("cannot join thread before it is started"): hold it until
+        # every run is submitted, then handle it below
+        with deferred_signals():
+            futures = {pool.submit(_run_in_worker, spec): spec for spec in specs}
         for future in as_completed(futures):
             outcome = future.result()
             outcomes[outcome.spec] = outcome
