@@ -1,9 +1,27 @@
 """Loading of TOML parameter files into frozen dataclasses, with validation.
 
-Each parameter dataclass declares, per field, the allowed range and the unit in the field's
-metadata (see :func:`param`). :func:`from_mapping` builds an instance from a mapping read from a
-TOML file and raises :class:`~exodyn.errors.ParameterError` naming the file, the key, the value
-and the allowed range for an unknown key, a wrong type or a value out of range.
+Each parameter dataclass declares, per field, what the field holds and its allowed range in the
+field's metadata (see :func:`param`). :func:`from_mapping` builds an instance from a mapping read
+from a TOML file and raises :class:`~exodyn.errors.ParameterError` naming the file, the key, the
+value and the allowed range for an unknown key, a missing key, a wrong type or a value out of
+range; :func:`validate_instance` checks an instance built in code the same way, and
+:func:`check_value` one key on its own. The physical parameter files, the gains files, the
+scenario files (every table, sensors included) and the points of a sweep are checked by this
+module.
+
+A field is one of these kinds (``param(kind=...)``):
+
+- ``"number"`` (default): a finite int or float in ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``),
+  stored as float;
+- ``"integer"``: an int (not a bool, not a float) in the range, stored as int;
+- ``"text"``: a string (``empty=False`` refuses the empty string);
+- ``"table"``: a TOML table; with ``of=Cls`` it is built by :func:`from_mapping` into ``Cls``
+  (an instance of ``Cls`` given in code is kept), else kept as a dict for its owner to read;
+- ``"tables"``: an array of tables ``[[key]]``, each built into ``of`` (or kept as a dict).
+
+``size=n`` makes a number, integer or text field a list of exactly ``n`` entries (stored as a
+tuple); ``many=True`` makes it a list of any length, each entry one value (or, with ``size``,
+one list of ``n``), stored as a tuple.
 """
 
 from __future__ import annotations
@@ -24,9 +42,13 @@ __all__ = [
     "read_toml",
     "validate_instance",
     "as_plain_dict",
+    "KINDS",
 ]
 
 T = TypeVar("T")
+
+#: What a field may hold (see the module's docstring).
+KINDS: tuple[str, ...] = ("number", "integer", "text", "table", "tables")
 
 
 def param(
@@ -38,12 +60,35 @@ def param(
     unit: str = "",
     doc: str = "",
     size: int | None = None,
+    kind: str = "number",
+    many: bool = False,
+    of: type | None = None,
+    empty: bool = True,
 ) -> Any:
-    """A dataclass field with a validated range ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``)."""
-    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "unit": unit, "doc": doc, "size": size}
+    """A dataclass field with what it holds (``kind``, ``size``, ``many``, ``of``) and, for
+    numbers and integers, the allowed range ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``) in
+    ``unit``. A text field with ``empty=False`` refuses the empty string. A list, tuple or
+    dataclass default is shared safely (a tuple, or a factory)."""
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
+    meta = {
+        "lo": lo,
+        "hi": hi,
+        "lo_open": lo_open,
+        "unit": unit,
+        "doc": doc,
+        "size": size,
+        "kind": kind,
+        "many": many,
+        "of": of,
+        "empty": empty,
+    }
     if isinstance(default, list | tuple):
         tup = tuple(default)
         return dataclasses.field(default_factory=lambda: tup, metadata=meta)
+    if dataclasses.is_dataclass(default) and not isinstance(default, type):
+        instance = default
+        return dataclasses.field(default_factory=lambda: instance, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
 
 
@@ -55,43 +100,113 @@ def _range_text(meta: Mapping[str, Any]) -> str:
     return f"{left}{lo:g}, {hi:g}{right}{unit}"
 
 
-def _check_scalar(value: Any, meta: Mapping[str, Any], where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParameterError(f"{where}: expected a number in {_range_text(meta)}, got {value!r}")
-    v = float(value)
+def _what(meta: Mapping[str, Any]) -> str:
+    """'a number in [0, 1] m', 'an integer in [1, 10000]', 'a text string'."""
+    kind = meta.get("kind", "number")
+    if kind == "integer":
+        return f"an integer in {_range_text(meta)}"
+    if kind == "text":
+        what = "a text string" if meta.get("empty", True) else "a non-empty text string"
+        return f"{what} ({meta['doc']})" if meta.get("doc") else what
+    return f"a number in {_range_text(meta)}"
+
+
+def _in_range(v: float, meta: Mapping[str, Any]) -> bool:
     lo, hi = meta["lo"], meta["hi"]
-    bad = not math.isfinite(v) or v > hi or (v <= lo if meta["lo_open"] else v < lo)
-    if bad:
+    return math.isfinite(v) and v <= hi and (v > lo if meta["lo_open"] else v >= lo)
+
+
+def _check_scalar(value: Any, meta: Mapping[str, Any], where: str) -> Any:
+    kind = meta.get("kind", "number")
+    if kind == "text":
+        if not isinstance(value, str) or (not value and not meta.get("empty", True)):
+            raise ParameterError(f"{where}: expected {_what(meta)}, got {value!r}")
+        return value
+    if kind == "integer":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParameterError(f"{where}: expected {_what(meta)}, got {value!r}")
+        if not _in_range(value, meta):
+            raise ParameterError(f"{where} = {value!r} is out of range; allowed {_what(meta)}")
+        return int(value)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterError(f"{where}: expected {_what(meta)}, got {value!r}")
+    v = float(value)
+    if not _in_range(v, meta):
         raise ParameterError(f"{where} = {value!r} is out of range; allowed {_range_text(meta)}")
     return v
 
 
-def _check_field(field: dataclasses.Field, value: Any, where: str) -> Any:
+def _check_list(value: Any, meta: Mapping[str, Any], where: str) -> tuple[Any, ...]:
+    """A list of exactly ``size`` entries, each checked as a scalar."""
+    size = meta["size"]
+    if not isinstance(value, list | tuple) or len(value) != size:
+        kind = meta.get("kind", "number")
+        if kind == "text":
+            each = "text strings"
+        else:
+            noun = "integers" if kind == "integer" else "numbers"
+            each = f"{noun} each in {_range_text(meta)}"
+        raise ParameterError(f"{where}: expected a list of {size} {each}, got {value!r}")
+    return tuple(_check_scalar(v, meta, f"{where}[{i}]") for i, v in enumerate(value))
+
+
+def _check_table(value: Any, meta: Mapping[str, Any], where: str, source: str, key: str) -> Any:
+    of = meta.get("of")
+    if of is not None and isinstance(value, of):
+        return value
+    if not isinstance(value, Mapping):
+        raise ParameterError(f"{where} must be a table, got {value!r}")
+    if of is None:
+        return dict(value)
+    return from_mapping(of, value, source, key)
+
+
+def _check_field(
+    field: dataclasses.Field, value: Any, where: str, source: str = "", key: str = ""
+) -> Any:
     meta = field.metadata
     if not meta:
         return value
-    size = meta.get("size")
-    if size is not None:
-        if not isinstance(value, list | tuple) or len(value) != size:
-            raise ParameterError(
-                f"{where}: expected a list of {size} numbers each in {_range_text(meta)}, "
-                f"got {value!r}"
-            )
-        return tuple(_check_scalar(v, meta, f"{where}[{i}]") for i, v in enumerate(value))
+    kind = meta.get("kind", "number")
+    if kind == "table":
+        return _check_table(value, meta, where, source, key)
+    if kind == "tables":
+        if not isinstance(value, list | tuple):
+            raise ParameterError(f"{where} must be an array of tables [[{key}]], got {value!r}")
+        return tuple(
+            _check_table(v, meta, f"{where}[{i}]", source, f"{key}[{i}]")
+            for i, v in enumerate(value)
+        )
+    if meta.get("many"):
+        if not isinstance(value, list | tuple):
+            raise ParameterError(f"{where}: expected a list (one entry per term), got {value!r}")
+        one = _check_list if meta.get("size") is not None else _check_scalar
+        return tuple(one(v, meta, f"{where}[{i}]") for i, v in enumerate(value))
+    if meta.get("size") is not None:
+        return _check_list(value, meta, where)
     return _check_scalar(value, meta, where)
 
 
+def _where(source: str, key: str, field: dataclasses.Field) -> str:
+    """How an error names a key: ``file: [table]`` for a table, ``file: key 'a.b'`` else."""
+    if field.metadata.get("kind") in ("table", "tables"):
+        return f"{source}: [{key}]"
+    return f"{source}: key '{key}'"
+
+
 def validate_instance(obj: Any, source: str = "<arguments>") -> None:
-    """Check every field of a parameter dataclass instance against its declared range."""
+    """Check every field of a parameter dataclass instance against its declared range (a list
+    given for a vector field is stored as a tuple)."""
     for field in dataclasses.fields(obj):
         value = getattr(obj, field.name)
-        checked = _check_field(field, value, f"{source}: key '{field.name}'")
+        checked = _check_field(field, value, _where(source, field.name, field), source, field.name)
         if checked is not value and field.metadata:
             object.__setattr__(obj, field.name, checked)
 
 
 def from_mapping(cls: type[T], data: Mapping[str, Any], source: str, section: str = "") -> T:
-    """Build the dataclass ``cls`` from ``data``; every key is checked (unknown keys rejected)."""
+    """Build the dataclass ``cls`` from ``data`` (a table of a TOML file ``source``, at
+    ``section`` in it); every key is checked, unknown and missing keys are refused."""
     prefix = f"{section}." if section else ""
     if not isinstance(data, Mapping):
         raise ParameterError(f"{source}: [{section}] must be a table, got {data!r}")
@@ -102,11 +217,13 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], source: str, section: st
             raise ParameterError(
                 f"{source}: unknown key '{prefix}{key}'; allowed keys: {', '.join(sorted(fields))}"
             )
-        kwargs[key] = _check_field(fields[key], value, f"{source}: key '{prefix}{key}'")
+        f = fields[key]
+        kwargs[key] = _check_field(f, value, _where(source, prefix + key, f), source, prefix + key)
     missing = [
         n
         for n, f in fields.items()
         if n not in kwargs
+        and f.init
         and f.default is dataclasses.MISSING
         and f.default_factory is dataclasses.MISSING  # type: ignore[misc]
     ]
@@ -119,13 +236,13 @@ def from_mapping(cls: type[T], data: Mapping[str, Any], source: str, section: st
 
 
 def check_value(cls: type, key: str, value: Any, where: str) -> Any:
-    """Check one key of the dataclass ``cls`` on its own (range, type), as :func:`from_mapping`
+    """Check one key of the dataclass ``cls`` on its own (kind, range), as :func:`from_mapping`
     does, and return the checked value; ``where`` names the file and the key in an error (e.g.
     ``"file.toml: [plant].flow_gain"``). For partial overrides of a parameter set."""
     fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
     if key not in fields:
         raise ParameterError(f"{where}: unknown key; allowed keys: {', '.join(sorted(fields))}")
-    return _check_field(fields[key], value, where)
+    return _check_field(fields[key], value, where, where, key)
 
 
 def read_toml(path: str | Path) -> dict[str, Any]:

@@ -46,13 +46,14 @@ A scenario is a TOML file (the paper's Sets 1-4 ship with the package as ``set1`
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from exodyn.config import check_value, read_toml
+from exodyn.config import check_value, from_mapping, param, read_toml, validate_instance
 from exodyn.errors import ModelError, ParameterError
 from exodyn.hydraulics import CylinderMount, HydraulicParams
 from exodyn.leg import LEG_NAMES, leg_urdf_path
@@ -64,12 +65,21 @@ __all__ = [
     "Scenario",
     "NoiseSpec",
     "PayloadChange",
+    "ScenarioFile",
+    "SamplingTable",
+    "InterfaceTable",
+    "PlantTable",
+    "HumanSinusoid",
+    "PostureSinusoid",
+    "HumanSamples",
+    "PostureSamples",
     "load_scenario",
     "MAX_DURATION",
     "SCENARIO_NAMES",
     "PACKAGED_SCENARIOS",
     "TimingWarning",
     "check_timing",
+    "check_duration",
     "HYDRAULIC_OVERRIDES",
     "scenario_path",
 ]
@@ -84,31 +94,30 @@ SCENARIO_NAMES = ("set1", "set2", "set3", "set4")
 #: Every packaged scenario: the paper's Sets 1-4 and ``tall_set1`` (Set 1's motion on the
 #: packaged tall leg, ``urdf/tall_leg.urdf``).
 PACKAGED_SCENARIOS = (*SCENARIO_NAMES, "tall_set1")
-_TOP_KEYS = {
-    "name",
-    "description",
-    "duration",
-    "leg",
-    "human",
-    "posture",
-    "interface",
-    "plant",
-    "payload_change",
-    "noise",
-    "sensors",
-    "sampling",
-}
+#: Longest simulated duration, s (a scenario file's ``duration``, ``--duration``, ``simulate``).
+MAX_DURATION: float = 1e5
+#: Largest payload added to the plant, kg ([plant] and [[payload_change]]).
+MAX_PAYLOAD: float = 1e3
+
+
+# ---------------------------------------------------------------------------------------------
+# The tables of a scenario file, each validated by exodyn.config (kind, range, unknown keys)
+# ---------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
 class NoiseSpec:
-    """Gaussian sensor noise, standard deviations in SI units; ``seed`` makes it repeatable."""
+    """``[noise]``: Gaussian sensor noise, standard deviations in SI units; ``seed`` makes it
+    repeatable (docs/design.md §8)."""
 
-    force: float = 0.0
-    position: float = 0.0
-    velocity: float = 0.0
-    pressure: float = 0.0
-    seed: int = 0
+    force: float = param(0.0, lo=0.0, unit="N")
+    position: float = param(0.0, lo=0.0, unit="rad")
+    velocity: float = param(0.0, lo=0.0, unit="rad/s")
+    pressure: float = param(0.0, lo=0.0, unit="Pa")
+    seed: int = param(0, lo=0, kind="integer")
+
+    def __post_init__(self) -> None:
+        validate_instance(self, "NoiseSpec")
 
     @property
     def active(self) -> bool:
@@ -117,8 +126,125 @@ class NoiseSpec:
 
 @dataclass(frozen=True)
 class PayloadChange:
-    time: float
-    added_payload_mass: float
+    """``[[payload_change]]``: from ``time`` (s) on, the plant carries ``added_payload_mass``
+    (kg) on its back frame (instead of the scenario's [plant] payload)."""
+
+    time: float = param(lo=0.0, unit="s")
+    added_payload_mass: float = param(lo=0.0, hi=MAX_PAYLOAD, unit="kg")
+
+    def __post_init__(self) -> None:
+        validate_instance(self, "PayloadChange")
+
+
+@dataclass(frozen=True)
+class SamplingTable:
+    """``[sampling]``: the control period t_s and the fixed-step plant substeps (design §6)."""
+
+    dt: float = param(1e-3, lo=0.0, hi=0.1, lo_open=True, unit="s")
+    substeps: int = param(20, lo=1, hi=10000, kind="integer", unit="RK4 steps per period")
+
+
+@dataclass(frozen=True)
+class InterfaceTable:
+    """``[interface]``: the strap's damping B_hm along x and y (design §4)."""
+
+    damping: tuple[float, float] = param((0.0, 0.0), lo=0.0, size=2, unit="N s/m")
+
+
+@dataclass(frozen=True)
+class PlantTable:
+    """The keys of ``[plant]`` besides the hydraulic ones (:data:`HYDRAULIC_OVERRIDES`, with
+    the ranges of :class:`~exodyn.hydraulics.HydraulicParams`): None = as the nominal model."""
+
+    added_payload_mass: float | None = param(None, lo=0.0, hi=MAX_PAYLOAD, unit="kg")
+    damping: tuple[float, float, float] | None = param(None, lo=0.0, size=3, unit="N m s/rad")
+
+
+def _plant_table_class() -> type:
+    """:class:`PlantTable` with one optional field per hydraulic override, each with the kind and
+    range of its :class:`~exodyn.hydraulics.HydraulicParams` field."""
+    hydraulic = {f.name: f for f in fields(HydraulicParams)}
+    extra = [
+        (name, float | None, field(default=None, metadata=hydraulic[name].metadata))
+        for name in HYDRAULIC_OVERRIDES
+    ]
+    cls = dataclasses.make_dataclass("PlantOverrides", extra, bases=(PlantTable,), frozen=True)
+    cls.__module__ = __name__
+    return cls
+
+
+_PlantOverrides = _plant_table_class()
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Sinusoid:
+    omega: tuple[float, ...] = param((), lo=0.0, many=True, unit="rad/s")
+    phase: tuple[float, ...] | None = param(None, many=True, unit="rad")
+
+
+@dataclass(frozen=True, kw_only=True)
+class HumanSinusoid(_Sinusoid):
+    """``[human]`` as a sum of sinusoids: x_h(t) = offset + sum_k amplitude_k sin(omega_k t +
+    phase_k) (design §6), in m; ``phase`` defaults to zeros."""
+
+    offset: tuple[float, float] = param(size=2, unit="m")
+    amplitude: tuple[tuple[float, float], ...] = param((), size=2, many=True, unit="m")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PostureSinusoid(_Sinusoid):
+    """``[posture]`` as a sum of sinusoids: x_ezd(t), rad (design §6)."""
+
+    offset: tuple[float] = param(size=1, unit="rad")
+    amplitude: tuple[tuple[float], ...] = param((), size=1, many=True, unit="rad")
+
+
+@dataclass(frozen=True)
+class HumanSamples:
+    """``[human]`` as samples: a CSV file (relative to the scenario) with a column ``t`` and
+    the two named columns x, y (m)."""
+
+    csv: str = param(kind="text", empty=False)
+    columns: tuple[str, str] = param(kind="text", size=2)
+
+
+@dataclass(frozen=True)
+class PostureSamples:
+    """``[posture]`` as samples: a CSV file with a column ``t`` and one named column (rad)."""
+
+    csv: str = param(kind="text", empty=False)
+    columns: tuple[str] = param(kind="text", size=1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenarioFile:
+    """The top level of a scenario file (the module's docstring shows one): what each key
+    holds. ``[human]``, ``[posture]``, ``[plant]`` and ``[sensors]`` are read further by
+    :func:`load_scenario`."""
+
+    name: str | None = param(None, kind="text")
+    description: str = param("", kind="text")
+    duration: float = param(10.0, lo=0.0, hi=MAX_DURATION, lo_open=True, unit="s")
+    leg: str | None = param(
+        None,
+        kind="text",
+        empty=False,
+        doc=f"a packaged leg, {', '.join(LEG_NAMES)}, or a URDF path",
+    )
+    human: dict = param(kind="table")
+    posture: dict = param(kind="table")
+    interface: InterfaceTable = param(InterfaceTable(), kind="table", of=InterfaceTable)
+    plant: dict | None = param(None, kind="table")
+    payload_change: tuple[PayloadChange, ...] = param((), kind="tables", of=PayloadChange)
+    noise: dict | None = param(None, kind="table")
+    sensors: dict | None = param(None, kind="table")
+    sampling: SamplingTable = param(SamplingTable(), kind="table", of=SamplingTable)
+
+
+def check_duration(value: Any, where: str = "duration") -> float:
+    """A simulated duration checked as a scenario file's ``duration``: a number in
+    (0, :data:`MAX_DURATION`] s."""
+    return check_value(ScenarioFile, "duration", value, where)
 
 
 @dataclass(frozen=True)
@@ -168,15 +294,11 @@ class Scenario:
 
     def with_duration(self, duration: float) -> Scenario:
         """This scenario run for ``duration`` s instead (checked as :func:`check_timing`)."""
-        value = _number(duration, "duration", lo=0.0, hi=MAX_DURATION, lo_open=True)
+        value = check_duration(duration)
         check_timing(value, self.dt, self.payload_changes, "duration")
         from dataclasses import replace
 
         return replace(self, duration=value, definition={**self.definition, "duration": value})
-
-
-#: Longest simulated duration, s (a scenario file's ``duration``, ``--duration``, ``simulate``).
-MAX_DURATION: float = 1e5
 
 
 def check_timing(
@@ -229,89 +351,33 @@ def scenario_path(name_or_file: str | Path) -> Path:
     )
 
 
-def _number(
-    v: Any, where: str, lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False
-) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise ParameterError(f"{where}: expected a finite number, got {v!r}")
-    if v > hi or (v <= lo if lo_open else v < lo):
-        left = "(" if lo_open else "["
-        raise ParameterError(f"{where} = {v!r} is out of range; allowed {left}{lo:g}, {hi:g}]")
-    return float(v)
-
-
-def _vector(v: Any, n: int, where: str, **kw: Any) -> tuple[float, ...]:
-    if not isinstance(v, list) or len(v) != n:
-        raise ParameterError(f"{where}: expected a list of {n} numbers, got {v!r}")
-    return tuple(_number(x, f"{where}[{i}]", **kw) for i, x in enumerate(v))
-
-
-def _table(data: dict[str, Any], key: str, src: str) -> dict[str, Any]:
-    """The optional table ``[key]`` of a scenario file ({} when absent)."""
-    value = data.get(key, {})
-    if not isinstance(value, dict):
-        raise ParameterError(f"{src}: [{key}] must be a table, got {value!r}")
-    return value
-
-
-def _trajectory(tab: Any, dim: int, where: str, base: Path) -> Trajectory:
-    if not isinstance(tab, dict):
-        raise ParameterError(f"{where}: must be a table, got {tab!r}")
+def _trajectory(tab: dict[str, Any], dim: int, src: str, key: str, base: Path) -> Trajectory:
+    """``[human]`` (dim 2) or ``[posture]`` (dim 1): samples from a CSV file or sinusoids."""
     if "csv" in tab:
-        extra = set(tab) - {"csv", "columns"}
-        if extra:
-            raise ParameterError(
-                f"{where}: unknown key(s) {sorted(extra)} with csv; allowed: csv, columns"
-            )
-        cols = tab.get("columns")
-        if (
-            not isinstance(cols, list)
-            or len(cols) != dim
-            or not all(isinstance(c, str) for c in cols)
-        ):
-            raise ParameterError(
-                f"{where}.columns: expected a list of {dim} column names, got {cols!r}"
-            )
-        path = Path(tab["csv"])
+        samples = from_mapping(HumanSamples if dim == 2 else PostureSamples, tab, src, key)
+        path = Path(samples.csv)
         if not path.is_absolute():
             path = base / path
         try:
-            return SampledTrajectory.from_csv(path, cols)
+            return SampledTrajectory.from_csv(path, list(samples.columns))
         except ParameterError as exc:
-            raise ParameterError(f"{where}: {exc}") from exc
-    allowed = {"offset", "amplitude", "omega", "phase"}
-    extra = set(tab) - allowed
-    if extra:
+            raise ParameterError(f"{src}: [{key}]: {exc}") from exc
+    sine = from_mapping(HumanSinusoid if dim == 2 else PostureSinusoid, tab, src, key)
+    phase = sine.phase if sine.phase is not None else (0.0,) * len(sine.omega)
+    if not len(sine.amplitude) == len(sine.omega) == len(phase):
         raise ParameterError(
-            f"{where}: unknown key(s) {sorted(extra)}; allowed: {sorted(allowed)} or csv, columns"
+            f"{src}: [{key}]: amplitude, omega and phase must be lists with one entry per term "
+            f"(got {len(sine.amplitude)}, {len(sine.omega)} and {len(phase)})"
         )
-    if "offset" not in tab:
-        raise ParameterError(f"{where}: missing key 'offset'")
-    off = _vector(tab["offset"], dim, f"{where}.offset")
-    amp = tab.get("amplitude", [])
-    om = tab.get("omega", [])
-    ph = tab.get("phase", [0.0] * len(om) if isinstance(om, list) else [])
-    if not (isinstance(amp, list) and isinstance(om, list) and isinstance(ph, list)) or not (
-        len(amp) == len(om) == len(ph)
-    ):
-        raise ParameterError(
-            f"{where}: amplitude, omega and phase must be lists with one entry per term"
-        )
-    amp_t = tuple(_vector(a, dim, f"{where}.amplitude[{k}]") for k, a in enumerate(amp))
-    om_t = tuple(_number(w, f"{where}.omega[{k}]", lo=0.0) for k, w in enumerate(om))
-    ph_t = tuple(_number(p, f"{where}.phase[{k}]") for k, p in enumerate(ph))
-    return SinusoidTrajectory(offset=off, amplitude=amp_t, omega=om_t, phase=ph_t)
+    return SinusoidTrajectory(
+        offset=sine.offset, amplitude=sine.amplitude, omega=sine.omega, phase=phase
+    )
 
 
-def _leg(value: Any, where: str, base: Path) -> str | None:
+def _leg(value: str | None, where: str, base: Path) -> str | None:
     """The URDF path of the scenario's leg: a packaged name or a file relative to the scenario."""
     if value is None:
         return None
-    if not isinstance(value, str) or not value:
-        raise ParameterError(
-            f"{where}: expected a packaged leg name ({', '.join(LEG_NAMES)}) or a URDF path, "
-            f"got {value!r}"
-        )
     if value in LEG_NAMES:
         return str(leg_urdf_path(value))
     path = Path(value)
@@ -327,121 +393,53 @@ def _leg(value: Any, where: str, base: Path) -> str | None:
 
 
 def load_scenario(name_or_file: str | Path) -> Scenario:
-    """Load and validate a scenario; every error names the file and the key."""
+    """Load and validate a scenario; every error names the file and the key (and the allowed
+    range); every table is checked by :mod:`exodyn.config` against its dataclass above."""
     path = scenario_path(name_or_file)
     data = read_toml(path)
     src = str(path)
-    extra = set(data) - _TOP_KEYS
-    if extra:
-        raise ParameterError(f"{src}: unknown key(s) {sorted(extra)}; allowed: {sorted(_TOP_KEYS)}")
-    for key in ("human", "posture"):
-        if key not in data:
-            raise ParameterError(f"{src}: missing table [{key}]")
-    name = str(data.get("name", path.stem))
-    duration = _number(
-        data.get("duration", 10.0), f"{src}: key 'duration'", lo=0.0, hi=MAX_DURATION, lo_open=True
-    )
-    leg = _leg(data.get("leg"), f"{src}: key 'leg'", path.parent)
-    human = _trajectory(data["human"], 2, f"{src}: [human]", path.parent)
-    posture = _trajectory(data["posture"], 1, f"{src}: [posture]", path.parent)
-    itf = _table(data, "interface", src)
-    if set(itf) - {"damping"}:
-        raise ParameterError(
-            f"{src}: [interface] unknown key(s) {sorted(set(itf) - {'damping'})}; allowed: damping"
-        )
-    damping = _vector(itf.get("damping", [0.0, 0.0]), 2, f"{src}: [interface].damping", lo=0.0)
-    plant = dict(_table(data, "plant", src))
-    allowed_plant = {"added_payload_mass", "damping", *HYDRAULIC_OVERRIDES}
-    if set(plant) - allowed_plant:
-        raise ParameterError(
-            f"{src}: [plant] unknown key(s) {sorted(set(plant) - allowed_plant)}; allowed: {sorted(allowed_plant)}"
-        )
-    if "added_payload_mass" in plant:
-        plant["added_payload_mass"] = _number(
-            plant["added_payload_mass"], f"{src}: [plant].added_payload_mass", lo=0.0, hi=1e3
-        )
-    for key in HYDRAULIC_OVERRIDES:
-        if key in plant:  # the ranges of [hydraulics]; consistency checked when applied
-            plant[key] = check_value(HydraulicParams, key, plant[key], f"{src}: [plant].{key}")
-    if "damping" in plant:
-        plant["damping"] = _vector(plant["damping"], 3, f"{src}: [plant].damping", lo=0.0)
-    changes = []
-    raw_changes = data.get("payload_change", [])
-    if not isinstance(raw_changes, list):
-        raise ParameterError(f"{src}: payload_change must be an array of tables [[payload_change]]")
-    for k, ch in enumerate(raw_changes):
-        if not isinstance(ch, dict) or set(ch) != {"time", "added_payload_mass"}:
-            raise ParameterError(
-                f"{src}: [[payload_change]] #{k} needs exactly the keys time, added_payload_mass"
-            )
-        changes.append(
-            PayloadChange(
-                _number(ch["time"], f"{src}: payload_change[{k}].time", lo=0.0),
-                _number(
-                    ch["added_payload_mass"],
-                    f"{src}: payload_change[{k}].added_payload_mass",
-                    lo=0.0,
-                    hi=1e3,
-                ),
-            )
-        )
-    nz = _table(data, "noise", src)
-    allowed_noise = {"force", "position", "velocity", "pressure", "seed"}
-    if set(nz) - allowed_noise:
-        raise ParameterError(
-            f"{src}: [noise] unknown key(s) {sorted(set(nz) - allowed_noise)}; allowed: {sorted(allowed_noise)}"
-        )
-    seed = nz.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ParameterError(f"{src}: [noise].seed = {seed!r} must be an integer >= 0")
-    noise = NoiseSpec(
-        **{k: _number(nz[k], f"{src}: [noise].{k}", lo=0.0) for k in nz if k != "seed"}, seed=seed
-    )
-    sensors = parse_sensors_table(_table(data, "sensors", src), src)
+    top = from_mapping(ScenarioFile, data, src)
+    leg = _leg(top.leg, f"{src}: key 'leg'", path.parent)
+    human = _trajectory(top.human, 2, src, "human", path.parent)
+    posture = _trajectory(top.posture, 1, src, "posture", path.parent)
+    plant_table = from_mapping(_PlantOverrides, top.plant or {}, src, "plant")
+    plant = {k: getattr(plant_table, k) for k in (top.plant or {})}
+    raw_noise = top.noise or {}
+    noise = from_mapping(NoiseSpec, raw_noise, src, "noise")
+    raw_sensors = top.sensors or {}
+    sensors = parse_sensors_table(raw_sensors, src)
     both = [
         q
         for q in ("force", "position", "velocity", "pressure")
-        if q in nz and "noise" in _table(data, "sensors", src).get(q, {})
+        if q in raw_noise and "noise" in raw_sensors.get(q, {})
     ]
     if both:
         raise ParameterError(
             f"{src}: the noise of {', '.join(both)} is given twice, in [noise] and in "
             f"[sensors.{both[0]}].noise; give it once"
         )
-    if "seed" in nz and "seed" in _table(data, "sensors", src) and nz["seed"] != sensors.seed:
+    if "seed" in raw_noise and "seed" in raw_sensors and noise.seed != sensors.seed:
         raise ParameterError(
-            f"{src}: two noise seeds, [noise].seed = {nz['seed']} and [sensors].seed = "
+            f"{src}: two noise seeds, [noise].seed = {noise.seed} and [sensors].seed = "
             f"{sensors.seed}; give one"
         )
-    if "seed" in nz and "seed" not in _table(data, "sensors", src):
-        from dataclasses import replace as _replace
-
-        sensors = _replace(sensors, seed=seed)
-    smp = _table(data, "sampling", src)
-    if set(smp) - {"dt", "substeps"}:
-        raise ParameterError(
-            f"{src}: [sampling] unknown key(s) {sorted(set(smp) - {'dt', 'substeps'})}; allowed: dt, substeps"
-        )
-    dt = _number(smp.get("dt", 1e-3), f"{src}: [sampling].dt", lo=0.0, hi=0.1, lo_open=True)
-    sub = smp.get("substeps", 20)
-    if isinstance(sub, bool) or not isinstance(sub, int) or not (1 <= sub <= 10000):
-        raise ParameterError(
-            f"{src}: [sampling].substeps = {sub!r} must be an integer in [1, 10000]"
-        )
-    payload_changes = tuple(sorted(changes, key=lambda c: c.time))
-    check_timing(duration, dt, payload_changes, f"{src}: key 'duration'")
+    if "seed" in raw_noise and "seed" not in raw_sensors:
+        sensors = dataclasses.replace(sensors, seed=noise.seed)
+    payload_changes = tuple(sorted(top.payload_change, key=lambda c: c.time))
+    dt = top.sampling.dt
+    check_timing(top.duration, dt, payload_changes, f"{src}: key 'duration'")
     return Scenario(
-        name=name,
-        description=str(data.get("description", "")),
-        duration=duration,
+        name=top.name if top.name is not None else path.stem,
+        description=top.description,
+        duration=top.duration,
         human=human,
         posture=posture,
-        interface_damping=damping,
+        interface_damping=top.interface.damping,
         plant_overrides=plant,
         payload_changes=payload_changes,
         noise=noise,
         dt=dt,
-        substeps=sub,
+        substeps=top.sampling.substeps,
         source=src,
         definition=data,
         leg=leg,

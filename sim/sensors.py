@@ -41,7 +41,7 @@ the realistic force sensor's noise (0.03 N) and resolution (0.0625 N) swamp the 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -105,16 +105,10 @@ class SensorSpec:
     noise: float = param(0.0, lo=0.0, hi=1e9, doc="sigma")
     bias: float = param(0.0, lo=-1e9, hi=1e9, doc="b")
     resolution: float = param(0.0, lo=0.0, hi=1e9, doc="r")
-    delay: int = 0
+    delay: int = param(0, lo=0, hi=MAX_DELAY, kind="integer", unit="control samples", doc="d")
 
     def __post_init__(self) -> None:
         validate_instance(self, "SensorSpec")
-        d = self.delay
-        if isinstance(d, bool) or not isinstance(d, int) or not 0 <= d <= MAX_DELAY:
-            raise ParameterError(
-                f"delay = {d!r} is out of range; allowed an integer number of control samples "
-                f"in [0, {MAX_DELAY}]"
-            )
 
     @property
     def is_exact(self) -> bool:
@@ -126,20 +120,15 @@ class SensorSpec:
 class SensorSuite:
     """The sensors of every measured quantity and the seed of their noise (docs/design.md §8)."""
 
-    force: SensorSpec = field(default_factory=SensorSpec)
-    torque: SensorSpec = field(default_factory=SensorSpec)
-    position: SensorSpec = field(default_factory=SensorSpec)
-    velocity: SensorSpec = field(default_factory=SensorSpec)
-    pressure: SensorSpec = field(default_factory=SensorSpec)
-    seed: int = 0
+    force: SensorSpec = param(SensorSpec(), kind="table", of=SensorSpec)
+    torque: SensorSpec = param(SensorSpec(), kind="table", of=SensorSpec)
+    position: SensorSpec = param(SensorSpec(), kind="table", of=SensorSpec)
+    velocity: SensorSpec = param(SensorSpec(), kind="table", of=SensorSpec)
+    pressure: SensorSpec = param(SensorSpec(), kind="table", of=SensorSpec)
+    seed: int = param(0, lo=0, kind="integer")
 
     def __post_init__(self) -> None:
-        for q in SENSOR_QUANTITIES:
-            if not isinstance(getattr(self, q), SensorSpec):
-                raise ParameterError(f"{q}: expected a SensorSpec, got {getattr(self, q)!r}")
-        s = self.seed
-        if isinstance(s, bool) or not isinstance(s, int) or s < 0:
-            raise ParameterError(f"seed = {s!r} must be an integer >= 0")
+        validate_instance(self, "SensorSuite")
 
     def spec(self, quantity: str) -> SensorSpec:
         """The :class:`SensorSpec` of ``quantity`` (one of :data:`SENSOR_QUANTITIES`)."""
@@ -203,34 +192,8 @@ def parse_sensors_table(data: Any, source: str, section: str = "sensors") -> Sen
     """A :class:`SensorSuite` from a ``[sensors]`` table: an optional ``seed`` and one sub-table
     per quantity with the keys ``noise``, ``bias``, ``resolution``, ``delay`` (all optional).
 
-    Every error names ``source``, the key and the allowed range."""
-    if not isinstance(data, dict):
-        raise ParameterError(f"{source}: [{section}] must be a table, got {data!r}")
-    allowed = {"seed", *SENSOR_QUANTITIES}
-    extra = set(data) - allowed
-    if extra:
-        raise ParameterError(
-            f"{source}: [{section}] unknown key(s) {sorted(extra)}; allowed: {sorted(allowed)}"
-        )
-    kwargs: dict[str, Any] = {}
-    for q in SENSOR_QUANTITIES:
-        if q not in data:
-            continue
-        tab = data[q]
-        where = f"{section}.{q}"
-        if not isinstance(tab, dict):
-            raise ParameterError(f"{source}: [{where}] must be a table, got {tab!r}")
-        delay = tab.get("delay", 0)
-        if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= MAX_DELAY:
-            raise ParameterError(
-                f"{source}: key '{where}.delay' = {delay!r} is out of range; allowed an integer "
-                f"number of control samples in [0, {MAX_DELAY}]"
-            )
-        kwargs[q] = from_mapping(SensorSpec, tab, source, where)
-    seed = data.get("seed", 0)
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ParameterError(f"{source}: key '{section}.seed' = {seed!r} must be an integer >= 0")
-    return SensorSuite(**kwargs, seed=seed)
+    Every error names ``source``, the key and the allowed range (:mod:`exodyn.config`)."""
+    return from_mapping(SensorSuite, data, source, section)
 
 
 def load_sensors(name_or_file: str | Path | SensorSuite | None = None) -> SensorSuite:

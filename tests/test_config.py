@@ -1,4 +1,5 @@
-"""Tests of exodyn.config through the three TOML loaders (hydraulics, leg, interface).
+"""Tests of exodyn.config through the three TOML loaders (hydraulics, leg, interface), and of
+the kinds of field it checks (integers, text, nested tables, arrays of tables, lists).
 
 Each bad file is the packaged file with one edit, written into tmp_path; the error must be a
 ParameterError that names the file, the key, the value received and the allowed range. A valid
@@ -7,13 +8,14 @@ edited file must load exactly the values written into it.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from pathlib import Path
 
 import pytest
 
-from exodyn.config import as_plain_dict
+from exodyn.config import as_plain_dict, from_mapping, param, validate_instance
 from exodyn.errors import ParameterError
 from exodyn.hydraulics import load_hydraulic_params
 from exodyn.interface import load_interface_params
@@ -224,3 +226,90 @@ def test_unknown_interface_preset():
 def test_interface_presets_are_design_section_4():
     assert load_interface_params("paper").stiffness == (1.0, 1.0)
     assert load_interface_params("cuff").stiffness == (1.0e4, 1.0e4)
+
+
+# ============================================================================ field kinds
+# The kinds a field may hold (exodyn.config.KINDS), on a small dataclass of their own: each
+# refuses what it does not hold with the file, the key, the value and what is allowed.
+@dataclasses.dataclass(frozen=True)
+class _Inner:
+    gain: float = param(1.0, lo=0.0, lo_open=True, unit="1/s")
+
+
+@dataclasses.dataclass(frozen=True)
+class _Kinds:
+    count: int = param(3, lo=1, hi=10, kind="integer")
+    label: str = param("x", kind="text", empty=False, doc="a name")
+    inner: _Inner = param(_Inner(), kind="table", of=_Inner)
+    raw: dict | None = param(None, kind="table")
+    items: tuple = param((), kind="tables", of=_Inner)
+    terms: tuple = param((), lo=0.0, many=True)
+    rows: tuple = param((), size=2, many=True)
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        ({"count": 2.0}, r"key 's\.count': expected an integer in \[1, 10\], got 2\.0"),
+        ({"count": True}, r"key 's\.count': expected an integer in \[1, 10\], got True"),
+        ({"count": 11}, r"key 's\.count' = 11 is out of range; allowed an integer in \[1, 10\]"),
+        ({"label": 5}, r"key 's\.label': expected a non-empty text string \(a name\), got 5"),
+        ({"label": ""}, r"key 's\.label': expected a non-empty text string \(a name\), got ''"),
+        ({"inner": 1.0}, r"\[s\.inner\] must be a table, got 1\.0"),
+        (
+            {"inner": {"gain": 0.0}},
+            r"key 's\.inner\.gain' = 0\.0 is out of range; allowed \(0, inf\)",
+        ),
+        ({"inner": {"gian": 1.0}}, r"unknown key 's\.inner\.gian'; allowed keys: gain"),
+        ({"raw": [1]}, r"\[s\.raw\] must be a table, got \[1\]"),
+        ({"items": {"gain": 1.0}}, r"\[s\.items\] must be an array of tables \[\[s\.items\]\]"),
+        ({"items": [{"gain": 1.0}, 2]}, r"\[s\.items\]\[1\] must be a table, got 2"),
+        ({"items": [{}, {"gain": -1}]}, r"key 's\.items\[1\]\.gain' = -1 is out of range"),
+        ({"terms": 1.0}, r"key 's\.terms': expected a list \(one entry per term\), got 1\.0"),
+        (
+            {"terms": [1.0, -2.0]},
+            r"key 's\.terms'\[1\] = -2\.0 is out of range; allowed \[0, inf\)",
+        ),
+        ({"rows": [[1.0, 2.0], [3.0]]}, r"key 's\.rows'\[1\]: expected a list of 2 numbers"),
+    ],
+)
+def test_each_kind_refuses_what_it_does_not_hold(data, message):
+    with pytest.raises(ParameterError, match="^f\\.toml: .*" + message):
+        from_mapping(_Kinds, data, "f.toml", "s")
+
+
+def test_each_kind_keeps_what_it_holds():
+    got = from_mapping(
+        _Kinds,
+        {
+            "count": 10,
+            "label": "y",
+            "inner": {"gain": 2},
+            "raw": {"a": 1},
+            "items": [{}, {"gain": 3.0}],
+            "terms": [0, 1.5],
+            "rows": [[1, 2], [3, 4]],
+        },
+        "f.toml",
+        "s",
+    )
+    assert got == _Kinds(
+        count=10,
+        label="y",
+        inner=_Inner(2.0),
+        raw={"a": 1},
+        items=(_Inner(), _Inner(3.0)),
+        terms=(0.0, 1.5),
+        rows=((1.0, 2.0), (3.0, 4.0)),
+    )
+    assert type(got.count) is int and type(got.inner.gain) is float
+    # an instance given in code is kept as it is; a value out of range is refused the same way
+    inner = _Inner(5.0)
+    assert from_mapping(_Kinds, {"inner": inner}, "f.toml").inner is inner
+    with pytest.raises(ParameterError, match=r"^<arguments>: key 'count' = 0 is out of range"):
+        validate_instance(_Kinds(count=0))
+
+
+def test_an_unknown_kind_is_a_programming_error():
+    with pytest.raises(ValueError, match="kind must be one of"):
+        param(0.0, kind="vector")

@@ -41,7 +41,9 @@ def write_scenario(tmp_path: Path, extra: str, duration: float | None = None) ->
 
 
 def test_duration_of_the_wrong_type_is_named():
-    with pytest.raises(ParameterError, match=r"^duration: expected a finite number, got '1.0'$"):
+    with pytest.raises(
+        ParameterError, match=r"^duration: expected a number in \(0, 100000\] s, got '1.0'$"
+    ):
         simulate("set1", duration="1.0")  # type: ignore[arg-type]
 
 
@@ -53,7 +55,7 @@ def test_duration_is_bounded_like_a_scenario_file(value):
 
 def test_duration_above_the_scenario_file_limit_names_it():
     with pytest.raises(
-        ParameterError, match=r"^duration = 1000000000.0 is out of range; allowed \(0, 100000\]$"
+        ParameterError, match=r"^duration = 1000000000.0 is out of range; allowed \(0, 100000\] s$"
     ):
         simulate("set1", duration=1e9, backend="python")
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -155,3 +156,88 @@ def test_the_tall_leg_scenario_loads_by_name_and_names_its_leg():
     assert Path(sc.leg).name == "tall_leg.urdf"
     with pytest.raises(ParameterError, match=r"set4, tall_set1\) nor an existing file"):
         load_scenario("nope")
+
+
+def _table_text(section: str, key: str, value: object) -> str:
+    """A scenario line setting ``section.key`` (``section`` "" for the top level)."""
+    line = f"{key} = {value!r}".replace("'", '"')
+    if not section:
+        return line + "\n" + SET1.replace("duration = 2.0\n", "")
+    if section == "payload_change":
+        rest = {"time": 1.0, "added_payload_mass": 1.0}
+        rest.pop(key)
+        other = "".join(f"{k} = {v!r}\n" for k, v in rest.items())
+        return SET1 + f"[[payload_change]]\n{other}{line}\n"
+    return SET1 + f"[{section}]\n{line}\n"
+
+
+def _bounded_fields():
+    """(section, key, a value outside the declared range) for every bounded number or integer
+    of every table class of a scenario file, read off the classes' exodyn.config metadata."""
+    from sim.scenario import (
+        InterfaceTable,
+        NoiseSpec,
+        PayloadChange,
+        PlantTable,
+        SamplingTable,
+        ScenarioFile,
+    )
+    from sim.sensors import SensorSpec
+
+    tables = [
+        ("", ScenarioFile),
+        ("sampling", SamplingTable),
+        ("interface", InterfaceTable),
+        ("plant", PlantTable),
+        ("noise", NoiseSpec),
+        ("payload_change", PayloadChange),
+        ("sensors.force", SensorSpec),
+    ]
+    out = []
+    for section, cls in tables:
+        for f in dataclasses.fields(cls):
+            meta = f.metadata
+            if meta.get("kind", "number") not in ("number", "integer") or not meta:
+                continue
+            below = meta["lo"] if meta["lo_open"] else meta["lo"] - 1
+            if math.isfinite(below):
+                value = int(below) if meta["kind"] == "integer" else float(below)
+                if meta.get("size"):
+                    value = [value] * meta["size"]
+                out.append((section, f.name, value))
+            if math.isfinite(meta["hi"]):
+                value = int(meta["hi"]) + 1 if meta["kind"] == "integer" else meta["hi"] * 2 + 1
+                out.append((section, f.name, [value] * meta["size"] if meta["size"] else value))
+    return out
+
+
+@pytest.mark.parametrize(("section", "key", "value"), _bounded_fields())
+def test_every_bounded_key_of_every_table_is_refused_out_of_range(tmp_path, section, key, value):
+    # one validation mechanism: the ranges come from the table classes (exodyn.config.param)
+    path = _write(tmp_path, _table_text(section, key, value))
+    name = f"{section}.{key}" if section else key
+    if section == "payload_change":
+        name = f"payload_change[0].{key}"
+    with pytest.raises(ParameterError) as info:
+        load_scenario(path)
+    msg = str(info.value)
+    assert msg.startswith(f"{path}: key '{name}'") and "out of range; allowed" in msg, msg
+
+
+def test_a_csv_path_that_is_not_text_is_named(tmp_path):
+    # the loader raised a bare TypeError here before the tables went through exodyn.config
+    path = _write(tmp_path, SET1.replace("offset = [-1.759]", "csv = 3\ncolumns = ['q']"))
+    with pytest.raises(ParameterError, match=r"key 'posture\.csv': expected a non-empty text"):
+        load_scenario(path)
+
+
+def test_a_plant_override_has_the_range_of_its_hydraulic_parameter(tmp_path):
+    from exodyn.hydraulics import HydraulicParams
+    from sim.scenario import HYDRAULIC_OVERRIDES
+
+    highest = {f.name: f.metadata.get("hi") for f in dataclasses.fields(HydraulicParams)}
+    for key in HYDRAULIC_OVERRIDES:
+        hi = highest[key]
+        assert math.isfinite(hi), key
+        with pytest.raises(ParameterError, match=rf"key 'plant\.{key}' = .* is out of range"):
+            load_scenario(_write(tmp_path, SET1 + f"[plant]\n{key} = {hi * 2 + 1!r}\n"))

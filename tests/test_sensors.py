@@ -161,7 +161,10 @@ def test_noise_table_means_the_noise_keys(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("extra", "match"),
     [
-        ("[sensors.forse]\nnoise = 1.0\n", r"s\.toml: \[sensors\] unknown key\(s\) \['forse'\]"),
+        (
+            "[sensors.forse]\nnoise = 1.0\n",
+            r"s\.toml: unknown key 'sensors\.forse'; allowed keys: force, position, pressure, seed",
+        ),
         (
             "[sensors.force]\nnoise = -1.0\n",
             r"s\.toml: key 'sensors\.force\.noise' = -1\.0 is out of range; allowed \[0, 1e\+09\]",
@@ -172,11 +175,15 @@ def test_noise_table_means_the_noise_keys(tmp_path: Path) -> None:
         ),
         (
             "[sensors.force]\ndelay = 1.5\n",
-            r"s\.toml: key 'sensors\.force\.delay' = 1\.5 is out of range; allowed an integer",
+            r"s\.toml: key 'sensors\.force\.delay': expected an integer in \[0, 1000\] control "
+            r"samples, got 1\.5",
         ),
         ("[sensors.force]\ndelay = 1001\n", r"sensors\.force\.delay' = 1001 .* \[0, 1000\]"),
         ("[sensors.force]\ngain = 2.0\n", r"unknown key 'sensors\.force\.gain'"),
-        ("[sensors]\nseed = -1\n", r"key 'sensors\.seed' = -1 must be an integer >= 0"),
+        (
+            "[sensors]\nseed = -1\n",
+            r"key 'sensors\.seed' = -1 is out of range; allowed an integer in \[0, inf\)",
+        ),
         (
             "[noise]\nforce = 1.0\n[sensors.force]\nnoise = 2.0\n",
             r"the noise of force is given twice, in \[noise\] and in \[sensors\.force\]\.noise",
@@ -415,9 +422,14 @@ def test_native_equals_python_with_every_effect_on_every_quantity() -> None:
 def test_sensor_spec_checks_its_ranges() -> None:
     with pytest.raises(ParameterError, match=r"SensorSpec: key 'noise' = -0\.1 is out of range"):
         SensorSpec(noise=-0.1)
-    with pytest.raises(ParameterError, match=r"delay = 2\.0 is out of range; allowed an integer"):
+    with pytest.raises(
+        ParameterError,
+        match=r"key 'delay': expected an integer in \[0, 1000\] control samples, got 2\.0",
+    ):
         SensorSpec(delay=2.0)
-    with pytest.raises(ParameterError, match=r"seed = -1 must be an integer >= 0"):
+    with pytest.raises(
+        ParameterError, match=r"SensorSuite: key 'seed' = -1 is out of range; allowed an integer"
+    ):
         SensorSuite(seed=-1)
     with pytest.raises(ParameterError, match=r"unknown sensor quantity 'gyro'"):
         SensorSuite().spec("gyro")

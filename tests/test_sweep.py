@@ -88,11 +88,11 @@ def test_out_of_range_value_is_refused_with_the_range(tmp_path):
     spec = _spec(grid={"plant.bulk_modulus": [7e8, -1.0]})
     with pytest.raises(
         ParameterError,
-        match=r"plant.bulk_modulus = -1.0.*bulk_modulus = -1.0 is out of range; allowed \(0, 1e\+11\]",
+        match=r"plant.bulk_modulus = -1.0.*bulk_modulus' = -1.0 is out of range; allowed \(0, 1e\+11\] Pa",
     ):
         sweep.expand_points(spec)
     spec = _spec(grid={}, random={"n": 4, "plant.added_payload_mass": {"normal": [0.0, 5.0]}})
-    with pytest.raises(ParameterError, match=r"added_payload_mass = -.* allowed \[0, 1000\]"):
+    with pytest.raises(ParameterError, match=r"added_payload_mass' = -.* allowed \[0, 1000\] kg"):
         sweep.expand_points(spec)
 
 
@@ -379,7 +379,7 @@ def test_sweep_command(tmp_path, capsys):
     err = capsys.readouterr().err
     assert (
         "exodyn sweep: error:" in err
-        and "added_payload_mass = 2000.0 is out of range; allowed [0, 1000]" in err
+        and "added_payload_mass' = 2000.0 is out of range; allowed [0, 1000] kg" in err
     )
 
 
