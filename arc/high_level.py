@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from exodyn.checks import as_vector
+from exodyn.config import param, validate_instance
 from exodyn.errors import ParameterError
 
 from .projection import Projection
@@ -33,22 +34,17 @@ class HighLevelGains:
     measured x_e(0). ``compliance_bounds`` (m/N): [min, max] of the 1/K estimates.
     """
 
-    K1: tuple[float, float]
-    Gamma1: tuple[float, float, float, float]
-    delta_range: float = 0.2
-    compliance_bounds: tuple[float, float] = (1e-6, 1e3)
+    K1: tuple[float, float] = param(lo=0.0, lo_open=True, size=2, unit="m/(N s)")
+    Gamma1: tuple[float, float, float, float] = param(lo=0.0, size=4)
+    delta_range: float = param(0.2, lo=0.0, lo_open=True, unit="m")
+    compliance_bounds: tuple[float, float] = param(
+        (1e-6, 1e3), lo=0.0, lo_open=True, size=2, unit="m/N"
+    )
 
     def __post_init__(self) -> None:
-        for i, k in enumerate(self.K1):
-            if not (np.isfinite(k) and k > 0):
-                raise ParameterError(f"K1[{i}] = {k} must be > 0 (m/(N s))")
-        for i, g in enumerate(self.Gamma1):
-            if not (np.isfinite(g) and g >= 0):
-                raise ParameterError(f"Gamma1[{i}] = {g} must be >= 0")
-        if not self.delta_range > 0:
-            raise ParameterError(f"delta_range = {self.delta_range} must be > 0 (m)")
+        validate_instance(self, "HighLevelGains")
         lo, hi = self.compliance_bounds
-        if not (0 < lo <= hi):
+        if not lo <= hi:
             raise ParameterError(
                 f"compliance_bounds = {self.compliance_bounds}: need 0 < min <= max"
             )

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from exodyn.errors import ParameterError
+from exodyn.config import param, validate_instance
 from exodyn.hydraulics import Cylinder, HydraulicParams
 
 from .projection import Projection
@@ -42,27 +42,14 @@ class ForceTrackingGains:
     derivative_bandwidth (rad/s): first-order filter of the difference of F_Ld.
     """
 
-    K4: tuple[float, float]
-    Gamma3: tuple[float, float, float, float]
-    beta_ratio: float = 10.0
-    delta_max: float = 1.0e6
-    derivative_bandwidth: float = 500.0
+    K4: tuple[float, float] = param(lo=0.0, lo_open=True, size=2, unit="1/s")
+    Gamma3: tuple[float, float, float, float] = param(lo=0.0, size=4)
+    beta_ratio: float = param(10.0, lo=1.0)
+    delta_max: float = param(1.0e6, lo=0.0, lo_open=True, unit="N/s")
+    derivative_bandwidth: float = param(500.0, lo=0.0, lo_open=True, unit="rad/s")
 
     def __post_init__(self) -> None:
-        for i, k in enumerate(self.K4):
-            if not (math.isfinite(k) and k > 0):
-                raise ParameterError(f"K4[{i}] = {k} must be > 0 (1/s)")
-        for i, g in enumerate(self.Gamma3):
-            if not (math.isfinite(g) and g >= 0):
-                raise ParameterError(f"Gamma3[{i}] = {g} must be >= 0")
-        if not (math.isfinite(self.beta_ratio) and self.beta_ratio >= 1):
-            raise ParameterError(f"beta_ratio = {self.beta_ratio} must be >= 1")
-        if not self.delta_max > 0:
-            raise ParameterError(f"delta_max = {self.delta_max} must be > 0 (N/s)")
-        if not self.derivative_bandwidth > 0:
-            raise ParameterError(
-                f"derivative_bandwidth = {self.derivative_bandwidth} must be > 0 (rad/s)"
-            )
+        validate_instance(self, "ForceTrackingGains")
 
 
 class ForceTrackingController:

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from exodyn.errors import ParameterError
+from exodyn.config import param, validate_instance
 from exodyn.leg import StanceLeg
 
 from .projection import Projection
@@ -40,13 +40,6 @@ __all__ = [
 THETA_Q_NAMES = (*BETA_NAMES, "B_ankle", "B_knee", "B_hip", "Delta_3anx", "Delta_3any")
 
 
-def _positive(name: str, values: tuple[float, ...], allow_zero: bool = False) -> None:
-    for i, v in enumerate(values):
-        ok = np.isfinite(v) and (v >= 0 if allow_zero else v > 0)
-        if not ok:
-            raise ParameterError(f"{name}[{i}] = {v} must be {'>= 0' if allow_zero else '> 0'}")
-
-
 @dataclass(frozen=True)
 class MotionARCGains:
     """Gains of C2/C3: K2 (1/s), K3 (N s/m), Gamma2 (9 rates), bounds of theta_q.
@@ -56,44 +49,31 @@ class MotionARCGains:
     ``delta_max`` (N) bounds |Delta_3an_hat|.
     """
 
-    K2: tuple[float, float]
-    K3: tuple[float, float]
-    Gamma2: tuple[float, ...]
-    beta_scale: float = 2.0
-    beta_abs: float = 5.0
-    damping_max: float = 20.0
-    delta_max: float = 500.0
+    K2: tuple[float, float] = param(lo=0.0, lo_open=True, size=2, unit="1/s")
+    K3: tuple[float, float] = param(lo=0.0, lo_open=True, size=2, unit="N s/m")
+    Gamma2: tuple[float, ...] = param(
+        lo=0.0, size=len(THETA_Q_NAMES), doc="rates of " + ", ".join(THETA_Q_NAMES)
+    )
+    beta_scale: float = param(2.0, lo=1.0)
+    beta_abs: float = param(5.0, lo=0.0, lo_open=True)
+    damping_max: float = param(20.0, lo=0.0, lo_open=True, unit="N m s/rad")
+    delta_max: float = param(500.0, lo=0.0, lo_open=True, unit="N")
 
     def __post_init__(self) -> None:
-        _positive("K2", self.K2)
-        _positive("K3", self.K3)
-        if len(self.Gamma2) != len(THETA_Q_NAMES):
-            raise ParameterError(
-                f"Gamma2 needs {len(THETA_Q_NAMES)} rates {THETA_Q_NAMES}, got {len(self.Gamma2)}"
-            )
-        _positive("Gamma2", self.Gamma2, allow_zero=True)
-        if not (np.isfinite(self.beta_scale) and self.beta_scale >= 1.0):
-            raise ParameterError(f"beta_scale = {self.beta_scale} must be >= 1 (finite)")
-        for name, unit in (("beta_abs", ""), ("damping_max", " N m s/rad"), ("delta_max", " N")):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise ParameterError(f"{name} = {v}{unit} must be > 0 (finite)")
+        validate_instance(self, "MotionARCGains")
 
 
 @dataclass(frozen=True)
 class PIDGains:
     """Gains of C1, Eq. (35): Kp (N/m), Ki (N/(m s)), Kd (N s/m), Vf (N s/m), per axis."""
 
-    Kp: tuple[float, float]
-    Ki: tuple[float, float]
-    Kd: tuple[float, float]
-    Vf: tuple[float, float]
+    Kp: tuple[float, float] = param(lo=0.0, lo_open=True, size=2, unit="N/m")
+    Ki: tuple[float, float] = param(lo=0.0, size=2, unit="N/(m s)")
+    Kd: tuple[float, float] = param(lo=0.0, size=2, unit="N s/m")
+    Vf: tuple[float, float] = param(lo=0.0, size=2, unit="N s/m")
 
     def __post_init__(self) -> None:
-        _positive("Kp", self.Kp)
-        _positive("Ki", self.Ki, allow_zero=True)
-        _positive("Kd", self.Kd, allow_zero=True)
-        _positive("Vf", self.Vf, allow_zero=True)
+        validate_instance(self, "PIDGains")
 
 
 class ARCMotionController:

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -123,12 +124,12 @@ def _check_scalar(value: Any, meta: Mapping[str, Any], where: str) -> Any:
             raise ParameterError(f"{where}: expected {_what(meta)}, got {value!r}")
         return value
     if kind == "integer":
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
             raise ParameterError(f"{where}: expected {_what(meta)}, got {value!r}")
         if not _in_range(value, meta):
             raise ParameterError(f"{where} = {value!r} is out of range; allowed {_what(meta)}")
         return int(value)
-    if isinstance(value, bool) or not isinstance(value, int | float):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
         raise ParameterError(f"{where}: expected {_what(meta)}, got {value!r}")
     v = float(value)
     if not _in_range(v, meta):
@@ -136,9 +137,17 @@ def _check_scalar(value: Any, meta: Mapping[str, Any], where: str) -> Any:
     return v
 
 
+def _as_list(value: Any) -> Any:
+    """A one-dimensional array (numpy's, given in code) as a list; anything else as it is."""
+    if hasattr(value, "tolist") and getattr(value, "ndim", None) == 1:
+        return value.tolist()
+    return value
+
+
 def _check_list(value: Any, meta: Mapping[str, Any], where: str) -> tuple[Any, ...]:
     """A list of exactly ``size`` entries, each checked as a scalar."""
     size = meta["size"]
+    value = _as_list(value)
     if not isinstance(value, list | tuple) or len(value) != size:
         kind = meta.get("kind", "number")
         if kind == "text":
@@ -146,7 +155,8 @@ def _check_list(value: Any, meta: Mapping[str, Any], where: str) -> tuple[Any, .
         else:
             noun = "integers" if kind == "integer" else "numbers"
             each = f"{noun} each in {_range_text(meta)}"
-        raise ParameterError(f"{where}: expected a list of {size} {each}, got {value!r}")
+        names = f" ({meta['doc']})" if meta.get("doc") else ""
+        raise ParameterError(f"{where}: expected a list of {size} {each}{names}, got {value!r}")
     return tuple(_check_scalar(v, meta, f"{where}[{i}]") for i, v in enumerate(value))
 
 
@@ -178,6 +188,7 @@ def _check_field(
             for i, v in enumerate(value)
         )
     if meta.get("many"):
+        value = _as_list(value)
         if not isinstance(value, list | tuple):
             raise ParameterError(f"{where}: expected a list (one entry per term), got {value!r}")
         one = _check_list if meta.get("size") is not None else _check_scalar

@@ -879,9 +879,10 @@ def test_scenario_leg_key_names_a_packaged_leg_or_a_file(tmp_path):
     [
         (
             "leg = 3",
-            r"key 'leg': expected a packaged leg name \(stance_leg, tall_leg\) or a URDF path, got 3",
+            r"key 'leg': expected a non-empty text string \(a packaged leg, stance_leg, tall_leg, or a "
+            r"URDF path\), got 3",
         ),
-        ('leg = ""', r"key 'leg': expected a packaged leg name"),
+        ('leg = ""', r"key 'leg': expected a non-empty text string \(a packaged leg"),
         (
             'leg = "long_leg"',
             r"key 'leg' = 'long_leg': not a packaged leg \(stance_leg, tall_leg\) nor an existing file",

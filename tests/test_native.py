@@ -123,7 +123,7 @@ def differences(ref: dict, nat: dict) -> dict[str, float]:
     return out
 
 
-def assert_equivalent(ref, nat, tol: float = TOL) -> dict[str, float]:
+def assert_equivalent(ref, nat, tol: float = TOL, own_scale: float = 1.0) -> dict[str, float]:
     assert ref.backend == "python" and nat.backend == "native"
     assert nat.status == ref.status
     assert nat.controller == ref.controller
@@ -140,7 +140,7 @@ def assert_equivalent(ref, nat, tol: float = TOL) -> dict[str, float]:
         / max(float(np.max(np.abs(ref.signals[k]))), 1e-300)
         for k in OPERANDS
     }
-    bad = {k: v for k, v in own.items() if not v <= OWN_PEAK_TOL[k]}
+    bad = {k: v for k, v in own.items() if not v <= OWN_PEAK_TOL[k] * own_scale}
     assert not bad, f"signals beyond their own-peak bounds {OWN_PEAK_TOL}: {bad}"
     worst = max(diff, key=diff.get)
     print(
@@ -657,10 +657,18 @@ def test_entrained_air_keeps_the_pressure_positive_on_both_backends(tmp_path):
     assert ref.status == nat.status == "complete"
     assert ref.signals["P1"].min() > 0.0 and nat.signals["P1"].min() > 0.0
     # While the hip cap chamber sits at a few kPa (0.25-0.3 s; oil and air nearly a gas) the C1
-    # loop amplifies the rounding floor: the two backends' u differ by 1e-11 of full scale
-    # before and 1.2e-9 after; one ulp in the Python reference's initial P1_hip grows the same
-    # way (3e-15 -> 2.6e-10). Hence 1e-8 here (the packaged sets above meet 1e-9).
-    assert_equivalent(ref, nat, tol=1e-8)
+    # loop amplifies the rounding floor: one ulp in the Python reference's initial P1_hip grows
+    # from 3e-15 to 2.6e-10 of the peak. Before that interval the backends meet the 1e-9 of
+    # the packaged sets; over the whole run their u differ by what the floating-point platform
+    # rounds differently (measured: 1.2e-9 of the peak on one machine, 1.4e-8 on another, from
+    # the same code), so the whole run is held to 1e-7 and the first 0.25 s to 1e-9.
+    early = ref.signals["t"] < 0.25
+    head = differences(
+        {k: v[early] for k, v in ref.signals.items()}, {k: v[early] for k, v in nat.signals.items()}
+    )
+    print(f"before the near-gas interval: worst {max(head.values()):.2e}")
+    assert max(head.values()) <= TOL, head
+    assert_equivalent(ref, nat, tol=1e-7, own_scale=10.0)
     low = nat.metrics().hydraulics.low_pressure_time
     print(f"ideal stops at {e_py.result.time[-1]:.3f} s; with air low_pressure_time {low}")
     assert low["P1_hip"] > 0.1 and low["P1_knee"] == 0.0

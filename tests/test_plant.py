@@ -736,11 +736,14 @@ def test_scenario_plant_table_overrides_hydraulics_of_the_true_plant_only(tmp_pa
     with pytest.raises(
         ParameterError,
         match=re.escape(bad)
-        + r": \[plant\]\.valve_bandwidth = -5\.0 is out of range; allowed \[0, 1e\+06\] rad/s",
+        + r": key 'plant\.valve_bandwidth' = -5\.0 is out of range; allowed \[0, 1e\+06\] rad/s",
     ):
         build_setup(bad)
     unknown = _scenario_with_plant(tmp_path, "valve_bandwith = 100.0")
-    with pytest.raises(ParameterError, match=r"\[plant\] unknown key\(s\) \['valve_bandwith'\]"):
+    with pytest.raises(
+        ParameterError,
+        match=r"unknown key 'plant\.valve_bandwith'; allowed keys: .*valve_bandwidth",
+    ):
         build_setup(unknown)
     # consistent with the hydraulics it is applied to: F_c above the ideal plant's F_s = 0
     clash = _scenario_with_plant(tmp_path, "coulomb_friction = 40.0")

@@ -101,7 +101,10 @@ def test_gain_paths_are_checked():
         ParameterError, match=r"gains.high.K9: unknown gain 'K9'.*allowed: K1, Gamma1"
     ):
         sweep.expand_points(_spec(grid={"gains.high.K9": [1.0]}))
-    with pytest.raises(ParameterError, match=r"gains.low.K4 = -1.0: K4\[0\] = -1.0 must be > 0"):
+    with pytest.raises(
+        ParameterError,
+        match=r"gains.low.K4 = -1.0: ForceTrackingGains: key 'K4'\[0\] = -1.0 is out of range",
+    ):
         sweep.expand_points(_spec(grid={"gains.low.K4": [-1.0]}))
     with pytest.raises(
         ParameterError,

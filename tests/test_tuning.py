@@ -280,8 +280,12 @@ TALL_SET1 = REPO / "sim" / "scenarios" / "tall_set1.toml"
 
 # Today's packaged gains: printed by arc.gains.default_gains(load_leg(), interface) at commit
 # b4778fe (before the rule took the scenario's workspace into account; the paper's box
-# PAPER_WORKSPACE for every scenario), repr() of the floats. The packaged Sets 1-4 must keep them
-# bit for bit: the paper's Tables 1-4 are computed with them.
+# PAPER_WORKSPACE for every scenario), repr() of the floats. The packaged Sets 1-4 must keep
+# them: the paper's Tables 1-4 are computed with them. Bit for bit on one machine, they are
+# not across machines: sup lambda_max(M_ea) comes from Pinocchio and LAPACK (eigvalsh), whose
+# last bits depend on the CPU's vector kernels (an AMD EPYC gives 35.454531022225986 kg for
+# 35.45453102222593, 1.6e-15 relative). So the packaged sets are held bit for bit to the paper
+# box's gains computed on the machine the test runs on, and those to these values to 1e-13.
 TODAY_RULE = {
     "m_ea_max": 35.45453102222593,
     "m_ea_min": 29.084437363476713,
@@ -299,15 +303,21 @@ TODAY_K1_CUFF, TODAY_GAMMA1_CUFF = 0.002, 0.01
 
 @pytest.mark.parametrize("interface", ["paper", "cuff"])
 @pytest.mark.parametrize("set_name", ["set1", "set2", "set3", "set4"])
-def test_packaged_sets_keep_todays_gains_bit_for_bit(set_name, interface):
+def test_packaged_sets_keep_todays_gains(set_name, interface):
     setup = build_setup(set_name, interface=interface)
     rule = setup.gains.rule
+    # bit for bit: the gains of the paper's box, computed here
+    paper_box = default_gains(load_leg(), load_interface_params(interface), PAPER_WORKSPACE)
+    assert setup.gains == paper_box
+    # and those are today's gains (to the rounding of the platform, see TODAY_RULE)
     want = dict(TODAY_RULE, kf_max=TODAY_KF_MAX[interface])
     if interface == "cuff":
         want.update(K1=TODAY_K1_CUFF, Gamma1=TODAY_GAMMA1_CUFF)
-    assert rule == want  # exact float equality, every entry
-    assert setup.gains.arc.K3 == (TODAY_RULE["K3"],) * 2
-    assert setup.gains.arc.Gamma2[-2:] == (TODAY_RULE["Gamma2"],) * 2
+    assert set(rule) == set(want)
+    for key, value in want.items():
+        assert rule[key] == pytest.approx(value, rel=1e-13, abs=0.0), key
+    assert setup.gains.arc.K3 == (rule["K3"],) * 2
+    assert setup.gains.arc.Gamma2[-2:] == (rule["Gamma2"],) * 2
     # a shortened run of a packaged set stays inside the paper's box, so keeps them too
     short = build_setup(load_scenario(set_name).with_duration(0.7), interface=interface)
     assert short.gains == setup.gains
