@@ -1,7 +1,8 @@
 """``exodyn tune``: the gains of the rule of Eq. (34) (:func:`arc.tuning.tune_gains`).
 
 ``exodyn tune [--from-leg] [--leg NAME|FILE.urdf] [--scenario NAME|FILE] [--interface
-paper|cuff] [--gains FILE.toml] [rule options] [--json] [--out FILE.toml]``.
+paper|cuff] [--gains FILE.toml] [--hydraulics NAME|FILE.toml] [rule options] [--json]
+[--out FILE.toml]``.
 Without ``--from-leg`` (or ``--leg``, ``--scenario``) the defaults are the paper's worked
 example (Sec. 4.1); with it, the bounds come from the leg's model (the packaged leg, or
 ``--leg``) over the scenario's workspace (the second entry point of the rule,
@@ -10,23 +11,34 @@ takes the rule's design inputs from a gains file instead of arc/params/gains.tom
 given on the command line replaces its default either way. ``--out FILE.toml`` writes the
 design inputs in force as a gains file (:func:`arc.gains_file.save_gains`, the format
 ``--gains`` reads in simulate, compare and tune). The hydraulic parameters do not enter the
-rule (beta_e / beta_emin is a design input), so tune has no ``--hydraulics``.
+rule (beta_e / beta_emin is a design input); ``--hydraulics NAME|FILE`` checks the rule's L1
+assumptions on them (:mod:`sim.rule_hydraulics`: the bulk modulus bound with entrained air,
+the linear L1 loop behind the spool) and prints what it finds after the gains, with a remedy
+for what does not hold; the gains themselves are the same with or without it.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
 
-from arc.tuning import PAPER_INPUTS, GainRuleWarning, format_table, to_json, tune_gains
+from arc.tuning import PAPER_INPUTS, GainRuleWarning, format_table, tune_gains
 from exodyn.errors import ExodynError, ParameterError
 
 from ..scenario import load_scenario
 from .errors import EXIT_OK, EXIT_USAGE, error
-from .options import add_interface_option, add_scenario_option, gains_arg, leg_arg, positive_arg
+from .options import (
+    add_interface_option,
+    add_scenario_option,
+    gains_arg,
+    hydraulics_arg,
+    leg_arg,
+    positive_arg,
+)
 
 __all__ = ["add_parser", "build_tune_parser", "run_tune", "tune_command"]
 
@@ -112,6 +124,17 @@ def add_tune_options(parser: argparse.ArgumentParser, defaults: Mapping[str, obj
         metavar="FILE.toml",
         help="take the rule's design inputs (bandwidths, damping ratios, beta_e/beta_emin, the "
         "regressor bounds) from this gains file instead of arc/params/gains.toml",
+    )
+    parser.add_argument(
+        "--hydraulics",
+        type=hydraulics_arg,
+        default=None,
+        metavar="NAME|FILE.toml",
+        help="check the rule's L1 assumptions on these hydraulic parameters (a preset name, "
+        "ideal or realistic, or a TOML file as exodyn/params/hydraulics.toml): the lowest "
+        "effective bulk modulus with entrained air against beta_emin, and the linear L1 loop "
+        "behind the spool (stability, margin, the slowest spool it tolerates); the gains are "
+        "not changed",
     )
     add_interface_option(parser)
     parser.add_argument(
@@ -238,8 +261,30 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
     except ParameterError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    print(to_json(gains) if args.json else format_table(gains))
-    for message in gains.warnings:
+    check = None
+    if args.hydraulics is not None:
+        from exodyn.hydraulics import load_hydraulic_params
+
+        from ..rule_hydraulics import check_rule_on_hydraulics
+
+        dt = load_scenario(args.scenario).dt if args.scenario is not None else 1e-3
+        try:
+            check = check_rule_on_hydraulics(gains, load_hydraulic_params(args.hydraulics), dt)
+        except ExodynError as exc:
+            error(PROG, str(exc))
+            return EXIT_USAGE
+    if args.json:
+        out = gains.as_dict()
+        if check is not None:
+            out["hydraulics"] = {"source": args.hydraulics, **check.as_dict()}
+        print(json.dumps(out, indent=2))
+    else:
+        print(format_table(gains))
+        if check is not None:
+            from ..rule_hydraulics import format_hydraulic_check
+
+            print(format_hydraulic_check(check, args.hydraulics))
+    for message in (*gains.warnings, *(check.warnings if check is not None else ())):
         print(f"warning: {message}", file=sys.stderr)
     if args.out is not None:
         try:
