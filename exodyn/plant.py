@@ -131,6 +131,19 @@ class Plant:
         self.state_size = STATE_SIZE_WITH_SPOOL if self._spool else STATE_SIZE
         self.state_names = STATE_NAMES + (VALVE_STATE_NAMES if self._spool else ())
 
+    @property
+    def error_scale_floor(self) -> np.ndarray | None:
+        """The full scale of each state entry below which an error-controlled integrator
+        measures its error against that scale instead of the entry's magnitude (docs/design.md
+        §6): None for the ideal plant (no floor); with the spool, 0 for the 10 entries of the
+        ideal plant and the spool's full scales, u_max = ``valve_limit`` (V) for x_v and
+        omega_v u_max (V/s) for dx_v/dt."""
+        if not self._spool:
+            return None
+        hp = self.hydraulics
+        u_max = hp.valve_limit
+        return np.array([0.0] * STATE_SIZE + [u_max] * 2 + [hp.valve_bandwidth * u_max] * 2)
+
     # ------------------------------------------------------------------ core
     def _evaluate(self, t: float, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, PlantOutputs]:
         leg = self.leg

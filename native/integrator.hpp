@@ -49,6 +49,8 @@ class Rk45 {
   AdaptiveTolerances tol;
   IntegratorStats stats;
   int level = 0;
+  // Rk45.scale_floor: the full scale f_i of each entry in the error norm (empty: none)
+  StateT scale_floor;
 
   void reset() {
     level = 0;
@@ -91,8 +93,10 @@ class Rk45 {
       e_ = h * (E1 * k1_ + E3 * k3_ + E4 * k4_ + E5 * k5_ + E6 * k6_ + E7 * k7_);
       double err = 0.0;
       bool nan = false;
+      const bool floored = scale_floor.size() != 0;
       for (Eigen::Index i = 0; i < x.size(); ++i) {
-        const double scale = atol + rtol * std::max(std::abs(x[i]), std::abs(x5_[i]));
+        const double m = std::max(std::abs(x[i]), std::abs(x5_[i]));
+        const double scale = atol + rtol * (floored ? std::max(m, scale_floor[i]) : m);
         const double r = std::abs(e_[i]) / scale;
         if (r != r) nan = true;
         if (r > err) err = r;  // np.max propagates NaN: flagged above

@@ -69,6 +69,12 @@ class PlantStepper {
       rk45_.tol.rtol = get_f(tl, "rtol", "tolerances");
       rk45_.tol.atol = get_f(tl, "atol", "tolerances");
       rk45_.tol.max_level = static_cast<int>(nb::cast<long>(item(tl, "max_level", "tolerances")));
+      const VecX floor = get_v(cfg, "scale_floor", w);
+      if (floor.size() != 0 && floor.size() != plant_.n_state())
+        throw std::invalid_argument("exodyn._native.PlantStepper: config['scale_floor'] has size " +
+                                    std::to_string(floor.size()) + ", expected 0 or " +
+                                    std::to_string(plant_.n_state()));
+      rk45_.scale_floor = floor;
       if (!(rk45_.tol.rtol > 0.0 && rk45_.tol.rtol < 1.0) || !(rk45_.tol.atol > 0.0) ||
           rk45_.tol.max_level < 0 || rk45_.tol.max_level > 30)
         throw std::invalid_argument("exodyn._native.PlantStepper: need 0 < rtol < 1, atol > 0, "

@@ -17,7 +17,12 @@ the step is h = dt / 2^L at a level L in [0, max_level], so every step ends on t
 of the period and the period's end is hit exactly. With the 5th-order solution x5, the
 embedded 4th-order one x4 and, per state entry i,
 
-    err = max_i |x5_i - x4_i| / (atol + rtol max(|x_i|, |x5_i|))
+    err = max_i |x5_i - x4_i| / (atol + rtol max(|x_i|, |x5_i|, f_i))
+
+(f_i: the plant's full scale of entry i, :attr:`exodyn.plant.Plant.error_scale_floor`: the
+spool's entries are measured against the valve's full scale, u_max and omega_v u_max, not
+against their own magnitude, which passes through zero with every change of the command; the
+ideal plant has no floor and the term is left out, docs/design.md §6)
 
 a step with err <= 1 is accepted (x <- x5, the last stage reused as the next first stage);
 err > 1 rejects it and halves the step (L + 1), unless L = max_level, where it is accepted as
@@ -128,12 +133,24 @@ class IntegratorStats:
 class Rk45:
     """Dormand-Prince 5(4) over control periods, with the step control of the module doc.
 
-    ``f(t, x)`` is the plant derivative with the period's command held."""
+    ``f(t, x)`` is the plant derivative with the period's command held; ``scale_floor``: the
+    full scale f_i of each state entry in the error norm (None: none)."""
 
-    def __init__(self, tolerances: AdaptiveTolerances = DEFAULT_TOLERANCES) -> None:
+    def __init__(
+        self,
+        tolerances: AdaptiveTolerances = DEFAULT_TOLERANCES,
+        scale_floor: np.ndarray | None = None,
+    ) -> None:
         self.tol = tolerances
         self.level = 0
         self.stats = IntegratorStats()
+        self.scale_floor = None if scale_floor is None else np.asarray(scale_floor, dtype=float)
+        if self.scale_floor is not None and not (
+            self.scale_floor.ndim == 1 and np.all(self.scale_floor >= 0.0)
+        ):
+            raise ParameterError(
+                f"rk45 scale_floor must be a vector of entries >= 0, got {scale_floor!r}"
+            )
 
     def period(
         self, f: Callable[[float, np.ndarray], np.ndarray], t0: float, x: np.ndarray, dt: float
@@ -143,6 +160,7 @@ class Rk45:
         n_grid = 1 << tol.max_level
         h_min = dt / n_grid
         rtol, atol = tol.rtol, tol.atol
+        floor = self.scale_floor
         st = self.stats
         pos = 0
         t = t0
@@ -162,7 +180,10 @@ class Rk45:
             k7 = f(t_next, x5)
             st.evaluations += 6
             e = h * (E1 * k1 + E3 * k3 + E4 * k4 + E5 * k5 + E6 * k6 + E7 * k7)
-            scale = atol + rtol * np.maximum(np.abs(x), np.abs(x5))
+            if floor is None:
+                scale = atol + rtol * np.maximum(np.abs(x), np.abs(x5))
+            else:
+                scale = atol + rtol * np.maximum(np.maximum(np.abs(x), np.abs(x5)), floor)
             err = float(np.max(np.abs(e) / scale))
             if not (err <= 1.0):
                 if level < tol.max_level and err == err:

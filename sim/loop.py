@@ -400,7 +400,7 @@ def run_python(
     wall0 = _time.perf_counter()
     changes = list(setup.payload_legs)
     h = dt / sub
-    rk45 = Rk45(DEFAULT_TOLERANCES)
+    rk45 = Rk45(DEFAULT_TOLERANCES, plant.error_scale_floor)  # docs/design.md §6
     n_eval = 0
     try:
         for k in range(n_steps + 1):

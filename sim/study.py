@@ -275,9 +275,10 @@ def _record(result: Any, status: str, message: str) -> RunRecord:
     return RunRecord(status, message, frac, metrics, hyd, duration, wall, closed)
 
 
-#: The study integrates with fixed-step RK4 (20 substeps per period) on every rung: once the
-#: 600 Hz spool is modelled, rk45 at its tolerances takes about 130 steps per 1 ms period (10x
-#: the plant evaluations of RK4-20) for the same accuracy (docs/realistic_plant.md).
+#: The study integrates with fixed-step RK4 (20 substeps per period) on every rung, the same
+#: integrator on every rung whether the spool is modelled or not; its reported numbers were
+#: obtained with it. (rk45 with the 600 Hz spool takes about 20 steps per 1 ms period, 1.5x the
+#: plant evaluations of RK4-20, docs/design.md §6.)
 STUDY_INTEGRATOR = "rk4"
 
 

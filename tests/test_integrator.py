@@ -85,6 +85,71 @@ def test_max_level_forces_acceptance() -> None:
     assert rk.level == 2 and rk.stats.forced == 4 and rk.stats.accepted == 4
 
 
+def _spool(omega: float, zeta: float, u: float):
+    """x = [x_v, dx_v/dt]: x_v'' + 2 zeta omega x_v' + omega^2 x_v = omega^2 u (docs/design.md §7)."""
+
+    def f(t: float, x: np.ndarray) -> np.ndarray:
+        return np.array([x[1], omega * omega * (u - x[0]) - 2.0 * zeta * omega * x[1]])
+
+    return f
+
+
+def _spool_exact(omega: float, zeta: float, u: float, x0: float, t: float) -> float:
+    """Closed-form x_v(t) of :func:`_spool` from rest at x0 (underdamped, zeta < 1)."""
+    wd = omega * math.sqrt(1.0 - zeta * zeta)
+    decay = math.exp(-zeta * omega * t)
+    return u + (x0 - u) * decay * (math.cos(wd * t) + zeta * omega / wd * math.sin(wd * t))
+
+
+def test_a_zero_scale_floor_changes_nothing() -> None:
+    # max(|x|, |x5|, 0) = max(|x|, |x5|): the same steps and the same bits as no floor
+    omega, zeta, dt = 3769.9, 0.7, 1e-3
+    runs = []
+    for floor in (None, np.zeros(2)):
+        rk, x = Rk45(DEFAULT_TOLERANCES, floor), np.array([0.0, 0.0])
+        for k, u in enumerate((1.0, 1.001, 0.999, 1.0)):
+            x = rk.period(_spool(omega, zeta, u), k * dt, x, dt)
+        runs.append((x.tobytes(), rk.stats.as_dict()))
+    assert runs[0] == runs[1]
+
+
+def test_the_spool_on_its_full_scale_meets_the_closed_form_in_fewer_steps() -> None:
+    # small command changes around 1 V on a 10 V valve: measured against its own magnitude
+    # the spool velocity (which returns to 0 every period) asks for far more steps than
+    # against the valve's full scale, omega u_max; both stay within rtol of the full scale
+    omega, zeta, dt, u_max = 3769.9, 0.7, 1e-3, 10.0
+    commands = 1.0 + 1e-3 * np.sin(np.arange(40))
+    results = {}
+    for name, floor in (("own", None), ("full scale", np.array([u_max, omega * u_max]))):
+        rk, x = Rk45(DEFAULT_TOLERANCES, floor), np.array([1.0, 0.0])
+        worst = 0.0
+        for k, u in enumerate(commands):
+            x0 = float(x[0])
+            assert x[1] == pytest.approx(0.0, abs=1e-3 * omega)  # nearly at rest
+            x = rk.period(_spool(omega, zeta, float(u)), k * dt, np.array([x0, 0.0]), dt)
+            worst = max(worst, abs(x[0] - _spool_exact(omega, zeta, float(u), x0, dt)))
+        results[name] = (worst, rk.stats.accepted)
+    assert results["full scale"][0] <= 1e-9 * u_max, results
+    assert results["own"][0] <= 1e-9 * u_max, results
+    assert results["full scale"][1] * 2 < results["own"][1], results
+
+
+def test_the_scale_floor_is_validated() -> None:
+    with pytest.raises(ParameterError, match="scale_floor"):
+        Rk45(DEFAULT_TOLERANCES, np.array([1.0, -1.0]))
+
+
+def test_the_plant_gives_a_floor_only_to_the_spool() -> None:
+    ideal = build_setup("set1").plant
+    assert ideal.error_scale_floor is None
+    plant = build_setup("set1", hydraulics="realistic").plant
+    hp = plant.hydraulics
+    np.testing.assert_array_equal(
+        plant.error_scale_floor,
+        [0.0] * 10 + [hp.valve_limit] * 2 + [hp.valve_bandwidth * hp.valve_limit] * 2,
+    )
+
+
 def test_tolerances_are_validated() -> None:
     with pytest.raises(ParameterError, match="rtol"):
         AdaptiveTolerances(rtol=0.0)
@@ -147,3 +212,22 @@ def test_rk45_matches_rk4_with_20_substeps(set_name: str, controller: str, inter
     assert own <= 1e-5, (ow, own)
     assert md <= 1e-6, (mw, md)
     assert b.meta["integrator_stats"]["evaluations"] * 4 < a.meta["integrator_stats"]["evaluations"]
+
+
+@needs_native
+@pytest.mark.parametrize("controller", ["farc-c1-l1", "farc-c2-l1", "fsmc-c3-l1"])
+def test_rk45_with_the_spool_matches_rk4_with_20_substeps(controller: str):
+    """The realistic preset (600 Hz spool, friction, leakage, air), cuff, 0.5 s: every signal
+    within 1e-6 of its peak of RK4-20, with fewer than twice its plant evaluations (the spool's
+    entries measured on the valve's full scale, docs/design.md §6; about 10x without)."""
+    sc = load_scenario("set1").with_duration(0.5)
+    runs = [
+        simulate(sc, controller, "cuff", backend="native", integrator=i, hydraulics="realistic")
+        for i in ("rk4", "rk45")
+    ]
+    a, b = runs
+    assert a.status == b.status == "complete"
+    sd, sw = signal_deviation(a.signals, b.signals)
+    assert sd <= 1e-6, (sw, sd)
+    evaluations = [r.meta["integrator_stats"]["evaluations"] for r in runs]
+    assert evaluations[1] < 2 * evaluations[0], evaluations

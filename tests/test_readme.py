@@ -124,7 +124,10 @@ def test_second_command_installs_and_runs_the_tests():
         pytest.fail(f"the second command of {README} does not install the test extra: {second}")
 
 
-def test_every_exodyn_command_in_the_readme_parses(capsys):
+def test_every_exodyn_command_in_the_readme_parses(capsys, tmp_path, monkeypatch):
+    # `tune` lines run for real and may write files (--out): in a directory of their own, so
+    # that a second run of the suite (or a file left in the working directory) changes nothing
+    monkeypatch.chdir(tmp_path)
     text = readme_text()
     lines = [
         line.strip().removeprefix("$ ")

@@ -176,6 +176,8 @@ def native_config(
         "substeps": int(sc.substeps),
         "integrator": integrator,
         "tolerances": DEFAULT_TOLERANCES.as_dict(),
+        # the error norm's full scales (sim/integrator.py, docs/design.md §6); [] = none
+        "scale_floor": np.zeros(0) if (floor := plant.error_scale_floor) is None else _f(floor),
         "n_steps": n_steps,
         "pressure_margin": float(setup.pressure_margin),
         "x0": _f(x0),
