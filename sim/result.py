@@ -62,6 +62,7 @@ __all__ = [
     "FolderLayout",
     "OutputFolderError",
     "SimulationResult",
+    "check_can_write",
     "column_names",
     "publish_folder",
     "software_versions",
@@ -221,6 +222,31 @@ RESULT_LAYOUT = FolderLayout(
     format=_FORMAT,
     files=frozenset(RESULT_FILES) | {PLOT_FILE},
 )
+
+
+def check_can_write(path: Path, what: str = "output", inside: bool = False) -> None:
+    """Raise :class:`OutputFolderError` unless ``path`` (a file or folder to create or
+    replace; with ``inside``, a folder to write into when it exists) can be written: the folder
+    that would receive the new entry (its nearest existing ancestor) is one in which this
+    process can create an entry. The check creates and removes an empty hidden folder there,
+    since permission bits do not tell (root may write anywhere by them, yet not under /proc, a
+    read-only mount or a full quota)."""
+    parent = path if inside and path.is_dir() else path.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputFolderError(
+            f"{what} {path}: {parent} is a file, not a folder; choose another path"
+        )
+    probe = parent / f".exodyn-write-check-{uuid.uuid4().hex[:12]}"
+    try:
+        probe.mkdir()
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__
+        raise OutputFolderError(
+            f"{what} {path}: cannot write in the folder {parent} ({reason}); choose another path"
+        ) from None
+    probe.rmdir()
 
 
 def publish_folder(partial: Path, folder: Path, existing: bool, what: str) -> None:

@@ -774,8 +774,53 @@ def test_a_read_only_output_location_is_refused_before_the_run(capsys, monkeypat
     finally:
         locked.chmod(0o700)
     assert code == cli.EXIT_USAGE
-    assert_one_line_error(err, "is not writable")
+    assert_one_line_error(err, f"cannot write in the folder {locked} (Permission denied)")
     assert calls == []
+
+
+#: A folder nobody can create entries in, root included (permission bits do not stop root).
+UNWRITABLE = Path("/proc")
+
+
+@pytest.mark.skipif(not (UNWRITABLE / "self").exists(), reason="needs Linux's /proc")
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["simulate", "--out", "UNW/run"],
+        ["simulate", "--html", "UNW/r.html"],
+        ["simulate", "--plot", "--out", "UNW/a/b"],
+        ["compare", "--out", "UNW/cmp"],
+        ["paper", "--out", "UNW/paper", "--sets", "set1"],
+        ["study", "layers", "--out", "UNW/layers"],
+        ["sweep", "frequency", "--out", "UNW/sweep", "--quiet"],
+        [
+            "optimise",
+            "--scenario",
+            "set1",
+            "--controller",
+            "farc-c2-l1",
+            "--budget",
+            "2",
+            "--out",
+            "UNW/opt",
+            "--quiet",
+        ],
+        ["tune", "--out", "UNW/g.toml"],
+    ],
+    ids=lambda argv: " ".join(argv[:2]),
+)
+def test_an_output_location_that_cannot_be_written_is_refused_before_any_run(
+    capsys, monkeypatch, argv
+):
+    # found by hand: under /proc every one of these ran (simulate, compare, paper, study for
+    # their whole duration) and then ended in a FileNotFoundError traceback: the check read
+    # permission bits, which let root write anywhere
+    calls = never_run(monkeypatch)
+    argv = [a.replace("UNW", str(UNWRITABLE)) for a in argv]
+    code, out, err = run(capsys, *argv)
+    assert code == cli.EXIT_USAGE, (argv, out, err)
+    assert_one_line_error(err, f"cannot write in the folder {UNWRITABLE}")
+    assert calls == [] and "gain " not in out  # nothing ran, nothing printed first
 
 
 def test_force_keeps_files_the_user_added_to_a_compare_folder(capsys, tmp_path):

@@ -311,7 +311,30 @@ BASE_COMMANDS = [
     ["paper", "--out", "OUT", "--sets", "set1", "--jobs", "1", "--quiet"],
     ["view", "SAVED", "--html", "OUT/v.html", "--speed", "2"],
     ["tune", "--leg", "--interface", "cuff"],
+    ["tune", "--hydraulics", "realistic", "--out", "OUT/g.toml"],
+    ["sweep", "SPEC", "--out", "OUT", "--quiet"],
+    [
+        "optimise",
+        "--scenario",
+        "set1",
+        "--controller",
+        "farc-c2-l1",
+        "--budget",
+        "2",
+        "--out",
+        "OUT",
+        "--quiet",
+    ],
 ]
+#: A sweep of two runs of a few control periods (SPEC in BASE_COMMANDS).
+SWEEP_SPEC = f"""
+scenario = "set1"
+controllers = ["farc-c2-l1"]
+duration = {PERIODS * 1e-3!r}
+backend = "native"
+[grid]
+"plant.added_payload_mass" = [0.0, 1.0]
+"""
 #: Words put into a command line.
 WORDS = st.sampled_from(
     [
@@ -329,6 +352,14 @@ WORDS = st.sampled_from(
         "--speed",
         "--html",
         "--plot",
+        "--budget",
+        "--resume",
+        "--workers",
+        "--hydraulics",
+        "realistic",
+        "sweep",
+        "optimise",
+        "SPEC",
         "simulate",
         "view",
         "set9",
@@ -386,10 +417,18 @@ def test_mutated_command_lines(tmp_path_factory, saved_result, data):
     from sim.cli import main
 
     work = tmp_path_factory.mktemp("cli")
+    spec = work / "spec.toml"
+    spec.write_text(SWEEP_SPEC)
     argv = [
-        w.replace("OUT", str(work / "out")).replace("SAVED", str(saved_result))
+        w.replace("OUT", str(work / "out"))
+        .replace("SAVED", str(saved_result))
+        .replace("SPEC", str(spec))
         for w in data.draw(mutated_command())
     ]
+    if argv and argv[0] == "optimise":  # bounded work: at most 2 candidates of a few periods
+        argv += ["--duration", f"{PERIODS * 1e-3}", "--budget", "2", "--workers", "1"]
+    if argv and argv[0] == "sweep":
+        argv += ["--workers", "1"]
     if argv and argv[0] in ("simulate", "compare", "paper"):
         # bounded work: a few control periods whatever the mutation did, the native backend
         argv += ["--duration", f"{PERIODS * 1e-3}", "--backend", "native", "--integrator", "rk4"]

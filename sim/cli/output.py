@@ -33,6 +33,7 @@ from ..result import (
     RESULT_LAYOUT,
     FolderLayout,
     OutputFolderError,
+    check_can_write,
     publish_folder,
     software_versions,
 )
@@ -99,15 +100,13 @@ LAYOUTS = {
 
 
 def _check_writable(path: Path, what: str) -> None:
-    """Raise :class:`UsageError` unless ``path`` can be created or replaced: its nearest
-    existing ancestor must be a folder this process may write into."""
-    parent = path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise UsageError(f"{what} {path}: {parent} is a file, not a folder; choose another path")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise UsageError(f"{what} {path}: the folder {parent} is not writable; choose another")
+    """Raise :class:`UsageError` unless ``path`` can be created or replaced
+    (:func:`sim.result.check_can_write`: its nearest existing ancestor must be a folder this
+    process can create an entry in)."""
+    try:
+        check_can_write(path, what)
+    except OutputFolderError as exc:
+        raise UsageError(str(exc)) from None
 
 
 def check_output_folder(folder: Path, force: bool, layout: FolderLayout | str) -> None:

@@ -30,7 +30,7 @@ from arc.tuning import PAPER_INPUTS, GainRuleWarning, format_table, tune_gains
 from exodyn.errors import ExodynError, ParameterError
 
 from ..scenario import load_scenario
-from .errors import EXIT_OK, EXIT_USAGE, error
+from .errors import EXIT_OK, EXIT_USAGE, UsageError, error
 from .options import (
     add_interface_option,
     add_scenario_option,
@@ -39,6 +39,7 @@ from .options import (
     leg_arg,
     positive_arg,
 )
+from .output import check_output_file
 
 __all__ = ["add_parser", "build_tune_parser", "run_tune", "tune_command"]
 
@@ -247,9 +248,12 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
             defaults = merged_defaults(leg_defaults)
         except (ParameterError, TypeError, ValueError) as exc:
             return _bad_defaults(exc)
-    if args.out is not None and args.out.exists() and not args.force:
-        error(PROG, f"{args.out} exists; give --force to replace it")
-        return EXIT_USAGE
+    if args.out is not None:
+        try:
+            check_output_file(args.out, args.force)
+        except UsageError as exc:
+            error(PROG, str(exc))
+            return EXIT_USAGE
     values = {
         name: defaults[name] if getattr(args, name) is None else getattr(args, name)
         for name in ("bandwidth", "damping", *SCALAR_HELP)
