@@ -3,6 +3,7 @@
 #pragma once
 
 #include "hydraulics.hpp"
+#include "integrator.hpp"
 #include "leg.hpp"
 #include "projection.hpp"
 #include "sensors.hpp"
@@ -178,6 +179,34 @@ inline Sensors parse_sensors(const nb::dict &d, long n_steps, const std::string 
                                   "(n_steps + 1, " + std::to_string(cols) + ")");
   }
   return s;
+}
+
+// The plant integrator of a config (sim/backends/native.py native_config): "rk4" (returns
+// false) or "rk45" (returns true, with rk45's tolerances and the error norm's full scales
+// scale_floor, sim/integrator.py Rk45; docs/design.md §6). ``who`` names the class in errors.
+template <typename StateT>
+bool parse_integrator(const nb::dict &cfg, const std::string &w, Eigen::Index n_state,
+                      Rk45<StateT> &rk45, const std::string &who) {
+  const std::string integ = nb::cast<std::string>(item(cfg, "integrator", w));
+  if (integ == "rk4") return false;
+  if (integ != "rk45")
+    throw std::invalid_argument("exodyn._native." + who +
+                                ": integrator must be 'rk45' or 'rk4', got '" + integ + "'");
+  const nb::dict tl = get_d(cfg, "tolerances", w);
+  rk45.tol.rtol = get_f(tl, "rtol", "tolerances");
+  rk45.tol.atol = get_f(tl, "atol", "tolerances");
+  rk45.tol.max_level = static_cast<int>(nb::cast<long>(item(tl, "max_level", "tolerances")));
+  if (!(rk45.tol.rtol > 0.0 && rk45.tol.rtol < 1.0) || !(rk45.tol.atol > 0.0) ||
+      rk45.tol.max_level < 0 || rk45.tol.max_level > 30)
+    throw std::invalid_argument("exodyn._native." + who +
+                                ": need 0 < rtol < 1, atol > 0, 0 <= max_level <= 30");
+  const VecX floor = get_v(cfg, "scale_floor", w);
+  if (floor.size() != 0 && floor.size() != n_state)
+    throw std::invalid_argument("exodyn._native." + who + ": config['scale_floor'] has size " +
+                                std::to_string(floor.size()) + ", expected 0 or " +
+                                std::to_string(n_state));
+  rk45.scale_floor = floor;
+  return true;
 }
 
 }  // namespace exodyn

@@ -62,27 +62,7 @@ class PlantStepper {
       throw std::invalid_argument(
           "exodyn._native.PlantStepper: need dt > 0, substeps >= 1, n_steps >= 0");
     x0_ = get_v(cfg, "x0", w, plant_.n_state());
-    const std::string integ = nb::cast<std::string>(item(cfg, "integrator", w));
-    if (integ == "rk45") {
-      use_rk45_ = true;
-      const nb::dict tl = get_d(cfg, "tolerances", w);
-      rk45_.tol.rtol = get_f(tl, "rtol", "tolerances");
-      rk45_.tol.atol = get_f(tl, "atol", "tolerances");
-      rk45_.tol.max_level = static_cast<int>(nb::cast<long>(item(tl, "max_level", "tolerances")));
-      const VecX floor = get_v(cfg, "scale_floor", w);
-      if (floor.size() != 0 && floor.size() != plant_.n_state())
-        throw std::invalid_argument("exodyn._native.PlantStepper: config['scale_floor'] has size " +
-                                    std::to_string(floor.size()) + ", expected 0 or " +
-                                    std::to_string(plant_.n_state()));
-      rk45_.scale_floor = floor;
-      if (!(rk45_.tol.rtol > 0.0 && rk45_.tol.rtol < 1.0) || !(rk45_.tol.atol > 0.0) ||
-          rk45_.tol.max_level < 0 || rk45_.tol.max_level > 30)
-        throw std::invalid_argument("exodyn._native.PlantStepper: need 0 < rtol < 1, atol > 0, "
-                                    "0 <= max_level <= 30");
-    } else if (integ != "rk4") {
-      throw std::invalid_argument(
-          "exodyn._native.PlantStepper: integrator must be 'rk45' or 'rk4', got '" + integ + "'");
-    }
+    use_rk45_ = parse_integrator(cfg, w, plant_.n_state(), rk45_, "PlantStepper");
     sensors_ = parse_sensors(get_d(cfg, "sensors", w), n_steps_, "sensors");
     reset();
   }

@@ -46,7 +46,7 @@ from arc.tuning import MIN_BANDWIDTH_RATIO
 from exodyn.errors import ParameterError
 
 from .engine import Engine, TaskFailure
-from .result import OutputFolderError, check_can_write
+from .result import check_can_write
 from .sweep import RunTask, run_chunk, scenario_definition
 
 __all__ = [
@@ -119,10 +119,7 @@ def candidate_cost(
 def _check_folder(folder: Path, force: bool) -> None:
     if folder.exists() and not folder.is_dir():
         raise ParameterError(f"{folder} exists and is not a folder")
-    try:
-        check_can_write(folder, "optimisation folder", inside=True)
-    except OutputFolderError as exc:
-        raise ParameterError(str(exc)) from None
+    check_can_write(folder, "optimisation folder", inside=True)  # OutputFolderError: not writable
     if folder.is_dir() and any(folder.iterdir()) and not force:
         raise ParameterError(f"{folder} is not empty; choose a new folder (or force)")
 

@@ -85,7 +85,7 @@ from exodyn.errors import ExodynError, ParameterError, SimulationError
 from exodyn.toml_writer import dumps
 
 from .engine import Engine, TaskFailure
-from .result import OutputFolderError, check_can_write
+from .result import check_can_write
 from .scenario import Scenario, load_scenario, scenario_path
 
 __all__ = [
@@ -973,10 +973,7 @@ class SweepOutcome:
 def _check_folder(folder: Path, spec: SweepSpec, resume: bool) -> None:
     if folder.exists() and not folder.is_dir():
         raise ParameterError(f"{folder} exists and is not a folder")
-    try:
-        check_can_write(folder, "sweep folder", inside=True)
-    except OutputFolderError as exc:
-        raise ParameterError(str(exc)) from None
+    check_can_write(folder, "sweep folder", inside=True)  # OutputFolderError: not writable
     if not folder.exists():
         return
     if not any(folder.iterdir()):
