@@ -38,6 +38,8 @@ __all__ = [
     "ControllerGains",
     "default_gains",
     "load_design_inputs",
+    "GAINS_PRESETS",
+    "gains_path",
     "DESIGN_TABLES",
     "RuleInputs",
     "ObserverInputs",
@@ -52,7 +54,32 @@ __all__ = [
     "tune_gains_for_leg",
 ]
 
-_GAINS_FILE = Path(__file__).parent / "params" / "gains.toml"
+_PARAMS = Path(__file__).parent / "params"
+_GAINS_FILE = _PARAMS / "gains.toml"
+#: Packaged gains files by name (``--gains NAME``, a scenario's ``gains`` key), in
+#: ``arc/params/``: ``default`` (gains.toml: C1 tuned on the default leg) and ``tall_leg``
+#: (gains_tall_leg.toml: the same design inputs, C1 tuned on urdf/tall_leg.urdf at
+#: ``tall_set1``, docs/c1_tuning.md).
+GAINS_PRESETS: dict[str, str] = {"default": "gains.toml", "tall_leg": "gains_tall_leg.toml"}
+
+
+def gains_path(name_or_file: str | Path | None = None) -> Path:
+    """The gains file of a packaged name (:data:`GAINS_PRESETS`; None: ``default``) or a path;
+    a name wins over a file of the same name (write ``./tall_leg`` for the file).
+
+    Raises:
+        ParameterError: not a packaged name nor an existing file.
+    """
+    if name_or_file is None:
+        return _GAINS_FILE
+    if isinstance(name_or_file, str) and name_or_file in GAINS_PRESETS:
+        return _PARAMS / GAINS_PRESETS[name_or_file]
+    p = Path(name_or_file)
+    if not p.is_file():
+        raise ParameterError(
+            f"gains file not found: {p} (packaged gains: {', '.join(GAINS_PRESETS)})"
+        )
+    return p
 
 
 @dataclass(frozen=True)
@@ -204,11 +231,12 @@ DESIGN_TABLES: dict[str, type] = {
 
 
 def load_design_inputs(path: str | Path | None = None) -> dict:
-    """The design inputs of ``gains.toml`` as read, every table checked first by
+    """The design inputs of a gains file (a packaged name or a path, :func:`gains_path`) as
+    read, every table checked first by
     :func:`exodyn.config.from_mapping` against its dataclass (:data:`DESIGN_TABLES`): an
     unknown or missing table or key, a wrong type or a value out of range raises
     :class:`ParameterError` naming the file, the key and the allowed range."""
-    p = Path(path) if path is not None else _GAINS_FILE
+    p = gains_path(path)
     data = read_toml(p)
     allowed = set(DESIGN_TABLES)
     extra = set(data) - allowed

@@ -35,6 +35,7 @@ from .gains import (
     ControllerGains,
     Workspace,
     default_gains,
+    gains_path,
     load_design_inputs,
 )
 from .tuning import GainRuleWarning
@@ -71,8 +72,9 @@ def check_design_inputs(design: Mapping[str, Any], source: str = "<design inputs
 
 
 def design_inputs(path: str | Path | None = None) -> dict[str, Any]:
-    """The design inputs of a gains file (the packaged one when ``path`` is None), checked."""
-    p = Path(path) if path is not None else DEFAULT_GAINS_FILE
+    """The design inputs of a gains file (a packaged name, :data:`arc.gains.GAINS_PRESETS`, or
+    a path; the packaged ``default`` when ``path`` is None), checked."""
+    p = gains_path(path)
     data = load_design_inputs(p)
     check_design_inputs(data, str(p))
     return data

@@ -266,7 +266,8 @@ def build_setup(
     leg.toml), or None for the scenario's ``leg`` (the default leg if it names none).
     ``gains``: None for the rule of Eq. (34) over the scenario's own workspace
     (:func:`arc.gains.gain_workspace`; the paper's box, hence the packaged gains, for a
-    scenario inside it).
+    scenario inside it), with the design inputs of the scenario's gains file (its ``gains``
+    key) or the packaged one.
     ``hydraulics``: the true plant's hydraulic parameters, a :class:`HydraulicParams`, a preset
     name (``"ideal"``, the default, or ``"realistic"``) or a TOML file (see
     :func:`exodyn.load_hydraulic_params`). The controllers' nominal model keeps the same
@@ -307,7 +308,11 @@ def build_setup(
         (ch.time, plant_leg.with_params(added_payload_mass=ch.added_payload_mass))
         for ch in sc.payload_changes
     )
-    g = gains if gains is not None else default_gains(nominal_leg, itf, gain_workspace(sc))
+    g = (
+        gains
+        if gains is not None
+        else default_gains(nominal_leg, itf, gain_workspace(sc), design_path=sc.gains)
+    )
     if isinstance(controller, str):
         parse_controller_name(controller)
     else:

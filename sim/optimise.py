@@ -248,9 +248,19 @@ def optimise(
         definitions[str(s)] = definition
     from .sweep import scenario_from_definition
 
-    for name, definition in definitions.items():
-        scenario_from_definition(definition, f"scenario {name}")  # validated before any run
-    base = design_inputs()
+    gains_files = {
+        name: scenario_from_definition(definition, f"scenario {name}").gains  # validated
+        for name, definition in definitions.items()
+    }
+    if len(set(gains_files.values())) > 1:
+        named = ", ".join(f"{n}: {g or 'default'}" for n, g in gains_files.items())
+        raise ParameterError(
+            f"the scenarios name different gains files ({named}); one search needs one set of "
+            f"design inputs: optimise them separately"
+        )
+    # the candidates replace the rule's bandwidths and damping ratios of the scenarios' gains
+    # file (the packaged one when they name none); its other tables ([c1], ...) are kept
+    base = design_inputs(next(iter(gains_files.values())))
     rule = base["rule"]
     inputs0 = np.array([*rule["bandwidth"], *rule["damping"]], dtype=float)
     x0 = to_search(inputs0)

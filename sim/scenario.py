@@ -8,6 +8,8 @@ A scenario is a TOML file (the paper's Sets 1-4 ship with the package as ``set1`
     duration = 10.0                    # s
     leg = "tall_leg"                   # optional: a packaged leg (stance_leg, tall_leg) or a
                                        # URDF file, relative to this file (default: stance_leg)
+    gains = "tall_leg"                 # optional: the gains file of its controllers, a packaged
+                                       # name (default, tall_leg) or a file relative to this one
     [human]                            # x_h(t): sum of sinusoids ...
     offset = [-0.0499, 1.0869]         # m
     amplitude = [[0.01, 0.01]]         # one row per term, m
@@ -53,6 +55,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+from arc.gains import GAINS_PRESETS, gains_path
 from exodyn.config import check_value, from_mapping, param, read_toml, validate_instance
 from exodyn.errors import ModelError, ParameterError
 from exodyn.hydraulics import CylinderMount, HydraulicParams
@@ -231,6 +234,12 @@ class ScenarioFile:
         empty=False,
         doc=f"a packaged leg, {', '.join(LEG_NAMES)}, or a URDF path",
     )
+    gains: str | None = param(
+        None,
+        kind="text",
+        empty=False,
+        doc=f"packaged gains, {', '.join(GAINS_PRESETS)}, or a gains file path",
+    )
     human: dict = param(kind="table")
     posture: dict = param(kind="table")
     interface: InterfaceTable = param(InterfaceTable(), kind="table", of=InterfaceTable)
@@ -266,6 +275,9 @@ class Scenario:
     definition: dict = field(default_factory=dict)
     #: The URDF of the leg the scenario is written for (key ``leg``), None for the default leg.
     leg: str | None = None
+    #: The gains file of its controllers (key ``gains``, :func:`arc.gains.gains_path`), None for
+    #: the packaged ``default``; ``build_setup(gains=...)`` and ``--gains`` replace it.
+    gains: str | None = None
     sensors: SensorSuite = field(default_factory=SensorSuite)
 
     @property
@@ -392,6 +404,23 @@ def _leg(value: str | None, where: str, base: Path) -> str | None:
         ) from None
 
 
+def _gains(value: str | None, where: str, base: Path) -> str | None:
+    """The gains file of the scenario: a packaged name or a file relative to the scenario."""
+    if value is None:
+        return None
+    if value in GAINS_PRESETS:
+        return str(gains_path(value))
+    path = Path(value)
+    if not path.is_absolute():
+        path = base / path
+    if not path.is_file():
+        raise ParameterError(
+            f"{where} = {value!r}: not packaged gains ({', '.join(GAINS_PRESETS)}) nor an "
+            f"existing file (looked for {path})"
+        )
+    return str(path)
+
+
 def load_scenario(name_or_file: str | Path) -> Scenario:
     """Load and validate a scenario; every error names the file and the key (and the allowed
     range); every table is checked by :mod:`exodyn.config` against its dataclass above."""
@@ -400,6 +429,7 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
     src = str(path)
     top = from_mapping(ScenarioFile, data, src)
     leg = _leg(top.leg, f"{src}: key 'leg'", path.parent)
+    gains = _gains(top.gains, f"{src}: key 'gains'", path.parent)
     human = _trajectory(top.human, 2, src, "human", path.parent)
     posture = _trajectory(top.posture, 1, src, "posture", path.parent)
     plant_table = from_mapping(_PlantOverrides, top.plant or {}, src, "plant")
@@ -444,4 +474,5 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
         definition=data,
         leg=leg,
         sensors=sensors,
+        gains=gains,
     )

@@ -286,6 +286,9 @@ def scenario_definition(scenario: str, spec_dir: Path | None = None) -> tuple[di
     leg = data.get("leg")
     if isinstance(leg, str) and not Path(leg).is_absolute() and (path.parent / leg).is_file():
         data["leg"] = str((path.parent / leg).resolve())  # a URDF next to the scenario
+    gains = data.get("gains")
+    if isinstance(gains, str) and not Path(gains).is_absolute() and (path.parent / gains).is_file():
+        data["gains"] = str((path.parent / gains).resolve())  # a gains file next to it
     return _absolute_csv(data, path.parent), str(path)
 
 
@@ -753,9 +756,14 @@ def _validate(spec: SweepSpec, points: Sequence[SweepPoint]) -> None:
                 f"{spec.source}: metrics_from = {spec.metrics_from:g} s leaves no samples in a "
                 f"run of {sc.duration:g} s; allowed [0, {sc.duration - sc.dt:g}) s"
             )
-    designs = {json.dumps(p.design, sort_keys=True): p for p in points if p.design}
+    designs = {
+        json.dumps([p.design, p.definition.get("gains")], sort_keys=True): p
+        for p in points
+        if p.design
+    }
     for point in designs.values():
-        _design_for(point.design, _point_label(spec, point))
+        label = _point_label(spec, point)
+        _design_for(point.design, label, scenario_from_definition(point.definition, label).gains)
     overrides = {json.dumps(p.gains, sort_keys=True): p for p in points if p.gains}
     if overrides:
         from arc.gains import PAPER_WORKSPACE
@@ -768,10 +776,12 @@ def _validate(spec: SweepSpec, points: Sequence[SweepPoint]) -> None:
                 raise ParameterError(f"{_point_label(spec, point)}: {exc}") from None
 
 
-def _design_for(overrides: Mapping[str, Any], label: str) -> dict:
+def _design_for(overrides: Mapping[str, Any], label: str, base_file: str | None = None) -> dict:
+    """The design inputs of the gains file ``base_file`` (the scenario's; None: the packaged)
+    with the ``design.`` overrides of a point, checked."""
     from arc.gains_file import check_design_inputs, design_inputs
 
-    design = design_inputs()
+    design = design_inputs(base_file)
     for path, value in overrides.items():
         tokens = parse_path(path)
         if tokens[0] not in design:
@@ -858,9 +868,16 @@ def run_metrics(result: Any, metrics_from: float = 0.0) -> tuple[dict[str, float
 
 
 @functools.lru_cache(maxsize=64)
-def _rule_gains(leg: str | None, interface: str, workspace: Any, design_json: str | None) -> Any:
+def _rule_gains(
+    leg: str | None,
+    interface: str,
+    workspace: Any,
+    design_json: str | None,
+    design_file: str | None = None,
+) -> Any:
     """The rule's gains (Eq. 34) for a nominal leg (URDF path, None for the default leg), an
-    interface preset and a workspace, from the packaged design inputs or ``design_json``:
+    interface preset and a workspace, from the gains file ``design_file`` (the scenario's;
+    None: the packaged) or the design inputs ``design_json``:
     computed once per worker process and key (sup lambda_max(M_ea) over the workspace is the
     costly part), exactly as :func:`sim.loop.build_setup` computes them for every run."""
     from arc.gains import default_gains
@@ -871,7 +888,7 @@ def _rule_gains(leg: str | None, interface: str, workspace: Any, design_json: st
     nominal = load_leg(leg)
     itf = load_interface_params(interface)
     if design_json is None:
-        return default_gains(nominal, itf, workspace)
+        return default_gains(nominal, itf, workspace, design_path=design_file)
     return gains_from_design(json.loads(design_json), nominal, itf, workspace)
 
 
@@ -883,13 +900,15 @@ def _task_gains(task: RunTask, scenario: Scenario) -> Any:
         design = (
             copy.deepcopy(task.design_inputs)
             if task.design_inputs is not None
-            else _design_for(task.design, task.label)
+            else _design_for(task.design, task.label, scenario.gains)
         )
         if task.design and task.design_inputs is not None:
             for path, value in task.design.items():
                 set_path(design, path, value)
         design_json = json.dumps(design, sort_keys=True)
-    base = _rule_gains(scenario.leg, task.interface, gain_workspace(scenario), design_json)
+    base = _rule_gains(
+        scenario.leg, task.interface, gain_workspace(scenario), design_json, scenario.gains
+    )
     return apply_gain_overrides(base, task.gains)
 
 

@@ -22,16 +22,15 @@ import argparse
 import dataclasses
 import json
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 
-from arc.gains import default_gains, load_design_inputs
+from arc.gains import load_design_inputs
 from arc.middle_level import PIDGains
 from arc.zn_tuning import AXES, StepRun, UltimateGain, ZNStepController, find_ultimate_gain
 from exodyn.errors import ParameterError, SimulationError
-from exodyn.interface import load_interface_params
-from exodyn.leg import load_leg
 from exodyn.plant import Plant
 from exodyn.trajectory import SinusoidTrajectory
 
@@ -210,9 +209,9 @@ def closed_loop_check(
     duration: float = 2.0,
     scenario: str = "set1",
 ) -> dict:
-    """Run FARC+C1+L1 on ``scenario`` with these C1 gains (Vf the paper's) for ``duration`` s;
-    return the status and max |z2|, max |u_cmd|, max |F_hm| per axis."""
-    g = default_gains(load_leg(), load_interface_params("paper"))
+    """Run FARC+C1+L1 on ``scenario`` (its leg) with these C1 gains (Vf the paper's) for
+    ``duration`` s; return the status and max |z2|, max |u_cmd|, max |F_hm| per axis."""
+    g = build_setup(scenario, "farc-c1-l1").gains
     pid = PIDGains(Kp=tuple(Kp), Ki=tuple(Ki), Kd=tuple(Kd), Vf=(PAPER_VF, PAPER_VF))
     g = dataclasses.replace(g, pid=pid)
     try:
@@ -240,10 +239,47 @@ def closed_loop_check(
 # ---------------------------------------------------------------------------------- CLI
 def _search(args: tuple[str, dict]) -> tuple[UltimateGain, StepRun]:
     axis, kw = args
-    exp = ZNExperiment(substeps=kw.pop("substeps"), step=kw.pop("step"), backend=kw.pop("backend"))
+    exp = ZNExperiment(
+        scenario=kw.pop("scenario"),
+        substeps=kw.pop("substeps"),
+        step=kw.pop("step"),
+        backend=kw.pop("backend"),
+    )
     runs: list[StepRun] = []
     res = find_ultimate_gain(axis, experiment=exp, keep_run=runs, **kw)
     return res, runs[0]
+
+
+def write_c1_gains(path: str | Path, results: list[UltimateGain], scenario: Scenario) -> Path:
+    """Write a gains file: ``scenario``'s design inputs (its ``gains`` file, or the packaged
+    one) with [c1] Ku, Tu, Kp, Ki, Kd replaced on the axes of ``results`` (the classic ZN rule,
+    Kp = 0.6 Ku, Ki = 1.2 Ku/Tu, Kd = 0.075 Ku Tu, :attr:`arc.zn_tuning.UltimateGain.gains`);
+    the other axis and Vf are kept. Written atomically (:func:`arc.gains_file.save_gains`)."""
+    from arc.gains_file import design_inputs, save_gains
+
+    design = design_inputs(scenario.gains)
+    c1 = {k: list(v) for k, v in design["c1"].items()}
+    for r in results:
+        i = AXES.index(r.axis)
+        kp, ki, kd = r.gains
+        for key, value in (("Ku", r.Ku), ("Tu", r.Tu), ("Kp", kp), ("Ki", ki), ("Kd", kd)):
+            c1[key][i] = float(value)
+    design["c1"] = c1
+    measured = "\n".join(
+        f"  {r.axis}: Ku = {r.Ku:.5g} N/m, Tu = {r.Tu * 1e3:.4f} ms" for r in results
+    )
+    header = (
+        f"Gains file written by 'python -m sim.zn_experiment --scenario {scenario.name} --out'.\n"
+        f"[c1]: Ziegler-Nichols (classic PID: Kp = 0.6 Ku, Ki = 1.2 Ku/Tu, Kd = 0.075 Ku Tu) from\n"
+        f"the ultimate gain and period measured on the plant of {scenario.name}:\n{measured}\n"
+        f"The other tables as in {_design_source(scenario.gains)} (docs/c1_tuning.md)."
+    )
+    return save_gains(path, design, header)
+
+
+def _design_source(path: str | None) -> str:
+    """How a header names the gains file the design inputs came from."""
+    return "arc/params/gains.toml" if path is None else Path(path).name
 
 
 def plot_ultimate(runs: list[StepRun], results: list[UltimateGain], path: str | Path) -> None:
@@ -277,6 +313,21 @@ def main(argv: list[str] | None = None) -> int:
         description="Ziegler-Nichols ultimate gain/period of C1 on the Set 1 plant, and the "
         "classic ZN PID gains (see docs/c1_tuning.md).",
     )
+    p.add_argument(
+        "--scenario",
+        default="set1",
+        metavar="NAME|FILE",
+        help="the scenario whose pose, leg and plant the experiment runs on (default: set1)",
+    )
+    p.add_argument(
+        "--out",
+        type=Path,
+        metavar="FILE.toml",
+        help="also write a gains file: the scenario's design inputs (its gains file, or the "
+        "packaged one) with [c1] replaced by the measured Ku, Tu and ZN gains of the searched "
+        "axes; read by --gains FILE (simulate, compare, tune) or a scenario's gains key",
+    )
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
     p.add_argument("--axis", choices=("x", "y", "both"), default="both")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--k0", type=float, default=5.0e5, help="first gain of the bracket, N/m")
@@ -300,10 +351,21 @@ def main(argv: list[str] | None = None) -> int:
         "keeps its gains from gains.toml)",
     )
     a = p.parse_args(argv)
+    if a.out is not None and a.out.exists() and not a.force:
+        p.error(f"{a.out} exists; pass --force to replace it")
     axes = AXES if a.axis == "both" else (a.axis,)
     kw = {"k0": a.k0, "rel_tol": a.tol, "duration": a.duration, "log": True}
     jobs = [
-        (ax, {**kw, "substeps": a.substeps, "step": a.step * 1e-6, "backend": a.backend})
+        (
+            ax,
+            {
+                **kw,
+                "scenario": a.scenario,
+                "substeps": a.substeps,
+                "step": a.step * 1e-6,
+                "backend": a.backend,
+            },
+        )
         for ax in axes
     ]
     if len(jobs) > 1 and not a.serial:
@@ -316,14 +378,19 @@ def main(argv: list[str] | None = None) -> int:
     results = [r for r, _ in out]
     if a.plot:
         plot_ultimate([run for _, run in out], results, a.plot)
+    if a.out is not None:
+        write_c1_gains(a.out, results, build_setup(a.scenario, "farc-c1-l1").scenario)
+        print(f"gains file: {a.out}", file=sys.stderr)
     check = None
     if a.check:
-        c1 = load_design_inputs()["c1"]
+        c1 = load_design_inputs(build_setup(a.scenario, "farc-c1-l1").scenario.gains)["c1"]
         gains = [list(c1["Kp"]), list(c1["Ki"]), list(c1["Kd"])]
         for r in results:
             for row, v in zip(gains, r.gains, strict=True):
                 row[AXES.index(r.axis)] = v
-        check = closed_loop_check(*(tuple(row) for row in gains), duration=a.check)
+        check = closed_loop_check(
+            *(tuple(row) for row in gains), duration=a.check, scenario=a.scenario
+        )
     if a.json:
         doc = {"vf": PAPER_VF, "axes": [r.as_dict() for r in results]}
         if check is not None:

@@ -130,6 +130,10 @@ def test_arguments_are_checked(tmp_path):
         opt.optimise(["set1"], "farc-c2-l1", 4, tmp_path / "full")
     with pytest.raises(ParameterError, match="unknown scenario 'set9'"):
         opt.optimise(["set9"], "farc-c2-l1", 4, tmp_path / "o")
+    # one search, one set of design inputs: scenarios naming different gains files are refused
+    with pytest.raises(ParameterError, match=r"different gains files \(set1: default, tall_set1: "):
+        opt.optimise(["set1", "tall_set1"], "farc-c2-l1", 4, tmp_path / "o")
+    assert not (tmp_path / "o").exists()
 
 
 @native

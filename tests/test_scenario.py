@@ -241,3 +241,36 @@ def test_a_plant_override_has_the_range_of_its_hydraulic_parameter(tmp_path):
         assert math.isfinite(hi), key
         with pytest.raises(ParameterError, match=rf"key 'plant\.{key}' = .* is out of range"):
             load_scenario(_write(tmp_path, SET1 + f"[plant]\n{key} = {hi * 2 + 1!r}\n"))
+
+
+def test_the_gains_key_names_packaged_gains_or_a_file_next_to_the_scenario(tmp_path):
+    from arc.gains import gains_path
+
+    sc = load_scenario(_write(tmp_path, 'gains = "tall_leg"\n' + SET1))
+    assert sc.gains == str(gains_path("tall_leg")) and Path(sc.gains).is_file()
+    assert load_scenario(_write(tmp_path, SET1)).gains is None
+    mine = tmp_path / "sub" / "mine.toml"
+    mine.parent.mkdir()
+    mine.write_text(gains_path("default").read_text())
+    sc = load_scenario(_write(tmp_path, 'gains = "sub/mine.toml"\n' + SET1))
+    assert sc.gains == str(mine)
+    path = _write(tmp_path, 'gains = "nope.toml"\n' + SET1)
+    with pytest.raises(ParameterError, match=r"key 'gains' = 'nope.toml': not packaged gains "):
+        load_scenario(path)
+    with pytest.raises(ParameterError, match=r"key 'gains': expected a non-empty text string"):
+        load_scenario(_write(tmp_path, "gains = 3\n" + SET1))
+
+
+def test_a_scenarios_gains_file_gives_its_runs_their_design_inputs(tmp_path):
+    from arc.gains import default_gains, gains_path
+    from exodyn import load_interface_params, load_leg
+    from sim.loop import build_setup
+
+    text = gains_path("default").read_text().replace("Kp = [1.7055e6, 1.7844e6]", "Kp = [1e6, 2e6]")
+    (tmp_path / "g.toml").write_text(text)
+    setup = build_setup(load_scenario(_write(tmp_path, 'gains = "g.toml"\n' + SET1)))
+    assert setup.gains.pid.Kp == (1e6, 2e6)
+    # everything else as from the packaged file (the same [rule]); gains= still replaces it
+    packaged = default_gains(load_leg(), load_interface_params("paper"))
+    assert dataclasses.replace(setup.gains, pid=packaged.pid) == packaged
+    assert build_setup(setup.scenario, gains=packaged).gains is packaged

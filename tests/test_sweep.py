@@ -401,3 +401,44 @@ def test_packaged_frequency_spec():
     assert points[0].definition["posture"] == {"offset": [-1.759]}
     with pytest.raises(ParameterError, match="not a file nor a packaged spec"):
         sweep.load_spec("frequencies")
+
+
+@native
+def test_a_scenario_naming_a_gains_file_is_swept_with_it(tmp_path):
+    # the base scenario names a gains file next to it (relative path); the sweep's runs use
+    # it as a direct run of the scenario does, and a design.* override starts from it
+    from arc.gains import gains_path
+    from sim import simulate
+    from sim.scenario import scenario_path
+
+    folder = tmp_path / "mine"
+    folder.mkdir()
+    gains = gains_path("default").read_text().replace("[10.0, 60.0, 500.0]", "[10.0, 45.0, 500.0]")
+    (folder / "g.toml").write_text(gains)
+    (folder / "s.toml").write_text('gains = "g.toml"\n' + scenario_path("set1").read_text())
+    spec = sweep.load_spec(
+        {
+            "scenario": str(folder / "s.toml"),
+            "controllers": ["farc-c2-l1"],
+            "duration": 0.3,
+            "backend": "native",
+            "grid": {"plant.added_payload_mass": [0.0]},
+        }
+    )
+    table = sweep.run_sweep(spec, tmp_path / "out", workers=1, quiet=True).table
+    direct = simulate(str(folder / "s.toml"), "farc-c2-l1", "paper", 0.3, backend="native")
+    default = simulate("set1", "farc-c2-l1", "paper", 0.3, backend="native")
+    assert table["l2_x"].iloc[0] == direct.metrics().x.l2
+    assert direct.metrics().x.l2 != default.metrics().x.l2  # the file's w_d2 = 45 rad/s acts
+    # a design.* point starts from the scenario's file: w_d2 = 45 kept, xi_d1 replaced
+    spec2 = sweep.load_spec(
+        {
+            "scenario": str(folder / "s.toml"),
+            "controllers": ["farc-c2-l1"],
+            "duration": 0.3,
+            "backend": "native",
+            "grid": {"design.rule.damping[0]": [1.0]},
+        }
+    )
+    swept = sweep.run_sweep(spec2, tmp_path / "out2", workers=1, quiet=True).table
+    assert swept["l2_x"].iloc[0] == direct.metrics().x.l2  # xi_d1 = 1.0 is the file's own

@@ -61,3 +61,22 @@ def test_scenario_workspace_is_the_box_the_scenario_visits(
 def test_unknown_scenario_is_a_usage_error(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["tune", "--scenario", "nope"]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_tune_scenario_takes_the_scenarios_leg_and_gains_file(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    # tall_set1 names leg = "tall_leg" and gains = "tall_leg": tune --scenario uses both, as a
+    # run of it does (before, it took the default leg, which does not reach the scenario)
+    from arc.gains import load_design_inputs
+    from sim.loop import build_setup
+
+    g = _json(capsys, ["tune", "--scenario", "tall_set1", "--json"])
+    rule = build_setup("tall_set1").gains.rule
+    assert g["inputs"]["m_ea_max"] == rule["m_ea_max"] and g["K3"] == rule["K3"]
+    # the other tables of a gains file it writes are the scenario's gains file's
+    out = tmp_path / "g.toml"
+    assert main(["tune", "--scenario", "tall_set1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert load_design_inputs(out)["c1"] == load_design_inputs("tall_leg")["c1"]
+    assert load_design_inputs(out)["c1"] != load_design_inputs("default")["c1"]

@@ -24,7 +24,7 @@ from arc.zn_tuning import (
     oscillation_metrics,
     zn_pid,
 )
-from exodyn.errors import ParameterError
+from exodyn.errors import ParameterError, SimulationError
 
 
 def ringing(sigma: float, period: float, duration: float = 0.3, h: float = 5e-5, **kw: float):
@@ -351,3 +351,59 @@ def test_arc_imports_nothing_from_sim():
                 f"{path.name}: {n}" for n in names if n.split(".")[0] in ("sim", "benchmarks")
             ]
     assert not offenders, offenders
+
+
+# ---------------------------------------------------------------------- the tall leg's C1
+def test_the_tall_legs_gains_are_what_the_experiment_measures_there(tmp_path, capsys):
+    """arc/params/gains_tall_leg.toml (the gains of tall_set1) is the output of
+    ``python -m sim.zn_experiment --scenario tall_set1 --out``: run again, the experiment
+    writes the same [c1] (to the 1e-6 the bisection's rounding could move it), the ZN values
+    of its own Ku, Tu; every other table is the packaged gains.toml's."""
+    from sim.zn_experiment import main
+
+    _native_or_skip()
+    out = tmp_path / "tall.toml"
+    assert main(["--scenario", "tall_set1", "--out", str(out)]) == 0
+    capsys.readouterr()
+    fresh, packaged = load_design_inputs(out), load_design_inputs("tall_leg")
+    default = load_design_inputs("default")
+    for key in ("Ku", "Tu", "Kp", "Ki", "Kd", "Vf"):
+        assert fresh["c1"][key] == pytest.approx(packaged["c1"][key], rel=1e-6), key
+    for i in range(2):
+        kp, ki, kd = zn_pid(packaged["c1"]["Ku"][i], packaged["c1"]["Tu"][i])
+        assert packaged["c1"]["Kp"][i] == pytest.approx(kp, rel=1e-12)
+        assert packaged["c1"]["Ki"][i] == pytest.approx(ki, rel=1e-12)
+        assert packaged["c1"]["Kd"][i] == pytest.approx(kd, rel=1e-12)
+    assert {k: v for k, v in packaged.items() if k != "c1"} == {
+        k: v for k, v in default.items() if k != "c1"
+    }
+    # the tall leg is a different plant: its ultimate gains differ from the default leg's
+    pairs = zip(packaged["c1"]["Ku"], default["c1"]["Ku"], strict=True)
+    assert all(abs(t / d - 1) > 0.05 for t, d in pairs)
+
+
+def test_c1_on_the_tall_leg_runs_with_its_own_gains_and_diverged_with_the_default_legs():
+    from sim.backends import native_available
+    from sim.loop import build_setup, simulate
+
+    if not native_available()[0]:
+        pytest.skip("native backend not built")
+    from arc.gains_file import load_gains
+
+    setup = build_setup("tall_set1", "farc-c1-l1")
+    c1 = load_design_inputs("tall_leg")["c1"]
+    assert setup.gains.pid == PIDGains(
+        Kp=tuple(c1["Kp"]), Ki=tuple(c1["Ki"]), Kd=tuple(c1["Kd"]), Vf=tuple(c1["Vf"])
+    )
+    assert simulate("tall_set1", "farc-c1-l1", backend="native").meta["status"] == "complete"
+    # the default leg's C1 gains (--gains default) on the tall leg: the run diverges
+    default = load_gains("default", setup.nominal_leg, "paper", _tall_workspace())
+    with pytest.raises(SimulationError):
+        simulate("tall_set1", "farc-c1-l1", backend="native", gains=default)
+
+
+def _tall_workspace():
+    from arc.gains import gain_workspace
+    from sim.scenario import load_scenario
+
+    return gain_workspace(load_scenario("tall_set1"))

@@ -213,10 +213,21 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
         0 on success, 2 for a bad value (one line on stderr). Ordering warnings go to stderr,
         with the numbers.
     """
-    if args.gains is not None:
+    # a scenario brings its leg and its gains file (keys leg, gains), as for a run of it;
+    # --leg and --gains replace them
+    scenario = None
+    if args.scenario is not None:
+        try:
+            scenario = load_scenario(args.scenario)
+        except ExodynError as exc:
+            error(PROG, str(exc))
+            return EXIT_USAGE
+    gains_file = args.gains if args.gains is not None else getattr(scenario, "gains", None)
+    leg_file = args.leg if args.leg is not None else getattr(scenario, "leg", None)
+    if gains_file is not None:
         from arc.gains_file import design_inputs
 
-        rule = design_inputs(args.gains)["rule"]
+        rule = design_inputs(gains_file)["rule"]
         try:
             defaults = merged_defaults(
                 {
@@ -233,13 +244,9 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
         try:
             # the box a run of the scenario takes the bounds over (build_setup), so that a
             # gains file written here gives that run these gains
-            workspace = (
-                gain_workspace(load_scenario(args.scenario))
-                if args.scenario is not None
-                else PAPER_WORKSPACE
-            )
+            workspace = gain_workspace(scenario) if scenario is not None else PAPER_WORKSPACE
             leg_defaults = rule_inputs_for_leg(
-                load_leg(args.leg), load_interface_params(args.interface), workspace, args.gains
+                load_leg(leg_file), load_interface_params(args.interface), workspace, gains_file
             )
         except ExodynError as exc:
             error(PROG, str(exc))
@@ -271,7 +278,7 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
 
         from ..rule_hydraulics import check_rule_on_hydraulics
 
-        dt = load_scenario(args.scenario).dt if args.scenario is not None else 1e-3
+        dt = scenario.dt if scenario is not None else 1e-3
         try:
             check = check_rule_on_hydraulics(gains, load_hydraulic_params(args.hydraulics), dt)
         except ExodynError as exc:
@@ -292,7 +299,7 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
         print(f"warning: {message}", file=sys.stderr)
     if args.out is not None:
         try:
-            write_gains_file(args.out, values, args.gains)
+            write_gains_file(args.out, values, gains_file)
         except (ExodynError, OSError) as exc:
             error(PROG, f"cannot write {args.out}: {exc}")
             return EXIT_USAGE
