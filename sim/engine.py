@@ -26,6 +26,8 @@ from typing import Any
 
 from exodyn.errors import ParameterError
 
+from .shutdown import deferred_signals, workers_start_deaf
+
 __all__ = ["Engine", "TaskFailure", "default_workers"]
 
 
@@ -95,19 +97,27 @@ class Engine:
     def start(self) -> Engine:
         if self.in_process or self._client is not None:
             return self
-        from distributed import Client, LocalCluster
-
         if self.scheduler is not None:
+            from distributed import Client
+
             self._client = Client(self.scheduler, timeout="20s")
         else:
-            self._cluster = LocalCluster(
-                n_workers=self.workers,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=":0",  # any free port (8787 may be taken)
-                silence_logs=logging.ERROR,
-            )
-            self._client = Client(self._cluster)
+            from distributed import Client, LocalCluster
+
+            # a terminal's Ctrl-C reaches this process alone, which closes the cluster, instead
+            # of every worker printing a traceback: the workers start with SIGINT blocked
+            # (sim.shutdown) and then ignore it (sim.dask_worker); one during the start is held
+            # until the cluster is up
+            with deferred_signals(), workers_start_deaf():
+                self._cluster = LocalCluster(
+                    n_workers=self.workers,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=":0",  # any free port (8787 may be taken)
+                    silence_logs=logging.ERROR,
+                    preload=["sim.dask_worker"],
+                )
+                self._client = Client(self._cluster)
         return self
 
     def close(self) -> None:

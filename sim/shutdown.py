@@ -9,7 +9,16 @@
   interruption never leaves a half-written folder or a hidden temporary behind and never loses
   a result that was already computed.
 
-Signal handlers can only be installed from the main thread; elsewhere both are no-ops.
+- :func:`workers_start_deaf`: while active, SIGINT is blocked in this process, so that worker
+  processes started in the block start with it blocked too (a blocked mask survives fork and
+  exec); each worker calls :func:`ignore_sigint` first thing, which discards a Ctrl-C that
+  reached it while it was still importing (a terminal sends Ctrl-C to the whole process
+  group: without this, a worker interrupted during its imports printed a traceback). When the
+  block ends, a Ctrl-C that came meanwhile reaches this process. Use it inside
+  :func:`deferred_signals`: the mask holds only the calling thread, and another thread of the
+  process may take the signal, whose handler then runs in the main thread at once.
+
+Signal handlers can only be installed from the main thread; elsewhere these are no-ops.
 """
 
 from __future__ import annotations
@@ -24,6 +33,9 @@ __all__ = [
     "Terminated",
     "deferred_signals",
     "exit_code_of",
+    "ignore_sigint",
+    "interruptible_worker",
+    "workers_start_deaf",
     "interrupted_by",
     "last_signal",
     "sigterm_as_interrupt",
@@ -110,3 +122,38 @@ def deferred_signals() -> Iterator[None]:
                 handler(s, None)
             elif handler != signal.SIG_IGN:  # SIG_DFL, or a handler not set from Python
                 signal.raise_signal(s)
+
+
+@contextlib.contextmanager
+def workers_start_deaf() -> Iterator[None]:
+    """Block SIGINT while worker processes are started (see the module docstring); a no-op
+    where the platform has no signal masks or outside the main thread."""
+    if not hasattr(signal, "pthread_sigmask") or not _in_main_thread():
+        yield
+        return
+    # multiprocessing's resource tracker, when it starts, unblocks SIGINT in the thread that
+    # starts it (resource_tracker.ensure_running): started here first, it cannot undo the block
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+
+
+def ignore_sigint() -> None:
+    """In a worker process: ignore SIGINT, then unblock it (a Ctrl-C pending since the worker
+    started is discarded, POSIX: a pending signal set to SIG_IGN is dropped)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def interruptible_worker() -> None:
+    """In a worker process (a pool's initializer): drop a Ctrl-C pending since it started, as
+    :func:`ignore_sigint`, then let the next one raise KeyboardInterrupt (which a run turns
+    into a partial result with status ``interrupted``)."""
+    ignore_sigint()
+    signal.signal(signal.SIGINT, signal.default_int_handler)

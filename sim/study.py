@@ -63,6 +63,7 @@ from exodyn.hydraulics import HydraulicParams, load_hydraulic_params
 
 from .report import AXES, closed_form_prediction, controller_label, format_value, ranking_holds
 from .sensors import SensorSuite, load_sensors
+from .shutdown import deferred_signals, interruptible_worker, workers_start_deaf
 
 __all__ = [
     "BANDWIDTH_RANGE",
@@ -327,11 +328,24 @@ def _map(fn: Callable, items: Sequence, jobs: int, progress: Callable | None) ->
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(jobs, n), mp_context=ctx) as pool:
-        for i, value in enumerate(pool.map(fn, items)):
-            out.append(value)
+    pool = ProcessPoolExecutor(
+        max_workers=min(jobs, n), mp_context=ctx, initializer=interruptible_worker
+    )
+    try:
+        # the workers start with Ctrl-C blocked (sim.shutdown): none prints a traceback when a
+        # terminal's Ctrl-C comes while it imports; a Ctrl-C during its run interrupts the run.
+        # Here a Ctrl-C is held until every run is submitted (another thread may take it, and
+        # one raised while a worker is being started leaves that worker without its data)
+        with deferred_signals(), workers_start_deaf():
+            futures = [pool.submit(fn, item) for item in items]
+        for i, future in enumerate(futures):
+            out.append(future.result())
             if progress is not None:
                 progress(i + 1, n)
+    except BaseException:
+        pool.shutdown(wait=True, cancel_futures=True)  # no queued run starts after Ctrl-C
+        raise
+    pool.shutdown(wait=True)
     return out
 
 

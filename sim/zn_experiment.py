@@ -371,8 +371,13 @@ def main(argv: list[str] | None = None) -> int:
     if len(jobs) > 1 and not a.serial:
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(len(jobs)) as pool:
-            out = list(pool.map(_search, jobs))
+        from .shutdown import deferred_signals, interruptible_worker, workers_start_deaf
+
+        with ProcessPoolExecutor(len(jobs), initializer=interruptible_worker) as pool:
+            # no traceback from a worker that Ctrl-C meets importing, none while one starts
+            with deferred_signals(), workers_start_deaf():
+                futures = [pool.submit(_search, job) for job in jobs]
+            out = [f.result() for f in futures]
     else:
         out = [_search(j) for j in jobs]
     results = [r for r, _ in out]

@@ -1040,6 +1040,31 @@ def test_paper_in_parallel_stops_at_ctrl_c(tmp_path):
     assert all(r["status"] == "interrupted" for r in record["runs"])
 
 
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="finds the workers in /proc")
+@pytest.mark.parametrize("command", ["paper", "study", "sweep"])
+def test_a_terminal_ctrl_c_while_the_workers_start_prints_no_traceback(tmp_path, command):
+    """A terminal sends Ctrl-C to the whole process group: the workers too, which are then
+    still importing. Found by hand: each printed a KeyboardInterrupt traceback from its imports
+    (numpy, scipy, socket), and the Dask workers of a sweep one from their event loop at any
+    time. They now start with SIGINT blocked and drop it (sim.shutdown, sim.dask_worker)."""
+    import signal
+
+    argv = {
+        "paper": ["paper", "--jobs", "2", "--sets", "set1,set2", "--duration", "100"],
+        "study": ["study", "layers", "--jobs", "2", "--backend", "native"],
+        "sweep": ["sweep", "frequency", "--workers", "2", "--quiet"],
+    }[command]
+    if command == "paper":
+        argv += ["--backend", "native"]
+    proc = _spawn_exodyn(*argv, "--out", str(tmp_path / "out"), start_new_session=True)
+    while not _spawned_workers(proc.pid):  # the first worker process exists: it is importing
+        assert proc.poll() is None, proc.communicate()
+    os.killpg(proc.pid, signal.SIGINT)  # as the terminal does: main process and workers
+    _, err = proc.communicate(timeout=180)
+    assert proc.returncode == cli.EXIT_INTERRUPTED, err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+
+
 # ------------------------------------------------------------------ --hydraulics (§7)
 def test_simulate_hydraulics_preset_and_file(capsys, tmp_path):
     """``--hydraulics realistic`` runs the realistic plant (metrics.json reports friction and

@@ -413,7 +413,7 @@ def test_a_scenario_naming_a_gains_file_is_swept_with_it(tmp_path):
 
     folder = tmp_path / "mine"
     folder.mkdir()
-    gains = gains_path("default").read_text().replace("[10.0, 60.0, 500.0]", "[10.0, 45.0, 500.0]")
+    gains = gains_path("default").read_text().replace("[10.0, 60.0, 500.0]", "[10.0, 55.0, 500.0]")
     (folder / "g.toml").write_text(gains)
     (folder / "s.toml").write_text('gains = "g.toml"\n' + scenario_path("set1").read_text())
     spec = sweep.load_spec(
@@ -429,8 +429,8 @@ def test_a_scenario_naming_a_gains_file_is_swept_with_it(tmp_path):
     direct = simulate(str(folder / "s.toml"), "farc-c2-l1", "paper", 0.3, backend="native")
     default = simulate("set1", "farc-c2-l1", "paper", 0.3, backend="native")
     assert table["l2_x"].iloc[0] == direct.metrics().x.l2
-    assert direct.metrics().x.l2 != default.metrics().x.l2  # the file's w_d2 = 45 rad/s acts
-    # a design.* point starts from the scenario's file: w_d2 = 45 kept, xi_d1 replaced
+    assert direct.metrics().x.l2 != default.metrics().x.l2  # the file's w_d2 = 55 rad/s acts
+    # a design.* point starts from the scenario's file: w_d2 = 55 kept, xi_d1 replaced
     spec2 = sweep.load_spec(
         {
             "scenario": str(folder / "s.toml"),

@@ -26,7 +26,7 @@ from ..integrator import DEFAULT_INTEGRATOR
 from ..loop import simulate
 from ..progress import DISPLAY_DELAY, progress_bar
 from ..result import SimulationResult
-from ..shutdown import deferred_signals, last_signal
+from ..shutdown import deferred_signals, ignore_sigint, last_signal, workers_start_deaf
 from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, UsageError, note
 from .options import check_duration
 
@@ -155,7 +155,7 @@ def _init_worker(stop: Any) -> None:
     and keep the main process's stop event."""
     global _STOP
     _STOP = stop
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    ignore_sigint()  # and drop a Ctrl-C that came while this worker was starting
 
 
 def _check_stop(k: int, n: int) -> None:
@@ -273,7 +273,9 @@ def _run_in_parallel(
         # a Ctrl-C while the pool starts its processes and its manager thread would leave the
         # pool unable to shut down ("cannot join thread before it is started"): hold it until
         # every run is submitted, then handle it below
-        with deferred_signals():
+        # the workers start (one per submit) with Ctrl-C blocked; it reaches this process
+        # when they are all submitted, and the workers only inside a run (_run_in_worker)
+        with deferred_signals(), workers_start_deaf():
             futures = {pool.submit(_run_in_worker, spec): spec for spec in specs}
         for future in as_completed(futures):
             outcome = future.result()
