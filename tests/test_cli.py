@@ -1051,7 +1051,7 @@ def test_a_terminal_ctrl_c_while_the_workers_start_prints_no_traceback(tmp_path,
 
     argv = {
         "paper": ["paper", "--jobs", "2", "--sets", "set1,set2", "--duration", "100"],
-        "study": ["study", "layers", "--jobs", "2", "--backend", "native"],
+        "study": ["study", "layers", "--jobs", "2", "--backend", "native", "--duration", "1"],
         "sweep": ["sweep", "frequency", "--workers", "2", "--quiet"],
     }[command]
     if command == "paper":

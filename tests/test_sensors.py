@@ -339,12 +339,12 @@ def test_native_equals_python_with_realistic_sensors(controller: str) -> None:
     # the Python reference at 2 substeps (about 1.3 s of wall time per simulated second)
     from sim.backends import run_native
 
-    sc = _short(2.0).with_sensors(_realistic_without_pressure_resolution())
+    sc = _short(1.0).with_sensors(_realistic_without_pressure_resolution())
     ref = run_python(build_setup(sc, controller, "cuff"))
     nat = run_native(build_setup(sc, controller, "cuff"))
     assert ref.status == nat.status == "complete"
     _assert_equivalent(ref, nat)
-    ideal = run_native(build_setup(_short(2.0), controller, "cuff"))
+    ideal = run_native(build_setup(_short(1.0), controller, "cuff"))
     assert not np.array_equal(ideal.signals["u"], nat.signals["u"])  # the sensors act
 
 

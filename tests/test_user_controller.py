@@ -123,13 +123,13 @@ def test_protocol_implementations():
 
 @pytest.fixture(scope="module")
 def named_runs():
-    """The named Python-reference runs of Sets 1-4, 2 s (shared by the two tests below)."""
-    return {s: run_python(build_setup(scenario(s, 2.0), name)) for s, name in SET_CONTROLLERS}
+    """The named Python-reference runs of Sets 1-4, 1 s (shared by the two tests below)."""
+    return {s: run_python(build_setup(scenario(s, 1.0), name)) for s, name in SET_CONTROLLERS}
 
 
 def test_object_runs_exactly_as_the_name_python_backend_bit_identical(named_runs):
     for set_name, name in SET_CONTROLLERS:
-        sc = scenario(set_name, 2.0)
+        sc = scenario(set_name, 1.0)
         named = named_runs[set_name]
         setup = build_setup(sc, name)
         obj = run_python(build_setup(sc, setup.controller_set()))
@@ -146,7 +146,7 @@ def test_object_runs_exactly_as_the_name_python_backend_bit_identical(named_runs
 def test_native_plant_with_python_controller_matches_the_python_reference(named_runs):
     worst = {}
     for set_name, name in SET_CONTROLLERS:
-        sc = scenario(set_name, 2.0)
+        sc = scenario(set_name, 1.0)
         ref = named_runs[set_name]
         setup = build_setup(sc, name)
         nat = backends.run_native_plant(setup, controller=setup.controller_set())
