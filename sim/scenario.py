@@ -57,7 +57,7 @@ from typing import Any
 
 from arc.gains import GAINS_PRESETS, gains_path
 from exodyn.config import check_value, from_mapping, param, read_toml, validate_instance
-from exodyn.errors import ModelError, ParameterError
+from exodyn.errors import ParameterError
 from exodyn.hydraulics import CylinderMount, HydraulicParams
 from exodyn.leg import LEG_NAMES, leg_urdf_path
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
@@ -386,37 +386,22 @@ def _trajectory(tab: dict[str, Any], dim: int, src: str, key: str, base: Path) -
     )
 
 
-def _leg(value: str | None, where: str, base: Path) -> str | None:
-    """The URDF path of the scenario's leg: a packaged name or a file relative to the scenario."""
+def _packaged_or_file(
+    value: str | None, where: str, base: Path, names: tuple[str, ...] | dict, what: str, resolve
+) -> str | None:
+    """The file a scenario key names (``leg``, ``gains``): a packaged name (one of ``names``,
+    turned into its file by ``resolve``) or a file relative to the scenario."""
     if value is None:
         return None
-    if value in LEG_NAMES:
-        return str(leg_urdf_path(value))
-    path = Path(value)
-    if not path.is_absolute():
-        path = base / path
-    try:
-        return str(leg_urdf_path(path))
-    except ModelError:
-        raise ParameterError(
-            f"{where} = {value!r}: not a packaged leg ({', '.join(LEG_NAMES)}) nor an existing "
-            f"file (looked for {path})"
-        ) from None
-
-
-def _gains(value: str | None, where: str, base: Path) -> str | None:
-    """The gains file of the scenario: a packaged name or a file relative to the scenario."""
-    if value is None:
-        return None
-    if value in GAINS_PRESETS:
-        return str(gains_path(value))
+    if value in names:
+        return str(resolve(value))
     path = Path(value)
     if not path.is_absolute():
         path = base / path
     if not path.is_file():
         raise ParameterError(
-            f"{where} = {value!r}: not packaged gains ({', '.join(GAINS_PRESETS)}) nor an "
-            f"existing file (looked for {path})"
+            f"{where} = {value!r}: not {what} ({', '.join(names)}) nor an existing file "
+            f"(looked for {path})"
         )
     return str(path)
 
@@ -428,8 +413,12 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
     data = read_toml(path)
     src = str(path)
     top = from_mapping(ScenarioFile, data, src)
-    leg = _leg(top.leg, f"{src}: key 'leg'", path.parent)
-    gains = _gains(top.gains, f"{src}: key 'gains'", path.parent)
+    leg = _packaged_or_file(
+        top.leg, f"{src}: key 'leg'", path.parent, LEG_NAMES, "a packaged leg", leg_urdf_path
+    )
+    gains = _packaged_or_file(
+        top.gains, f"{src}: key 'gains'", path.parent, GAINS_PRESETS, "packaged gains", gains_path
+    )
     human = _trajectory(top.human, 2, src, "human", path.parent)
     posture = _trajectory(top.posture, 1, src, "posture", path.parent)
     plant_table = from_mapping(_PlantOverrides, top.plant or {}, src, "plant")

@@ -283,12 +283,11 @@ def scenario_definition(scenario: str, spec_dir: Path | None = None) -> tuple[di
         path = spec_dir / s
     data = read_toml(path)
     data.setdefault("name", path.stem)
-    leg = data.get("leg")
-    if isinstance(leg, str) and not Path(leg).is_absolute() and (path.parent / leg).is_file():
-        data["leg"] = str((path.parent / leg).resolve())  # a URDF next to the scenario
-    gains = data.get("gains")
-    if isinstance(gains, str) and not Path(gains).is_absolute() and (path.parent / gains).is_file():
-        data["gains"] = str((path.parent / gains).resolve())  # a gains file next to it
+    for key in ("leg", "gains"):  # a URDF or a gains file next to the scenario
+        value = data.get(key)
+        if isinstance(value, str) and not Path(value).is_absolute():
+            if (path.parent / value).is_file():
+                data[key] = str((path.parent / value).resolve())
     return _absolute_csv(data, path.parent), str(path)
 
 
@@ -761,9 +760,8 @@ def _validate(spec: SweepSpec, points: Sequence[SweepPoint]) -> None:
         for p in points
         if p.design
     }
-    for point in designs.values():
-        label = _point_label(spec, point)
-        _design_for(point.design, label, scenario_from_definition(point.definition, label).gains)
+    for point in designs.values():  # the scenario's gains (a name or an absolute path, above)
+        _design_for(point.design, _point_label(spec, point), point.definition.get("gains"))
     overrides = {json.dumps(p.gains, sort_keys=True): p for p in points if p.gains}
     if overrides:
         from arc.gains import PAPER_WORKSPACE

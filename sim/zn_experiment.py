@@ -30,13 +30,13 @@ import numpy as np
 from arc.gains import load_design_inputs
 from arc.middle_level import PIDGains
 from arc.zn_tuning import AXES, StepRun, UltimateGain, ZNStepController, find_ultimate_gain
-from exodyn.errors import ParameterError, SimulationError
+from exodyn.errors import ExodynError, ParameterError, SimulationError
 from exodyn.plant import Plant
 from exodyn.trajectory import SinusoidTrajectory
 
 from .loop import Setup, build_setup, run, simulate
-from .result import SimulationResult
-from .scenario import NoiseSpec, Scenario
+from .result import SimulationResult, check_can_write
+from .scenario import NoiseSpec, Scenario, load_scenario
 
 __all__ = [
     "PAPER_VF",
@@ -351,8 +351,14 @@ def main(argv: list[str] | None = None) -> int:
         "keeps its gains from gains.toml)",
     )
     a = p.parse_args(argv)
-    if a.out is not None and a.out.exists() and not a.force:
-        p.error(f"{a.out} exists; pass --force to replace it")
+    try:
+        scenario = load_scenario(a.scenario)
+        if a.out is not None:
+            if a.out.exists() and not a.force:
+                p.error(f"{a.out} exists; pass --force to replace it")
+            check_can_write(a.out, "output file")  # before the search, not after it
+    except ExodynError as exc:
+        p.error(str(exc))
     axes = AXES if a.axis == "both" else (a.axis,)
     kw = {"k0": a.k0, "rel_tol": a.tol, "duration": a.duration, "log": True}
     jobs = [
@@ -384,11 +390,11 @@ def main(argv: list[str] | None = None) -> int:
     if a.plot:
         plot_ultimate([run for _, run in out], results, a.plot)
     if a.out is not None:
-        write_c1_gains(a.out, results, build_setup(a.scenario, "farc-c1-l1").scenario)
+        write_c1_gains(a.out, results, scenario)
         print(f"gains file: {a.out}", file=sys.stderr)
     check = None
     if a.check:
-        c1 = load_design_inputs(build_setup(a.scenario, "farc-c1-l1").scenario.gains)["c1"]
+        c1 = load_design_inputs(scenario.gains)["c1"]
         gains = [list(c1["Kp"]), list(c1["Ki"]), list(c1["Kd"])]
         for r in results:
             for row, v in zip(gains, r.gains, strict=True):

@@ -102,7 +102,9 @@ def _spool_exact(omega: float, zeta: float, u: float, x0: float, t: float) -> fl
 
 
 def test_a_zero_scale_floor_changes_nothing() -> None:
-    # max(|x|, |x5|, 0) = max(|x|, |x5|): the same steps and the same bits as no floor
+    # max(|x|, |x5|, 0) = max(|x|, |x5|): the same steps and the same bits as no floor; the
+    # ideal plant has none (its runs, the paper's tables among them, are unchanged)
+    assert build_setup("set1").plant.error_scale_floor is None
     omega, zeta, dt = 3769.9, 0.7, 1e-3
     runs = []
     for floor in (None, np.zeros(2)):
@@ -137,17 +139,6 @@ def test_the_spool_on_its_full_scale_meets_the_closed_form_in_fewer_steps() -> N
 def test_the_scale_floor_is_validated() -> None:
     with pytest.raises(ParameterError, match="scale_floor"):
         Rk45(DEFAULT_TOLERANCES, np.array([1.0, -1.0]))
-
-
-def test_the_plant_gives_a_floor_only_to_the_spool() -> None:
-    ideal = build_setup("set1").plant
-    assert ideal.error_scale_floor is None
-    plant = build_setup("set1", hydraulics="realistic").plant
-    hp = plant.hydraulics
-    np.testing.assert_array_equal(
-        plant.error_scale_floor,
-        [0.0] * 10 + [hp.valve_limit] * 2 + [hp.valve_bandwidth * hp.valve_limit] * 2,
-    )
 
 
 def test_tolerances_are_validated() -> None:

@@ -369,11 +369,11 @@ def test_the_tall_legs_gains_are_what_the_experiment_measures_there(tmp_path, ca
     default = load_design_inputs("default")
     for key in ("Ku", "Tu", "Kp", "Ki", "Kd", "Vf"):
         assert fresh["c1"][key] == pytest.approx(packaged["c1"][key], rel=1e-6), key
-    for i in range(2):
-        kp, ki, kd = zn_pid(packaged["c1"]["Ku"][i], packaged["c1"]["Tu"][i])
-        assert packaged["c1"]["Kp"][i] == pytest.approx(kp, rel=1e-12)
-        assert packaged["c1"]["Ki"][i] == pytest.approx(ki, rel=1e-12)
-        assert packaged["c1"]["Kd"][i] == pytest.approx(kd, rel=1e-12)
+    for i in range(2):  # the classic ZN rule, written out: 0.6 Ku, 1.2 Ku/Tu, 0.075 Ku Tu
+        ku, tu = packaged["c1"]["Ku"][i], packaged["c1"]["Tu"][i]
+        assert packaged["c1"]["Kp"][i] == pytest.approx(0.6 * ku, rel=1e-12)
+        assert packaged["c1"]["Ki"][i] == pytest.approx(1.2 * ku / tu, rel=1e-12)
+        assert packaged["c1"]["Kd"][i] == pytest.approx(0.075 * ku * tu, rel=1e-12)
     assert {k: v for k, v in packaged.items() if k != "c1"} == {
         k: v for k, v in default.items() if k != "c1"
     }

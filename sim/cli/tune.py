@@ -222,8 +222,8 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
         except ExodynError as exc:
             error(PROG, str(exc))
             return EXIT_USAGE
-    gains_file = args.gains if args.gains is not None else getattr(scenario, "gains", None)
-    leg_file = args.leg if args.leg is not None else getattr(scenario, "leg", None)
+    gains_file = args.gains if args.gains is not None or scenario is None else scenario.gains
+    leg_file = args.leg if args.leg is not None or scenario is None else scenario.leg
     if gains_file is not None:
         from arc.gains_file import design_inputs
 
