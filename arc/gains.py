@@ -320,7 +320,7 @@ def default_gains(
 def workspace_from_scenario(scenario: object, samples: int = 801, margin: float = 0.0) -> Workspace:
     """The box of back poses a scenario visits: x_h(t) and x_ezd(t) sampled over its duration.
 
-    ``scenario`` is a :class:`sim.scenario.Scenario` (anything with ``human``, ``posture`` and
+    ``scenario`` is a :class:`sim.model.scenario.Scenario` (anything with ``human``, ``posture`` and
     ``duration``); ``samples`` instants from 0 to the duration; ``margin`` (m) widens the
     position box on each side.
     """

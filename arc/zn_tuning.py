@@ -1,7 +1,7 @@
 """Ziegler-Nichols tuning of C1 (Eq. 35): the experiment's controller and the analysis.
 
-The experiment (docs/design.md §5, docs/c1_tuning.md) is run by :mod:`sim.zn_experiment`
-(``python -m sim.zn_experiment``): each trial is one run of the common step loop
+The experiment (docs/design.md §5, docs/c1_tuning.md) is run by :mod:`sim.batch.zn_experiment`
+(``python -m sim.batch.zn_experiment``): each trial is one run of the common step loop
 (:func:`sim.run`) on the plant of the setup it is given, with the human held at x_h(0), and with
 :class:`ZNStepController` as the controller: the low level L1 of the controller sets, a middle
 level that is C1's PID with P only on the tested axis and a PD holding the other, and a step of
@@ -323,10 +323,10 @@ def find_ultimate_gain(
     keep_run: list | None = None,
 ) -> UltimateGain:
     """Bracket (factor 2 from k0) and bisect (geometric) sigma(k) = 0 to ``rel_tol`` in k, on
-    ``experiment`` (the plant's is :class:`sim.zn_experiment.ZNExperiment`)."""
+    ``experiment`` (the plant's is :class:`sim.batch.zn_experiment.ZNExperiment`)."""
     if experiment is None:
         raise ParameterError(
-            "find_ultimate_gain needs an experiment, e.g. sim.zn_experiment.ZNExperiment()"
+            "find_ultimate_gain needs an experiment, e.g. sim.batch.zn_experiment.ZNExperiment()"
         )
     exp = experiment
     wall0 = time.perf_counter()

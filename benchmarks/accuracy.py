@@ -103,8 +103,8 @@ def compare(
     with ``floor``); ``hydraulics``: the true plant's preset or file (docs/design.md §7)."""
     import dataclasses
 
-    from sim.loop import simulate
-    from sim.scenario import load_scenario
+    from sim.api import simulate
+    from sim.model.scenario import load_scenario
 
     sc = load_scenario(scenario).with_duration(duration)
     runs = {}

@@ -36,9 +36,10 @@ from arc.controller_set import CONTROLLER_NAMES, ControllerSet
 from arc.regressor import ConstrainedRegressor
 from exodyn.leg import default_urdf_path
 from sim import backends
-from sim.integrator import DEFAULT_INTEGRATOR
-from sim.loop import SIGNAL_NAMES, build_setup, run_python
-from sim.scenario import SCENARIO_NAMES, load_scenario
+from sim.loop import SIGNAL_NAMES, run_python
+from sim.loop.integrator import DEFAULT_INTEGRATOR
+from sim.model.scenario import SCENARIO_NAMES, load_scenario
+from sim.model.setup import build_setup
 
 from . import report
 

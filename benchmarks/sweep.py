@@ -3,11 +3,11 @@
 The same runs (Set 1, FARC+C2+L1 and FSMC+C3+L1 over a grid of the wearer's frequency, native
 backend) are timed six ways, in one process, side by side:
 
-1. ``back to back``: :func:`sim.sweep.execute_run` on each run in a loop, no engine, no files
+1. ``back to back``: :func:`sim.batch.sweep.execute_run` on each run in a loop, no engine, no files
    (the floor: what the runs themselves cost);
 2. ``simulate loop``: :func:`sim.simulate` in a loop (what a script without the sweep would do;
    it recomputes the rule's gains for every run, which the sweep does once per process);
-3. ``sweep, 1 worker``: :func:`sim.sweep.run_sweep` with ``workers=1`` (in process: spec
+3. ``sweep, 1 worker``: :func:`sim.batch.sweep.run_sweep` with ``workers=1`` (in process: spec
    checks, chunks, parts written atomically, the table, the summary; no figures);
 4. ``sweep, Dask 1 worker`` and ``sweep, Dask 2 workers``: the same on a 1- and a 2-worker
    ``LocalCluster`` started beforehand (by its scheduler address), so the cost of Dask itself
@@ -49,7 +49,7 @@ def _spec(n_freq: int, duration: float) -> dict:
 
 
 def _tasks(spec):
-    from sim import sweep
+    from sim.batch import sweep
 
     return [
         sweep.RunTask(
@@ -71,7 +71,7 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
     from distributed import LocalCluster
 
     import sim
-    from sim import sweep
+    from sim.batch import sweep
 
     spec = sweep.load_spec(_spec(n_freq, duration))
     tasks = _tasks(spec)

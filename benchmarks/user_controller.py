@@ -33,8 +33,10 @@ from arc.base import Measurement
 from arc.controller_set import PAPER_CONTROLLERS
 from arc.native_controller import NativeControllerSet
 from sim import backends
-from sim.loop import build_setup, run, run_python
-from sim.scenario import load_scenario
+from sim.api import run
+from sim.loop import run_python
+from sim.model.scenario import load_scenario
+from sim.model.setup import build_setup
 
 __all__ = ["main", "measure_latency", "measure_runs"]
 

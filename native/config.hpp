@@ -152,7 +152,7 @@ inline Projection parse_proj(const nb::dict &d, const std::string &w, long n) {
 }
 
 // sim/backends native_config "sensors": one table per quantity (noise, bias, resolution,
-// delay), noise_active and the noise draws (n_steps + 1 rows, 12 or 13 columns: sim/sensors.py).
+// delay), noise_active and the noise draws (n_steps + 1 rows, 12 or 13 columns: sim/model/sensors.py).
 inline Sensors parse_sensors(const nb::dict &d, long n_steps, const std::string &w) {
   static const char *names[Sensors::COUNT] = {"force", "position", "velocity", "pressure", "torque"};
   static const int first[Sensors::COUNT] = {0, 2, 5, 8, 12};
@@ -183,7 +183,7 @@ inline Sensors parse_sensors(const nb::dict &d, long n_steps, const std::string 
 
 // The plant integrator of a config (sim/backends/native.py native_config): "rk4" (returns
 // false) or "rk45" (returns true, with rk45's tolerances and the error norm's full scales
-// scale_floor, sim/integrator.py Rk45; docs/design.md §6). ``who`` names the class in errors.
+// scale_floor, sim/loop/integrator.py Rk45; docs/design.md §6). ``who`` names the class in errors.
 template <typename StateT>
 bool parse_integrator(const nb::dict &cfg, const std::string &w, Eigen::Index n_state,
                       Rk45<StateT> &rk45, const std::string &who) {

@@ -140,7 +140,7 @@ NB_MODULE(_native, m) {
            "dq"_a, "p1"_a, "p2"_a, "ControllerSet.step(Measurement(...)) -> u (V).")
       .def("controller_signals", &Simulator::controller_signals, "ControllerSet.signals().")
       .def("sensor_sequence", &Simulator::sensor_sequence, "truth"_a,
-           "The run's sensors (sim.sensors.SensorChain) over rows of true values [F (2), tau_ez, "
+           "The run's sensors (sim.model.sensors.SensorChain) over rows of true values [F (2), tau_ez, "
            "q (3), dq (3), P1 (2), P2 (2)], noise row k for row k, a fresh chain.")
       .def("reset", &Simulator::reset,
            "Rewind to t = 0: state x0, first measurement, controller initialised, logs cleared.")

@@ -1,5 +1,5 @@
 // exodyn native backend: the error-controlled Dormand-Prince 5(4) integrator of one control
-// period (sim/integrator.py Rk45, docs/design.md §6). Generic over the state vector type.
+// period (sim/loop/integrator.py Rk45, docs/design.md §6). Generic over the state vector type.
 
 #pragma once
 
@@ -11,19 +11,19 @@
 
 namespace exodyn {
 
-// sim/integrator.py AdaptiveTolerances
+// sim/loop/integrator.py AdaptiveTolerances
 struct AdaptiveTolerances {
   double rtol = 1.0e-10;
   double atol = 1.0e-12;
   int max_level = 10;
 };
 
-// sim/integrator.py IntegratorStats
+// sim/loop/integrator.py IntegratorStats
 struct IntegratorStats {
   long evaluations = 0, accepted = 0, rejected = 0, forced = 0;
 };
 
-// sim/integrator.py: the Dormand-Prince tableau, the same doubles (each a correctly rounded
+// sim/loop/integrator.py: the Dormand-Prince tableau, the same doubles (each a correctly rounded
 // quotient of two exact integers)
 namespace dp {
 constexpr double C2 = 1.0 / 5.0, C3 = 3.0 / 10.0, C4 = 4.0 / 5.0, C5 = 8.0 / 9.0;
@@ -41,7 +41,7 @@ constexpr double E1 = 71.0 / 57600.0, E3 = -71.0 / 16695.0, E4 = 71.0 / 1920.0,
 constexpr double kCoarsenBelow = 1.0 / 64.0;
 }  // namespace dp
 
-// sim/integrator.py Rk45: State is any Eigen column vector (Vec10, State); f(t, x, dx) writes
+// sim/loop/integrator.py Rk45: State is any Eigen column vector (Vec10, State); f(t, x, dx) writes
 // the derivative with the period's command held.
 template <typename StateT>
 class Rk45 {

@@ -171,7 +171,7 @@ class Simulator {
     return s;
   }
 
-  // sim/sensors.py SensorChain.apply over a sequence of true values, with a fresh copy of the
+  // sim/model/sensors.py SensorChain.apply over a sequence of true values, with a fresh copy of the
   // run's sensors (noise row k for row k): rows [F (2), tau_ez, q (3), dq (3), P1 (2), P2 (2)].
   MatXR sensor_sequence(const MatXR &truth) const {
     if (truth.cols() != 13)
@@ -311,7 +311,7 @@ class Simulator {
     return true;
   }
 
-  // sim/loop.py measure: the plant's outputs through the sensors (sim/sensors.py)
+  // sim/loop.py measure: the plant's outputs through the sensors (sim/model/sensors.py)
   void measure(double t) {
     State d;
     plant_.evaluate(t, x_, Vec2::Zero(), d, &out_);

@@ -102,7 +102,7 @@ class PlantStepper {
     State d;
     plant_.evaluate(t, x_, Vec2::Zero(), d, &out_);
     meas_ = Measurement{t, out_.force_xy, out_.tau_ez, out_.q, out_.dq, out_.p1, out_.p2};
-    // the sensors (sim/sensors.py, native/sensors.hpp): bias, noise row k, quantisation, delay
+    // the sensors (sim/model/sensors.py, native/sensors.hpp): bias, noise row k, quantisation, delay
     sensors_.apply(k_, meas_.force_xy, meas_.tau_ez, meas_.q, meas_.dq, meas_.p1, meas_.p2);
     measured_ = k_;
     return nb::make_tuple(meas_.t, meas_.force_xy, meas_.tau_ez, meas_.q, meas_.dq, meas_.p1,
@@ -180,7 +180,7 @@ class PlantStepper {
   double dt_ = 1e-3, margin_ = 1e6;
   long substeps_ = 20, n_steps_ = 0;
   bool use_rk45_ = false;
-  Rk45<State> rk45_;  // sim/integrator.py Rk45 (the plant state type of Plant::evaluate)
+  Rk45<State> rk45_;  // sim/loop/integrator.py Rk45 (the plant state type of Plant::evaluate)
   long rk4_evaluations_ = 0;
   State x0_, x_;
   Sensors sensors_;  // bias, noise, quantisation, delay of the measured quantities

@@ -1,4 +1,4 @@
-// exodyn native backend: the sensors of one run, bias, noise, quantisation and delay (sim/sensors.py).
+// exodyn native backend: the sensors of one run, bias, noise, quantisation and delay (sim/model/sensors.py).
 
 #pragma once
 
@@ -10,7 +10,7 @@
 
 namespace exodyn {
 
-// One measured quantity (sim/sensors.py SensorSpec and SensorChain._one, docs/design.md §8):
+// One measured quantity (sim/model/sensors.py SensorSpec and SensorChain._one, docs/design.md §8):
 //   y_k = Q_r(v_k + b + sigma w_k),  Q_r(x) = r nearbyint(x / r) (r = 0: x),  m_k = y_max(k-d, 0)
 // nearbyint rounds ties to even in the default rounding mode, as numpy.rint.
 struct SensorChannel {
@@ -40,7 +40,7 @@ struct SensorChannel {
   }
 };
 
-// The five quantities (sim/sensors.py SENSOR_QUANTITIES order: force, position, velocity,
+// The five quantities (sim/model/sensors.py SENSOR_QUANTITIES order: force, position, velocity,
 // pressure, torque) and the run's noise draws, one row per sample (noise_width columns).
 struct Sensors {
   enum { FORCE, POSITION, VELOCITY, PRESSURE, TORQUE, COUNT };
@@ -52,7 +52,7 @@ struct Sensors {
     for (auto &c : ch) c.reset();
   }
 
-  // sim/sensors.py SensorChain.apply for sample k (in place on the measured quantities).
+  // sim/model/sensors.py SensorChain.apply for sample k (in place on the measured quantities).
   void apply(long k, Vec2 &force, double &tau, Vec3 &q, Vec3 &dq, Vec2 &p1, Vec2 &p2) {
     const double *w = noise_active ? samples.row(k).data() : nullptr;
     if (!ch[FORCE].exact()) force = ch[FORCE].apply(force, w);

@@ -3,12 +3,14 @@ command line and 3-D view."""
 
 from __future__ import annotations
 
-from .loop import SIGNAL_NAMES, Setup, build_setup, run, run_python, simulate
-from .metrics import AxisMetrics, Metrics, compute_metrics
-from .result import SimulationResult
-from .scenario import SCENARIO_NAMES, NoiseSpec, PayloadChange, Scenario, load_scenario
-from .sensors import SENSOR_PRESETS, SensorSpec, SensorSuite, load_sensors
-from .sweep import SweepSpec, load_spec, load_sweep, run_sweep
+from sim.api import run, simulate
+from sim.batch.sweep import SweepSpec, load_spec, load_sweep, run_sweep
+from sim.loop import SIGNAL_NAMES, run_python
+from sim.model.scenario import SCENARIO_NAMES, NoiseSpec, PayloadChange, Scenario, load_scenario
+from sim.model.sensors import SENSOR_PRESETS, SensorSpec, SensorSuite, load_sensors
+from sim.model.setup import Setup, build_setup
+from sim.results.metrics import AxisMetrics, Metrics, compute_metrics
+from sim.results.result import SimulationResult
 
 __all__ = [
     "AxisMetrics",

@@ -1,4 +1,4 @@
-"""Tests of the command line (sim.cli), the report logic (sim.report) and sim.progress.
+"""Tests of the command line (sim.cli), the report logic (sim.report) and sim.runtime.progress.
 
 Commands run in-process through :func:`sim.cli.main` on very short durations (the Python
 backend costs about 10-30 s of wall time per simulated second); the report functions are
@@ -24,8 +24,8 @@ import pytest
 from arc.controller_set import CONTROLLER_NAMES, PAPER_CONTROLLERS
 from exodyn.errors import SimulationError
 from sim import cli, report
-from sim.progress import ProgressBar, expected_wall_time, progress_bar
-from sim.result import RESULT_FILES, SimulationResult
+from sim.results.result import RESULT_FILES, SimulationResult
+from sim.runtime.progress import ProgressBar, expected_wall_time, progress_bar
 
 ROOT = Path(__file__).resolve().parents[1]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -689,7 +689,7 @@ def test_closed_form_prediction_reads_the_gains_the_run_used():
 
 
 # --------------------------------------------------------------------------------------------
-# sim.progress
+# sim.runtime.progress
 # --------------------------------------------------------------------------------------------
 
 
@@ -1046,7 +1046,7 @@ def test_a_terminal_ctrl_c_while_the_workers_start_prints_no_traceback(tmp_path,
     """A terminal sends Ctrl-C to the whole process group: the workers too, which are then
     still importing. Found by hand: each printed a KeyboardInterrupt traceback from its imports
     (numpy, scipy, socket), and the Dask workers of a sweep one from their event loop at any
-    time. They now start with SIGINT blocked and drop it (sim.shutdown, sim.dask_worker)."""
+    time. They now start with SIGINT blocked and drop it (sim.runtime.shutdown, sim.runtime.dask_worker)."""
     import signal
 
     argv = {

@@ -42,8 +42,9 @@ from exodyn.errors import KinematicsError, NonFiniteError, ParameterError
 from exodyn.hydraulics import load_hydraulic_params
 from exodyn.interface import load_interface_params
 from exodyn.leg import load_leg
-from sim.loop import build_setup, simulate
-from sim.metrics import l2_norm
+from sim.api import simulate
+from sim.model.setup import build_setup
+from sim.results.metrics import l2_norm
 
 EXPECTED_NAMES = {
     "farc-c1-l1",

@@ -33,9 +33,9 @@ from exodyn.errors import ExodynError
 from exodyn.hydraulics import load_hydraulic_params
 from exodyn.interface import load_interface_params
 from exodyn.leg import load_leg
+from sim.api import simulate
 from sim.backends import native_available
-from sim.loop import simulate
-from sim.scenario import load_scenario, scenario_path
+from sim.model.scenario import load_scenario, scenario_path
 
 pytestmark = pytest.mark.skipif(not native_available()[0], reason="needs the native backend")
 

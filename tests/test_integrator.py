@@ -1,4 +1,4 @@
-"""The rk45 integrator (sim/integrator.py, native/integrator.hpp): the Dormand-Prince method
+"""The rk45 integrator (sim/loop/integrator.py, native/integrator.hpp): the Dormand-Prince method
 against closed forms, its step control, and its accuracy in the closed loop against fixed-step
 RK4 with 20 substeps (native backend, 2 s; the 10 s and 20 s figures are in
 docs/benchmarks.md, from ``python -m benchmarks.accuracy``)."""
@@ -13,15 +13,17 @@ import pytest
 from benchmarks.accuracy import OPERANDS, metric_deviation, signal_deviation
 from exodyn.errors import ParameterError
 from sim import backends
-from sim.integrator import (
+from sim.api import simulate
+from sim.loop import run_python
+from sim.loop.integrator import (
     DEFAULT_INTEGRATOR,
     DEFAULT_TOLERANCES,
     INTEGRATORS,
     AdaptiveTolerances,
     Rk45,
 )
-from sim.loop import build_setup, run_python, simulate
-from sim.scenario import load_scenario
+from sim.model.scenario import load_scenario
+from sim.model.setup import build_setup
 
 native_ok = backends.native_available()[0]
 needs_native = pytest.mark.skipif(not native_ok, reason="native backend not built")

@@ -88,7 +88,7 @@ LEGS = {
         payload=20.0,
         pose=(-0.0499, 1.0869, -1.759),
     ),
-    # urdf/tall_leg.urdf's header; pose: the offset of sim/scenarios/tall_set1.toml
+    # urdf/tall_leg.urdf's header; pose: the offset of sim/data/scenarios/tall_set1.toml
     "tall_leg": LegNumbers(
         name="tall_leg",
         lengths=(0.50, 0.48, 0.35),
@@ -853,8 +853,8 @@ def _scenario(tmp_path: Path, leg_line: str) -> Path:
 
 def test_scenario_leg_key_names_a_packaged_leg_or_a_file(tmp_path):
     from exodyn.leg import leg_urdf_path
-    from sim.loop import build_setup
-    from sim.scenario import load_scenario
+    from sim.model.scenario import load_scenario
+    from sim.model.setup import build_setup
 
     assert load_scenario("set1").leg is None  # the paper's sets: the default leg
     sc = load_scenario(_scenario(tmp_path, 'leg = "tall_leg"'))
@@ -891,7 +891,7 @@ def test_scenario_leg_key_names_a_packaged_leg_or_a_file(tmp_path):
 )
 def test_scenario_leg_key_is_validated_naming_file_and_key(tmp_path, line, problem):
     from exodyn.errors import ParameterError
-    from sim.scenario import load_scenario
+    from sim.model.scenario import load_scenario
 
     path = _scenario(tmp_path, line)
     with pytest.raises(ParameterError, match=re.escape(str(path)) + ": " + problem):
@@ -899,8 +899,8 @@ def test_scenario_leg_key_is_validated_naming_file_and_key(tmp_path, line, probl
 
 
 def test_a_physically_wrong_leg_named_by_a_scenario_is_refused(tmp_path):
-    from sim.loop import build_setup
-    from sim.scenario import load_scenario
+    from sim.model.scenario import load_scenario
+    from sim.model.setup import build_setup
 
     bad = _variant(tmp_path, "nan_mass", '<mass value="8.0"/>', '<mass value="nan"/>')
     sc = load_scenario(_scenario(tmp_path, f'leg = "{bad.name}"'))

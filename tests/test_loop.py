@@ -9,8 +9,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from exodyn.errors import ParameterError
-from sim.loop import SIGNAL_NAMES, build_setup, run_python, simulate
-from sim.scenario import NoiseSpec, PayloadChange, load_scenario
+from sim.api import simulate
+from sim.loop import SIGNAL_NAMES, run_python
+from sim.model.scenario import NoiseSpec, PayloadChange, load_scenario
+from sim.model.setup import build_setup
 
 
 def _short(name: str = "set1", duration: float = 0.03, **changes):

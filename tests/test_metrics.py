@@ -1,4 +1,4 @@
-"""Tests of sim.metrics against hand-computed and closed-form values."""
+"""Tests of sim.results.metrics against hand-computed and closed-form values."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from scipy import signal
 
 from exodyn.errors import NonFiniteError, ParameterError, ShapeError
-from sim.metrics import (
+from sim.results.metrics import (
     AxisMetrics,
     Metrics,
     compute_metrics,

@@ -20,7 +20,7 @@ from arc.gains import PAPER_WORKSPACE, leg_bounds
 from arc.gains_file import design_inputs, load_gains
 from exodyn import load_leg
 from sim.cli import main
-from sim.result import SimulationResult
+from sim.results.result import SimulationResult
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -62,14 +62,10 @@ from exodyn.interface import InterfaceParams  # noqa: E402
 from exodyn.leg import LegParams, load_leg  # noqa: E402
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory  # noqa: E402
 from sim import backends  # noqa: E402
-from sim.loop import (  # noqa: E402
-    OPTIONAL_SIGNALS,
-    SIGNAL_NAMES,
-    build_setup,
-    run_python,
-    simulate,
-)
-from sim.scenario import NoiseSpec, PayloadChange, load_scenario  # noqa: E402
+from sim.api import simulate  # noqa: E402
+from sim.loop import OPTIONAL_SIGNALS, SIGNAL_NAMES, run_python  # noqa: E402
+from sim.model.scenario import NoiseSpec, PayloadChange, load_scenario  # noqa: E402
+from sim.model.setup import build_setup  # noqa: E402
 
 TOL = 1e-9
 DERIVATIVE_TOL = 1e-12
@@ -637,7 +633,7 @@ def test_entrained_air_keeps_the_pressure_positive_on_both_backends(tmp_path):
     chamber falls below 0 Pa (both backends stop at the same time with the same message); with
     entrained air only, both complete with every pressure positive and equal to 1e-9."""
     from exodyn.hydraulics import load_hydraulic_params
-    from sim.scenario import scenario_path
+    from sim.model.scenario import scenario_path
 
     src = scenario_path("set1").read_text()
     src = src.replace("amplitude = [[0.01, 0.01]]", "amplitude = [[0.02, 0.02]]")

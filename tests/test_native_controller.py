@@ -19,8 +19,9 @@ from arc.base import Measurement
 from arc.controller_set import PAPER_CONTROLLERS
 from exodyn.errors import NonFiniteError, ParameterError
 from sim import backends
-from sim.loop import build_setup, simulate
-from sim.scenario import load_scenario
+from sim.api import simulate
+from sim.model.scenario import load_scenario
+from sim.model.setup import build_setup
 
 if not backends.native_available()[0]:
     pytest.skip(backends.native_available()[1], allow_module_level=True)

@@ -1,4 +1,4 @@
-"""Gain optimisation (sim.optimise) and gains files (arc.gains_file, exodyn.toml_writer).
+"""Gain optimisation (sim.batch.optimise) and gains files (arc.gains_file, exodyn.toml_writer).
 
 Runs use the native backend and 0.3 s horizons."""
 
@@ -17,8 +17,8 @@ from exodyn.errors import ParameterError
 from exodyn.interface import load_interface_params
 from exodyn.leg import load_leg
 from exodyn.toml_writer import dumps
-from sim import optimise as opt
 from sim.backends import native_available
+from sim.batch import optimise as opt
 
 native = pytest.mark.skipif(not native_available()[0], reason="native backend not built")
 

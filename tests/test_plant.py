@@ -45,7 +45,7 @@ GROUPS = {
 
 
 # Each packaged leg with the human target of its Set 1 at t = 0 (held fixed here): the default
-# leg's sim/scenarios/set1.toml and the tall leg's sim/scenarios/tall_set1.toml. Every physics
+# leg's sim/data/scenarios/set1.toml and the tall leg's sim/data/scenarios/tall_set1.toml. Every physics
 # check below runs on both (nothing in the plant may be hard-wired to the default leg).
 LEG_CASES = {
     "stance_leg": X_H0,
@@ -403,9 +403,9 @@ def test_tall_leg_from_a_users_file_runs_alike_on_both_backends(tmp_path):
     from pathlib import Path
 
     from exodyn.leg import leg_urdf_path
+    from sim.api import simulate
     from sim.backends import native_available
-    from sim.loop import simulate
-    from sim.scenario import load_scenario
+    from sim.model.scenario import load_scenario
 
     if not native_available()[0]:
         pytest.skip(native_available()[1])
@@ -521,7 +521,8 @@ def test_every_effect_zero_gives_todays_closed_loop_run():
     set and every magnitude zero equals, signal for signal and bit for bit, the run whose plant
     evaluates the frozen pre-§7 derivative."""
     import sim
-    from sim.loop import SIGNAL_NAMES, build_setup, run_python
+    from sim.loop import SIGNAL_NAMES, run_python
+    from sim.model.setup import build_setup
 
     hp = _effects(load_hydraulic_params(), **ZERO_MAGNITUDES)
     new = build_setup("set3", "farc-c2-l1", "cuff", hydraulics=hp).scenario.with_duration(0.05)
@@ -589,7 +590,8 @@ def test_spool_step_response_is_the_second_order_closed_form(leg, x_h0, hydrauli
 def test_spool_states_checked_and_started_at_the_first_command():
     """check_state names the spool entries; a closed-loop run starts the spool at rest at the
     first command (x_v(0) = u(0)); ``x_v`` is logged, with the lag metric of sim/metrics."""
-    from sim.loop import build_setup, run_python
+    from sim.loop import run_python
+    from sim.model.setup import build_setup
 
     hp = _effects(load_hydraulic_params(), valve_bandwidth=2 * math.pi * 600, valve_damping=0.7)
     setup = build_setup("set1", "farc-c2-l1", "cuff", hydraulics=hp)
@@ -673,7 +675,7 @@ def test_friction_work_in_the_passive_power_balance(leg, x_h0, hydraulics):
 @pytest.fixture(scope="module")
 def fast_motion(tmp_path_factory):
     """Set 1 with a fast human motion: 2 cm at 1 Hz (omega = 2 pi)."""
-    from sim.scenario import scenario_path
+    from sim.model.scenario import scenario_path
 
     src = scenario_path("set1").read_text()
     src = re.sub(r"amplitude = .*", "amplitude = [[0.02, 0.02]]", src)
@@ -711,7 +713,7 @@ def test_entrained_air_keeps_the_pressure_positive(fast_motion):
 
 
 def _scenario_with_plant(tmp_path, lines: str) -> str:
-    from sim.scenario import scenario_path
+    from sim.model.scenario import scenario_path
 
     path = tmp_path / "mine.toml"
     path.write_text(scenario_path("set1").read_text() + "\n[plant]\n" + lines + "\n")
@@ -721,7 +723,7 @@ def _scenario_with_plant(tmp_path, lines: str) -> str:
 def test_scenario_plant_table_overrides_hydraulics_of_the_true_plant_only(tmp_path):
     """[plant] changes any hydraulic scalar of the true plant (a valve 30 % slower, a flow gain
     20 % off, entrained air); the controllers' nominal model stays the ideal plant's."""
-    from sim.loop import build_setup
+    from sim.model.setup import build_setup
 
     path = _scenario_with_plant(
         tmp_path, "valve_bandwidth = 2639.0\nflow_gain = 1.6e-9\nair_fraction = 1e-3"

@@ -18,9 +18,10 @@ import pytest
 import sim.backends.native
 import sim.loop
 from exodyn.errors import ParameterError, SimulationError
+from sim.api import simulate
 from sim.backends import run_native
-from sim.loop import MAX_PLANT_STEPS, build_setup, simulate
-from sim.scenario import PayloadChange, TimingWarning, load_scenario, scenario_path
+from sim.model.scenario import PayloadChange, TimingWarning, load_scenario, scenario_path
+from sim.model.setup import MAX_PLANT_STEPS, build_setup
 
 SET1_TEXT = scenario_path("set1").read_text()
 

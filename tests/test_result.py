@@ -1,4 +1,4 @@
-"""Tests of sim.result (save/load, CSV, validation) and sim.plotting."""
+"""Tests of sim.results.result (save/load, CSV, validation) and sim.results.plotting."""
 
 from __future__ import annotations
 
@@ -18,10 +18,10 @@ import pytest
 from matplotlib.figure import Figure
 
 from exodyn.errors import ExodynError, ParameterError, ShapeError
-from sim.metrics import compute_metrics
-from sim.plotting import plot_comparison, plot_result
-from sim.result import RESULT_FILES, OutputFolderError, SimulationResult, column_names
-from sim.shutdown import Terminated, sigterm_as_interrupt
+from sim.results.metrics import compute_metrics
+from sim.results.plotting import plot_comparison, plot_result
+from sim.results.result import RESULT_FILES, OutputFolderError, SimulationResult, column_names
+from sim.runtime.shutdown import Terminated, sigterm_as_interrupt
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
@@ -389,7 +389,7 @@ def test_sigterm_with_its_default_action_ends_the_process_after_the_save(tmp_pat
 import os, signal, sys
 sys.path.insert(0, {str(Path(__file__).parent)!r})
 from test_result import make_result
-from sim.result import SimulationResult
+from sim.results.result import SimulationResult
 write_csv = SimulationResult._write_csv
 def signalled(self, path):
     os.kill(os.getpid(), signal.SIGTERM)

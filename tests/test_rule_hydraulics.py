@@ -1,4 +1,4 @@
-"""sim.rule_hydraulics and ``exodyn tune --hydraulics``: the gain rule's L1 assumptions checked
+"""sim.analysis.rule_hydraulics and ``exodyn tune --hydraulics``: the gain rule's L1 assumptions checked
 on hydraulic parameters, against closed forms (the ideal-valve loop's characteristic
 polynomial, the air model's bulk modulus at tank pressure) and against re-tuned gains on either
 side of each reported boundary."""
@@ -16,8 +16,8 @@ import pytest
 import exodyn.hydraulics
 from arc.tuning import PAPER_INPUTS, GainRuleWarning, format_table, tune_gains
 from exodyn.hydraulics import load_hydraulic_params
+from sim.analysis.rule_hydraulics import check_rule_on_hydraulics, lowest_bulk_modulus
 from sim.cli import main
-from sim.rule_hydraulics import check_rule_on_hydraulics, lowest_bulk_modulus
 
 PARAMS = Path(exodyn.hydraulics.__file__).parent / "params"
 IDEAL = load_hydraulic_params("ideal")

@@ -14,8 +14,9 @@ import pytest
 import sim
 from exodyn.errors import ParameterError
 from sim import backends
-from sim.loop import build_setup, run_python
-from sim.scenario import PayloadChange, load_scenario
+from sim.loop import run_python
+from sim.model.scenario import PayloadChange, load_scenario
+from sim.model.setup import build_setup
 
 native_ok = backends.native_available()[0]
 needs_native = pytest.mark.skipif(not native_ok, reason="native backend not built")

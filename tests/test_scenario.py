@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from exodyn.errors import ParameterError
-from sim.scenario import SCENARIO_NAMES, load_scenario
+from sim.model.scenario import SCENARIO_NAMES, load_scenario
 
 SET1 = """
 name = "mine"
@@ -149,7 +149,7 @@ def test_missing_csv_and_unknown_scenario(tmp_path: Path) -> None:
 def test_the_tall_leg_scenario_loads_by_name_and_names_its_leg():
     """``tall_set1`` is packaged (not one of the paper's sets): it loads by name, runs the
     packaged tall leg, and the unknown-name message lists it."""
-    from sim.scenario import PACKAGED_SCENARIOS
+    from sim.model.scenario import PACKAGED_SCENARIOS
 
     sc = load_scenario("tall_set1")
     assert "tall_set1" in PACKAGED_SCENARIOS and "tall_set1" not in SCENARIO_NAMES
@@ -174,7 +174,7 @@ def _table_text(section: str, key: str, value: object) -> str:
 def _bounded_fields():
     """(section, key, a value outside the declared range) for every bounded number or integer
     of every table class of a scenario file, read off the classes' exodyn.config metadata."""
-    from sim.scenario import (
+    from sim.model.scenario import (
         InterfaceTable,
         NoiseSpec,
         PayloadChange,
@@ -182,7 +182,7 @@ def _bounded_fields():
         SamplingTable,
         ScenarioFile,
     )
-    from sim.sensors import SensorSpec
+    from sim.model.sensors import SensorSpec
 
     tables = [
         ("", ScenarioFile),
@@ -233,7 +233,7 @@ def test_a_csv_path_that_is_not_text_is_named(tmp_path):
 
 def test_a_plant_override_has_the_range_of_its_hydraulic_parameter(tmp_path):
     from exodyn.hydraulics import HydraulicParams
-    from sim.scenario import HYDRAULIC_OVERRIDES
+    from sim.model.scenario import HYDRAULIC_OVERRIDES
 
     highest = {f.name: f.metadata.get("hi") for f in dataclasses.fields(HydraulicParams)}
     for key in HYDRAULIC_OVERRIDES:
@@ -264,7 +264,7 @@ def test_the_gains_key_names_packaged_gains_or_a_file_next_to_the_scenario(tmp_p
 def test_a_scenarios_gains_file_gives_its_runs_their_design_inputs(tmp_path):
     from arc.gains import default_gains, gains_path
     from exodyn import load_interface_params, load_leg
-    from sim.loop import build_setup
+    from sim.model.setup import build_setup
 
     text = gains_path("default").read_text().replace("Kp = [1.7055e6, 1.7844e6]", "Kp = [1e6, 2e6]")
     (tmp_path / "g.toml").write_text(text)

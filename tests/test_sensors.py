@@ -1,4 +1,4 @@
-"""Sensors (docs/design.md §8, sim/sensors.py): bias, noise, quantisation and delay on known
+"""Sensors (docs/design.md §8, sim/model/sensors.py): bias, noise, quantisation and delay on known
 signals against their closed forms, the scenario tables and presets, seeded reproducibility,
 the older [noise] table's draws unchanged, a force-sensor bias in the closed loop against the
 high level's closed form, and the native loop equal to the Python reference with realistic
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from exodyn.errors import ParameterError
-from sim.loop import SIGNAL_NAMES, build_setup, measure, run_python
-from sim.scenario import NoiseSpec, load_scenario
-from sim.sensors import (
+from sim.loop import SIGNAL_NAMES, measure, run_python
+from sim.model.scenario import NoiseSpec, load_scenario
+from sim.model.sensors import (
     NOISE_LAYOUT,
     SensorChain,
     SensorSpec,
@@ -25,6 +25,7 @@ from sim.sensors import (
     noise_width,
     quantise,
 )
+from sim.model.setup import build_setup
 
 SET1 = Path(load_scenario("set1").source).read_text()
 

@@ -1,4 +1,4 @@
-"""The layer study (sim/study.py): the ladder's definition, the run records (saturated and
+"""The layer study (sim/batch/study.py): the ladder's definition, the run records (saturated and
 diverged runs kept and marked; the saturated fraction against its closed form), the bisection
 against a known boundary, the linear L1 loop against the continuous closed form, an independent
 zero-order-hold discretisation and its own two stability criteria, the report's verdicts on
@@ -17,9 +17,9 @@ import pytest
 from arc.controller_set import CONTROLLER_NAMES
 from exodyn.errors import ParameterError
 from exodyn.hydraulics import load_hydraulic_params
-from sim import study
-from sim.result import SimulationResult
-from sim.sensors import SensorSuite, load_sensors
+from sim.batch import study
+from sim.model.sensors import SensorSuite, load_sensors
+from sim.results.result import SimulationResult
 
 K4, BETA_RATIO, GAMMA3, DT = 100.0, 10.0, 2.5e5, 1e-3  # the rule's L1 gains (Section 4.1)
 

@@ -1,4 +1,4 @@
-"""Sweeps (sim.sweep, sim.engine, sim.crossover): spec checks, reproducibility on 1 worker, 2
+"""Sweeps (sim.batch.sweep, sim.batch.engine, sim.analysis.crossover): spec checks, reproducibility on 1 worker, 2
 workers and a scheduler address, resume, and the frequency crossover against the closed form.
 
 Runs use the native backend and horizons of 2.2 s or less."""
@@ -13,8 +13,9 @@ import pandas as pd
 import pytest
 
 from exodyn.errors import ParameterError
-from sim import crossover, sweep
+from sim.analysis import crossover
 from sim.backends import native_available
+from sim.batch import sweep
 from sim.report import closed_form_force
 
 native = pytest.mark.skipif(not native_available()[0], reason="native backend not built")
@@ -298,7 +299,7 @@ def test_frequency_crossover_against_the_closed_form(one_worker):
 
 
 def sweep_plots_report(outcome):
-    from sim.sweep_plots import crossover_report
+    from sim.batch.sweep_plots import crossover_report
 
     return crossover_report(outcome.table, _spec())
 
@@ -349,7 +350,7 @@ def test_non_sweep_folder_is_refused(tmp_path):
 @native
 def test_sweep_command(tmp_path, capsys):
     from sim.cli import main
-    from sim.scenario import scenario_path
+    from sim.model.scenario import scenario_path
 
     (tmp_path / "mine.toml").write_text(scenario_path("set1").read_text())
     spec = tmp_path / "spec.toml"
@@ -409,7 +410,7 @@ def test_a_scenario_naming_a_gains_file_is_swept_with_it(tmp_path):
     # it as a direct run of the scenario does, and a design.* override starts from it
     from arc.gains import gains_path
     from sim import simulate
-    from sim.scenario import scenario_path
+    from sim.model.scenario import scenario_path
 
     folder = tmp_path / "mine"
     folder.mkdir()

@@ -10,7 +10,7 @@ import pytest
 from arc.gains import PAPER_WORKSPACE, gain_workspace, leg_bounds, workspace_from_scenario
 from exodyn import load_leg
 from sim.cli import main
-from sim.scenario import load_scenario
+from sim.model.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -69,7 +69,7 @@ def test_tune_scenario_takes_the_scenarios_leg_and_gains_file(
     # tall_set1 names leg = "tall_leg" and gains = "tall_leg": tune --scenario uses both, as a
     # run of it does (before, it took the default leg, which does not reach the scenario)
     from arc.gains import load_design_inputs
-    from sim.loop import build_setup
+    from sim.model.setup import build_setup
 
     g = _json(capsys, ["tune", "--scenario", "tall_set1", "--json"])
     rule = build_setup("tall_set1").gains.rule

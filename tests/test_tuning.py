@@ -35,9 +35,10 @@ from exodyn.errors import KinematicsError, ParameterError
 from exodyn.interface import load_interface_params
 from exodyn.leg import leg_urdf_path, load_leg
 from exodyn.trajectory import SinusoidTrajectory
+from sim.api import simulate
 from sim.cli.tune import tune_command
-from sim.loop import build_setup, simulate
-from sim.scenario import load_scenario
+from sim.model.scenario import load_scenario
+from sim.model.setup import build_setup
 
 # Sec. 4.1, as printed in the paper (K3 rounded there to 4 significant digits).
 PAPER_GAINS = {

@@ -28,9 +28,11 @@ import arc
 from arc.base import Measurement
 from exodyn.errors import NonFiniteError, ParameterError, ShapeError, SimulationError
 from sim import backends
-from sim.loop import SIGNAL_NAMES, build_setup, run, run_python, simulate
-from sim.result import SimulationResult
-from sim.scenario import NoiseSpec, PayloadChange, load_scenario
+from sim.api import run, simulate
+from sim.loop import SIGNAL_NAMES, run_python
+from sim.model.scenario import NoiseSpec, PayloadChange, load_scenario
+from sim.model.setup import build_setup
+from sim.results.result import SimulationResult
 
 NATIVE = backends.native_available()[0]
 needs_native = pytest.mark.skipif(not NATIVE, reason="the native extension is not built")
@@ -324,7 +326,7 @@ def test_controller_set_of_an_object_setup_is_refused():
 
 # ------------------------------------------------------------------------------ results
 def test_signals_saved_reloaded_and_used_like_the_built_in_ones(tmp_path):
-    from sim.plotting import plot_result
+    from sim.results.plotting import plot_result
     from sim.view.run import Run
 
     result = simulate(scenario("set1", 0.1), controller=HoldPD(), backend="python")

@@ -28,7 +28,7 @@ from exodyn import Cylinder, load_hydraulic_params, load_leg
 from exodyn.config import as_plain_dict
 from exodyn.errors import ParameterError
 from sim import view
-from sim.result import SimulationResult
+from sim.results.result import SimulationResult
 
 # Joint angles of the Set 1 posture (IK of x_e = [-0.0499, 1.0869, -1.759]), rad
 Q0 = np.array([1.32576276, 0.75616743, -0.69933754])

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import pytest
 
+from sim.api import simulate
 from sim.cli import main
-from sim.loop import simulate
 from sim.view import decode_html_commands
 
 

@@ -1,4 +1,4 @@
-"""Tests of the Ziegler-Nichols tuning of C1 (arc.zn_tuning, sim.zn_experiment): the
+"""Tests of the Ziegler-Nichols tuning of C1 (arc.zn_tuning, sim.batch.zn_experiment): the
 peak/growth-rate estimator and the ZN formulas on synthetic signals with known rate and period,
 the bracket-and-bisect search on a synthetic sigma(k), the stored [c1] gains against the stored
 Ku/Tu, and the plant experiment: each trial is one run of the common loop (sim.run) equal to a
@@ -174,7 +174,7 @@ def _native_or_skip() -> None:
 
 
 def test_experiment_holds_the_leg_and_applies_the_step():
-    from sim.zn_experiment import ZNExperiment
+    from sim.batch.zn_experiment import ZNExperiment
 
     _native_or_skip()
     exp = ZNExperiment(substeps=10, backend="native")
@@ -190,8 +190,8 @@ def test_experiment_holds_the_leg_and_applies_the_step():
 
 
 def test_held_scenario_holds_the_human_and_leaves_the_scenario_as_it_was():
-    from sim.scenario import NoiseSpec, PayloadChange, load_scenario
-    from sim.zn_experiment import held_scenario
+    from sim.batch.zn_experiment import held_scenario
+    from sim.model.scenario import NoiseSpec, PayloadChange, load_scenario
 
     base = load_scenario("set2")
     sc = dataclasses.replace(
@@ -232,8 +232,8 @@ def _setup_fields(setup) -> dict:
 
 def test_experiment_does_not_change_the_setup_it_is_given():
     from sim import build_setup, run
-    from sim.scenario import load_scenario
-    from sim.zn_experiment import ZNExperiment
+    from sim.batch.zn_experiment import ZNExperiment
+    from sim.model.scenario import load_scenario
 
     _native_or_skip()
     setup = build_setup(load_scenario("set1").with_duration(0.1), "farc-c1-l1")
@@ -267,7 +267,7 @@ def test_a_trial_is_one_run_of_the_common_loop(backend):
     """The trial through the experiment equals sim.run of the same controller object on a
     setup built by sim.build_setup from the held scenario (the plant built from scratch)."""
     from sim import build_setup, run
-    from sim.zn_experiment import ZNExperiment, held_scenario
+    from sim.batch.zn_experiment import ZNExperiment, held_scenario
 
     if backend == "native":
         _native_or_skip()
@@ -293,7 +293,7 @@ def test_a_trial_is_one_run_of_the_common_loop(backend):
 
 
 def test_a_growing_trial_is_read_up_to_the_first_sample_past_the_limit():
-    from sim.zn_experiment import ZNExperiment
+    from sim.batch.zn_experiment import ZNExperiment
 
     _native_or_skip()
     exp = ZNExperiment(substeps=10, backend="native")
@@ -310,11 +310,11 @@ def test_a_growing_trial_is_read_up_to_the_first_sample_past_the_limit():
 
 
 def test_the_search_on_the_plant_finds_the_stored_ultimate_gain_and_period():
-    """The full ZN search (defaults of python -m sim.zn_experiment, native plant + the Python
+    """The full ZN search (defaults of python -m sim.batch.zn_experiment, native plant + the Python
     controller) against the stored [c1] Ku and Tu of gains.toml, on both axes. Tolerance
     1e-4 relative: the stored values have 5 significant digits (rounding <= 2.3e-5); the
     measured differences are <= 2.3e-5 (docs/c1_tuning.md)."""
-    from sim.zn_experiment import ZNExperiment
+    from sim.batch.zn_experiment import ZNExperiment
 
     _native_or_skip()
     c1 = load_design_inputs()["c1"]
@@ -356,10 +356,10 @@ def test_arc_imports_nothing_from_sim():
 # ---------------------------------------------------------------------- the tall leg's C1
 def test_the_tall_legs_gains_are_what_the_experiment_measures_there(tmp_path, capsys):
     """arc/params/gains_tall_leg.toml (the gains of tall_set1) is the output of
-    ``python -m sim.zn_experiment --scenario tall_set1 --out``: run again, the experiment
+    ``python -m sim.batch.zn_experiment --scenario tall_set1 --out``: run again, the experiment
     writes the same [c1] (to the 1e-6 the bisection's rounding could move it), the ZN values
     of its own Ku, Tu; every other table is the packaged gains.toml's."""
-    from sim.zn_experiment import main
+    from sim.batch.zn_experiment import main
 
     _native_or_skip()
     out = tmp_path / "tall.toml"
@@ -383,8 +383,9 @@ def test_the_tall_legs_gains_are_what_the_experiment_measures_there(tmp_path, ca
 
 
 def test_c1_on_the_tall_leg_runs_with_its_own_gains_and_diverged_with_the_default_legs():
+    from sim.api import simulate
     from sim.backends import native_available
-    from sim.loop import build_setup, simulate
+    from sim.model.setup import build_setup
 
     if not native_available()[0]:
         pytest.skip("native backend not built")
@@ -404,6 +405,6 @@ def test_c1_on_the_tall_leg_runs_with_its_own_gains_and_diverged_with_the_defaul
 
 def _tall_workspace():
     from arc.gains import gain_workspace
-    from sim.scenario import load_scenario
+    from sim.model.scenario import load_scenario
 
     return gain_workspace(load_scenario("tall_set1"))

@@ -8,7 +8,7 @@
   B = diag(0.5, 1.0, 1.0) N m s/rad. Rotational inertias about the COM: Izz = m l^2 / 12 for
   the three links (shank 0.0625, thigh 0.08064, back frame 0.1225 kg m^2). Out-of-plane
   inertias are placeholders that keep every inertia physically valid; planar motion does not
-  use them. Scenario: sim/scenarios/tall_set1.toml.
+  use them. Scenario: sim/data/scenarios/tall_set1.toml.
 -->
 <robot name="tall_leg">
   <material name="foot"><color rgba="0.35 0.35 0.38 1"/></material>

@@ -6,7 +6,7 @@ A backend is a name, a runner ``run(setup, progress=None, integrator="rk45") ->
 SimulationResult`` and an availability check ``available() -> (ok, reason)``; :func:`register`
 adds one (the built-in two are registered on import). Every backend takes the same
 :class:`~sim.loop.Setup`, does not change it, and returns the same
-:class:`~sim.result.SimulationResult` (same signal names and shapes, scenario, parameters,
+:class:`~sim.results.result.SimulationResult` (same signal names and shapes, scenario, parameters,
 status and messages); only ``result.backend`` and the wall time differ.
 """
 
@@ -16,13 +16,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from exodyn.errors import ParameterError
-
-from ..integrator import DEFAULT_INTEGRATOR
-from ..loop import Setup
-from ..result import SimulationResult
-from . import native as _native_adapter
-from . import python as _python_adapter
-from .native import (
+from sim.backends import native as _native_adapter
+from sim.backends import python as _python_adapter
+from sim.backends.native import (
     PROGRESS_CHUNK,
     failure_exception,
     load_native,
@@ -32,6 +28,9 @@ from .native import (
     run_native,
     run_native_plant,
 )
+from sim.loop.integrator import DEFAULT_INTEGRATOR
+from sim.model.setup import Setup
+from sim.results.result import SimulationResult
 
 __all__ = [
     "BACKENDS",

@@ -1,7 +1,7 @@
 """The ``native`` backend: the compiled step loop of ``exodyn._native`` (C++/Pinocchio).
 
 It takes the same :class:`~sim.loop.Setup` as the reference (:mod:`sim.backends.python`) and
-returns the same :class:`~sim.result.SimulationResult` (same signal names and shapes, same
+returns the same :class:`~sim.results.result.SimulationResult` (same signal names and shapes, same
 scenario and parameters, same status and messages); only ``result.backend`` and the wall time
 differ. The native loop mirrors the Python reference operation by operation;
 ``tests/test_native.py`` checks every logged signal against the reference and
@@ -33,26 +33,22 @@ from exodyn.native_config import (
     native_available,
 )
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
-
-from ..controller_log import ControllerLog
-from ..integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES, INTEGRATORS
-from ..loop import (
+from sim.loop import (
     OPTIONAL_SIGNALS,
     PLANT_SIGNALS,
-    Setup,
-    available_memory,
-    check_run_size,
     controller_signals,
     make_result,
     measure,
-    run_size_message,
     sensor_rng,
     signal_names,
 )
-from ..result import SimulationResult
-from ..scenario import Scenario
-from ..sensors import SENSOR_QUANTITIES, noise_width
-from ..shutdown import forget_last_signal, interrupted_by
+from sim.loop.controller_log import ControllerLog
+from sim.loop.integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES, INTEGRATORS
+from sim.model.scenario import Scenario
+from sim.model.sensors import SENSOR_QUANTITIES, noise_width
+from sim.model.setup import Setup, available_memory, check_run_size, run_size_message
+from sim.results.result import SimulationResult
+from sim.runtime.shutdown import forget_last_signal, interrupted_by
 
 __all__ = [
     "PROGRESS_CHUNK",
@@ -107,7 +103,7 @@ def _trajectory_config(traj: Trajectory, what: str) -> dict:
 def noise_samples(scenario: Scenario, n_steps: int) -> np.ndarray | None:
     """The sensor noise of a run: row k is the ``rng.standard_normal(w)`` draw that
     :func:`sim.loop.run_python` makes for sample k ([F (2), q (3), dq (3), P1 (2), P2 (2)],
-    then tau_ez when it has noise: w = 12 or 13, :func:`sim.sensors.noise_width`); shape
+    then tau_ez when it has noise: w = 12 or 13, :func:`sim.model.sensors.noise_width`); shape
     (n_steps + 1, w), or None without noise. One (n + 1, w) draw of the same ``Generator``
     gives the same numbers as n + 1 draws of w."""
     suite = scenario.sensor_suite
@@ -118,7 +114,7 @@ def noise_samples(scenario: Scenario, n_steps: int) -> np.ndarray | None:
 
 
 def _sensors_config(scenario: Scenario, n_steps: int) -> dict:
-    # sim/sensors.py: each quantity's noise, bias, resolution, delay, and the noise draws
+    # sim/model/sensors.py: each quantity's noise, bias, resolution, delay, and the noise draws
     suite = scenario.sensor_suite
     noise = noise_samples(scenario, n_steps)
     cfg: dict = {
@@ -176,7 +172,7 @@ def native_config(
         "substeps": int(sc.substeps),
         "integrator": integrator,
         "tolerances": DEFAULT_TOLERANCES.as_dict(),
-        # the error norm's full scales (sim/integrator.py, docs/design.md §6); [] = none
+        # the error norm's full scales (sim/loop/integrator.py, docs/design.md §6); [] = none
         "scale_floor": np.zeros(0) if (floor := plant.error_scale_floor) is None else _f(floor),
         "n_steps": n_steps,
         "pressure_margin": float(setup.pressure_margin),

@@ -5,9 +5,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from ..integrator import DEFAULT_INTEGRATOR
-from ..loop import Setup, run_python
-from ..result import SimulationResult
+from sim.loop import run_python
+from sim.loop.integrator import DEFAULT_INTEGRATOR
+from sim.model.setup import Setup
+from sim.results.result import SimulationResult
 
 __all__ = ["python_available", "run"]
 

@@ -6,7 +6,7 @@ One module per command, named after it; the options several commands share are d
 
 ==========  ====================================================================================
 simulate    one run (default: Set 1, FARC + C2 + L1, the paper's interface); prints the metrics
-            table; ``--out DIR`` saves the result (see :mod:`sim.result`), ``--plot`` draws it
+            table; ``--out DIR`` saves the result (see :mod:`sim.results.result`), ``--plot`` draws it
             (:mod:`sim.cli.simulate`)
 compare     the paper's three controller sets on one scenario: Table 1 layout on screen, and with
             ``--out DIR``: ``metrics.json``, ``table.md``, ``table.csv``, ``figure.png``
@@ -22,9 +22,9 @@ view        a saved result in 3-D: a live Meshcat scene, or a self-contained HTM
             (:mod:`sim.cli.view`)
 sweep       a parameter sweep or Monte Carlo study from a spec, on Dask distributed or in
             process: ``runs.csv``, ``runs.parquet``, ``summary.md``, figures; ``--resume``
-            (:mod:`sim.cli.sweep`, :mod:`sim.sweep`)
+            (:mod:`sim.cli.sweep`, :mod:`sim.batch.sweep`)
 optimise    CMA-ES over the gain rule's design inputs: ``gains.toml``, ``history.csv``,
-            ``convergence.png`` (:mod:`sim.cli.optimise`, :mod:`sim.optimise`)
+            ``convergence.png`` (:mod:`sim.cli.optimise`, :mod:`sim.batch.optimise`)
 study       ``study layers``: every controller set under the ladder ideal -> realistic plant and
             sensors, the slowest clean spool of each, ``report.md`` (:mod:`sim.cli.study`)
 ==========  ====================================================================================
@@ -44,12 +44,12 @@ half-written one.
 
 from __future__ import annotations
 
-from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UsageError
-from .main import build_parser, main
-from .options import BACKENDS, INTEGRATORS
-from .output import RUN_MARKER, check_output_folder
-from .runs import RunOutcome, RunSpec, run_one
-from .simulate import DEFAULT_PLOT_FILE as DEFAULT_PLOT_FILE  # importable, as before
+from sim.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_USAGE, UsageError
+from sim.cli.main import build_parser, main
+from sim.cli.options import BACKENDS, INTEGRATORS
+from sim.cli.output import RUN_MARKER, check_output_folder
+from sim.cli.runs import RunOutcome, RunSpec, run_one
+from sim.cli.simulate import DEFAULT_PLOT_FILE as DEFAULT_PLOT_FILE  # importable, as before
 
 __all__ = [
     "EXIT_OK",

@@ -12,19 +12,15 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from arc.controller_set import PAPER_CONTROLLERS
-
-from .. import report
-from ..result import SimulationResult
-from ..scenario import load_scenario
-from ..shutdown import deferred_signals
-from .options import (
+from sim import report
+from sim.cli.options import (
     add_model_options,
     add_run_options,
     add_scenario_option,
     check_duration,
     controller_list_arg,
 )
-from .output import (
+from sim.cli.output import (
     COMPARE_LAYOUT,
     RUN_MARKER,
     StagedFolder,
@@ -34,7 +30,10 @@ from .output import (
     save_runs,
     write_json,
 )
-from .runs import RunOutcome, RunSpec, exit_code, run_all
+from sim.cli.runs import RunOutcome, RunSpec, exit_code, run_all
+from sim.model.scenario import load_scenario
+from sim.results.result import SimulationResult
+from sim.runtime.shutdown import deferred_signals
 
 __all__ = ["add_parser", "compare_command"]
 
@@ -118,7 +117,7 @@ def compare_command(args: argparse.Namespace) -> int:
                 save_runs(outcomes, out)
                 results = _labelled(outcomes)
                 if results:
-                    from ..plotting import plot_comparison
+                    from sim.results.plotting import plot_comparison
 
                     plot_comparison(results, out / "figure.png")
                 write_json(out / RUN_MARKER, run_record("compare", args, outcomes))

@@ -9,10 +9,9 @@ from collections.abc import Sequence
 
 import exodyn
 from exodyn.errors import ExodynError
-
-from ..shutdown import Terminated, exit_code_of, sigterm_as_interrupt
-from . import compare, optimise, paper, simulate, study, sweep, tune, view
-from .errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, error, note
+from sim.cli import compare, optimise, paper, simulate, study, sweep, tune, view
+from sim.cli.errors import EXIT_FAILED, EXIT_OK, EXIT_USAGE, error, note
+from sim.runtime.shutdown import Terminated, exit_code_of, sigterm_as_interrupt
 
 __all__ = ["COMMANDS", "COMMAND_NAMES", "build_parser", "main"]
 
@@ -70,7 +69,7 @@ def _main(argv: Sequence[str] | None) -> int:
     except SystemExit as exc:
         return _system_exit_code(exc)
     if getattr(args, "backend", "unset") is None:
-        from ..backends import default_backend
+        from sim.backends import default_backend
 
         args.backend = "python" if args.integrator == "radau" else default_backend()
     if getattr(args, "handler", None) is None:

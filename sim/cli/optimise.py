@@ -1,4 +1,4 @@
-"""``exodyn optimise``: CMA-ES over the design inputs of the gain rule (:mod:`sim.optimise`).
+"""``exodyn optimise``: CMA-ES over the design inputs of the gain rule (:mod:`sim.batch.optimise`).
 
 ``exodyn optimise --scenario S [--scenario S2 ...] --controller NAME --budget N --out DIR
 [--duration S] [--interface paper|cuff] [--workers N | --scheduler ADDRESS] [--seed K]``.
@@ -11,8 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .errors import EXIT_OK, note
-from .options import (
+from sim.cli.errors import EXIT_OK, note
+from sim.cli.options import (
     BACKENDS,
     add_interface_option,
     controller_arg,
@@ -21,7 +21,7 @@ from .options import (
     positive_arg,
     scenario_arg,
 )
-from .sweep import add_engine_options
+from sim.cli.sweep import add_engine_options
 
 __all__ = ["add_parser", "optimise_command"]
 
@@ -88,7 +88,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def optimise_command(args: argparse.Namespace) -> int:
     """``exodyn optimise``: run the search, write its files, print the best cost."""
-    from ..optimise import optimise
+    from sim.batch.optimise import optimise
 
     r = optimise(
         args.scenario,

@@ -13,13 +13,12 @@ from exodyn.errors import ExodynError, ParameterError
 from exodyn.hydraulics import load_hydraulic_params
 from exodyn.interface import INTERFACE_PRESETS
 from exodyn.leg import load_leg
-
-from .. import report
-from ..integrator import DEFAULT_INTEGRATOR
-from ..integrator import INTEGRATORS as _INTEGRATORS
-from ..loop import check_run_size
-from ..scenario import MAX_DURATION, PACKAGED_SCENARIOS, load_scenario
-from .errors import UsageError
+from sim import report
+from sim.cli.errors import UsageError
+from sim.loop.integrator import DEFAULT_INTEGRATOR
+from sim.loop.integrator import INTEGRATORS as _INTEGRATORS
+from sim.model.scenario import MAX_DURATION, PACKAGED_SCENARIOS, load_scenario
+from sim.model.setup import check_run_size
 
 __all__ = [
     "BACKENDS",
@@ -108,7 +107,7 @@ def scenario_arg(text: str) -> str:
 
 def sensors_arg(text: str) -> str:
     """A sensor preset (ideal, realistic) or a sensor TOML file, loaded to validate it."""
-    from ..sensors import load_sensors
+    from sim.model.sensors import load_sensors
 
     try:
         load_sensors(text)
@@ -227,7 +226,7 @@ def add_scenario_option(
 
 def add_sensors_option(parser: argparse.ArgumentParser) -> None:
     """``--sensors NAME|FILE``: the sensors (docs/design.md §8) in place of the scenario's."""
-    from ..sensors import SENSOR_PRESETS
+    from sim.model.sensors import SENSOR_PRESETS
 
     parser.add_argument(
         "--sensors",

@@ -8,7 +8,7 @@ whose parent is a file, that cannot be written, or that is the current folder is
 without ``--force``, and even with it only a folder that exodyn wrote is replaced: its marker
 (``meta.json`` of a result, :data:`RUN_MARKER` of compare and paper) and nothing but the
 entries exodyn writes there (:data:`COMPARE_LAYOUT`, :data:`PAPER_LAYOUT`,
-:data:`sim.result.RESULT_LAYOUT`); the entries it does not recognise are named. Folders are
+:data:`sim.results.result.RESULT_LAYOUT`); the entries it does not recognise are named. Folders are
 written next to their destination and renamed into place at the end with SIGINT and SIGTERM
 held, so an interruption or a crash leaves the previous folder (or none), never a half-written
 one or a hidden temporary.
@@ -27,9 +27,10 @@ from pathlib import Path
 from typing import Any
 
 from arc.controller_set import CONTROLLER_NAMES
-
-from .. import report
-from ..result import (
+from sim import report
+from sim.cli.errors import UsageError
+from sim.cli.runs import RunOutcome
+from sim.results.result import (
     RESULT_LAYOUT,
     FolderLayout,
     OutputFolderError,
@@ -37,8 +38,6 @@ from ..result import (
     publish_folder,
     software_versions,
 )
-from .errors import UsageError
-from .runs import RunOutcome
 
 __all__ = [
     "COMPARE_LAYOUT",
@@ -101,7 +100,7 @@ LAYOUTS = {
 
 def _check_writable(path: Path, what: str) -> None:
     """Raise :class:`UsageError` unless ``path`` can be created or replaced
-    (:func:`sim.result.check_can_write`: its nearest existing ancestor must be a folder this
+    (:func:`sim.results.result.check_can_write`: its nearest existing ancestor must be a folder this
     process can create an entry in)."""
     try:
         check_can_write(path, what)
@@ -114,7 +113,7 @@ def check_output_folder(folder: Path, force: bool, layout: FolderLayout | str) -
 
     It may if it is not the current folder (or one of its parents), its parent can be
     written, and it does not exist, is an empty folder, or (with ``force``) is a folder that
-    exodyn wrote with this ``layout`` (a :class:`~sim.result.FolderLayout`, or ``"meta.json"``,
+    exodyn wrote with this ``layout`` (a :class:`~sim.results.result.FolderLayout`, or ``"meta.json"``,
     ``"compare"``, ``"paper"``).
     """
     if isinstance(layout, str):
@@ -149,7 +148,7 @@ def check_output_file(path: Path, force: bool) -> None:
 class StagedFolder:
     """A hidden folder next to ``destination`` that :meth:`publish` renames into place.
 
-    Write into it inside :func:`sim.shutdown.deferred_signals`, so that an interruption while
+    Write into it inside :func:`sim.runtime.shutdown.deferred_signals`, so that an interruption while
     writing finishes the output first."""
 
     def __init__(self, destination: Path) -> None:
@@ -206,7 +205,7 @@ def run_entries(outcomes: Sequence[RunOutcome]) -> dict[str, dict[str, Any]]:
     """The top-level ``metrics.json`` of compare (one set of paper): by controller, the run's
     ``status`` (complete, diverged, interrupted), ``message`` and its ``x``/``y`` metrics
     (None when it has none), so that a partial run is never mistaken for a complete one."""
-    from .runs import metrics_dict
+    from sim.cli.runs import metrics_dict
 
     entries: dict[str, dict[str, Any]] = {}
     for o in outcomes:

@@ -15,11 +15,9 @@ from typing import Any
 
 import exodyn
 from exodyn.errors import ExodynError
-
-from .. import report
-from ..shutdown import deferred_signals
-from .options import add_run_options, check_duration, jobs_arg, set_list_arg
-from .output import (
+from sim import report
+from sim.cli.options import add_run_options, check_duration, jobs_arg, set_list_arg
+from sim.cli.output import (
     PAPER_LAYOUT,
     RUN_MARKER,
     StagedFolder,
@@ -29,7 +27,8 @@ from .output import (
     save_runs,
     write_json,
 )
-from .runs import RunOutcome, RunSpec, exit_code, run_all
+from sim.cli.runs import RunOutcome, RunSpec, exit_code, run_all
+from sim.runtime.shutdown import deferred_signals
 
 __all__ = ["add_parser", "paper_command"]
 
@@ -122,7 +121,7 @@ def paper_command(args: argparse.Namespace) -> int:
                 if results:
                     figure = f"figure{report.FIGURE_NUMBERS[s]}.png"
                     if s == "set1":
-                        from ..plotting import plot_comparison
+                        from sim.results.plotting import plot_comparison
 
                         plot_comparison(
                             {report.marked_label(c, r.status): r for c, r in results.items()},

@@ -20,15 +20,14 @@ from exodyn.errors import (
     NonFiniteError,
     SimulationError,
 )
-
-from .. import report
-from ..integrator import DEFAULT_INTEGRATOR
-from ..loop import simulate
-from ..progress import DISPLAY_DELAY, progress_bar
-from ..result import SimulationResult
-from ..shutdown import deferred_signals, ignore_sigint, last_signal, workers_start_deaf
-from .errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, UsageError, note
-from .options import check_duration
+from sim import report
+from sim.api import simulate
+from sim.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, UsageError, note
+from sim.cli.options import check_duration
+from sim.loop.integrator import DEFAULT_INTEGRATOR
+from sim.results.result import SimulationResult
+from sim.runtime.progress import DISPLAY_DELAY, progress_bar
+from sim.runtime.shutdown import deferred_signals, ignore_sigint, last_signal, workers_start_deaf
 
 __all__ = [
     "RunOutcome",
@@ -65,8 +64,7 @@ class RunSpec:
         from arc.gains_file import load_gains
         from exodyn.hydraulics import load_hydraulic_params
         from exodyn.leg import load_leg
-
-        from ..scenario import load_scenario
+        from sim.model.scenario import load_scenario
 
         kwargs: dict[str, Any] = {}
         if self.leg is not None:

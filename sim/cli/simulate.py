@@ -1,6 +1,6 @@
 """``exodyn simulate``: one run (default: Set 1, FARC + C2 + L1, the paper's interface).
 
-Prints the metrics table; ``--out DIR`` saves the result (see :mod:`sim.result`), ``--plot`` draws
+Prints the metrics table; ``--out DIR`` saves the result (see :mod:`sim.results.result`), ``--plot`` draws
 it, ``--view`` and ``--html FILE`` show it in 3-D.
 """
 
@@ -12,13 +12,9 @@ from pathlib import Path
 
 from arc.controller_set import CONTROLLER_NAMES
 from exodyn.errors import ExodynError
-
-from .. import report
-from ..progress import progress_bar
-from ..result import PLOT_FILE, RESULT_LAYOUT
-from ..shutdown import deferred_signals
-from .errors import UsageError, error, note
-from .options import (
+from sim import report
+from sim.cli.errors import UsageError, error, note
+from sim.cli.options import (
     add_model_options,
     add_run_options,
     add_scenario_option,
@@ -26,9 +22,12 @@ from .options import (
     check_duration,
     controller_arg,
 )
-from .output import check_output_file, check_output_folder
-from .runs import RunSpec, exit_code, run_one
-from .view import load_view
+from sim.cli.output import check_output_file, check_output_folder
+from sim.cli.runs import RunSpec, exit_code, run_one
+from sim.cli.view import load_view
+from sim.results.result import PLOT_FILE, RESULT_LAYOUT
+from sim.runtime.progress import progress_bar
+from sim.runtime.shutdown import deferred_signals
 
 __all__ = ["DEFAULT_PLOT_FILE", "add_parser", "simulate_command"]
 

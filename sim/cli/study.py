@@ -1,4 +1,4 @@
-"""``exodyn study layers``: which control layer sets the interaction force (sim/study.py).
+"""``exodyn study layers``: which control layer sets the interaction force (sim/batch/study.py).
 
 Every controller set under the ladder of plant conditions (ideal; + valve dynamics; + friction;
 + leakage; + entrained air; + realistic sensors; all together), then the slowest clean spool of
@@ -16,11 +16,9 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from exodyn.interface import INTERFACE_PRESETS
-
-from .. import study
-from ..result import software_versions
-from .errors import EXIT_FAILED, EXIT_OK, note
-from .options import (
+from sim.batch import study
+from sim.cli.errors import EXIT_FAILED, EXIT_OK, note
+from sim.cli.options import (
     BACKENDS,
     add_scenario_option,
     check_duration,
@@ -28,7 +26,8 @@ from .options import (
     duration_arg,
     jobs_arg,
 )
-from .output import RUN_MARKER, STUDY_LAYOUT, StagedFolder, check_output_folder, write_json
+from sim.cli.output import RUN_MARKER, STUDY_LAYOUT, StagedFolder, check_output_folder, write_json
+from sim.results.result import software_versions
 
 __all__ = ["add_parser", "layers_command"]
 
@@ -115,7 +114,7 @@ def layers_command(args: argparse.Namespace) -> int:
     duration = check_duration(args.scenario, args.duration)
     check_output_folder(args.out, args.force, STUDY_LAYOUT)
     if args.steps < 1 or args.steps > 30:
-        from .errors import UsageError
+        from sim.cli.errors import UsageError
 
         raise UsageError(f"argument --steps: {args.steps} must be an integer in [1, 30]")
     n_ctrl = len(args.controllers)

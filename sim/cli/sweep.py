@@ -1,4 +1,4 @@
-"""``exodyn sweep SPEC.toml --out DIR``: many runs from one spec (:mod:`sim.sweep`).
+"""``exodyn sweep SPEC.toml --out DIR``: many runs from one spec (:mod:`sim.batch.sweep`).
 
 ``[--workers N | --scheduler ADDRESS] [--resume] [--save-runs] [--quiet]``. The runs go on a
 Dask ``LocalCluster`` of N worker processes (default: the machine's cores), on an existing
@@ -13,9 +13,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..engine import default_workers
-from .errors import EXIT_OK, note
-from .options import jobs_arg
+from sim.batch.engine import default_workers
+from sim.cli.errors import EXIT_OK, note
+from sim.cli.options import jobs_arg
 
 __all__ = ["add_parser", "add_engine_options", "sweep_command"]
 
@@ -49,7 +49,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Run every point of a sweep spec (a [grid] of dotted parameter paths and/or "
         "[random] draws) with each controller set, on Dask distributed or in process, and write "
         "runs.csv, runs.parquet, spec.toml, summary.md and figures into DIR. "
-        "A packaged example: sim/sweeps/frequency.toml.",
+        "A packaged example: sim/data/sweeps/frequency.toml.",
     )
     p.add_argument(
         "spec",
@@ -72,8 +72,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 def sweep_command(args: argparse.Namespace) -> int:
     """``exodyn sweep``: check the whole spec, run the missing points, print the counts."""
-    from ..sweep import load_spec, run_sweep
-    from ..sweep_plots import crossover_lines
+    from sim.batch.sweep import load_spec, run_sweep
+    from sim.batch.sweep_plots import crossover_lines
 
     spec = load_spec(args.spec)
     outcome = run_sweep(

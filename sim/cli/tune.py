@@ -12,7 +12,7 @@ given on the command line replaces its default either way. ``--out FILE.toml`` w
 design inputs in force as a gains file (:func:`arc.gains_file.save_gains`, the format
 ``--gains`` reads in simulate, compare and tune). The hydraulic parameters do not enter the
 rule (beta_e / beta_emin is a design input); ``--hydraulics NAME|FILE`` checks the rule's L1
-assumptions on them (:mod:`sim.rule_hydraulics`: the bulk modulus bound with entrained air,
+assumptions on them (:mod:`sim.analysis.rule_hydraulics`: the bulk modulus bound with entrained air,
 the linear L1 loop behind the spool) and prints what it finds after the gains, with a remedy
 for what does not hold; the gains themselves are the same with or without it.
 """
@@ -28,10 +28,8 @@ from pathlib import Path
 
 from arc.tuning import PAPER_INPUTS, GainRuleWarning, format_table, tune_gains
 from exodyn.errors import ExodynError, ParameterError
-
-from ..scenario import load_scenario
-from .errors import EXIT_OK, EXIT_USAGE, UsageError, error
-from .options import (
+from sim.cli.errors import EXIT_OK, EXIT_USAGE, UsageError, error
+from sim.cli.options import (
     add_interface_option,
     add_scenario_option,
     gains_arg,
@@ -39,7 +37,8 @@ from .options import (
     leg_arg,
     positive_arg,
 )
-from .output import check_output_file
+from sim.cli.output import check_output_file
+from sim.model.scenario import load_scenario
 
 __all__ = ["add_parser", "build_tune_parser", "run_tune", "tune_command"]
 
@@ -275,8 +274,7 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
     check = None
     if args.hydraulics is not None:
         from exodyn.hydraulics import load_hydraulic_params
-
-        from ..rule_hydraulics import check_rule_on_hydraulics
+        from sim.analysis.rule_hydraulics import check_rule_on_hydraulics
 
         dt = scenario.dt if scenario is not None else 1e-3
         try:
@@ -292,7 +290,7 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
     else:
         print(format_table(gains))
         if check is not None:
-            from ..rule_hydraulics import format_hydraulic_check
+            from sim.analysis.rule_hydraulics import format_hydraulic_check
 
             print(format_hydraulic_check(check, args.hydraulics))
     for message in (*gains.warnings, *(check.warnings if check is not None else ())):

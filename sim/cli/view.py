@@ -9,9 +9,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from ..result import SimulationResult
-from .errors import UsageError
-from .output import check_output_file
+from sim.cli.errors import UsageError
+from sim.cli.output import check_output_file
+from sim.results.result import SimulationResult
 
 __all__ = ["add_parser", "load_view", "view_command"]
 

@@ -2,7 +2,7 @@ r"""Tables, ratios, rankings and the reproduction report of the paper's Section 
 
 Everything here works on plain metrics dicts, so it can be tested without running a
 simulation. A *metrics dict* of one scenario maps a controller-set name to the public part of
-:meth:`sim.metrics.Metrics.as_dict`::
+:meth:`sim.results.metrics.Metrics.as_dict`::
 
     {"farc-c2-l1": {"x": {"max": ..., "final": ..., "l2": ..., "u_max": ...}, "y": {...}},
      "fsmc-c3-l1": {...}, ...}                                    # N, N, N, V
@@ -28,14 +28,14 @@ and :math:`K s x_h / (s + K K_1)`; the damper of Set 4 enters through :math:`B`.
 
 from __future__ import annotations
 
-from .closed_forms import (
+from sim.analysis.closed_forms import (
     closed_form_force,
     closed_form_prediction,
     closed_form_statistics,
     high_level_gains,
 )
-from .figures import plot_set_figure
-from .paper_numbers import (
+from sim.report.figures import plot_set_figure
+from sim.report.paper_numbers import (
     AXES,
     EXPECTED_RANKING,
     FIGURE_NUMBERS,
@@ -48,15 +48,15 @@ from .paper_numbers import (
     TABLE_NUMBERS,
     controller_label,
 )
-from .rankings import (
+from sim.report.rankings import (
     final_equals_peak_count,
     l2_ratios,
     ranking,
     ranking_holds,
     ranking_sentence,
 )
-from .reproduction import paper_report
-from .tables import (
+from sim.report.reproduction import paper_report
+from sim.report.tables import (
     format_csv_table,
     format_markdown_table,
     format_text_table,

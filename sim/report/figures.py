@@ -9,14 +9,13 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from exodyn.errors import ParameterError
-
-from .paper_numbers import AXES, controller_label
-from .tables import marked_label
+from sim.report.paper_numbers import AXES, controller_label
+from sim.report.tables import marked_label
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from ..result import SimulationResult
+    from sim.results.result import SimulationResult
 
 __all__ = [
     "plot_set_figure",

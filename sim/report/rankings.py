@@ -6,8 +6,8 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .paper_numbers import AXES, EXPECTED_RANKING, REFERENCE_CONTROLLER, controller_label
-from .tables import entry, format_value
+from sim.report.paper_numbers import AXES, EXPECTED_RANKING, REFERENCE_CONTROLLER, controller_label
+from sim.report.tables import entry, format_value
 
 __all__ = [
     "l2_ratios",

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from .paper_numbers import (
+from sim.report.paper_numbers import (
     AXES,
     FIGURE_NUMBERS,
     PAPER_CONTROLLER_ORDER,
@@ -17,8 +17,14 @@ from .paper_numbers import (
     TABLE_NUMBERS,
     controller_label,
 )
-from .rankings import final_equals_peak_count, l2_ratios, ranking_holds, ranking_sentence, verdict
-from .tables import entry, format_markdown_table, format_value
+from sim.report.rankings import (
+    final_equals_peak_count,
+    l2_ratios,
+    ranking_holds,
+    ranking_sentence,
+    verdict,
+)
+from sim.report.tables import entry, format_markdown_table, format_value
 
 __all__ = [
     "paper_report",

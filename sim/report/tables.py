@@ -11,7 +11,7 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .paper_numbers import AXES, FORCE_KEYS, PAPER_CONTROLLER_ORDER, controller_label
+from sim.report.paper_numbers import AXES, FORCE_KEYS, PAPER_CONTROLLER_ORDER, controller_label
 
 __all__ = [
     "entry",

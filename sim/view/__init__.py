@@ -29,11 +29,11 @@ network) and :func:`view_result` (notebooks). See docs/view.md.
 
 from __future__ import annotations
 
-from .html import HTML_FPS, decode_html_commands, view_result, write_html
-from .live import view_live
-from .scene import CYLINDER_JOINTS, LegScene, SceneFrame
-from .scene import ROOT as ROOT  # every object of the scene lives under /meshcat/ROOT
-from .server import close_live, close_server, live_visualizer, start_server
+from sim.view.html import HTML_FPS, decode_html_commands, view_result, write_html
+from sim.view.live import view_live
+from sim.view.scene import CYLINDER_JOINTS, LegScene, SceneFrame
+from sim.view.scene import ROOT as ROOT  # every object of the scene lives under /meshcat/ROOT
+from sim.view.server import close_live, close_server, live_visualizer, start_server
 
 __all__ = [
     "CYLINDER_JOINTS",

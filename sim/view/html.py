@@ -14,10 +14,9 @@ import umsgpack
 from meshcat.servers.tree import SceneTree, find_node, walk
 
 from exodyn.errors import ParameterError
-
-from ..result import SimulationResult
-from .run import Run, animation, as_result
-from .scene import SceneFrame, send_frame
+from sim.results.result import SimulationResult
+from sim.view.run import Run, animation, as_result
+from sim.view.scene import SceneFrame, send_frame
 
 __all__ = [
     "HTML_FPS",

@@ -14,12 +14,11 @@ import meshcat
 import zmq
 
 from exodyn.errors import ParameterError
-
-from ..result import SimulationResult
-from .html import HTML_FPS
-from .run import Run, animation, as_result
-from .scene import ASPECT, ROOT, LegScene, send_frame, text_object, translation
-from .server import live_visualizer
+from sim.results.result import SimulationResult
+from sim.view.html import HTML_FPS
+from sim.view.run import Run, animation, as_result
+from sim.view.scene import ASPECT, ROOT, LegScene, send_frame, text_object, translation
+from sim.view.server import live_visualizer
 
 __all__ = [
     "view_live",

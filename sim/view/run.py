@@ -19,9 +19,8 @@ import numpy as np
 from exodyn.errors import ParameterError
 from exodyn.hydraulics import CylinderMount, HydraulicParams, load_hydraulic_params
 from exodyn.leg import JOINT_NAMES, default_urdf_path
-
-from ..result import SimulationResult
-from .scene import ASPECT, FOV, ROOT, LegScene, SceneFrame
+from sim.results.result import SimulationResult
+from sim.view.scene import ASPECT, FOV, ROOT, LegScene, SceneFrame
 
 __all__ = [
     "Run",

@@ -83,10 +83,9 @@ import numpy as np
 from exodyn.config import read_toml
 from exodyn.errors import ExodynError, ParameterError, SimulationError
 from exodyn.toml_writer import dumps
-
-from .engine import Engine, TaskFailure
-from .result import check_can_write
-from .scenario import Scenario, load_scenario, scenario_path
+from sim.batch.engine import Engine, TaskFailure
+from sim.model.scenario import Scenario, load_scenario, scenario_path
+from sim.results.result import check_can_write
 
 __all__ = [
     "METRIC_COLUMNS",
@@ -255,7 +254,7 @@ def _absolute_csv(node: Any, base: Path) -> Any:
 def scenario_from_definition(
     definition: Mapping[str, Any], label: str = "<sweep point>"
 ) -> Scenario:
-    """Build a scenario from its TOML definition with :func:`sim.scenario.load_scenario`'s own
+    """Build a scenario from its TOML definition with :func:`sim.model.scenario.load_scenario`'s own
     validation (the definition is written to a temporary file and loaded); errors name
     ``label`` in place of the temporary file."""
     fd, tmp = tempfile.mkstemp(prefix="exodyn-scenario-", suffix=".toml")
@@ -471,11 +470,11 @@ def _int(v: Any, where: str, lo: int = 0) -> int:
     return v
 
 
-_SWEEPS_DIR = Path(__file__).parent / "sweeps"
+_SWEEPS_DIR = Path(__file__).parents[1] / "data" / "sweeps"
 
 
 def packaged_specs() -> tuple[str, ...]:
-    """Names of the sweep specs shipped in ``sim/sweeps/`` (e.g. ``frequency``)."""
+    """Names of the sweep specs shipped in ``sim/data/sweeps/`` (e.g. ``frequency``)."""
     return tuple(sorted(p.stem for p in _SWEEPS_DIR.glob("*.toml")))
 
 
@@ -555,7 +554,7 @@ def load_spec(
     seed = _int(data.get("seed", 0), f"{src}: seed")
     backend = data.get("backend")
     if backend is not None:
-        from .backends import BACKENDS
+        from sim.backends import BACKENDS
 
         if backend not in BACKENDS:
             raise ParameterError(f"{src}: backend = {backend!r}; allowed: {', '.join(BACKENDS)}")
@@ -651,7 +650,7 @@ def _crossover_spec(summary: Any, grid: Mapping, ctrls: tuple, src: str) -> dict
 def presets_supported() -> tuple[str, ...]:
     """Which of the ``hydraulics`` / ``sensors`` presets :func:`sim.simulate` takes (by name,
     in its signature)."""
-    from .loop import simulate
+    from sim.api import simulate
 
     params = inspect.signature(simulate).parameters
     return tuple(k for k in _PRESET_KEYS if k in params)
@@ -837,7 +836,7 @@ def _window(signals: Mapping[str, np.ndarray], start: float) -> dict[str, np.nda
 def run_metrics(result: Any, metrics_from: float = 0.0) -> tuple[dict[str, float], float]:
     """The metric columns of one result (over t >= ``metrics_from``) and the largest fraction of
     the whole run that a valve spent saturated."""
-    from .metrics import compute_metrics
+    from sim.results.metrics import compute_metrics
 
     limit = result.meta.get("valve_limit")
     full = compute_metrics(result.signals, valve_limit=limit)
@@ -913,7 +912,7 @@ def _task_gains(task: RunTask, scenario: Scenario) -> Any:
 def execute_run(task: RunTask) -> dict[str, Any]:
     """Run one task and return its table row; a run that diverges or raises is a row with its
     status and message, never an exception."""
-    from .loop import simulate
+    from sim.api import simulate
 
     wall0 = time.perf_counter()
     row: dict[str, Any] = {"point": task.point}
@@ -1113,7 +1112,7 @@ def run_sweep(
     """
     from tqdm import tqdm
 
-    from .backends import default_backend
+    from sim.backends import default_backend
 
     t0 = time.perf_counter()
     if not isinstance(spec, SweepSpec):
@@ -1194,7 +1193,7 @@ def run_sweep(
     _atomic(folder / "runs.parquet", lambda p: table.to_parquet(p, index=False))
     _atomic(folder / "runs.csv", lambda p: table.to_csv(p, index=False))
     complete_table = len(table) == spec.n_points * len(spec.controllers)
-    from . import sweep_plots
+    from sim.batch import sweep_plots
 
     summary = sweep_plots.summary_markdown(table, spec, complete=complete_table)
     _atomic(folder / "summary.md", lambda p: p.write_text(summary))

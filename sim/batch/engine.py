@@ -25,8 +25,7 @@ from types import TracebackType
 from typing import Any
 
 from exodyn.errors import ParameterError
-
-from .shutdown import deferred_signals, workers_start_deaf
+from sim.runtime.shutdown import deferred_signals, workers_start_deaf
 
 __all__ = ["Engine", "TaskFailure", "default_workers"]
 
@@ -106,7 +105,7 @@ class Engine:
 
             # a terminal's Ctrl-C reaches this process alone, which closes the cluster, instead
             # of every worker printing a traceback: the workers start with SIGINT blocked
-            # (sim.shutdown) and then ignore it (sim.dask_worker); one during the start is held
+            # (sim.runtime.shutdown) and then ignore it (sim.runtime.dask_worker); one during the start is held
             # until the cluster is up
             with deferred_signals(), workers_start_deaf():
                 self._cluster = LocalCluster(
@@ -115,7 +114,7 @@ class Engine:
                     processes=True,
                     dashboard_address=":0",  # any free port (8787 may be taken)
                     silence_logs=logging.ERROR,
-                    preload=["sim.dask_worker"],
+                    preload=["sim.runtime.dask_worker"],
                 )
                 self._client = Client(self._cluster)
         return self

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from exodyn.errors import ParameterError
 
 if TYPE_CHECKING:
-    from .result import SimulationResult
+    from sim.results.result import SimulationResult
 
 __all__ = ["plot_result", "plot_comparison"]
 

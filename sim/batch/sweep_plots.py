@@ -1,9 +1,9 @@
-"""The summary and the figures of a sweep (see :mod:`sim.sweep`).
+"""The summary and the figures of a sweep (see :mod:`sim.batch.sweep`).
 
 :func:`summary_markdown`: per controller, the median and the 5th/95th percentiles of every
 metric over the complete runs, and the counts by status (and of saturated runs); with a
 ``[summary.crossover]`` table, where the two controllers' metric curves cross in the grid, beside
-the closed form of docs/design.md §6 (:mod:`sim.crossover`) when the parameter is the wearer's
+the closed form of docs/design.md §6 (:mod:`sim.analysis.crossover`) when the parameter is the wearer's
 motion frequency ``human.omega``. :func:`crossover_report` gives the same numbers as a dict.
 :func:`draw_figures`: each metric against each grid parameter per controller (median line over
 the other parameters, every run as a dot), and histograms of the metrics for random draws.
@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from .crossover import closed_form_crossover, grid_crossovers, steady_amplitude
-from .sweep import METRIC_COLUMNS, STATUSES, SweepSpec
+from sim.analysis.crossover import closed_form_crossover, grid_crossovers, steady_amplitude
+from sim.batch.sweep import METRIC_COLUMNS, STATUSES, SweepSpec
 
 __all__ = [
     "summary_markdown",
@@ -77,8 +77,7 @@ def _closed_form_inputs(spec: SweepSpec, pair: list[str]) -> dict | None:
     from arc.gains import default_gains
     from exodyn.interface import load_interface_params
     from exodyn.leg import load_leg
-
-    from .report import high_level_gains
+    from sim.report import high_level_gains
 
     itf = load_interface_params(spec.interface)
     gains = default_gains(load_leg(), itf).as_dict()

@@ -23,7 +23,7 @@ meta.json      file format, controller, backend, software versions, and the run'
 ``force`` a save replaces only a folder that exodyn wrote: one with that marker whose every
 entry is a file exodyn writes there (:data:`RESULT_LAYOUT`); anything else is refused with the
 names of the entries it does not recognise, so that ``--force`` never deletes a user's files.
-A save runs with SIGINT and SIGTERM held (:func:`sim.shutdown.deferred_signals`): it finishes,
+A save runs with SIGINT and SIGTERM held (:func:`sim.runtime.shutdown.deferred_signals`): it finishes,
 then the signal acts, so an interruption never leaves a hidden ``.partial-*`` folder behind.
 """
 
@@ -46,9 +46,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from exodyn.errors import ExodynError, ParameterError, ShapeError
-
-from .metrics import REQUIRED_SIGNALS, Metrics, compute_metrics
-from .shutdown import deferred_signals
+from sim.results.metrics import REQUIRED_SIGNALS, Metrics, compute_metrics
+from sim.runtime.shutdown import deferred_signals
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -475,8 +474,8 @@ class SimulationResult:
         return compute_metrics(self.signals, valve_limit=valve_limit, tank_pressure=tank)
 
     def plot(self, path: str | os.PathLike[str] | None = None, *, show: bool = False) -> Figure:
-        """Plot the run (see :func:`sim.plotting.plot_result`); save a PNG when ``path`` given."""
-        from .plotting import plot_result
+        """Plot the run (see :func:`sim.results.plotting.plot_result`); save a PNG when ``path`` given."""
+        from sim.results.plotting import plot_result
 
         return plot_result(self, path, show=show)
 

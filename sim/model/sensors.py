@@ -24,14 +24,14 @@ pressure P1 (2), P2 (2)         Pa
 One :class:`SensorSpec` per quantity, all five in a :class:`SensorSuite` with the noise seed.
 A scenario gives them as ``[sensors.<quantity>]`` tables with the keys ``noise``, ``bias``,
 ``resolution`` and ``delay`` (and ``[sensors] seed``); the older ``[noise]`` table means the
-``noise`` keys (see :mod:`sim.scenario`).
+``noise`` keys (see :mod:`sim.model.scenario`).
 
 Noise draws (the same in both backends, drawn in Python): one ``standard_normal(12)`` per sample
 in the order [F (2), q (3), dq (3), P1 (2), P2 (2)], as before the torque had a noise; with
 torque noise on, ``standard_normal(13)`` with tau_ez last. A run without torque noise thus
 draws exactly the sequence it always did. The noise is drawn when any quantity has one.
 
-Presets (:data:`SENSOR_PRESETS`, sim/params/sensors.toml): ``ideal`` (every quantity exact) and
+Presets (:data:`SENSOR_PRESETS`, sim/data/params/sensors.toml): ``ideal`` (every quantity exact) and
 ``realistic`` (docs/design.md §8: an ATI-class 6-axis force/torque sensor, 17-bit encoders,
 0.1 %-class pressure transducers). With the ``paper`` interface (K = 1 N/m, forces of 1e-4 N)
 the realistic force sensor's noise (0.03 N) and resolution (0.0625 N) swamp the signal: use the
@@ -65,7 +65,7 @@ __all__ = [
     "quantise",
 ]
 
-_PARAMS_FILE = Path(__file__).parent / "params" / "sensors.toml"
+_PARAMS_FILE = Path(__file__).parents[1] / "data" / "params" / "sensors.toml"
 
 #: The measured quantities, in the order of the noise draw (torque last, see the module doc).
 SENSOR_QUANTITIES: tuple[str, ...] = ("force", "position", "velocity", "pressure", "torque")
@@ -87,7 +87,7 @@ NOISE_LAYOUT: dict[str, tuple[int, int]] = {
 }
 #: Longest allowed delay, control samples.
 MAX_DELAY = 1000
-#: Packaged presets (tables of sim/params/sensors.toml).
+#: Packaged presets (tables of sim/data/params/sensors.toml).
 SENSOR_PRESETS: tuple[str, ...] = ("ideal", "realistic")
 
 

@@ -24,12 +24,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from exodyn.errors import ParameterError
-
-from ..metrics import signal_statistics
-from .paper_numbers import AXES
+from sim.report.paper_numbers import AXES
+from sim.results.metrics import signal_statistics
 
 if TYPE_CHECKING:
-    from ..result import SimulationResult
+    from sim.results.result import SimulationResult
 
 __all__ = [
     "high_level_gains",

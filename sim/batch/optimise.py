@@ -23,7 +23,7 @@ relative to the same runs with the rule's packaged inputs (so the rule's own cos
 that diverges or fails makes the cost :data:`DIVERGED_COST`; a valve at its limit for more than
 5 % of a run adds :data:`SATURATED_PENALTY` (docs/design.md §7): penalised, never dropped.
 
-Candidates are evaluated in parallel on :class:`sim.engine.Engine` (one task per candidate, its
+Candidates are evaluated in parallel on :class:`sim.batch.engine.Engine` (one task per candidate, its
 runs over every scenario). ``optimise`` writes, in its output folder: ``gains.toml`` (the best
 design inputs, the format of ``arc/params/gains.toml``, read by
 :func:`arc.gains_file.load_gains`), ``history.csv`` (every candidate, with its cost and status),
@@ -44,10 +44,9 @@ import numpy as np
 
 from arc.tuning import MIN_BANDWIDTH_RATIO
 from exodyn.errors import ParameterError
-
-from .engine import Engine, TaskFailure
-from .result import check_can_write
-from .sweep import RunTask, run_chunk, scenario_definition
+from sim.batch.engine import Engine, TaskFailure
+from sim.batch.sweep import RunTask, run_chunk, scenario_definition
+from sim.results.result import check_can_write
 
 __all__ = [
     "DESIGN_NAMES",
@@ -97,7 +96,7 @@ def candidate_cost(
 ) -> tuple[float, str, str]:
     """Cost (module docstring), worst status and messages of one candidate's runs.
 
-    ``rows`` are :func:`sim.sweep.execute_run` rows with a ``scenario`` key; ``reference`` maps
+    ``rows`` are :func:`sim.batch.sweep.execute_run` rows with a ``scenario`` key; ``reference`` maps
     each scenario to the rule's (L2[F_x], L2[F_y]), N."""
     failed = [r for r in rows if r["status"] != "complete"]
     if failed:
@@ -207,7 +206,7 @@ def optimise(
         out: Output folder (new or empty unless ``force``).
         duration: Run duration, s (default: each scenario's).
         interface: Interface preset.
-        workers, scheduler: The engine (:class:`sim.engine.Engine`).
+        workers, scheduler: The engine (:class:`sim.batch.engine.Engine`).
         seed: Seed of CMA-ES (the same seed repeats the search).
         backend: Simulation backend (default: :func:`sim.backends.default_backend`).
         sigma0: Initial step size in log space (0.3: about 35 %).
@@ -220,8 +219,7 @@ def optimise(
     from arc.controller_set import parse_controller_name
     from arc.gains_file import design_inputs, save_gains
     from exodyn.interface import INTERFACE_PRESETS
-
-    from .backends import default_backend
+    from sim.backends import default_backend
 
     t0 = time.perf_counter()
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 2:
@@ -246,7 +244,7 @@ def optimise(
         if duration is not None:
             definition["duration"] = float(duration)
         definitions[str(s)] = definition
-    from .sweep import scenario_from_definition
+    from sim.batch.sweep import scenario_from_definition
 
     gains_files = {
         name: scenario_from_definition(definition, f"scenario {name}").gains  # validated

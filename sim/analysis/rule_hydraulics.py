@@ -10,14 +10,14 @@ depend on the hydraulics, and this module checks them for a tuned :class:`arc.tu
    value over the pressures the valve can impose, [P_t, P_s] (tank to supply), is compared
    with beta_emin. beta(P) increases with P, so the lowest is at P_t; it is taken over a grid
    all the same, with the end points included.
-2. **The valve's speed.** The linear L1 loop (docs/realistic_plant.md, :mod:`sim.study`):
+2. **The valve's speed.** The linear L1 loop (docs/realistic_plant.md, :mod:`sim.batch.study`):
    proportional gain K4 beta_e/beta_emin, the Delta_4an adaptation Gamma3 as an integral, the
    force integrator with zero-order hold at t_s, behind the spool's second-order lag
    (omega_v, zeta_v; none when ``valve_bandwidth`` is 0). Reported: the largest closed-loop
    pole radius (< 1 stable), the crossover and phase margin, the slowest spool this loop
    tolerates and, when the given spool is too slow, the largest omega_d3 that is stable with
    it (K4 scales with omega_d3 and Gamma3 with omega_d3², so a factor f on omega_d3 is the
-   factor f on K4 with f² on Gamma3 of :func:`sim.study.gain_factor_for_valve`).
+   factor f on K4 with f² on Gamma3 of :func:`sim.batch.study.gain_factor_for_valve`).
 """
 
 from __future__ import annotations
@@ -30,8 +30,7 @@ import numpy as np
 from arc.tuning import GainSet
 from exodyn.errors import ParameterError
 from exodyn.hydraulics import HydraulicParams, effective_bulk_modulus
-
-from .study import (
+from sim.batch.study import (
     gain_factor_for_valve,
     l1_closed_loop_radius,
     l1_loop_margins,

@@ -4,7 +4,7 @@
 The first call fixes the names and the shape of each signal; every later call must give the
 same names with the same shapes (a controller that changes them gets a :class:`ShapeError`
 naming the signal and the period). Names must be identifiers (they become file keys and CSV
-columns, sim/result.py) and must not be one of the plant's logged signals. A signal of shape
+columns, sim/results/result.py) and must not be one of the plant's logged signals. A signal of shape
 ``s`` is stored as an array of shape ``(n, *s)`` (a scalar as ``(n,)``).
 """
 

@@ -13,7 +13,7 @@ rungs are not cumulative:
               ``stribeck_velocity``, ``friction_smoothing_velocity``, ``viscous_friction``)
 ``leakage``   + the internal leakage of ``realistic`` (``internal_leakage``)
 ``air``       + the entrained air of ``realistic`` (``air_fraction``)
-``sensors``   ideal hydraulics, ``realistic`` sensors (sim/sensors.py)
+``sensors``   ideal hydraulics, ``realistic`` sensors (sim/model/sensors.py)
 ``all``       ``realistic`` hydraulics and ``realistic`` sensors together
 ============  =================================================================================
 
@@ -60,10 +60,9 @@ import numpy as np
 from arc.controller_set import CONTROLLER_NAMES, parse_controller_name
 from exodyn.errors import ExodynError, ParameterError, SimulationError
 from exodyn.hydraulics import HydraulicParams, load_hydraulic_params
-
-from .report import AXES, closed_form_prediction, controller_label, format_value, ranking_holds
-from .sensors import SensorSuite, load_sensors
-from .shutdown import deferred_signals, interruptible_worker, workers_start_deaf
+from sim.model.sensors import SensorSuite, load_sensors
+from sim.report import AXES, closed_form_prediction, controller_label, format_value, ranking_holds
+from sim.runtime.shutdown import deferred_signals, interruptible_worker, workers_start_deaf
 
 __all__ = [
     "BANDWIDTH_RANGE",
@@ -285,7 +284,7 @@ STUDY_INTEGRATOR = "rk4"
 
 def run_case(case: StudyCase) -> RunRecord:
     """Run one case and say what came of it; never raises for a run that fails."""
-    from .loop import simulate
+    from sim.api import simulate
 
     try:
         result = simulate(
@@ -332,7 +331,7 @@ def _map(fn: Callable, items: Sequence, jobs: int, progress: Callable | None) ->
         max_workers=min(jobs, n), mp_context=ctx, initializer=interruptible_worker
     )
     try:
-        # the workers start with Ctrl-C blocked (sim.shutdown): none prints a traceback when a
+        # the workers start with Ctrl-C blocked (sim.runtime.shutdown): none prints a traceback when a
         # terminal's Ctrl-C comes while it imports; a Ctrl-C during its run interrupts the run.
         # Here a Ctrl-C is held until every run is submitted (another thread may take it, and
         # one raised while a worker is being started leaves that worker without its data)
@@ -993,8 +992,7 @@ def run_study(
     from arc.gains import default_gains
     from exodyn.interface import load_interface_params
     from exodyn.leg import load_leg
-
-    from .scenario import load_scenario
+    from sim.model.scenario import load_scenario
 
     sc = load_scenario(scenario)
     rungs = ladder()

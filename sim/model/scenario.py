@@ -34,7 +34,7 @@ A scenario is a TOML file (the paper's Sets 1-4 ship with the package as ``set1`
     velocity = 1e-4                    # rad/s
     pressure = 1e3                     # Pa
     seed = 0
-    [sensors]                          # optional: sensors (docs/design.md §8, sim/sensors.py)
+    [sensors]                          # optional: sensors (docs/design.md §8, sim/model/sensors.py)
     seed = 0                           # noise seed (or [noise].seed, not both)
     [sensors.force]                    # force, torque, position, velocity, pressure
     noise = 0.03                       # standard deviation (or [noise].force, not both), N
@@ -61,8 +61,7 @@ from exodyn.errors import ParameterError
 from exodyn.hydraulics import CylinderMount, HydraulicParams
 from exodyn.leg import LEG_NAMES, leg_urdf_path
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
-
-from .sensors import SensorSuite, parse_sensors_table
+from sim.model.sensors import SensorSuite, parse_sensors_table
 
 __all__ = [
     "Scenario",
@@ -87,7 +86,7 @@ __all__ = [
     "scenario_path",
 ]
 
-_DIR = Path(__file__).parent / "scenarios"
+_DIR = Path(__file__).parents[1] / "data" / "scenarios"
 #: [plant] keys that override a hydraulic parameter of the true plant only: every scalar field
 #: of :class:`~exodyn.hydraulics.HydraulicParams` (the cylinder mounts excepted).
 HYDRAULIC_OVERRIDES: tuple[str, ...] = tuple(
