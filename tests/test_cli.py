@@ -858,10 +858,10 @@ def test_duration_above_the_scenario_limit_on_the_command_line(capsys):
 
 
 def test_a_run_too_large_for_memory_is_refused_before_it_starts(capsys, monkeypatch):
-    import sim.loop
+    import sim.model.setup
 
     calls = never_run(monkeypatch)
-    monkeypatch.setattr(sim.loop, "available_memory", lambda: 1_000_000_000)
+    monkeypatch.setattr(sim.model.setup, "available_memory", lambda: 1_000_000_000)
     code, _, err = run(capsys, "simulate", "--duration", "1e4", "--backend", "native")
     assert code == cli.EXIT_USAGE
     assert_one_line_error(err, "--duration", "16.8 GB of memory", "more than the 1 GB available")
@@ -870,7 +870,7 @@ def test_a_run_too_large_for_memory_is_refused_before_it_starts(capsys, monkeypa
 
 def test_a_utf16_scenario_file_is_a_clear_error(capsys, tmp_path):
     path = tmp_path / "s.toml"
-    path.write_bytes((ROOT / "sim" / "scenarios" / "set1.toml").read_text().encode("utf-16"))
+    path.write_bytes((ROOT / "sim" / "data" / "scenarios" / "set1.toml").read_text().encode("utf-16"))
     code, _, err = run(capsys, "simulate", "--scenario", str(path))
     assert code == cli.EXIT_USAGE
     assert_one_line_error(err, str(path), "not a UTF-8 text file")

@@ -157,7 +157,7 @@ def test_gains_file_follows_the_scenarios_leg_and_workspace(capsys, tmp_path):
     # the packaged design inputs through a file, on a scenario outside the paper's box with
     # its own leg: the run's gains are the rule's for that leg over that scenario's box
     out = tmp_path / "packaged.toml"
-    tall = str(ROOT / "sim" / "scenarios" / "tall_set1.toml")
+    tall = str(ROOT / "sim" / "data" / "scenarios" / "tall_set1.toml")
     assert main(["tune", "--leg", "tall_leg", "--scenario", tall, "--out", str(out)]) == 0
     a, b = tmp_path / "a", tmp_path / "b"
     base = ["simulate", "--scenario", tall, "--duration", "0.02", "--quiet"]

@@ -411,7 +411,7 @@ def test_tall_leg_from_a_users_file_runs_alike_on_both_backends(tmp_path):
         pytest.skip(native_available()[1])
     own = tmp_path / "my_tall_leg.urdf"
     own.write_text(leg_urdf_path("tall_leg").read_text())
-    path = Path(__file__).resolve().parents[1] / "sim" / "scenarios" / "tall_set1.toml"
+    path = Path(__file__).resolve().parents[1] / "sim" / "data" / "scenarios" / "tall_set1.toml"
     sc = dataclasses.replace(load_scenario(path), substeps=2)
     runs = {b: simulate(sc, duration=1.0, backend=b, leg=own) for b in ("python", "native")}
     ref, nat = runs["python"], runs["native"]

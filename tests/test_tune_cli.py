@@ -51,7 +51,7 @@ def test_scenario_workspace_is_the_box_the_scenario_visits(
     g = _json(capsys, ["tune", "--scenario", "set1", "--json"])
     assert g["K3"] == pytest.approx(2 * 1.414 * 60 * m, rel=1e-12)
     # outside the paper's box: the scenario's own box + 10 mm (docs/gain_tuning.md: 42.02 kg)
-    tall = ROOT / "sim" / "scenarios" / "tall_set1.toml"
+    tall = ROOT / "sim" / "data" / "scenarios" / "tall_set1.toml"
     m_tall = leg_bounds(load_leg("tall_leg"), gain_workspace(load_scenario(str(tall))))
     g = _json(capsys, ["tune", "--leg", "tall_leg", "--scenario", str(tall), "--json"])
     assert g["inputs"]["m_ea_max"] == pytest.approx(m_tall["m_ea_max"], rel=1e-15)

@@ -277,7 +277,7 @@ def test_cli_rejects_bad_defaults_and_bad_options(capsys):
 # The gain rule's bounds over a scenario's own workspace (arc.gains.gain_workspace,
 # docs/gain_tuning.md "Which workspace"), checked against numbers that do not come from it.
 REPO = Path(__file__).resolve().parents[1]
-TALL_SET1 = REPO / "sim" / "scenarios" / "tall_set1.toml"
+TALL_SET1 = REPO / "sim" / "data" / "scenarios" / "tall_set1.toml"
 
 # Today's packaged gains: printed by arc.gains.default_gains(load_leg(), interface) at commit
 # b4778fe (before the rule took the scenario's workspace into account; the paper's box
