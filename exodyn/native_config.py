@@ -85,7 +85,8 @@ def leg_config(leg: StanceLeg) -> dict:
 
 
 def hydraulics_config(hp: HydraulicParams) -> dict:
-    """The hydraulic parameters (SI units, exodyn/params/hydraulics.toml)."""
+    """The hydraulic parameters (SI units, exodyn/params/hydraulics.toml), with the cylinder
+    areas A1 = ``cap_area`` and A2 = ``rod_side_area`` (m²)."""
     return {
         "supply_pressure": hp.supply_pressure,
         "tank_pressure": hp.tank_pressure,
@@ -95,6 +96,9 @@ def hydraulics_config(hp: HydraulicParams) -> dict:
         "flow_gain": hp.flow_gain,
         "laminar_pressure_drop": hp.laminar_pressure_drop,
         "valve_limit": hp.valve_limit,
+        # A1, A2 (m²) as HydraulicParams computes them (a cylinder of the family cylinder_mass)
+        "cap_area": hp.cap_area,
+        "rod_side_area": hp.rod_side_area,
         # docs/design.md §7
         "valve_bandwidth": hp.valve_bandwidth,
         "valve_damping": hp.valve_damping,

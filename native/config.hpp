@@ -184,14 +184,18 @@ inline Sensors parse_sensors(const nb::dict &d, long n_steps, const std::string 
 // The plant integrator of a config (sim/backends/native.py native_config): "rk4" (returns
 // false) or "rk45" (returns true, with rk45's tolerances and the error norm's full scales
 // scale_floor, sim/loop/integrator.py Rk45; docs/design.md §6). ``who`` names the class in errors.
+// With ``defaults``, a config without tolerances keeps AdaptiveTolerances' (DEFAULT_TOLERANCES)
+// and one without scale_floor has none.
 template <typename StateT>
 bool parse_integrator(const nb::dict &cfg, const std::string &w, Eigen::Index n_state,
-                      Rk45<StateT> &rk45, const std::string &who) {
+                      Rk45<StateT> &rk45, const std::string &who, bool defaults = false) {
   const std::string integ = nb::cast<std::string>(item(cfg, "integrator", w));
   if (integ == "rk4") return false;
   if (integ != "rk45")
     throw std::invalid_argument("exodyn._native." + who +
                                 ": integrator must be 'rk45' or 'rk4', got '" + integ + "'");
+  rk45.scale_floor.resize(0);
+  if (defaults && !cfg.contains("tolerances") && !cfg.contains("scale_floor")) return true;
   const nb::dict tl = get_d(cfg, "tolerances", w);
   rk45.tol.rtol = get_f(tl, "rtol", "tolerances");
   rk45.tol.atol = get_f(tl, "atol", "tolerances");

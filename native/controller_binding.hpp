@@ -42,22 +42,7 @@ class NativeControllerSet {
   }
 
   // ControllerSet.signals()
-  nb::dict signals() const {
-    nb::dict s;
-    s["x_m"] = ctrl_.x_m;
-    s["dx_m"] = ctrl_.dxm_hat;
-    s["z1a"] = ctrl_.high.z1a;
-    s["z2"] = ctrl_.middle.z2;
-    s["z3"] = ctrl_.middle.z3;
-    s["z4"] = ctrl_.low.z4;
-    s["tau_actd"] = ctrl_.tau_actd;
-    s["F_Ld"] = ctrl_.low.F_Ld;
-    s["u_cmd"] = ctrl_.low.u_cmd;
-    s["theta_F"] = ctrl_.high.theta;
-    s["theta_q"] = VecX(ctrl_.middle.theta);
-    s["theta_u"] = ctrl_.low.theta;
-    return s;
-  }
+  nb::dict signals() const { return controller_signals_dict(ctrl_); }
 
   const std::string &name() const { return ctrl_.name; }
   double dt() const { return dt_; }

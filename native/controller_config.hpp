@@ -12,6 +12,20 @@
 
 namespace exodyn {
 
+// ControllerSet.signals() as a dict of 1-D arrays (arc/controller_set.py)
+inline nb::dict controller_signals_dict(const ControllerSet &cs) {
+  nb::dict d;
+  cs.visit_signals([&](int s, const auto &v) { d[kCtrlSigNames[s]] = VecX(v); });
+  return d;
+}
+
+// The per-sample shape of each of ControllerSet.signals(), into d
+inline void controller_signal_layout(const ControllerSet &cs, nb::dict &d) {
+  cs.visit_signals([&](int s, const auto &v) {
+    d[kCtrlSigNames[s]] = nb::make_tuple(static_cast<long>(v.size()));
+  });
+}
+
 // Fill `cs` from the config dict `c` (arc/controller_set.py ControllerSet: high, observer,
 // middle, low) on the nominal leg `leg` (not owned) with sampling time `dt` (s).
 inline void parse_controller_set(const nb::dict &c, Leg *leg, double dt, ControllerSet &cs) {

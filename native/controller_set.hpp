@@ -9,6 +9,17 @@
 
 namespace exodyn {
 
+// The controller set's own signals (arc/controller_set.py ControllerSet.signals, in its order;
+// sim/model/signals.py CONTROLLER_SIGNALS): the one list the Simulator logs and the
+// ControllerSet binding returns.
+enum CtrlSig {
+  C_x_m, C_dx_m, C_z1a, C_z2, C_z3, C_z4, C_tau_actd, C_F_Ld, C_u_cmd, C_theta_F, C_theta_q,
+  C_theta_u, C_COUNT
+};
+static const char *kCtrlSigNames[C_COUNT] = {"x_m",      "dx_m",  "z1a",   "z2",
+                                             "z3",       "z4",    "tau_actd", "F_Ld",
+                                             "u_cmd",    "theta_F", "theta_q", "theta_u"};
+
 // arc/controller_set.py ControllerSet
 struct ControllerSet {
   std::string name;
@@ -32,6 +43,23 @@ struct ControllerSet {
     const Vec2 tau0 = middle.step(m.q, m.dq, xm_hat, dxm_hat, ddxm_hat, false);
     low.initialise(tau0, m.q);
     tau_actd = tau0;
+  }
+
+  // fn(signal, value) for each of ControllerSet.signals(), in kCtrlSigNames order
+  template <typename Fn>
+  void visit_signals(Fn &&fn) const {
+    fn(C_x_m, x_m);
+    fn(C_dx_m, dxm_hat);
+    fn(C_z1a, high.z1a);
+    fn(C_z2, middle.z2);
+    fn(C_z3, middle.z3);
+    fn(C_z4, low.z4);
+    fn(C_tau_actd, tau_actd);
+    fn(C_F_Ld, low.F_Ld);
+    fn(C_u_cmd, low.u_cmd);
+    fn(C_theta_F, high.theta);
+    fn(C_theta_q, middle.theta);  // (9,) for C2/C3, (0,) for C1
+    fn(C_theta_u, low.theta);
   }
 
   Vec2 step(const Measurement &m) {

@@ -26,6 +26,7 @@
 #include <pinocchio/config.hpp>
 
 #include "controller_binding.hpp"
+#include "cylinder_mass.hpp"
 #include "loop.hpp"
 #include "plant_stepper.hpp"
 #include "step_failure.hpp"
@@ -53,6 +54,24 @@ VecX projection_step_py(const VecX &theta, const VecX &tau, double dt, const Vec
   return out;
 }
 
+
+// The signal names and per-sample shapes of the C++ loop's logs (plant_run.hpp kPlantSignals,
+// controller_set.hpp kCtrlSigNames), held to sim/model/signals.py by tests/test_native.py.
+nb::dict signal_layout() {
+  nb::dict plant, optional;
+  for (int s = 0; s < P_COUNT; ++s) {
+    const SignalSpec &sp = kPlantSignals[s];
+    nb::tuple shape = sp.width == 0 ? nb::make_tuple() : nb::make_tuple(static_cast<long>(sp.width));
+    (s < kFirstOptionalSignal ? plant : optional)[sp.name] = shape;
+  }
+  nb::list controller;
+  for (int s = 0; s < C_COUNT; ++s) controller.append(kCtrlSigNames[s]);
+  nb::dict d;
+  d["plant"] = plant;
+  d["optional"] = optional;
+  d["controller"] = nb::tuple(controller);
+  return d;
+}
 
 nb::dict build_info() {
   nb::dict info;
@@ -84,8 +103,9 @@ nb::dict build_info() {
 #else
   info["fma"] = false;
 #endif
-  info["simulator_api"] = 3;  // 2: time_pieces, time_controller, time_rigid_body;
-                              // 3: PlantStepper, ControllerSet, StepFailure
+  info["simulator_api"] = 4;  // 2: time_pieces, time_controller, time_rigid_body;
+                              // 3: PlantStepper, ControllerSet, StepFailure;
+                              // 4: signal_layout, CylinderMassPlant
   return info;
 }
 
@@ -110,6 +130,11 @@ NB_MODULE(_native, m) {
         "computeGeneralizedGravity, computeCoriolisMatrix, aba and computeFrameJacobian(frame,\n"
         "LOCAL_WORLD_ALIGNED) on the URDF's model (no free-flyer), with nq, nv, njoints,\n"
         "nframes. For benchmarks/ (scaling with the degrees of freedom).");
+
+  m.def("signal_layout", &exodyn::signal_layout,
+        "The C++ loop's logged signals: {'plant': {name: per-sample shape}, 'optional': {...}\n"
+        "(F_f with friction, x_v with the spool), 'controller': (names of\n"
+        "ControllerSet.signals())}; () marks a scalar (logged with shape (n,)).");
 
   m.def("build_info", &exodyn::build_info,
         "Versions the extension was compiled against (pinocchio_version, ...).");
@@ -163,6 +188,8 @@ NB_MODULE(_native, m) {
            "t, force_xy, tau_ez, q, dq, p1, p2; each pass re-initialises on row 0. Rewinds\n"
            "the simulator afterwards. For benchmarks/.")
       .def("logs", &Simulator::logs, "The logged signals so far (sim.loop.SIGNAL_NAMES).")
+      .def("signal_layout", &Simulator::signal_layout,
+           "{name: per-sample shape} of every signal this run logs (() for a scalar).")
       .def("state", &Simulator::state, "The current plant state (10,), or (14,) with the spool modelled.")
       .def_prop_ro("n_steps", &Simulator::n_steps);
 
@@ -182,7 +209,10 @@ NB_MODULE(_native, m) {
            "substeps over one period with u held and the state check at t_k + t_s; returns True\n"
            "while periods remain.")
       .def("logs", &PlantStepper::logs,
-           "The logged plant signals so far: t, x_h, x_e, F_hm, tau_ez, q, dq, P1, P2, F_L, u, x_L.")
+           "The logged plant signals so far: t, x_h, x_e, F_hm, tau_ez, q, dq, P1, P2, F_L, u, x_L\n"
+      "(and F_f with friction, x_v with the spool).")
+      .def("signal_layout", &PlantStepper::signal_layout,
+           "{name: per-sample shape} of every plant signal this run logs (() for a scalar).")
       .def("state", &PlantStepper::state, "The current plant state (10,).")
       .def("integrator_stats", &PlantStepper::integrator_stats,
            "The integrator's counters: evaluations, accepted, rejected, forced.")
@@ -205,4 +235,27 @@ NB_MODULE(_native, m) {
       .def("signals", &NativeControllerSet::signals, "ControllerSet.signals().")
       .def_prop_ro("name", &NativeControllerSet::name)
       .def_prop_ro("dt", &NativeControllerSet::dt);
+
+  using exodyn::CylinderMassPlant;
+  nb::class_<CylinderMassPlant>(
+      m, "CylinderMassPlant",
+      "The cylinder_mass plant family (exodyn/cylinder_mass.py): one valve-controlled cylinder\n"
+      "pushing a mass against a spring and a damper. State [x_p, v, P1, P2], command u (1,) V.\n"
+      "Built from {'mass', 'spring_stiffness', 'damping', 'hydraulics' (hydraulics_config),\n"
+      "'integrator' ('rk45' or 'rk4'), 'substeps', 'dt'} (optional 'tolerances', 'scale_floor').")
+      .def(nb::init<const nb::dict &>(), "config"_a)
+      .def("derivatives", &CylinderMassPlant::derivatives, "t"_a, "state"_a, "u"_a,
+           "d(state)/dt at (t, state, u), shape (4,).")
+      .def("period", &CylinderMassPlant::period, "t"_a, "state"_a, "u"_a, "dt"_a,
+           "The state after one control period [t, t + dt] with u held (the configured\n"
+           "integrator: rk45 error-controlled as sim.loop.integrator.Rk45, or rk4 with substeps).")
+      .def("reset", &CylinderMassPlant::reset, "Integrator level and counters back to zero.")
+      .def("integrator_stats", &CylinderMassPlant::integrator_stats,
+           "The integrator's counters: evaluations, accepted, rejected, forced (and\n"
+           "derivative_calls, the direct derivatives() calls).")
+      .def_prop_ro("evaluations", &CylinderMassPlant::evaluations,
+                   "Derivative evaluations made by period() so far.")
+      .def_prop_ro("integrator", &CylinderMassPlant::integrator)
+      .def_prop_ro("substeps", &CylinderMassPlant::substeps)
+      .def_prop_ro("dt", &CylinderMassPlant::dt);
 }

@@ -1,5 +1,7 @@
-// exodyn native backend: the error-controlled Dormand-Prince 5(4) integrator of one control
-// period (sim/loop/integrator.py Rk45, docs/design.md §6). Generic over the state vector type.
+// exodyn native backend: the plant integrators of one control period (docs/design.md §6): the
+// error-controlled Dormand-Prince 5(4) (sim/loop/integrator.py Rk45) and fixed-step RK4
+// (exodyn/plant.py Plant.rk4_step, the scenario's substeps). Generic over the state vector type
+// and the plant (f(t, x, dx) writes the derivative with the period's command held).
 
 #pragma once
 
@@ -122,5 +124,31 @@ class Rk45 {
  private:
   StateT k1_, k2_, k3_, k4_, k5_, k6_, k7_, xs_, x5_, e_;
 };
+
+// Fixed-step RK4 over one control period [t, t + dt] in `substeps` steps (sim/loop/reference.py,
+// exodyn/plant.py Plant.rk4_step: k1..k4, x + h/6 (k1 + 2 k2 + 2 k3 + k4), in that order of
+// operations); returns the derivative evaluations made (4 per step).
+template <typename StateT, typename F>
+long rk4_period(F &&f, double t, StateT &x, double dt, long substeps) {
+  const double h = dt / static_cast<double>(substeps);
+  const double hh = 0.5 * h;
+  const double h6 = h / 6.0;
+  StateT k1, k2, k3, k4, xs;
+  for (long j = 0; j < substeps; ++j) {
+    const double tj = t + static_cast<double>(j) * h;
+    f(tj, x, k1);
+    xs = x + hh * k1;
+    f(tj + 0.5 * h, xs, k2);
+    xs = x + hh * k2;
+    f(tj + 0.5 * h, xs, k3);
+    xs = x + h * k3;
+    f(tj + h, xs, k4);
+    StateT sum = k1 + 2.0 * k2;
+    sum = sum + 2.0 * k3;
+    sum = sum + k4;
+    x = x + h6 * sum;
+  }
+  return 4 * substeps;
+}
 
 }  // namespace exodyn

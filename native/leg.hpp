@@ -40,7 +40,8 @@ inline const Eigen::MatrixXd &crba_local(const Model &model, Data &data, const C
       model, data, q, pinocchio::Convention::LOCAL);
 }
 
-inline pinocchio::Model load_urdf_model(const std::string &urdf_path) {
+// pinocchio.buildModelFromUrdf: no free-flyer, the URDF's own gravity
+inline pinocchio::Model build_urdf_model(const std::string &urdf_path) {
   pinocchio::Model model;
   try {
     pinocchio::urdf::buildModel(urdf_path, model);
@@ -48,6 +49,12 @@ inline pinocchio::Model load_urdf_model(const std::string &urdf_path) {
     throw std::invalid_argument("exodyn._native: cannot build a Pinocchio model from URDF '" +
                                 urdf_path + "': " + e.what());
   }
+  return model;
+}
+
+// the model with exodyn's gravity (0, -9.81, 0)
+inline pinocchio::Model load_urdf_model(const std::string &urdf_path) {
+  pinocchio::Model model = build_urdf_model(urdf_path);
   model.gravity.linear(kGravity);
   return model;
 }

@@ -15,11 +15,11 @@ namespace exodyn {
 // the current plant leg; q and dq come from the state as in Plant._evaluate.
 inline nb::dict Simulator::time_pieces(const VecX &times, const MatXR &states, const MatXR &inputs, long n) {
   const Eigen::Index K = times.size();
-  if (K < 1 || states.rows() != K || states.cols() != plant_.n_state() || inputs.rows() != K ||
+  if (K < 1 || states.rows() != K || states.cols() != run_.plant.n_state() || inputs.rows() != K ||
       inputs.cols() != 2 || n < 1)
     throw std::invalid_argument("exodyn._native.Simulator.time_pieces: need times (K,), states "
                                 "(K, 10), u (K, 2) with K >= 1 and n >= 1");
-  Leg &leg = *plant_.leg;
+  Leg &leg = *run_.plant.leg;
   std::vector<Vec3> qs, dqs, xes;
   std::vector<Mat3> Js;
   std::vector<State> xs;
@@ -27,7 +27,7 @@ inline nb::dict Simulator::time_pieces(const VecX &times, const MatXR &states, c
   call_guarded([&] {
     for (Eigen::Index k = 0; k < K; ++k) {
       double xz, dxz, ddxz;
-      plant_.posture.evaluate(times[k], &xz, &dxz, &ddxz);
+      run_.plant.posture.evaluate(times[k], &xz, &dxz, &ddxz);
       const State x = states.row(k).transpose();
       const Vec3 x_e(x[2], x[3], xz), dx_e(x[4], x[5], dxz);
       const Vec3 q = leg.ik(x_e);
@@ -98,42 +98,39 @@ inline nb::dict Simulator::time_pieces(const VecX &times, const MatXR &states, c
       });
       timeit("derivative", [&](size_t k) {
         State d;
-        plant_.evaluate(times[static_cast<Eigen::Index>(k)], xs[k], us[k], d, nullptr);
+        run_.plant.evaluate(times[static_cast<Eigen::Index>(k)], xs[k], us[k], d, nullptr);
         sink += d[4];
       });
-      plant_.reference_order = true;
+      run_.plant.reference_order = true;
       timeit("derivative_reference", [&](size_t k) {
         State d;
-        plant_.evaluate(times[static_cast<Eigen::Index>(k)], xs[k], us[k], d, nullptr);
+        run_.plant.evaluate(times[static_cast<Eigen::Index>(k)], xs[k], us[k], d, nullptr);
         sink += d[4];
       });
-      plant_.reference_order = false;
+      run_.plant.reference_order = false;
       if (ctrl_.middle.regressor) {
         Regressor &reg = *ctrl_.middle.regressor;
-        timeit("regressor", [&](size_t k) {
-          Mat3 J, dJ;
-          ctrl_.leg->kin(qs[k], dqs[k], J, dJ);
-          Vec2 f0;
-          Eigen::Matrix<double, 2, 4> Y;
-          Eigen::Matrix<double, 2, 3> Y_B;
-          const Vec3 dx_e = J * dqs[k];
-          reg.evaluate(qs[k], dqs[k], dx_e.head<2>(), Vec2(0.1, -0.1), J, dJ, f0, Y, Y_B);
-          sink += f0[0];
-        });
-        timeit("regressor_reference", [&](size_t k) {
-          Mat3 J, dJ;
-          ctrl_.leg->kin(qs[k], dqs[k], J, dJ);
-          Vec2 f0;
-          Eigen::Matrix<double, 2, 4> Y;
-          Eigen::Matrix<double, 2, 3> Y_B;
-          const Vec3 dx_e = J * dqs[k];
-          reg.evaluate_reference(qs[k], dqs[k], dx_e.head<2>(), Vec2(0.1, -0.1), J, dJ, f0, Y,
-                                 Y_B);
-          sink += f0[0];
-        });
+        auto time_regressor = [&](const char *name, bool reference) {
+          timeit(name, [&](size_t k) {
+            Mat3 J, dJ;
+            ctrl_.leg->kin(qs[k], dqs[k], J, dJ);
+            Vec2 f0;
+            Eigen::Matrix<double, 2, 4> Y;
+            Eigen::Matrix<double, 2, 3> Y_B;
+            const Vec3 dx_e = J * dqs[k];
+            const Vec2 ddx_r(0.1, -0.1);
+            if (reference)
+              reg.evaluate_reference(qs[k], dqs[k], dx_e.head<2>(), ddx_r, J, dJ, f0, Y, Y_B);
+            else
+              reg.evaluate(qs[k], dqs[k], dx_e.head<2>(), ddx_r, J, dJ, f0, Y, Y_B);
+            sink += f0[0];
+          });
+        };
+        time_regressor("regressor", false);
+        time_regressor("regressor_reference", true);
       }
     } catch (const StepFailure &e) {
-      plant_.reference_order = false;
+      run_.plant.reference_order = false;
       throw std::runtime_error("exodyn._native: " + e.kind + ": " + e.message);
     }
   }
@@ -184,13 +181,7 @@ inline double Simulator::time_controller(const MatXR &meas, long passes) {
 // (LOCAL_WORLD_ALIGNED). For the benchmarks' scaling with the degrees of freedom.
 inline nb::dict time_rigid_body(const std::string &urdf_path, const Vector &q, const Vector &v,
                          const Vector &tau, const std::string &frame, long n) {
-  pinocchio::Model model;
-  try {
-    pinocchio::urdf::buildModel(urdf_path, model);
-  } catch (const std::exception &e) {
-    throw std::invalid_argument("exodyn._native: cannot build a Pinocchio model from URDF '" +
-                                urdf_path + "': " + e.what());
-  }
+  const pinocchio::Model model = build_urdf_model(urdf_path);
   if (q.size() != model.nq || v.size() != model.nv || tau.size() != model.nv || n < 1)
     throw std::invalid_argument("exodyn._native.time_rigid_body: q needs nq = " +
                                 std::to_string(model.nq) + ", v and tau nv = " +

@@ -17,7 +17,7 @@ import pytest
 import arc
 from arc.base import Measurement
 from arc.controller_set import PAPER_CONTROLLERS
-from exodyn.errors import NonFiniteError, ParameterError
+from exodyn.errors import NonFiniteError, ParameterError, SimulationError
 from sim import backends
 from sim.api import simulate
 from sim.model.scenario import load_scenario
@@ -118,3 +118,56 @@ def test_failures_raise_the_python_sets_errors():
     fresh = arc.NativeControllerSet(setup.controller_set())
     with pytest.raises(ParameterError, match="call initialise"):
         fresh.step(ms[0])
+
+
+# ------------------------------------------------------------------------------ reliability
+class Failing:
+    """A user controller that holds the valves closed, then at ``at`` (s) returns NaN or
+    raises RuntimeError."""
+
+    name = "failing"
+
+    def __init__(self, at: float, how: str) -> None:
+        self.at, self.how, self.k = at, how, 0
+
+    def initialise(self, m):
+        self.k = 0
+
+    def step(self, m):
+        if m.t >= self.at - 1e-12:
+            if self.how == "nan":
+                return np.array([np.nan, 0.0])
+            raise RuntimeError("lost the valve driver")
+        self.k += 1
+        return np.zeros(2)
+
+    def signals(self):
+        return {"k": float(self.k)}
+
+
+def test_non_finite_first_command_is_the_same_error_as_later():
+    # t = 0: no sample was completed, so no partial result; the error is that of a later step
+    with pytest.raises(SimulationError) as first:
+        simulate("set1", Failing(0.0, "nan"), duration=0.01, backend="native")
+    with pytest.raises(SimulationError) as later:
+        simulate("set1", Failing(0.005, "nan"), duration=0.01, backend="native")
+    assert type(first.value) is type(later.value) is SimulationError
+    assert str(first.value).startswith("t = 0.000000 s: NonFiniteError: controller failing")
+    assert str(later.value).startswith("t = 0.005000 s: NonFiniteError: controller failing")
+    assert first.value.result is None
+    assert later.value.result.status == "diverged"
+    assert len(later.value.result.signals["t"]) == 5
+
+
+def test_controller_exception_keeps_the_partial_result_and_the_time():
+    with pytest.raises(SimulationError) as info:
+        simulate("set1", Failing(0.05, "raise"), duration=0.1, backend="native")
+    err = info.value
+    assert (
+        str(err) == "t = 0.050000 s: controller failing raised RuntimeError: lost the valve driver"
+    )
+    assert isinstance(err.__cause__, RuntimeError)
+    r = err.result
+    assert r.status == "diverged" and r.meta["message"] == str(err)
+    assert len(r.signals["t"]) == 50 and r.signals["t"][-1] == pytest.approx(0.049)
+    assert np.array_equal(r.signals["k"], np.arange(1.0, 51.0))

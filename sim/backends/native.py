@@ -23,7 +23,13 @@ import numpy as np
 
 from arc.base import Controller, Measurement, check_command
 from arc.native_controller import controller_config, controller_failure
-from exodyn.errors import KinematicsError, NonFiniteError, ParameterError, SimulationError
+from exodyn.errors import (
+    ExodynError,
+    KinematicsError,
+    NonFiniteError,
+    ParameterError,
+    SimulationError,
+)
 from exodyn.native_config import (
     cylinder_config,
     float_array,
@@ -52,7 +58,12 @@ from sim.runtime.shutdown import forget_last_signal, interrupted_by
 
 __all__ = [
     "PROGRESS_CHUNK",
+    "ControllerRaised",
+    "controller_step",
+    "divergence",
     "failure_exception",
+    "finish_result",
+    "native_stats",
     "load_native",
     "native_available",
     "native_config",
@@ -248,6 +259,10 @@ def run_native(
             f"progress must be None or a callable progress(k, n), got {progress!r}"
         )
     native = load_native()
+    if not isinstance(setup, Setup):  # a plant family other than the stance leg
+        from sim.backends.native_family import family_runner, run_native_family
+
+        return run_native_family(setup, family_runner(setup), progress, integrator=integrator)
     if not isinstance(setup.controller, str):
         return run_native_plant(setup, progress=progress, integrator=integrator)
     sc = setup.scenario
@@ -299,7 +314,28 @@ def run_native(
         error.__cause__ = cause
         status, message = "diverged", str(error)
     logs = {k: logs[k] for k in signal_names(setup.plant)}
-    stats = _stats(final, integrator)
+    stats = native_stats(final, integrator)
+    return finish_result(setup, logs, status, message, error, wall, integrator, final_leg, stats)
+
+
+def finish_result(
+    setup: Setup,
+    logs: dict,
+    status: str,
+    message: str,
+    error: SimulationError | None,
+    wall: float,
+    integrator: str,
+    final_leg: object,
+    stats: dict,
+) -> SimulationResult:
+    """The result of a run, or its error raised with the partial result attached
+    (``error.result``; None when the first period failed and there is no sample)."""
+    if not len(logs["t"]):
+        if error is None:  # interrupted before the first sample
+            raise KeyboardInterrupt
+        error.result = None  # type: ignore[attr-defined]
+        raise error
     result = make_result(setup, logs, "native", status, message, wall, integrator, final_leg, stats)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
@@ -307,7 +343,7 @@ def run_native(
     return result
 
 
-def _stats(counters: dict, integrator: str) -> dict:
+def native_stats(counters: dict, integrator: str) -> dict:
     """``meta["integrator_stats"]`` from the native counters (as sim.loop.run_python)."""
     if integrator == "rk45":
         stats = {k: int(counters[k]) for k in ("evaluations", "accepted", "rejected", "forced")}
@@ -355,7 +391,7 @@ def run_native_plant(
                 t = stepper.time
                 if stepper.period > 0:
                     m = Measurement(*stepper.measure())
-                u_cmd = check_command(ctrl.step(m), name, t)
+                u_cmd = check_command(controller_step(ctrl, m, name, t), name, t)
                 u = np.clip(u_cmd, -limit, limit)  # the valves saturate (L1 does so already)
                 ctrl_log.append(controller_signals(ctrl, u_cmd), t)
                 running = stepper.advance(u)
@@ -363,14 +399,8 @@ def run_native_plant(
                     progress(stepper.period, n_steps)
         except native.StepFailure as exc:
             raise failure_exception(setup, exc.args[0]) from None
-    except SimulationError as exc:
-        status, message, error = "diverged", str(exc), exc
-    except (NonFiniteError, KinematicsError) as exc:
-        # as run_python: a non-finite signal or a pose out of reach inside the loop is a
-        # divergence that keeps the partial result
-        error = SimulationError(f"t = {t:.6f} s: {type(exc).__name__}: {exc}")
-        error.__cause__ = exc
-        status, message = "diverged", str(error)
+    except (SimulationError, NonFiniteError, KinematicsError, ControllerRaised) as exc:
+        status, message, error = "diverged", *divergence(exc, t)
     except KeyboardInterrupt:
         status = "interrupted"
     wall = _time.perf_counter() - wall0
@@ -380,9 +410,41 @@ def run_native_plant(
     if status == "interrupted":
         message = f"interrupted by {interrupted_by()} at t = {len(logs['t']) * dt:.3f} s"
     logs = {**logs, **ctrl_log.arrays(len(logs["t"]))}
-    stats = _stats(stepper.integrator_stats(), integrator)
-    result = make_result(setup, logs, "native", status, message, wall, integrator, final_leg, stats)
-    if error is not None:
-        error.result = result  # type: ignore[attr-defined]
-        raise error
-    return result
+    stats = native_stats(stepper.integrator_stats(), integrator)
+    return finish_result(setup, logs, status, message, error, wall, integrator, final_leg, stats)
+
+
+class ControllerRaised(Exception):
+    """An exception a controller's ``step`` raised that is not one of exodyn's errors (a bug
+    in a user controller, ...): the loop turns it into a divergence at time ``t``."""
+
+    def __init__(self, name: str, t: float, cause: Exception) -> None:
+        super().__init__(f"controller {name} raised {type(cause).__name__}: {cause}")
+        self.t = t
+        self.cause = cause
+
+
+def controller_step(ctrl: Controller, m: object, name: str, t: float) -> object:
+    """``ctrl.step(m)``; an exception that is not an exodyn error (those keep their meaning:
+    a :class:`ParameterError` is a usage error, ...) is raised as :class:`ControllerRaised`."""
+    try:
+        return ctrl.step(m)
+    except ExodynError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - any failure of user code ends the run
+        raise ControllerRaised(name, t, exc) from exc
+
+
+def divergence(exc: Exception, t: float) -> tuple[str, SimulationError]:
+    """(message, error) of a run that stopped at t (s) on ``exc``: a SimulationError as it
+    is; a non-finite signal, a pose out of reach or an exception a controller raised is a
+    divergence too (as run_python), with the cause kept."""
+    if isinstance(exc, SimulationError):
+        return str(exc), exc
+    if isinstance(exc, ControllerRaised):
+        error = SimulationError(f"t = {exc.t:.6f} s: {exc}")
+        error.__cause__ = exc.cause
+    else:
+        error = SimulationError(f"t = {t:.6f} s: {type(exc).__name__}: {exc}")
+        error.__cause__ = exc
+    return str(error), error

@@ -1,0 +1,213 @@
+"""The native backend for the plant families other than the stance leg
+(:mod:`exodyn.family`): the family's compiled plant (``exodyn._native.CylinderMassPlant``, ...)
+advanced one control period per call, with the controller stepped in Python once per period,
+as :func:`sim.backends.native.run_native_plant` does for the stance leg. The family supplies
+its initial state, measurement, logged sample and state check (:class:`NativeFamily`); a family
+without a compiled plant raises :class:`~exodyn.errors.BackendUnavailableError` naming it.
+docs/native_backend.md."""
+
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Callable, Mapping
+from typing import Any, Protocol
+
+import numpy as np
+
+from arc.base import Controller
+from exodyn.errors import (
+    BackendUnavailableError,
+    KinematicsError,
+    NonFiniteError,
+    ParameterError,
+    ShapeError,
+    SimulationError,
+)
+from exodyn.native_config import load_native
+from sim.backends.native import (
+    ControllerRaised,
+    controller_step,
+    divergence,
+    finish_result,
+    native_stats,
+)
+from sim.loop import controller_signals
+from sim.loop.controller_log import ControllerLog
+from sim.loop.integrator import DEFAULT_INTEGRATOR
+from sim.results.result import SimulationResult
+from sim.runtime.shutdown import forget_last_signal, interrupted_by
+
+__all__ = [
+    "COMPILED_FAMILIES",
+    "FamilyRunner",
+    "NativeFamily",
+    "family_runner",
+    "native_family_loop",
+    "run_native_family",
+]
+
+#: The plant families with a compiled plant: family name -> class of ``exodyn._native``.
+COMPILED_FAMILIES: Mapping[str, str] = {"cylinder_mass": "CylinderMassPlant"}
+
+
+class NativeFamily(Protocol):
+    """What :func:`run_native_family` needs of a plant family (docs/native_backend.md)."""
+
+    name: str
+    command_size: int  # entries of the valve command u (V)
+
+    def initial_state(self, setup: Any) -> np.ndarray: ...
+    def native_plant(self, setup: Any, integrator: str) -> Any:
+        """The compiled plant (``derivatives``, ``period(t, x, u, dt)``, ``integrator_stats``)
+        or None when the family has none."""
+
+    def measure(self, setup: Any, t: float, x: np.ndarray) -> object: ...
+    def log_sample(self, setup: Any, t: float, x: np.ndarray, u: np.ndarray) -> dict: ...
+    def check_state(self, setup: Any, t: float, x: np.ndarray) -> None: ...
+
+
+class FamilyRunner:
+    """A :class:`NativeFamily` for a setup whose ``plant`` has the family interface of the
+    reference loop (``initial_state(t0)``, ``measure(t, x)``, ``log_sample(t, x, u)``,
+    ``check_state(t, x, margin)``, ``native_config(integrator, substeps, dt)``) and whose
+    ``family`` has a ``name``; its compiled plant is :data:`COMPILED_FAMILIES`' class."""
+
+    def __init__(self, name: str, command_size: int = 1) -> None:
+        self.name = name
+        self.command_size = command_size
+
+    def initial_state(self, setup: Any) -> np.ndarray:
+        return np.array(setup.plant.initial_state(0.0), dtype=float)
+
+    def native_plant(self, setup: Any, integrator: str) -> Any:
+        cls = COMPILED_FAMILIES.get(self.name)
+        if cls is None:
+            return None
+        sc = setup.scenario
+        return getattr(load_native(), cls)(
+            setup.plant.native_config(integrator, int(sc.substeps), float(sc.dt))
+        )
+
+    def measure(self, setup: Any, t: float, x: np.ndarray) -> object:
+        return setup.plant.measure(t, x)
+
+    def log_sample(self, setup: Any, t: float, x: np.ndarray, u: np.ndarray) -> dict:
+        return setup.plant.log_sample(t, x, u)
+
+    def check_state(self, setup: Any, t: float, x: np.ndarray) -> None:
+        setup.plant.check_state(t, x, setup.pressure_margin)
+
+
+def family_runner(setup: Any) -> FamilyRunner:
+    """The :class:`FamilyRunner` of a setup of a family other than the stance leg."""
+    return FamilyRunner(setup.family.name)
+
+
+def _family_command(u: object, name: str, t: float, size: int) -> np.ndarray:
+    """The command of a family's controller as a float array of shape (size,), finite."""
+    try:
+        arr = np.asarray(u, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(
+            f"controller {name}.step returned {u!r} at t = {t} s; a valve command is an "
+            f"array of shape ({size},) in V"
+        ) from exc
+    if arr.shape != (size,):
+        raise ShapeError(
+            f"controller {name}.step returned an array of shape {arr.shape} at t = {t} s; the "
+            f"valve command has shape ({size},) in V"
+        )
+    if not np.all(np.isfinite(arr)):
+        raise NonFiniteError(
+            f"controller {name} produced a non-finite valve command {arr.tolist()} at t = {t} s"
+        )
+    return arr
+
+
+def native_family_loop(
+    setup: Any,
+    family: NativeFamily,
+    plant: Any,
+    controller: Controller,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[dict, str, str, SimulationError | None]:
+    """The loop of :func:`sim.loop.run_python` for a family: the controller stepped in Python
+    once per control period on the compiled ``plant`` (one ``period`` call per period, the
+    command held), the family's measurement, log and state check. Returns (logs, status,
+    message, error): the logs one list per signal; an error with the time (a divergence, a
+    non-finite command, an exception of the controller) and status ``diverged``, or status
+    ``interrupted`` on Ctrl-C, keep the samples logged so far."""
+    sc = setup.scenario
+    dt = float(sc.dt)
+    n_steps = int(round(sc.duration / dt))
+    name = setup.controller_name
+    limit = setup.nominal_hydraulics.valve_limit
+    logs: dict[str, list] = {}
+    ctrl_log: ControllerLog | None = None
+    status, message, error = "complete", "", None
+    t = 0.0
+    forget_last_signal()  # this run's interruption is named by what happens during it
+    x = family.initial_state(setup)
+    try:
+        m = family.measure(setup, 0.0, x)
+        controller.initialise(m)
+        for k in range(n_steps + 1):
+            t = k * dt
+            if k > 0:
+                m = family.measure(setup, t, x)
+            u_cmd = _family_command(
+                controller_step(controller, m, name, t), name, t, family.command_size
+            )
+            u = np.clip(u_cmd, -limit, limit)  # the valve saturates
+            sample = family.log_sample(setup, t, x, u)
+            if ctrl_log is None:
+                ctrl_log = ControllerLog(name, sample)
+                logs = {key: [] for key in sample}
+            ctrl_log.append(controller_signals(controller, u_cmd), t)
+            for key, value in sample.items():
+                logs[key].append(value)
+            if k == n_steps:
+                break
+            x = np.asarray(plant.period(t, x, u, dt))
+            family.check_state(setup, t + dt, x)
+            if progress is not None:
+                progress(k + 1, n_steps)
+    except (SimulationError, NonFiniteError, KinematicsError, ControllerRaised) as exc:
+        status, message, error = "diverged", *divergence(exc, t)
+    except KeyboardInterrupt:
+        n = len(logs.get("t", ()))
+        status, message = "interrupted", f"interrupted by {interrupted_by()} at t = {n * dt:.3f} s"
+    n = min((len(v) for v in logs.values()), default=0)
+    if ctrl_log is not None:
+        logs = {**logs, **ctrl_log.arrays(n)}
+    return logs, status, message, error
+
+
+def run_native_family(
+    setup: Any,
+    family: NativeFamily,
+    progress: Callable[[int, int], None] | None = None,
+    controller: Controller | None = None,
+    integrator: str = DEFAULT_INTEGRATOR,
+) -> SimulationResult:
+    """Run a setup of a plant family other than the stance leg on the native backend: its
+    compiled plant (``family.native_plant``) with the controller in Python
+    (:func:`native_family_loop`). A family without a compiled plant raises
+    :class:`BackendUnavailableError` naming it."""
+    if integrator not in ("rk45", "rk4"):
+        raise ParameterError(
+            f"the native plant integrates with 'rk45' or 'rk4', got integrator={integrator!r}; "
+            "use backend='python' for integrator='radau'"
+        )
+    plant = family.native_plant(setup, integrator)
+    if plant is None:
+        raise BackendUnavailableError(
+            f"the native backend has no compiled plant for the plant family {family.name!r} "
+            f"(compiled: {', '.join(COMPILED_FAMILIES)}); use backend='python'"
+        )
+    ctrl = setup.make_controller() if controller is None else controller
+    wall0 = _time.perf_counter()
+    logs, status, message, error = native_family_loop(setup, family, plant, ctrl, progress)
+    wall = _time.perf_counter() - wall0
+    stats = native_stats(plant.integrator_stats(), integrator)
+    return finish_result(setup, logs, status, message, error, wall, integrator, None, stats)
