@@ -20,8 +20,10 @@
 //
 // For a controller or a plant of the user's own (docs/extending.md): PlantStepper, the plant of
 // one scenario advanced one control period at a time with a given command
-// (plant_stepper.hpp), and ControllerSet, one compiled controller set stepped on given
-// measurements (controller_binding.hpp); their failures raise StepFailure (step_failure.hpp).
+// (plant_stepper.hpp; Simulator and PlantStepper share the plant-run core of plant_run.hpp),
+// and ControllerSet, one compiled controller set stepped on given measurements
+// (controller_binding.hpp); their failures raise StepFailure (step_failure.hpp). The second
+// plant family, cylinder_mass: CylinderMassPlant (cylinder_mass.hpp).
 
 #include <pinocchio/config.hpp>
 
@@ -205,15 +207,16 @@ NB_MODULE(_native, m) {
            "The measurement of the current period k, (t, force_xy, tau_ez, q, dq, p1, p2) as in\n"
            "arc.Measurement (sensor noise row k; for k > 0 the payload changes due at t_k first).")
       .def("advance", &PlantStepper::advance, "u"_a,
-           "Log period k's plant outputs with the command u (V), then (k < n_steps) the RK4\n"
-           "substeps over one period with u held and the state check at t_k + t_s; returns True\n"
-           "while periods remain.")
+           "Log period k's plant outputs with the command u (V), then (k < n_steps) integrate\n"
+           "over one period with u held (rk45 or RK4 substeps) and check the state at\n"
+           "t_k + t_s; returns True while periods remain.")
       .def("logs", &PlantStepper::logs,
            "The logged plant signals so far: t, x_h, x_e, F_hm, tau_ez, q, dq, P1, P2, F_L, u, x_L\n"
       "(and F_f with friction, x_v with the spool).")
       .def("signal_layout", &PlantStepper::signal_layout,
            "{name: per-sample shape} of every plant signal this run logs (() for a scalar).")
-      .def("state", &PlantStepper::state, "The current plant state (10,).")
+      .def("state", &PlantStepper::state,
+           "The current plant state (10,), or (14,) with the spool modelled.")
       .def("integrator_stats", &PlantStepper::integrator_stats,
            "The integrator's counters: evaluations, accepted, rejected, forced.")
       .def_prop_ro("time", &PlantStepper::time, "t_k = k t_s (s) of the current period.")

@@ -323,6 +323,14 @@ class Leg {
     const Vec3 w = nle + damping.cwiseProduct(dq) - M_Ji_drift;
     const Vec3 h = JiT * w;
     const Vec3 gen = JiT.rightCols<2>() * tau_act;
+    solve_constrained(M_x, h, gen, force_xy, ddx_ez, ddx_ea, tau_ez);
+  }
+
+  // Eq. (7) with the back's rotation prescribed: M_x [ddx_ea; ddx_ez] + h = gen + [F; tau_ez]
+  // solved for ddx_ea (the first two rows) and tau_ez (the third), gen = J^-T [0; tau_act].
+  static void solve_constrained(const Mat3 &M_x, const Vec3 &h, const Vec3 &gen,
+                                const Vec2 &force_xy, double ddx_ez, Vec2 &ddx_ea,
+                                double &tau_ez) {
     Vec2 rhs;
     for (int i = 0; i < 2; ++i) rhs[i] = gen[i] + force_xy[i] - h[i] - M_x(i, 2) * ddx_ez;
     const Mat2 Ma = M_x.topLeftCorner<2, 2>();
@@ -342,13 +350,7 @@ class Leg {
     const Vec3 gen = JiT.rightCols<2>() * tau_act;
     const Mat3 CB = cd.C_x + cd.B_x;
     const Vec3 h = CB * dx_e + cd.G_x;
-    const Mat3 &M = cd.M_x;
-    Vec2 rhs;
-    for (int i = 0; i < 2; ++i) rhs[i] = gen[i] + force_xy[i] - h[i] - M(i, 2) * ddx_ez;
-    const Mat2 Ma = M.topLeftCorner<2, 2>();
-    ddx_ea = lu_solve(Ma, rhs);
-    const double dot = M(2, 0) * ddx_ea[0] + M(2, 1) * ddx_ea[1];
-    tau_ez = dot + M(2, 2) * ddx_ez + h[2] - gen[2];
+    solve_constrained(cd.M_x, h, gen, force_xy, ddx_ez, ddx_ea, tau_ez);
   }
 
   // Just the Pinocchio calls of one plant derivative, in its order (the benchmarks' floor):
