@@ -387,11 +387,18 @@ def test_family_controller_exception_keeps_the_partial_log_and_time():
     assert len(logs["t"]) == len(logs["e"]) == 50
 
 
-def test_dataclass_free_setup_is_not_mistaken_for_the_stance_leg():
-    # a stance Setup keeps its own native paths: the family path is for other setups only
-    sc = dataclasses.replace(load_scenario("set1").with_duration(0.002), substeps=2)
-    r = run_python(build_setup(sc, "farc-c2-l1"))
+def test_a_stance_setup_keeps_the_stance_native_path(monkeypatch):
+    # the family path is for setups other than the stance leg's: a stance Setup never reaches it
+    import sim.backends.native_family as nf
     from sim.backends.native import run_native
 
-    n = run_native(build_setup(sc, "farc-c2-l1"), integrator="rk45")
+    def refuse(*args, **kwargs):
+        raise AssertionError("the stance setup took the family path")
+
+    monkeypatch.setattr(nf, "run_native_family", refuse)
+    sc = dataclasses.replace(load_scenario("set1").with_duration(0.002), substeps=2)
+    r = run_python(build_setup(sc, "farc-c2-l1"))
+    n = run_native(build_setup(sc, "farc-c2-l1"))
     assert list(n.signals) == list(r.signals)
+    with pytest.raises(AssertionError, match="family path"):
+        run_native(SimpleNamespace(family=SimpleNamespace(name="other")))  # not a Setup
