@@ -12,22 +12,76 @@ and yields each result as it completes, with the task's index:
   user's and is left running).
 
 The tasks must be picklable plain data (parameters and file paths, never a Pinocchio object):
-each worker rebuilds its model from them. Use the engine as a context manager so that the
-client and the cluster are closed even on an error or Ctrl-C.
+each worker rebuilds its model from them (:class:`sim.batch.tasks.RunTask`, run by
+:func:`sim.batch.tasks.execute`). Use the engine as a context manager so that the client and
+the cluster are closed even on an error or Ctrl-C.
+
+API: :meth:`Engine.map` yields ``(index, result)`` as tasks complete; :meth:`Engine.run`
+returns the results in the order of the tasks (with an optional ``progress(done, n)``).
+
+Interruption (Ctrl-C, or SIGTERM inside :func:`sim.runtime.shutdown.sigterm_as_interrupt`):
+the workers of a local cluster ignore SIGINT (:mod:`sim.runtime.dask_worker`); the main process
+takes the :class:`KeyboardInterrupt` out of :meth:`Engine.map`, cancels the tasks not finished
+and, leaving the ``with`` block, closes the cluster (which ends the running ones); what had been
+yielded before is the caller's to keep. In process, a task whose result has ``status ==
+"interrupted"`` (a :class:`~sim.batch.tasks.RunRecord` that caught the Ctrl-C, keeping its
+partial result) is yielded, then the :class:`KeyboardInterrupt` (a
+:class:`~sim.runtime.shutdown.Terminated` for SIGTERM) is raised: no later task starts.
+
+A local cluster listens on 127.0.0.1 only (scheduler, nannies, workers) and has no dashboard
+unless ``dashboard=True`` (then on 127.0.0.1, any free port). A scheduler address is checked
+(``tcp://host:port`` or ``tls://host:port``) before connecting, and a connection that fails
+within :data:`CONNECT_TIMEOUT` is one :class:`~exodyn.errors.ParameterError` naming the address.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import re
+import signal
 from collections.abc import Callable, Iterator, Sequence
 from types import TracebackType
 from typing import Any
 
 from exodyn.errors import ParameterError
-from sim.runtime.shutdown import deferred_signals, workers_start_deaf
+from sim.runtime.shutdown import Terminated, deferred_signals, last_signal, workers_start_deaf
 
-__all__ = ["Engine", "TaskFailure", "default_workers"]
+__all__ = ["CONNECT_TIMEOUT", "Engine", "TaskFailure", "check_scheduler_address", "default_workers"]
+
+#: Seconds to wait for a user's scheduler to answer.
+CONNECT_TIMEOUT: float = 5.0
+#: Schemes of a Dask scheduler address.
+SCHEMES: tuple[str, ...] = ("tcp", "tls")
+_ADDRESS = re.compile(
+    r"^(?:(?P<scheme>[A-Za-z][A-Za-z0-9+.-]*)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9._-]+):(?P<port>[0-9]+)$"
+)
+
+
+def check_scheduler_address(address: str) -> str:
+    """A Dask scheduler address ``tcp://host:port`` (or ``tls://``, or ``host:port``),
+    stripped; :class:`ParameterError` naming it and what is wrong otherwise."""
+    text = str(address).strip()
+    if not text:
+        raise ParameterError("scheduler address is empty; expected tcp://host:port")
+    m = _ADDRESS.match(text)
+    if m is None:
+        scheme = text.split("://", 1)[0] if "://" in text else None
+        if scheme is not None and scheme not in SCHEMES:
+            raise ParameterError(
+                f"scheduler {text!r}: scheme {scheme!r} is not a Dask scheduler's; expected "
+                f"{' or '.join(s + '://host:port' for s in SCHEMES)}"
+            )
+        raise ParameterError(f"scheduler {text!r} is not an address; expected tcp://host:port")
+    if m.group("scheme") is not None and m.group("scheme") not in SCHEMES:
+        raise ParameterError(
+            f"scheduler {text!r}: scheme {m.group('scheme')!r} is not a Dask scheduler's; "
+            f"expected {' or '.join(s + '://host:port' for s in SCHEMES)}"
+        )
+    port = int(m.group("port"))
+    if not 1 <= port <= 65535:
+        raise ParameterError(f"scheduler {text!r}: port {port} is out of range; allowed [1, 65535]")
+    return text if m.group("scheme") else f"tcp://{text}"
 
 
 def default_workers() -> int:
@@ -54,18 +108,24 @@ class Engine:
     Args:
         workers: Number of worker processes of a local cluster; 1 runs in process (no cluster);
             None means :func:`default_workers`. Ignored with ``scheduler``.
-        scheduler: Address of an existing Dask scheduler (e.g. ``tcp://host:8786``).
+        scheduler: Address of an existing Dask scheduler (e.g. ``tcp://host:8786``), checked
+            here (:func:`check_scheduler_address`).
+        dashboard: Start a local cluster's Dask dashboard (on 127.0.0.1, any free port).
     """
 
-    def __init__(self, workers: int | None = None, scheduler: str | None = None) -> None:
+    def __init__(
+        self, workers: int | None = None, scheduler: str | None = None, dashboard: bool = False
+    ) -> None:
         if workers is not None and (
-            isinstance(workers, bool) or int(workers) != workers or workers < 1
+            isinstance(workers, bool)
+            or not isinstance(workers, int | float)
+            or int(workers) != workers
+            or workers < 1
         ):
             raise ParameterError(f"workers = {workers!r} must be an integer >= 1")
-        if scheduler is not None and not str(scheduler).strip():
-            raise ParameterError("scheduler address is empty")
-        self.scheduler = scheduler
+        self.scheduler = None if scheduler is None else check_scheduler_address(scheduler)
         self.workers = default_workers() if workers is None else int(workers)
+        self.dashboard = bool(dashboard)
         self._client: Any = None
         self._cluster: Any = None
 
@@ -99,7 +159,14 @@ class Engine:
         if self.scheduler is not None:
             from distributed import Client
 
-            self._client = Client(self.scheduler, timeout="20s")
+            try:
+                self._client = Client(self.scheduler, timeout=CONNECT_TIMEOUT)
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:
+                reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise ParameterError(
+                    f"scheduler {self.scheduler!r}: cannot connect within "
+                    f"{CONNECT_TIMEOUT:g} s ({reason})"
+                ) from None
         else:
             from distributed import Client, LocalCluster
 
@@ -112,7 +179,8 @@ class Engine:
                     n_workers=self.workers,
                     threads_per_worker=1,
                     processes=True,
-                    dashboard_address=":0",  # any free port (8787 may be taken)
+                    host="127.0.0.1",  # scheduler, nannies and workers: loopback only
+                    dashboard_address="127.0.0.1:0" if self.dashboard else None,
                     silence_logs=logging.ERROR,
                     preload=["sim.runtime.dask_worker"],
                 )
@@ -145,13 +213,16 @@ class Engine:
         """Yield ``(index, fn(tasks[index]))`` as each task completes (in order in process).
 
         A task that raises gives a :class:`TaskFailure` in place of its result; it never stops
-        the others."""
+        the others. Interruption: module docstring."""
         if self.in_process:
             for i, task in enumerate(tasks):
                 try:
-                    yield i, fn(task)
+                    out = fn(task)
                 except Exception as exc:  # noqa: BLE001 - reported as the task's result
-                    yield i, TaskFailure(f"{type(exc).__name__}: {exc}")
+                    out = TaskFailure(f"{type(exc).__name__}: {exc}")
+                yield i, out
+                if _interrupted(out):
+                    raise _interruption()
             return
         if self._client is None:
             self.start()
@@ -170,3 +241,32 @@ class Engine:
             for future in futures:
                 if not future.done():
                     future.cancel()
+
+    def run(
+        self,
+        fn: Callable[[Any], Any],
+        tasks: Sequence[Any],
+        progress: Callable[[int, int], None] | None = None,
+    ) -> list[Any]:
+        """``[fn(t) for t in tasks]`` on the engine, in the order of ``tasks``;
+        ``progress(done, n)`` after each completes. An interruption raises out of it (module
+        docstring)."""
+        out: list[Any] = [None] * len(tasks)
+        for done, (i, result) in enumerate(self.map(fn, tasks), start=1):
+            out[i] = result
+            if progress is not None:
+                progress(done, len(tasks))
+        return out
+
+
+def _interrupted(result: Any) -> bool:
+    """A result that says its run was interrupted: a record, or a list of them (a chunk)."""
+    if isinstance(result, list | tuple):
+        return any(_interrupted(r) for r in result)
+    return getattr(result, "status", None) == "interrupted"
+
+
+def _interruption() -> KeyboardInterrupt:
+    if last_signal() == signal.SIGTERM:
+        return Terminated("terminated by SIGTERM")
+    return KeyboardInterrupt()

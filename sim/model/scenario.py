@@ -48,9 +48,11 @@ A scenario is a TOML file (the paper's Sets 1-4 ship with the package as ``set1`
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -84,6 +86,7 @@ __all__ = [
     "check_duration",
     "HYDRAULIC_OVERRIDES",
     "scenario_path",
+    "resolve_file_key",
 ]
 
 _DIR = Path(__file__).parents[1] / "data" / "scenarios"
@@ -366,11 +369,9 @@ def _trajectory(tab: dict[str, Any], dim: int, src: str, key: str, base: Path) -
     """``[human]`` (dim 2) or ``[posture]`` (dim 1): samples from a CSV file or sinusoids."""
     if "csv" in tab:
         samples = from_mapping(HumanSamples if dim == 2 else PostureSamples, tab, src, key)
-        path = Path(samples.csv)
-        if not path.is_absolute():
-            path = base / path
+        path = resolve_file_key(samples.csv, f"{src}: key '{key}.csv'", base)
         try:
-            return SampledTrajectory.from_csv(path, list(samples.columns))
+            return SampledTrajectory.from_csv(Path(path), list(samples.columns))
         except ParameterError as exc:
             raise ParameterError(f"{src}: [{key}]: {exc}") from exc
     sine = from_mapping(HumanSinusoid if dim == 2 else PostureSinusoid, tab, src, key)
@@ -385,41 +386,68 @@ def _trajectory(tab: dict[str, Any], dim: int, src: str, key: str, base: Path) -
     )
 
 
-def _packaged_or_file(
-    value: str | None, where: str, base: Path, names: tuple[str, ...] | dict, what: str, resolve
+#: The keys of a scenario that name a packaged file or a file of one's own: the packaged names
+#: of each and the function turning such a name into its file.
+_FILE_KEYS: dict[str, tuple[Any, Any, str]] = {
+    "leg": (LEG_NAMES, leg_urdf_path, "a packaged leg"),
+    "gains": (GAINS_PRESETS, gains_path, "packaged gains"),
+}
+
+
+def resolve_file_key(
+    value: str | None, where: str, base: str | Path, key: str = "csv"
 ) -> str | None:
-    """The file a scenario key names (``leg``, ``gains``): a packaged name (one of ``names``,
-    turned into its file by ``resolve``) or a file relative to the scenario."""
+    """The file a scenario key names (``leg``, ``gains``, a ``csv``): a packaged name of that
+    key first (for ``leg`` and ``gains``), else a file relative to ``base`` (the scenario's
+    folder); the one resolver of a scenario's file keys. Raises :class:`ParameterError` naming
+    ``where`` when it is neither."""
     if value is None:
         return None
+    names, resolve, what = _FILE_KEYS.get(key, ((), None, "a file"))
     if value in names:
         return str(resolve(value))
+    base = Path(base)
     path = Path(value)
     if not path.is_absolute():
         path = base / path
     if not path.is_file():
         raise ParameterError(
-            f"{where} = {value!r}: not {what} ({', '.join(names)}) nor an existing file "
+            f"{where} = {value!r}: not {what} ({', '.join(names) or '-'}) nor an existing file "
             f"(looked for {path})"
         )
     return str(path)
 
 
-def load_scenario(name_or_file: str | Path) -> Scenario:
-    """Load and validate a scenario; every error names the file and the key (and the allowed
-    range); every table is checked by :mod:`exodyn.config` against its dataclass above."""
-    path = scenario_path(name_or_file)
-    data = read_toml(path)
-    src = str(path)
+def load_scenario(
+    scenario: str | Path | Mapping[str, Any],
+    source: str | None = None,
+    base_dir: str | Path | None = None,
+) -> Scenario:
+    """Load and validate a scenario: a packaged name, a TOML file, or the content of one as a
+    mapping (a sweep point's definition); every error names the file (or ``source``, the label
+    of a mapping) and the key (and the allowed range); every table is checked by
+    :mod:`exodyn.config` against its dataclass above.
+
+    The files a scenario names (keys ``leg``, ``gains``, ``csv`` of ``[human]``/``[posture]``)
+    are resolved by one rule (:func:`resolve_file_key`): a packaged name first, else a file
+    relative to the scenario file's folder (for a mapping: ``base_dir``, default the current
+    folder)."""
+    if isinstance(scenario, Mapping):
+        data = copy.deepcopy(dict(scenario))
+        src = source or "<scenario>"
+        base = Path(base_dir) if base_dir is not None else Path.cwd()
+        stem = "scenario"
+    else:
+        path = scenario_path(scenario)
+        data = read_toml(path)
+        src = source or str(path)
+        base = Path(base_dir) if base_dir is not None else path.parent
+        stem = path.stem
     top = from_mapping(ScenarioFile, data, src)
-    leg = _packaged_or_file(
-        top.leg, f"{src}: key 'leg'", path.parent, LEG_NAMES, "a packaged leg", leg_urdf_path
-    )
-    gains = _packaged_or_file(
-        top.gains, f"{src}: key 'gains'", path.parent, GAINS_PRESETS, "packaged gains", gains_path
-    )
-    human = _trajectory(top.human, 2, src, "human", path.parent)
-    posture = _trajectory(top.posture, 1, src, "posture", path.parent)
+    leg = resolve_file_key(top.leg, f"{src}: key 'leg'", base, "leg")
+    gains = resolve_file_key(top.gains, f"{src}: key 'gains'", base, "gains")
+    human = _trajectory(top.human, 2, src, "human", base)
+    posture = _trajectory(top.posture, 1, src, "posture", base)
     plant_table = from_mapping(_PlantOverrides, top.plant or {}, src, "plant")
     plant = {k: getattr(plant_table, k) for k in (top.plant or {})}
     raw_noise = top.noise or {}
@@ -447,7 +475,7 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
     dt = top.sampling.dt
     check_timing(top.duration, dt, payload_changes, f"{src}: key 'duration'")
     return Scenario(
-        name=top.name if top.name is not None else path.stem,
+        name=top.name if top.name is not None else stem,
         description=top.description,
         duration=top.duration,
         human=human,

@@ -60,6 +60,8 @@ REQUIRED_SIGNALS: tuple[str, ...] = ("t", "F_hm", "u", "x_h", "x_e")
 
 #: A valve counts as saturated when ``|u_cmd| > |u| + SATURATION_RTOL * max(1 V, |u|)``.
 SATURATION_RTOL: float = 1e-9
+#: A run is ``saturated`` when a valve sits at its limit longer than this fraction of it (design §7).
+SATURATION_FRACTION: float = 0.05
 
 
 # --------------------------------------------------------------------------------------------
