@@ -113,10 +113,11 @@ def test_candidate_cost_arithmetic():
         },
     ]
     # ((0.5 + 1) / 2 + (3 + 1) / 2) / 2 = 1.375
-    assert opt.candidate_cost(rows, ref) == (1.375, "complete", "")
+    assert opt.candidate_cost(rows, ref) == (1.375, "complete", "", False)
     sat = [rows[0], {**rows[1], "saturated": True}]
-    cost, status, msg = opt.candidate_cost(sat, ref)
-    assert (cost, status) == (1.375 + opt.SATURATED_PENALTY, "saturated") and "b" in msg
+    cost, status, msg, saturated = opt.candidate_cost(sat, ref)
+    assert (cost, status, saturated) == (1.375 + opt.SATURATED_PENALTY, "complete", True)
+    assert "b" in msg
     div = [rows[0], {**rows[1], "status": "diverged", "message": "t = 0.1 s: pressure"}]
     assert opt.candidate_cost(div, ref)[:2] == (opt.DIVERGED_COST, "diverged")
 

@@ -16,6 +16,7 @@ from exodyn.errors import ParameterError
 from sim.analysis import crossover
 from sim.backends import native_available
 from sim.batch import sweep
+from sim.batch.tasks import execute
 from sim.report import closed_form_force
 
 native = pytest.mark.skipif(not native_available()[0], reason="native backend not built")
@@ -92,7 +93,7 @@ def test_out_of_range_value_is_refused_with_the_range(tmp_path):
         match=r"plant.bulk_modulus = -1.0.*bulk_modulus' = -1.0 is out of range; allowed \(0, 1e\+11\] Pa",
     ):
         sweep.expand_points(spec)
-    spec = _spec(grid={}, random={"n": 4, "plant.added_payload_mass": {"normal": [0.0, 5.0]}})
+    spec = _spec(grid=None, random={"n": 4, "plant.added_payload_mass": {"normal": [0.0, 5.0]}})
     with pytest.raises(ParameterError, match=r"added_payload_mass' = -.* allowed \[0, 1000\] kg"):
         sweep.expand_points(spec)
 
@@ -129,15 +130,15 @@ def test_gain_override_replaces_the_field():
     assert h.observer_bandwidth == 250.0 and h.arc == g.arc and h.high.Gamma1 == g.high.Gamma1
 
 
-def test_presets_pass_through_only_when_simulate_takes_them():
-    supported = sweep.presets_supported()
-    if "hydraulics" in supported:
-        assert sweep.load_spec({**SMALL, "hydraulics": "realistic"}).presets == {
-            "hydraulics": "realistic"
-        }
-    else:
-        with pytest.raises(ParameterError, match=r"hydraulics preset.*'realistic' .*not available"):
-            sweep.load_spec({**SMALL, "hydraulics": "realistic"})
+def test_presets_are_checked_before_any_run():
+    assert sweep.load_spec({**SMALL, "hydraulics": "realistic", "sensors": "realistic"}).presets == {
+        "hydraulics": "realistic",
+        "sensors": "realistic",
+    }
+    with pytest.raises(ParameterError, match=r"<sweep spec>: key 'hydraulics' = 'nosuch': "):
+        sweep.load_spec({**SMALL, "hydraulics": "nosuch"})
+    with pytest.raises(ParameterError, match=r"<sweep spec>: key 'sensors' = 'nosuch': "):
+        sweep.load_spec({**SMALL, "sensors": "nosuch"})
 
 
 def test_grid_times_random_points_and_seeds():
@@ -163,7 +164,7 @@ def test_grid_times_random_points_and_seeds():
 def test_distribution_of_draws():
     """Uniform draws: mean and variance against (lo + hi)/2 and (hi - lo)²/12 (4 sigma)."""
     spec = _spec(
-        grid={}, random={"n": 400, "plant.bulk_modulus": {"uniform": [5e8, 9e8]}}, summary=None
+        grid=None, random={"n": 400, "plant.bulk_modulus": {"uniform": [5e8, 9e8]}}, summary=None
     )
     pts = sweep.expand_points(spec, validate=False)
     v = np.array([p.values["plant.bulk_modulus"] for p in pts])
@@ -224,17 +225,17 @@ def test_grid_crossovers_interpolate_in_log():
 def test_failed_runs_are_rows():
     """A run that diverges (a fast, large motion) or cannot start is a row, never an exception."""
     grid = {"human.amplitude": [0.1], "human.phase": [0.0], "human.omega": [20.0]}
-    point = sweep.expand_points(_spec(grid=grid, duration=1.0, metrics_from=0.0))[0]
-    row = sweep.execute_run(
-        sweep.RunTask(
-            point.index, "farc-c2-l1", point.definition, backend="native", values=point.values
-        )
-    )
+    spec = _spec(grid=grid, duration=1.0, metrics_from=0.0)
+    points = sweep.expand_points(spec)
+    (task, *_), _ = sweep.sweep_tasks(spec, points, "native")
+    row = sweep.record_row(points[0], "farc-c2-l1", execute(task))
     assert row["status"] == "diverged" and row["message"].startswith("t = ")
     assert math.isnan(row["l2_x"]) and row["human.omega"] == 20.0
-    point = sweep.expand_points(_spec(grid={"human.amplitude": [0.5]}))[0]  # x_h(0) out of reach
-    row = sweep.execute_run(sweep.RunTask(0, "farc-c2-l1", point.definition, backend="native"))
-    assert row["status"] == "error" and "ParameterError: initial" in row["message"]
+    spec = _spec(grid={"human.amplitude": [0.5]})  # x_h(0) out of reach
+    points = sweep.expand_points(spec)
+    (task, *_), _ = sweep.sweep_tasks(spec, points, "native")
+    row = sweep.record_row(points[0], "farc-c2-l1", execute(task))
+    assert row["status"] == "error" and "initial" in row["message"]
 
 
 @pytest.fixture(scope="module")
@@ -299,7 +300,7 @@ def test_frequency_crossover_against_the_closed_form(one_worker):
 
 
 def sweep_plots_report(outcome):
-    from sim.batch.sweep_plots import crossover_report
+    from sim.batch.sweep.summary import crossover_report
 
     return crossover_report(outcome.table, _spec())
 

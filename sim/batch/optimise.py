@@ -45,8 +45,15 @@ import numpy as np
 from arc.tuning import MIN_BANDWIDTH_RATIO
 from exodyn.errors import ParameterError
 from sim.batch.engine import Engine, TaskFailure
-from sim.batch.sweep import RunTask, run_chunk, scenario_definition
+from sim.batch.tasks import (
+    SATURATION_FRACTION,
+    RunTask,
+    check_batch_size,
+    execute_all,
+    task_scenario,
+)
 from sim.results.result import check_can_write
+from sim.runtime.shutdown import deferred_signals
 
 __all__ = [
     "DESIGN_NAMES",
@@ -93,26 +100,47 @@ class OptimiseResult:
 
 def candidate_cost(
     rows: Sequence[dict], reference: dict[str, tuple[float, float]]
-) -> tuple[float, str, str]:
-    """Cost (module docstring), worst status and messages of one candidate's runs.
+) -> tuple[float, str, str, bool]:
+    """Cost (module docstring), worst status, messages and saturation of one candidate's runs.
 
-    ``rows`` are :func:`sim.batch.sweep.execute_run` rows with a ``scenario`` key; ``reference`` maps
-    each scenario to the rule's (L2[F_x], L2[F_y]), N."""
+    ``rows`` hold, per scenario, ``scenario``, ``status`` (:data:`sim.batch.tasks.STATUSES`),
+    ``message``, ``saturated``, ``l2_x`` and ``l2_y`` (N); ``reference`` maps each scenario to
+    the rule's (L2[F_x], L2[F_y]), N."""
     failed = [r for r in rows if r["status"] != "complete"]
     if failed:
         msg = "; ".join(f"{r['scenario']}: {r['status']}: {r['message']}" for r in failed)
-        return DIVERGED_COST, failed[0]["status"], msg
+        return DIVERGED_COST, failed[0]["status"], msg, False
     ratios = [
         0.5 * (r["l2_x"] / reference[r["scenario"]][0] + r["l2_y"] / reference[r["scenario"]][1])
         for r in rows
     ]
     cost = float(np.mean(ratios))
     if not math.isfinite(cost):
-        return DIVERGED_COST, "error", "non-finite metrics"
+        return DIVERGED_COST, "error", "non-finite metrics", False
     if any(r["saturated"] for r in rows):
         sat = ", ".join(r["scenario"] for r in rows if r["saturated"])
-        return cost + SATURATED_PENALTY, "saturated", f"valve saturated > 5 % of the run: {sat}"
-    return cost, "complete", ""
+        return (
+            cost + SATURATED_PENALTY,
+            "complete",
+            f"valve saturated > {100 * SATURATION_FRACTION:g} % of the run: {sat}",
+            True,
+        )
+    return cost, "complete", "", False
+
+
+def _rows(records: Any, names: Sequence[str]) -> list[dict]:
+    """The cost's rows of one candidate's records (one per scenario, in order)."""
+    return [
+        {
+            "scenario": name,
+            "status": r.status,
+            "message": r.message,
+            "saturated": r.saturated,
+            "l2_x": r.metrics["l2_x"],
+            "l2_y": r.metrics["l2_y"],
+        }
+        for name, r in zip(names, records, strict=True)
+    ]
 
 
 def _check_folder(folder: Path, force: bool) -> None:
@@ -125,23 +153,23 @@ def _check_folder(folder: Path, force: bool) -> None:
 
 def _tasks(
     design: dict,
-    definitions: dict[str, dict],
+    scenarios: Sequence[str],
     controller: str,
     interface: str,
     backend: str,
+    duration: float | None,
 ) -> list[RunTask]:
     return [
         RunTask(
-            point=0,
-            controller=controller,
-            definition=definition,
-            interface=interface,
+            s,
+            controller,
+            interface,
+            duration=duration,
             backend=backend,
             design_inputs=design,
-            values={"scenario": name},
-            label=f"scenario {name}",
+            label=f"scenario {s}",
         )
-        for name, definition in definitions.items()
+        for s in scenarios
     ]
 
 
@@ -195,31 +223,35 @@ def optimise(
     quiet: bool = False,
     force: bool = False,
     file: Any = None,
+    dashboard: bool = False,
 ) -> OptimiseResult:
     """Search the design inputs of Eq. (34) with CMA-ES (module docstring).
 
+    ``history.csv`` is written as each generation's candidates finish; on Ctrl-C or SIGTERM the
+    best design inputs found so far are written to ``gains.toml`` with a header saying the
+    search was interrupted (and after how many candidates), then the interruption goes on.
+
     Args:
-        scenarios: Scenario names or files (the cost is the mean over them).
+        scenarios: Scenario names or files (the cost is the mean over them); each once.
         controller: Controller set, e.g. ``"farc-c2-l1"``.
-        budget: Maximum number of candidates evaluated (whole CMA-ES generations; the rule's
-            reference runs are not counted).
+        budget: Candidates evaluated (the rule's reference runs are not counted): whole
+            CMA-ES generations of ``popsize``, the last one cut to what the budget leaves.
         out: Output folder (new or empty unless ``force``).
         duration: Run duration, s (default: each scenario's).
         interface: Interface preset.
-        workers, scheduler: The engine (:class:`sim.batch.engine.Engine`).
+        workers, scheduler, dashboard: The engine (:class:`sim.batch.engine.Engine`).
         seed: Seed of CMA-ES (the same seed repeats the search).
         backend: Simulation backend (default: :func:`sim.backends.default_backend`).
         sigma0: Initial step size in log space (0.3: about 35 %).
         popsize: Candidates per generation (default: CMA-ES's 4 + 3 ln 6 = 9, at most budget).
     """
     import cma
-    import pandas as pd
-    from tqdm import tqdm
 
     from arc.controller_set import parse_controller_name
-    from arc.gains_file import design_inputs, save_gains
+    from arc.gains_file import design_inputs
     from exodyn.interface import INTERFACE_PRESETS
     from sim.backends import default_backend
+    from sim.model.scenario import scenario_path
 
     t0 = time.perf_counter()
     if isinstance(budget, bool) or not isinstance(budget, int) or budget < 2:
@@ -228,8 +260,13 @@ def optimise(
         raise ParameterError(f"seed = {seed!r} must be an integer >= 0")
     if not scenarios:
         raise ParameterError("optimise needs at least one scenario")
-    if len(set(scenarios)) != len(scenarios):
-        raise ParameterError(f"a scenario is named twice: {list(scenarios)}")
+    names = [str(s) for s in scenarios]
+    files = [scenario_path(s).resolve() for s in names]
+    twice = sorted({n for n, f in zip(names, files, strict=True) if files.count(f) > 1})
+    if twice:
+        raise ParameterError(
+            f"a scenario is given twice ({', '.join(twice)}: the same file); give each once"
+        )
     parse_controller_name(controller)
     if interface not in INTERFACE_PRESETS:
         raise ParameterError(f"interface = {interface!r}; allowed: {', '.join(INTERFACE_PRESETS)}")
@@ -238,18 +275,11 @@ def optimise(
     folder = Path(out)
     _check_folder(folder, force)
     backend = backend or default_backend()
-    definitions = {}
-    for s in scenarios:
-        definition, _ = scenario_definition(s, Path.cwd())
-        if duration is not None:
-            definition["duration"] = float(duration)
-        definitions[str(s)] = definition
-    from sim.batch.sweep import scenario_from_definition
-
-    gains_files = {
-        name: scenario_from_definition(definition, f"scenario {name}").gains  # validated
-        for name, definition in definitions.items()
-    }
+    probe = _tasks({}, names, controller, interface, backend, duration)
+    loaded = {t.scenario: task_scenario(t) for t in probe}  # validated, with the duration
+    longest = max(sc.duration for sc in loaded.values())
+    check_batch_size((budget + 1) * len(names), longest, backend, f"optimise --budget {budget}")
+    gains_files = {name: sc.gains for name, sc in loaded.items()}
     if len(set(gains_files.values())) > 1:
         named = ", ".join(f"{n}: {g or 'default'}" for n, g in gains_files.items())
         raise ParameterError(
@@ -275,81 +305,165 @@ def optimise(
             "verbose": -9,
         },
     )
-    generations = budget // pop
-    records: list[dict] = []
-    bar = tqdm(total=generations * pop, desc="optimise", unit="cand", disable=quiet, file=file)
-    engine = Engine(workers, scheduler)
-    try:
-        with engine:
-            ((_, ref_rows),) = list(
-                engine.map(run_chunk, [_tasks(base, definitions, controller, interface, backend)])
-            )
-            if isinstance(ref_rows, TaskFailure):
-                raise ParameterError(f"the rule's reference runs failed: {ref_rows.message}")
-            ref_rows = [{**r, "scenario": r["scenario"]} for r in ref_rows]
-            bad = [r for r in ref_rows if r["status"] != "complete"]
-            if bad:
-                raise ParameterError(
-                    "the rule's own gains do not complete "
-                    + "; ".join(f"{r['scenario']}: {r['status']}: {r['message']}" for r in bad)
-                    + ": no reference for the cost"
-                )
-            reference = {r["scenario"]: (r["l2_x"], r["l2_y"]) for r in ref_rows}
-            cost, status, msg = candidate_cost(ref_rows, reference)
-            records.append(_record(0, 0, inputs0, cost, status, msg, "rule"))
-            for g in range(1, generations + 1):
-                zs = es.ask()
-                designs = [_candidate(base, from_search(z)) for z in zs]
-                tasks = [_tasks(d, definitions, controller, interface, backend) for d in designs]
-                costs = [math.nan] * len(zs)
-                found: list[tuple[str, str]] = [("", "")] * len(zs)
-                for i, rows in engine.map(run_chunk, tasks):
-                    if isinstance(rows, TaskFailure):
-                        costs[i], found[i] = DIVERGED_COST, ("error", rows.message)
-                    else:
-                        c, s, m = candidate_cost(rows, reference)
-                        costs[i], found[i] = c, (s, m)
-                    bar.update(1)
-                es.tell(zs, costs)
-                for i, z in enumerate(zs):
-                    records.append(
-                        _record(len(records), g, from_search(z), costs[i], *found[i], "cma-es")
-                    )
-                bar.set_postfix(best=min(r["cost"] for r in records), refresh=False)
-    finally:
-        bar.close()
-    history = pd.DataFrame(records)
-    history["best_so_far"] = history["cost"].cummin()
+    run = _Search(folder, names, controller, interface, backend, duration, base, seed, budget, pop)
+    engine = Engine(workers, scheduler, dashboard=dashboard)
+    with engine:  # started first: nothing is written for a search that cannot start
+        folder.mkdir(parents=True, exist_ok=True)
+        try:
+            run.search(engine, es, inputs0, quiet, file)
+        except KeyboardInterrupt:
+            with deferred_signals():  # the best so far is saved whole before the exit
+                run.save(interrupted=True)
+            raise
+    history = run.save(interrupted=False)
     best_i = int(history["cost"].idxmin())
-    best = history.iloc[best_i]
-    best_design = base if best_i == 0 else _candidate(base, [best[n] for n in DESIGN_NAMES])
-    folder.mkdir(parents=True, exist_ok=True)
-    history.to_csv(folder / "history.csv", index=False)
-    header = (
-        f"Design inputs of the gain rule of Eq. (34) found by exodyn optimise (CMA-ES, seed {seed},\n"
-        f"budget {budget}, {generations} generation(s) of {pop}) for {controller} on "
-        f"{', '.join(definitions)},\ninterface {interface}, duration "
-        f"{duration if duration is not None else 'of each scenario'} s, backend {backend}.\n"
-        f"Cost (mean L2[F] relative to the rule's packaged inputs): {best['cost']:.6g}; the rule's: "
-        f"{records[0]['cost']:.6g}.\nRead by arc.gains_file.load_gains (exodyn simulate --gains)."
-    )
-    save_gains(folder / "gains.toml", copy.deepcopy(best_design), header)
-    _convergence_figure(history, folder / "convergence.png", controller)
     return OptimiseResult(
-        best_design=best_design,
-        best_cost=float(best["cost"]),
-        rule_cost=float(records[0]["cost"]),
-        reference=reference,
+        best_design=run.best_design(history),
+        best_cost=float(history["cost"].iloc[best_i]),
+        rule_cost=float(history["cost"].iloc[0]),
+        reference=run.reference,
         history=history,
         folder=folder,
-        evaluations=len(records) - 1,
+        evaluations=len(history) - 1,
         wall_time=time.perf_counter() - t0,
         engine=engine.description,
     )
 
 
+class _Search:
+    """The state of one search: its records so far, and the files written from them."""
+
+    def __init__(
+        self,
+        folder: Path,
+        names: list[str],
+        controller: str,
+        interface: str,
+        backend: str,
+        duration: float | None,
+        base: dict,
+        seed: int,
+        budget: int,
+        pop: int,
+    ) -> None:
+        self.folder, self.names, self.controller = folder, names, controller
+        self.interface, self.backend, self.duration = interface, backend, duration
+        self.base, self.seed, self.budget, self.pop = base, seed, budget, pop
+        self.records: list[dict] = []
+        self.reference: dict[str, tuple[float, float]] = {}
+
+    def tasks(self, design: dict) -> list[RunTask]:
+        return _tasks(
+            design, self.names, self.controller, self.interface, self.backend, self.duration
+        )
+
+    def search(self, engine: Engine, es: Any, inputs0: np.ndarray, quiet: bool, file: Any) -> None:
+        from tqdm import tqdm
+
+        ((_, ref),) = list(engine.map(execute_all, [self.tasks(self.base)]))
+        if isinstance(ref, TaskFailure):
+            raise ParameterError(f"the rule's reference runs failed: {ref.message}")
+        ref_rows = _rows(ref, self.names)
+        bad = [r for r in ref_rows if r["status"] != "complete"]
+        if bad:
+            raise ParameterError(
+                "the rule's own gains do not complete "
+                + "; ".join(f"{r['scenario']}: {r['status']}: {r['message']}" for r in bad)
+                + ": no reference for the cost"
+            )
+        self.reference = {r["scenario"]: (r["l2_x"], r["l2_y"]) for r in ref_rows}
+        self.records.append(
+            _record(0, 0, inputs0, *candidate_cost(ref_rows, self.reference), "rule")
+        )
+        self.save_history()
+        bar = tqdm(total=self.budget, desc="optimise", unit="cand", disable=quiet, file=file)
+        try:
+            g = 0
+            while len(self.records) - 1 < self.budget:
+                g += 1
+                zs = es.ask()
+                # the last generation is cut to the budget left; it is not told (the end)
+                left = self.budget - (len(self.records) - 1)
+                n = min(len(zs), left)
+                designs = [_candidate(self.base, from_search(z)) for z in zs[:n]]
+                found: list[tuple] = [(DIVERGED_COST, "error", "not evaluated", False)] * n
+                for i, records in engine.map(execute_all, [self.tasks(d) for d in designs]):
+                    if isinstance(records, TaskFailure):
+                        found[i] = (DIVERGED_COST, "error", records.message, False)
+                    elif any(r.status == "interrupted" for r in records):
+                        raise KeyboardInterrupt
+                    else:
+                        found[i] = candidate_cost(_rows(records, self.names), self.reference)
+                    bar.update(1)
+                if n == len(zs):
+                    es.tell(zs, [f[0] for f in found])
+                for i in range(n):
+                    self.records.append(
+                        _record(len(self.records), g, from_search(zs[i]), *found[i], "cma-es")
+                    )
+                self.save_history()
+                bar.set_postfix(best=min(r["cost"] for r in self.records), refresh=False)
+        finally:
+            bar.close()
+
+    def history(self) -> Any:
+        import pandas as pd
+
+        history = pd.DataFrame(self.records)
+        history["best_so_far"] = history["cost"].cummin()
+        return history
+
+    def save_history(self) -> None:
+        from sim.batch.files import atomic_write
+
+        history = self.history()
+        atomic_write(self.folder / "history.csv", lambda p: history.to_csv(p, index=False))
+
+    def best_design(self, history: Any) -> dict:
+        best_i = int(history["cost"].idxmin())
+        if best_i == 0:
+            return self.base
+        best = history.iloc[best_i]
+        return _candidate(self.base, [best[n] for n in DESIGN_NAMES])
+
+    def save(self, interrupted: bool) -> Any:
+        """history.csv, gains.toml (the best so far) and convergence.png; the history."""
+        from arc.gains_file import save_gains
+
+        if not self.records:  # interrupted during the reference runs: nothing to keep
+            return None
+        self.save_history()
+        history = self.history()
+        best = history.iloc[int(history["cost"].idxmin())]
+        done = len(self.records) - 1
+        state = (
+            f"INTERRUPTED after {done} of {self.budget} candidate(s): the best found so far.\n"
+            if interrupted
+            else ""
+        )
+        header = (
+            f"{state}Design inputs of the gain rule of Eq. (34) found by exodyn optimise (CMA-ES, "
+            f"seed {self.seed},\nbudget {self.budget}, generations of {self.pop}) for "
+            f"{self.controller} on {', '.join(self.names)},\ninterface {self.interface}, "
+            f"duration {self.duration if self.duration is not None else 'of each scenario'} s, "
+            f"backend {self.backend}.\nCost (mean L2[F] relative to the rule's packaged inputs): "
+            f"{best['cost']:.6g}; the rule's: {self.records[0]['cost']:.6g}.\n"
+            f"Read by arc.gains_file.load_gains (exodyn simulate --gains)."
+        )
+        save_gains(self.folder / "gains.toml", copy.deepcopy(self.best_design(history)), header)
+        _convergence_figure(history, self.folder / "convergence.png", self.controller)
+        return history
+
+
 def _record(
-    n: int, g: int, v: Sequence[float], cost: float, status: str, msg: str, kind: str
+    n: int,
+    g: int,
+    v: Sequence[float],
+    cost: float,
+    status: str,
+    msg: str,
+    saturated: bool,
+    kind: str,
 ) -> dict:
     return {
         "evaluation": n,
@@ -358,6 +472,7 @@ def _record(
         **{name: float(x) for name, x in zip(DESIGN_NAMES, v, strict=True)},
         "cost": float(cost),
         "status": status,
+        "saturated": bool(saturated),
         "message": msg,
     }
 
@@ -368,7 +483,7 @@ def _convergence_figure(history: Any, path: Path, controller: str) -> None:
     fig = Figure(figsize=(7.0, 4.0), layout="constrained")
     ax = fig.subplots()
     cand = history[history["kind"] != "rule"]
-    ok = cand["status"] == "complete"
+    ok = (cand["status"] == "complete") & ~cand["saturated"].astype(bool)
     ax.semilogy(cand["evaluation"][ok], cand["cost"][ok], ".", label="candidate")
     if (~ok).any():
         ax.semilogy(cand["evaluation"][~ok], cand["cost"][~ok], "x", label="penalised")

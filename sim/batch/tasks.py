@@ -51,7 +51,13 @@ from typing import Any
 
 import numpy as np
 
-from exodyn.errors import BackendUnavailableError, ExodynError, NonFiniteError, SimulationError
+from exodyn.errors import (
+    BackendUnavailableError,
+    ExodynError,
+    NonFiniteError,
+    ParameterError,
+    SimulationError,
+)
 from sim.batch.overrides import apply_gain_overrides, design_with_overrides, set_path
 from sim.loop.integrator import DEFAULT_INTEGRATOR
 from sim.results.metrics import SATURATION_FRACTION
@@ -63,8 +69,16 @@ __all__ = [
     "RunRecord",
     "RunTask",
     "execute",
+    "MAX_CORE_SECONDS",
+    "MAX_MEMORY",
+    "MAX_RUNS",
+    "check_batch_size",
+    "estimate_run_seconds",
     "execute_all",
+    "rule_gains",
     "run_metrics",
+    "save_into",
+    "task_gains",
     "task_scenario",
 ]
 
@@ -87,6 +101,46 @@ METRIC_COLUMNS: tuple[str, ...] = (
     "e_max_x",
     "e_max_y",
 )
+
+
+#: Rough wall time of one run per simulated second, s, per backend (a 2 GHz core); a backend
+#: not listed counts as 1 s per simulated second.
+RUN_COST: dict[str, float] = {"native": 0.1, "python": 15.0}
+#: Setup of one run (model, gain rule when not cached, metrics), s.
+RUN_OVERHEAD: float = 0.05
+#: Most runs one batch (a sweep, an optimisation) may ask for.
+MAX_RUNS: int = 1_000_000
+#: Most core time one batch may be estimated to take, s (30 days of one core).
+MAX_CORE_SECONDS: float = 30 * 86400.0
+#: Most memory a batch may be estimated to hold (its points and table), bytes.
+MAX_MEMORY: float = 2.0 * 2**30
+
+
+def estimate_run_seconds(duration: float, backend: str | None) -> float:
+    """Estimated wall time of one run of ``duration`` simulated seconds on ``backend``, s
+    (:data:`RUN_COST`, :data:`RUN_OVERHEAD`)."""
+    return RUN_OVERHEAD + float(duration) * RUN_COST.get(str(backend), 1.0)
+
+
+def check_batch_size(
+    n_runs: int, duration: float, backend: str | None, what: str, memory: float = 0.0
+) -> None:
+    """Refuse a batch of ``n_runs`` runs of ``duration`` s before anything is built, naming the
+    estimate: more than :data:`MAX_RUNS` runs, more than :data:`MAX_CORE_SECONDS` of core time,
+    or ``memory`` (bytes, the caller's estimate of what it holds) above :data:`MAX_MEMORY`."""
+    seconds = n_runs * estimate_run_seconds(duration, backend)
+    estimate = (
+        f"{n_runs:.4g} run(s) of {duration:g} s on {backend}: about {seconds / 3600:.3g} "
+        f"core-hour(s)" + (f" and {memory / 2**30:.3g} GiB to hold them" if memory > 0 else "")
+    )
+    if n_runs > MAX_RUNS:
+        raise ParameterError(f"{what}: {estimate}; at most {MAX_RUNS:.0e} runs are allowed")
+    if seconds > MAX_CORE_SECONDS:
+        raise ParameterError(
+            f"{what}: {estimate}; at most {MAX_CORE_SECONDS / 3600:g} core-hours are allowed"
+        )
+    if memory > MAX_MEMORY:
+        raise ParameterError(f"{what}: {estimate}; at most {MAX_MEMORY / 2**30:g} GiB are allowed")
 
 
 @dataclass(frozen=True)
@@ -238,7 +292,7 @@ def task_scenario(task: RunTask) -> Any:
 
 
 @functools.lru_cache(maxsize=64)
-def _rule_gains(
+def rule_gains(
     leg: str | None,
     interface: str,
     workspace: Any,
@@ -279,7 +333,7 @@ def task_gains(task: RunTask, scenario: Any) -> Any:
             design = design_with_overrides(task.design, task.name, design_file)
         design_json = json.dumps(design, sort_keys=True)
     leg = task.leg if task.leg is not None else scenario.leg
-    base = _rule_gains(leg, task.interface, gain_workspace(scenario), design_json, design_file)
+    base = rule_gains(leg, task.interface, gain_workspace(scenario), design_json, design_file)
     return apply_gain_overrides(base, task.gain_overrides)
 
 
@@ -399,12 +453,8 @@ def _simulate(task: RunTask) -> Any:
     )
 
 
-def save_result(record: RunRecord, folder: str | Path) -> str:
-    """Save a record's result (``keep_result``) into ``folder``; the error text, or ''."""
-    if record.result is None:
-        return ""
-    try:
-        record.result.save(Path(folder), force=True)
-    except Exception as exc:  # noqa: BLE001
-        return f"saving the run failed: {exc}"
-    return ""
+def save_into(folder: str, result: Any) -> dict[str, str]:
+    """An ``extra`` for a task (``functools.partial(save_into, folder)``): save the run's
+    result into ``folder`` in the worker; ``{"saved": folder}``."""
+    result.save(Path(folder), force=True)
+    return {"saved": str(folder)}

@@ -4,6 +4,8 @@
 [--duration S] [--interface paper|cuff] [--workers N | --scheduler ADDRESS] [--seed K]``.
 Writes ``DIR/gains.toml`` (read by :func:`arc.gains_file.load_gains`), ``DIR/history.csv`` and
 ``DIR/convergence.png``, and prints the best cost against the rule's (1 by definition).
+``history.csv`` grows as candidates finish; Ctrl-C or SIGTERM writes the best design inputs so
+far to ``gains.toml`` (its header says the search was interrupted) and exits 130 / 143.
 """
 
 from __future__ import annotations
@@ -14,14 +16,14 @@ from pathlib import Path
 from sim.cli.errors import EXIT_OK, note
 from sim.cli.options import (
     BACKENDS,
+    add_engine_options,
     add_interface_option,
+    budget_arg,
     controller_arg,
     duration_arg,
-    jobs_arg,
     positive_arg,
     scenario_arg,
 )
-from sim.cli.sweep import add_engine_options
 
 __all__ = ["add_parser", "optimise_command"]
 
@@ -38,10 +40,13 @@ def _seed_arg(text: str) -> int:
     return value
 
 
-def _budget_arg(text: str) -> int:
-    value = jobs_arg(text)
+def _popsize_arg(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
     if value < 2:
-        raise argparse.ArgumentTypeError(f"invalid budget {text!r}: expected an integer >= 2")
+        raise argparse.ArgumentTypeError(f"invalid popsize {text!r}: expected an integer >= 2")
     return value
 
 
@@ -65,7 +70,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--controller", type=controller_arg, required=True, metavar="NAME")
     p.add_argument(
-        "--budget", type=_budget_arg, required=True, metavar="N", help="candidates to evaluate"
+        "--budget",
+        type=budget_arg,
+        required=True,
+        metavar="N",
+        help="candidates to evaluate (>= 2; generations of --popsize, the last one cut to the "
+        "budget)",
     )
     p.add_argument("--out", type=Path, metavar="DIR", required=True, help="output folder")
     p.add_argument("--duration", type=duration_arg, metavar="S", help="duration of each run, s")
@@ -79,7 +89,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="initial CMA-ES step in log space (default 0.3)",
     )
-    p.add_argument("--popsize", type=_budget_arg, default=None, metavar="N", help="per generation")
+    p.add_argument("--popsize", type=_popsize_arg, default=None, metavar="N", help="per generation")
     p.add_argument("--backend", choices=BACKENDS, default=None, help="simulation backend")
     p.add_argument("--force", action="store_true", help="write into a non-empty DIR")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -105,6 +115,7 @@ def optimise_command(args: argparse.Namespace) -> int:
         popsize=args.popsize,
         quiet=args.quiet,
         force=args.force,
+        dashboard=args.dashboard,
     )
     if not args.quiet:
         note(PROG, f"{r.engine}; {r.evaluations} candidate(s) in {r.wall_time:.1f} s")

@@ -23,6 +23,9 @@ from sim.model.setup import check_run_size
 __all__ = [
     "BACKENDS",
     "INTEGRATORS",
+    "add_engine_options",
+    "budget_arg",
+    "scheduler_arg",
     "add_interface_option",
     "add_model_options",
     "add_run_options",
@@ -171,6 +174,61 @@ def jobs_arg(text: str) -> int:
             f"invalid number of jobs {text!r}: expected an integer >= 1"
         )
     return value
+
+
+def budget_arg(text: str) -> int:
+    """A budget of candidates (``optimise --budget``): an integer >= 2 (the rule's reference
+    runs are not counted; CMA-ES needs two candidates to compare)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"invalid budget {text!r}: expected a whole number of candidates >= 2"
+        ) from None
+    if value < 2:
+        raise argparse.ArgumentTypeError(
+            f"invalid budget {text!r}: at least 2 candidates (CMA-ES compares candidates)"
+        )
+    return value
+
+
+def scheduler_arg(text: str) -> str:
+    """A Dask scheduler address, ``tcp://host:port`` (checked, not yet connected)."""
+    from sim.batch.engine import check_scheduler_address
+
+    try:
+        return check_scheduler_address(text)
+    except ParameterError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_engine_options(parser: argparse.ArgumentParser) -> None:
+    """``--workers N``, ``--scheduler ADDRESS`` and ``--dashboard`` (``sweep``, ``optimise``:
+    :class:`sim.batch.engine.Engine`)."""
+    from sim.batch.engine import CONNECT_TIMEOUT, default_workers
+
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument(
+        "--workers",
+        type=jobs_arg,
+        default=None,
+        metavar="N",
+        help=f"worker processes of a local Dask cluster (on 127.0.0.1); 1 runs in this process, "
+        f"in order, no cluster (default: the machine's cores, {default_workers()} here)",
+    )
+    group.add_argument(
+        "--scheduler",
+        type=scheduler_arg,
+        default=None,
+        metavar="ADDRESS",
+        help=f"address of an existing Dask scheduler, e.g. tcp://host:8786 (it must answer "
+        f"within {CONNECT_TIMEOUT:g} s)",
+    )
+    parser.add_argument(
+        "--dashboard",
+        action="store_true",
+        help="start the local cluster's Dask dashboard (on 127.0.0.1; off by default)",
+    )
 
 
 def positive_arg(text: str) -> float:

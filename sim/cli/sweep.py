@@ -1,6 +1,6 @@
 """``exodyn sweep SPEC.toml --out DIR``: many runs from one spec (:mod:`sim.batch.sweep`).
 
-``[--workers N | --scheduler ADDRESS] [--resume] [--save-runs] [--quiet]``. The runs go on a
+``[--workers N | --scheduler ADDRESS] [--dashboard] [--resume] [--save-runs] [--quiet]``. The runs go on a
 Dask ``LocalCluster`` of N worker processes (default: the machine's cores), on an existing
 scheduler, or with ``--workers 1`` in this process, in order. Writes ``DIR/runs.csv``,
 ``DIR/runs.parquet``, ``DIR/spec.toml``, ``DIR/summary.md`` and figures; ``--resume`` continues
@@ -13,32 +13,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sim.batch.engine import default_workers
 from sim.cli.errors import EXIT_OK, note
-from sim.cli.options import jobs_arg
+from sim.cli.options import add_engine_options
 
-__all__ = ["add_parser", "add_engine_options", "sweep_command"]
+__all__ = ["add_parser", "sweep_command"]
 
 PROG = "exodyn sweep"
-
-
-def add_engine_options(parser: argparse.ArgumentParser) -> None:
-    """``--workers N`` and ``--scheduler ADDRESS`` (shared with ``exodyn optimise``)."""
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument(
-        "--workers",
-        type=jobs_arg,
-        default=None,
-        metavar="N",
-        help=f"worker processes of a local Dask cluster; 1 runs in this process, in order, no "
-        f"cluster (default: the machine's cores, {default_workers()} here)",
-    )
-    group.add_argument(
-        "--scheduler",
-        default=None,
-        metavar="ADDRESS",
-        help="address of an existing Dask scheduler, e.g. tcp://host:8786",
-    )
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -73,7 +53,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def sweep_command(args: argparse.Namespace) -> int:
     """``exodyn sweep``: check the whole spec, run the missing points, print the counts."""
     from sim.batch.sweep import load_spec, run_sweep
-    from sim.batch.sweep_plots import crossover_lines
+    from sim.batch.sweep.summary import crossover_lines
 
     spec = load_spec(args.spec)
     outcome = run_sweep(
@@ -84,10 +64,13 @@ def sweep_command(args: argparse.Namespace) -> int:
         resume=args.resume,
         quiet=args.quiet,
         save_runs=args.save_runs,
+        dashboard=args.dashboard,
     )
     table = outcome.table
+    from sim.batch.tasks import STATUSES
+
     counts = ", ".join(
-        f"{s} {int((table['status'] == s).sum())}" for s in ("complete", "diverged", "error")
+        f"{s} {int((table['status'] == s).sum())}" for s in STATUSES if s != "interrupted"
     )
     if not args.quiet:
         note(PROG, f"{outcome.engine}; {outcome.ran} run(s) in {outcome.wall_time:.1f} s")

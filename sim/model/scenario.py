@@ -411,8 +411,10 @@ def resolve_file_key(
     if not path.is_absolute():
         path = base / path
     if not path.is_file():
+        if not names:
+            raise ParameterError(f"{where} = {value!r}: no such file (looked for {path})")
         raise ParameterError(
-            f"{where} = {value!r}: not {what} ({', '.join(names) or '-'}) nor an existing file "
+            f"{where} = {value!r}: not {what} ({', '.join(names)}) nor an existing file "
             f"(looked for {path})"
         )
     return str(path)

@@ -19,7 +19,8 @@ from typing import Any
 import numpy as np
 
 from sim.analysis.crossover import closed_form_crossover, grid_crossovers, steady_amplitude
-from sim.batch.sweep import METRIC_COLUMNS, STATUSES, SweepSpec
+from sim.batch.sweep.spec import SweepSpec
+from sim.batch.tasks import METRIC_COLUMNS, STATUSES
 
 __all__ = [
     "summary_markdown",
