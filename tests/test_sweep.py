@@ -5,8 +5,12 @@ Runs use the native backend and horizons of 2.2 s or less."""
 
 from __future__ import annotations
 
+import io
 import logging
 import math
+import re
+import socket
+import time
 
 import numpy as np
 import pandas as pd
@@ -131,7 +135,9 @@ def test_gain_override_replaces_the_field():
 
 
 def test_presets_are_checked_before_any_run():
-    assert sweep.load_spec({**SMALL, "hydraulics": "realistic", "sensors": "realistic"}).presets == {
+    assert sweep.load_spec(
+        {**SMALL, "hydraulics": "realistic", "sensors": "realistic"}
+    ).presets == {
         "hydraulics": "realistic",
         "sensors": "realistic",
     }
@@ -444,3 +450,119 @@ def test_a_scenario_naming_a_gains_file_is_swept_with_it(tmp_path):
     )
     swept = sweep.run_sweep(spec2, tmp_path / "out2", workers=1, quiet=True).table
     assert swept["l2_x"].iloc[0] == direct.metrics().x.l2  # xi_d1 = 1.0 is the file's own
+
+
+# ---------------------------------------------------------------------------------------------
+# Reliability: damaged files, absurd sizes, bad schedulers, warnings
+# ---------------------------------------------------------------------------------------------
+
+TINY = {"scenario": "set1", "controllers": ["farc-c2-l1"], "duration": 0.05}
+
+
+def _tiny(**grid):
+    return sweep.load_spec({**TINY, "grid": grid or {"human.omega": [1.0, 2.0, 3.0]}})
+
+
+def test_a_damaged_part_is_named_moved_aside_and_run_again(tmp_path):
+    out = tmp_path / "s"
+    whole = sweep.run_sweep(_tiny(), tmp_path / "whole", workers=1, quiet=True, figures=False)
+    sweep.run_sweep(_tiny(), out, workers=1, quiet=True, limit=2, figures=False)
+    (part,) = (out / "parts").glob("part-*.parquet")
+    part.write_bytes(part.read_bytes()[:50])  # truncated
+    stream = io.StringIO()
+    rest = sweep.run_sweep(
+        _tiny(), out, workers=1, quiet=True, resume=True, figures=False, file=stream
+    )
+    assert f"part {part.name} is damaged" in stream.getvalue() and "run again" in stream.getvalue()
+    assert rest.notes and (rest.skipped, rest.ran) == (0, 3)
+    assert (out / "parts" / "damaged" / part.name).is_file()
+    _same(whole.table, rest.table)
+
+
+def test_load_sweep_rebuilds_a_corrupt_table_or_names_it(tmp_path):
+    out = tmp_path / "s"
+    done = sweep.run_sweep(_tiny(), out, workers=1, quiet=True, figures=False)
+    (out / "runs.parquet").write_bytes(b"junk, not parquet")
+    _same(done.table, sweep.load_sweep(out))  # rebuilt from the intact parts
+    for p in (out / "parts").glob("part-*.parquet"):
+        p.unlink()
+    with pytest.raises(ParameterError, match=r"runs.parquet: corrupt .* no intact part"):
+        sweep.load_sweep(out)
+
+
+@pytest.mark.parametrize(
+    ("table", "what"),
+    [
+        ({"random": {"n": 1_000_000_000, "plant.bulk_modulus": {"uniform": [5e8, 9e8]}}}, "1e+09"),
+        ({"grid": {"human.omega": {"geomspace": [0.1, 10.0, 10_000_000]}}}, "1e+07"),
+    ],
+)
+def test_an_absurd_sweep_is_refused_before_expanding_with_the_estimate(table, what):
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t0 = time.perf_counter()
+    with pytest.raises(
+        ParameterError, match=rf"{re.escape(what)} point\(s\).*core-hour.*GiB to hold them"
+    ):
+        sweep.load_spec({"scenario": "set1", **table})
+    assert time.perf_counter() - t0 < 2.0
+    assert resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before < 200_000  # kB
+
+
+def test_spec_checks_before_any_run(tmp_path):
+    with pytest.raises(ParameterError, match=r"\[grid\] names no parameter"):
+        sweep.load_spec({**TINY, "grid": {}})
+    with pytest.raises(ParameterError, match=r"key 'duration' = 200000.0 is out of range"):
+        sweep.load_spec({**TINY, "duration": 2e5})
+    with pytest.raises(ParameterError, match=r"key 'backend' = 'nosuch'; allowed: .*python"):
+        sweep.load_spec({**TINY, "backend": "nosuch"})
+
+
+def test_the_live_backend_registry_is_consulted(monkeypatch):
+    import sim.backends
+
+    names = sim.backends.backend_names()
+    monkeypatch.setattr(sim.backends, "backend_names", lambda: (*names, "later"))
+    assert sweep.load_spec({**TINY, "backend": "later"}).backend == "later"
+
+
+def test_numpy_warnings_stay_off_the_terminal(tmp_path, capfd):
+    out = tmp_path / "s"
+    spec = _tiny(**{"human.omega": [1e300]})
+    done = sweep.run_sweep(spec, out, workers=1, quiet=True, figures=True)
+    assert "RuntimeWarning: overflow" in done.table["message"].iloc[0]
+    captured = capfd.readouterr()
+    assert "Warning" not in captured.err + captured.out
+
+
+def test_a_sweep_that_never_started_leaves_no_folder(tmp_path):
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    out = tmp_path / "never"
+    with pytest.raises(
+        ParameterError, match=rf"scheduler 'tcp://127.0.0.1:{port}': cannot connect"
+    ):
+        sweep.run_sweep(_tiny(), out, scheduler=f"tcp://127.0.0.1:{port}", quiet=True)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("address", "message"),
+    [
+        ("not a url::", "'not a url::' is not an address"),
+        ("ftp://example.org:21", "scheme 'ftp' is not a Dask scheduler's"),
+        ("tcp://127.0.0.1:1", "'tcp://127.0.0.1:1': cannot connect within"),
+    ],
+)
+def test_sweep_command_bad_scheduler_is_one_line_exit_2(tmp_path, capsys, address, message):
+    from sim.cli import main
+
+    code = main(["sweep", "frequency", "--out", str(tmp_path / "o"), "--scheduler", address])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and "Traceback" not in err
+    errors = [line for line in err.splitlines() if "error:" in line]
+    assert len(errors) == 1 and message in errors[0]  # one line (argparse adds its usage)
+    assert not (tmp_path / "o").exists()

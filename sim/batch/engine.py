@@ -36,6 +36,7 @@ within :data:`CONNECT_TIMEOUT` is one :class:`~exodyn.errors.ParameterError` nam
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import re
@@ -44,7 +45,7 @@ from collections.abc import Callable, Iterator, Sequence
 from types import TracebackType
 from typing import Any
 
-from exodyn.errors import ParameterError
+from exodyn.errors import ExodynError, ParameterError
 from sim.runtime.shutdown import Terminated, deferred_signals, last_signal, workers_start_deaf
 
 __all__ = ["CONNECT_TIMEOUT", "Engine", "TaskFailure", "check_scheduler_address", "default_workers"]
@@ -174,13 +175,19 @@ class Engine:
             # of every worker printing a traceback: the workers start with SIGINT blocked
             # (sim.runtime.shutdown) and then ignore it (sim.runtime.dask_worker); one during the start is held
             # until the cluster is up
-            with deferred_signals(), workers_start_deaf():
+            with deferred_signals(), workers_start_deaf(), _one_error(self.description):
                 self._cluster = LocalCluster(
                     n_workers=self.workers,
                     threads_per_worker=1,
                     processes=True,
                     host="127.0.0.1",  # scheduler, nannies and workers: loopback only
                     dashboard_address="127.0.0.1:0" if self.dashboard else None,
+                    # without the dashboard the scheduler still serves /health on an HTTP
+                    # port: any free one on loopback (not 8787, which may be taken)
+                    scheduler_kwargs={
+                        "dashboard": self.dashboard,
+                        "dashboard_address": "127.0.0.1:0",
+                    },
                     silence_logs=logging.ERROR,
                     preload=["sim.runtime.dask_worker"],
                 )
@@ -257,6 +264,16 @@ class Engine:
             if progress is not None:
                 progress(done, len(tasks))
         return out
+
+
+@contextlib.contextmanager
+def _one_error(what: str) -> Iterator[None]:
+    """A local cluster that fails to start is one error naming it, not Dask's traceback."""
+    try:
+        yield
+    except (OSError, RuntimeError, TimeoutError) as exc:
+        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ExodynError(f"cannot start the {what}: {reason}") from None
 
 
 def _interrupted(result: Any) -> bool:

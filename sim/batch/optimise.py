@@ -391,7 +391,7 @@ class _Search:
                     if isinstance(records, TaskFailure):
                         found[i] = (DIVERGED_COST, "error", records.message, False)
                     elif any(r.status == "interrupted" for r in records):
-                        raise KeyboardInterrupt
+                        continue  # the engine raises the interruption next (Ctrl-C, SIGTERM)
                     else:
                         found[i] = candidate_cost(_rows(records, self.names), self.reference)
                     bar.update(1)

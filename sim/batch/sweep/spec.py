@@ -23,7 +23,7 @@ from typing import Any
 from exodyn.config import check_value, from_mapping, param, read_toml
 from exodyn.errors import ExodynError, ParameterError
 from sim.batch.overrides import parse_path
-from sim.batch.tasks import MAX_RUNS, METRIC_COLUMNS, check_batch_size
+from sim.batch.tasks import METRIC_COLUMNS, check_batch_size
 from sim.model.scenario import MAX_DURATION, scenario_path
 
 __all__ = [
@@ -66,7 +66,7 @@ class SweepFile:
 class RandomTable:
     """``[random]``'s own keys (the rest are the drawn parameters)."""
 
-    n: int = param(lo=1, hi=MAX_RUNS, kind="integer", unit="draws")
+    n: int = param(lo=1, kind="integer", unit="draws")  # the sweep's size: check_size
     seed: int = param(0, lo=0, kind="integer")
 
 
@@ -76,7 +76,7 @@ class _Range:
 
     lo: float = param()
     hi: float = param()
-    n: int = param(lo=1, hi=MAX_RUNS, kind="integer", unit="values")
+    n: int = param(lo=1, kind="integer", unit="values")  # the sweep's size: check_size
 
 
 @dataclass(frozen=True)
