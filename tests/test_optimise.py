@@ -197,3 +197,74 @@ def test_optimise_command(tmp_path, capsys):
     )
     assert main(argv) == 2  # the folder is not empty now
     assert "is not empty" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------------------------------------
+# Budget, repeated scenarios, interruption
+# ---------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("text", ["0", "-5", "2.5", "1", "many"])
+def test_budget_argument_names_the_budget_and_its_minimum(tmp_path, capsys, text):
+    from sim.cli import main
+
+    argv = ["optimise", "--scenario", "set1", "--controller", "farc-c2-l1", "--budget", text]
+    assert main(argv + ["--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert f"argument --budget: invalid budget '{text}'" in err and "candidates >= 2" in err
+    assert "jobs" not in err
+
+
+def test_an_absurd_budget_is_refused_with_the_estimate(tmp_path):
+    with pytest.raises(
+        ParameterError, match=r"optimise --budget 1000000000: 1e\+09 run\(s\).*core-hour"
+    ):
+        opt.optimise(["set1"], "farc-c2-l1", 1_000_000_000, tmp_path / "o")
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_same_scenario_twice_is_refused(tmp_path):
+    from sim.model.scenario import scenario_path
+
+    with pytest.raises(ParameterError, match=r"a scenario is given twice \(set1, .*set1.toml"):
+        opt.optimise(["set1", str(scenario_path("set1"))], "farc-c2-l1", 4, tmp_path / "o")
+
+
+@native
+def test_the_budget_is_the_number_of_candidates(tmp_path):
+    """Budget 5 with generations of 3: one whole generation and one cut to 2."""
+    kw = dict(duration=0.05, workers=1, seed=2, backend="native", quiet=True, popsize=3)
+    r = opt.optimise(["set1"], "farc-c2-l1", 5, tmp_path / "a", **kw)
+    assert r.evaluations == 5 and list(r.history["generation"]) == [0, 1, 1, 1, 2, 2]
+
+
+@native
+def test_sigterm_keeps_the_history_and_the_best_gains_so_far(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "opt"
+    argv = [sys.executable, "-m", "sim.cli", "optimise", "--scenario", "set1", "--controller"]
+    argv += ["fsmc-c3-l1", "--budget", "400", "--popsize", "2", "--duration", "0.05"]
+    argv += ["--workers", "1", "--backend", "native", "--quiet", "--out", str(out)]
+    proc = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:  # the reference and two generations are in
+            if (out / "history.csv").is_file() and len(pd.read_csv(out / "history.csv")) >= 5:
+                break
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 143, err
+    h = pd.read_csv(out / "history.csv")
+    assert 5 <= len(h) < 401
+    text = (out / "gains.toml").read_text()
+    assert f"INTERRUPTED after {len(h) - 1} of 400 candidate(s)" in text
+    best = h.iloc[int(h["cost"].idxmin())]
+    d = design_inputs(out / "gains.toml")["rule"]
+    assert d["bandwidth"][0] == pytest.approx(best["w_d1"], rel=1e-12)

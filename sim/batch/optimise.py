@@ -262,7 +262,7 @@ def optimise(
         raise ParameterError("optimise needs at least one scenario")
     names = [str(s) for s in scenarios]
     files = [scenario_path(s).resolve() for s in names]
-    twice = sorted({n for n, f in zip(names, files, strict=True) if files.count(f) > 1})
+    twice = [n for n, f in zip(names, files, strict=True) if files.count(f) > 1]
     if twice:
         raise ParameterError(
             f"a scenario is given twice ({', '.join(twice)}: the same file); give each once"

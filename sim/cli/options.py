@@ -187,7 +187,8 @@ def budget_arg(text: str) -> int:
         ) from None
     if value < 2:
         raise argparse.ArgumentTypeError(
-            f"invalid budget {text!r}: at least 2 candidates (CMA-ES compares candidates)"
+            f"invalid budget {text!r}: expected a whole number of candidates >= 2 (CMA-ES "
+            f"compares candidates)"
         )
     return value
 
