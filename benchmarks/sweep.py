@@ -3,7 +3,7 @@
 The same runs (Set 1, FARC+C2+L1 and FSMC+C3+L1 over a grid of the wearer's frequency, native
 backend) are timed six ways, in one process, side by side:
 
-1. ``back to back``: :func:`sim.batch.sweep.execute_run` on each run in a loop, no engine, no files
+1. ``back to back``: :func:`sim.batch.tasks.execute` on each run in a loop, no engine, no files
    (the floor: what the runs themselves cost);
 2. ``simulate loop``: :func:`sim.simulate` in a loop (what a script without the sweep would do;
    it recomputes the rule's gains for every run, which the sweep does once per process);
@@ -51,19 +51,8 @@ def _spec(n_freq: int, duration: float) -> dict:
 def _tasks(spec):
     from sim.batch import sweep
 
-    return [
-        sweep.RunTask(
-            p.index,
-            c,
-            p.definition,
-            interface=spec.interface,
-            backend="native",
-            values=p.values,
-            seed=p.seed,
-        )
-        for p in sweep.expand_points(spec)
-        for c in spec.controllers
-    ]
+    tasks, _ = sweep.sweep_tasks(spec, sweep.expand_points(spec), "native")
+    return tasks
 
 
 def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
@@ -72,11 +61,12 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
 
     import sim
     from sim.batch import sweep
+    from sim.batch.tasks import execute
 
     spec = sweep.load_spec(_spec(n_freq, duration))
     tasks = _tasks(spec)
     n = len(tasks)
-    sweep.execute_run(tasks[0])  # warm: imports, the native module, the gains cache
+    execute(tasks[0])  # warm: imports, the native module, the gains cache
     best: dict[str, float] = {}
     best_cpu: dict[str, float] = {}
 
@@ -115,12 +105,12 @@ def measure(n_freq: int = 8, duration: float = 2.0, repeats: int = 2) -> dict:
         for r in range(repeats):
             t, c = time.perf_counter(), time.process_time()
             for task in tasks:
-                sweep.execute_run(task)
+                execute(task)
             keep("back to back", time.perf_counter() - t, time.process_time() - c)
             t, c = time.perf_counter(), time.process_time()
             for task in tasks:
                 sim.simulate(
-                    sweep.scenario_from_definition(task.definition),
+                    sim.load_scenario(task.scenario, task.label, task.scenario_dir),
                     task.controller,
                     "paper",
                     backend="native",
