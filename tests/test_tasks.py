@@ -138,3 +138,17 @@ def test_engine_run_keeps_the_order_and_reports_progress():
     with Engine(workers=1) as engine:
         out = engine.run(abs, [-3, 1, -2], progress=lambda k, n: seen.append((k, n)))
     assert out == [3, 1, 2] and seen == [(1, 3), (2, 3), (3, 3)]
+
+
+def test_a_progress_callback_that_raises_interrupts_the_run():
+    """As a Ctrl-C would: the loop keeps what it computed, the record says interrupted."""
+    calls = []
+
+    def stop_at_half(k, n):
+        calls.append((k, n))
+        if k >= n // 2:
+            raise KeyboardInterrupt
+
+    rec = T.execute(T.RunTask("set1", "farc-c2-l1", duration=0.4, keep_result=True), stop_at_half)
+    assert rec.status == "interrupted" and calls and rec.result is not None
+    assert 0.0 < rec.duration < 0.4

@@ -346,8 +346,10 @@ def _warning_text(caught: list[warnings.WarningMessage]) -> str:
     return "; ".join(seen)
 
 
-def execute(task: RunTask) -> RunRecord:
-    """Run ``task`` and say what came of it; never raises (module docstring)."""
+def execute(task: RunTask, progress: Callable[[int, int], None] | None = None) -> RunRecord:
+    """Run ``task`` and say what came of it; never raises (module docstring). ``progress``:
+    ``progress(k, n)`` from the loop (a progress bar in process; a callback that raises
+    :class:`KeyboardInterrupt` stops the run with status ``interrupted``)."""
     from sim.runtime.shutdown import interrupted_by
 
     wall0 = time.perf_counter()
@@ -357,7 +359,7 @@ def execute(task: RunTask) -> RunRecord:
     with warnings.catch_warnings(record=True) as caught, np.errstate(all="warn"):
         warnings.simplefilter("always")
         try:
-            result = _simulate(task)
+            result = _simulate(task, progress)
             if result.status == "interrupted":
                 status = "interrupted"
                 message = (
@@ -432,7 +434,7 @@ def _reached(result: Any) -> float:
     return float(t[-1] - t[0]) if t is not None and len(t) else 0.0
 
 
-def _simulate(task: RunTask) -> Any:
+def _simulate(task: RunTask, progress: Callable[[int, int], None] | None = None) -> Any:
     from sim.api import simulate
 
     sc = task_scenario(task)
@@ -448,6 +450,7 @@ def _simulate(task: RunTask) -> Any:
         task.interface,
         backend=task.backend,
         integrator=task.integrator,
+        progress=progress,
         hydraulics=task.hydraulics,
         **kwargs,
     )
