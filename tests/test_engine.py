@@ -124,6 +124,8 @@ def test_a_scheduler_that_does_not_answer_is_one_error_within_the_timeout():
     port = s.getsockname()[1]
     s.close()
     t0 = time.perf_counter()
-    with pytest.raises(ParameterError, match=rf"scheduler 'tcp://127.0.0.1:{port}': cannot connect"):
+    with pytest.raises(
+        ParameterError, match=rf"scheduler 'tcp://127.0.0.1:{port}': cannot connect"
+    ):
         Engine(scheduler=f"tcp://127.0.0.1:{port}").start()
     assert time.perf_counter() - t0 < CONNECT_TIMEOUT + 10.0
