@@ -15,6 +15,7 @@ widened by :data:`WORKSPACE_MARGIN`.
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import math
 from dataclasses import dataclass
@@ -35,6 +36,7 @@ __all__ = [
     "Workspace",
     "PAPER_WORKSPACE",
     "leg_bounds",
+    "leg_fingerprint",
     "ControllerGains",
     "default_gains",
     "load_design_inputs",
@@ -127,15 +129,30 @@ WORKSPACE_SAMPLES = 20001
 
 
 def leg_bounds(
-    leg: StanceLeg, workspace: Workspace = PAPER_WORKSPACE, n: int = 7
+    leg: StanceLeg, workspace: Workspace = PAPER_WORKSPACE, n: int = 7, cache: bool = True
 ) -> dict[str, float]:
     """sup/inf of lambda(M_ea) over a grid of n points per axis of the workspace box (kg); an
     axis whose bounds are equal (e.g. a constant posture) is sampled once.
 
     Grid poses the leg cannot take (out of reach, or a straight knee) are skipped: the back
     cannot be there (a run that goes there stops with a KinematicsError). A box with no
-    reachable grid pose raises :class:`ParameterError` naming the first pose out of reach."""
+    reachable grid pose raises :class:`ParameterError` naming the first pose out of reach.
 
+    The result is cached by value (``cache=False`` computes it afresh): the key is the leg's
+    :func:`leg_fingerprint` (URDF path and content, :class:`~exodyn.leg.LegParams`, the
+    model's inertias and joint placements), the workspace and ``n``; a leg of another class
+    than :class:`~exodyn.leg.StanceLeg` is never cached."""
+    fingerprint = leg_fingerprint(leg) if cache else None
+    if fingerprint is None:
+        return _compute_leg_bounds(leg, workspace, n)
+    return dict(
+        _cached(
+            _LEG_BOUNDS_CACHE, (fingerprint, workspace, n), _compute_leg_bounds, leg, workspace, n
+        )
+    )
+
+
+def _compute_leg_bounds(leg: StanceLeg, workspace: Workspace, n: int) -> dict[str, float]:
     def axis(bounds: tuple[float, float]) -> np.ndarray:
         return np.linspace(bounds[0], bounds[1], n if bounds[1] > bounds[0] else 1)
 
@@ -155,6 +172,54 @@ def leg_bounds(
             f"workspace {workspace} leaves the leg's reach: {first_error}"
         ) from first_error
     return {"m_ea_max": lam_max, "m_ea_min": lam_min}
+
+
+#: Cached leg bounds (:func:`leg_bounds`) and scenario boxes (:func:`workspace_from_scenario`),
+#: at most this many entries each (the oldest dropped first).
+_CACHE_SIZE = 64
+_LEG_BOUNDS_CACHE: dict[tuple, dict[str, float]] = {}
+_WORKSPACE_CACHE: dict[tuple, Workspace] = {}
+
+
+def _cached(store: dict, key: tuple, compute, *args):
+    """``compute(*args)`` through ``store`` under ``key`` (computed afresh when the key is not
+    hashable, e.g. a workspace given as lists)."""
+    try:
+        hit = store.get(key)
+    except TypeError:
+        return compute(*args)
+    if hit is None:
+        hit = compute(*args)
+        if len(store) >= _CACHE_SIZE:
+            store.pop(next(iter(store)))
+        store[key] = hit
+    return hit
+
+
+def leg_fingerprint(leg: object) -> tuple | None:
+    """A hashable value that determines a :class:`~exodyn.leg.StanceLeg`'s kinematics and mass
+    model: its URDF path and the SHA-256 of the file's content, its
+    :class:`~exodyn.leg.LegParams`, link lengths, and the bytes of the Pinocchio model's
+    inertias (mass, centre of mass, rotational inertia) and joint placements, so that a leg
+    whose model was changed in place gets another value. None for an object of another class
+    (a subclass may override the dynamics) or a URDF that can no longer be read."""
+    if type(leg) is not StanceLeg:
+        return None
+    try:
+        content = hashlib.sha256(Path(leg.urdf_path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+    model = leg.model
+    inertias = np.concatenate([np.asarray(i.toDynamicParameters()) for i in model.inertias])
+    placements = np.concatenate([np.asarray(p.homogeneous).ravel() for p in model.jointPlacements])
+    return (
+        str(Path(leg.urdf_path).resolve()),
+        content,
+        leg.params,
+        tuple(float(v) for v in leg.link_lengths),
+        inertias.tobytes(),
+        placements.tobytes(),
+    )
 
 
 @dataclass(frozen=True)
@@ -322,8 +387,24 @@ def workspace_from_scenario(scenario: object, samples: int = 801, margin: float 
 
     ``scenario`` is a :class:`sim.model.scenario.Scenario` (anything with ``human``, ``posture`` and
     ``duration``); ``samples`` instants from 0 to the duration; ``margin`` (m) widens the
-    position box on each side.
+    position box on each side. The box is cached by value when both trajectories are frozen
+    dataclasses (e.g. :class:`~exodyn.trajectory.SinusoidTrajectory`): the key is the two
+    trajectories, the duration, ``samples`` and ``margin``.
     """
+    human, posture = scenario.human, scenario.posture  # type: ignore[attr-defined]
+    if not (_frozen(human) and _frozen(posture)):
+        return _scenario_box(scenario, samples, margin)
+    key = (human, posture, float(scenario.duration), int(samples), float(margin))  # type: ignore[attr-defined]
+    return _cached(_WORKSPACE_CACHE, key, _scenario_box, scenario, samples, margin)
+
+
+def _frozen(value: object) -> bool:
+    """True for an instance of a frozen dataclass (compared and hashed by its fields)."""
+    params = getattr(type(value), "__dataclass_params__", None)
+    return bool(params is not None and params.frozen)
+
+
+def _scenario_box(scenario: object, samples: int, margin: float) -> Workspace:
     t = np.linspace(0.0, float(scenario.duration), samples)  # type: ignore[attr-defined]
     xh = np.array([scenario.human.evaluate(tk)[0] for tk in t])  # type: ignore[attr-defined]
     xz = np.array([scenario.posture.evaluate(tk)[0][0] for tk in t])  # type: ignore[attr-defined]

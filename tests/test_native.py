@@ -41,6 +41,7 @@ import threading
 
 import numpy as np
 import pytest
+from conftest import signal_differences
 
 from sim.backends import native_available
 
@@ -71,16 +72,8 @@ TOL = 1e-9
 DERIVATIVE_TOL = 1e-12
 SETS = ("set1", "set2", "set3", "set4")
 VALVE_LIMIT = 10.0  # V, full scale of u and u_cmd (exodyn/params/hydraulics.toml)
-# Signals compared on a larger scale than their own peak (see the module docstring): the loop
-# errors on the scale of the quantities they are the difference of, the valve command on its
-# full scale. Each also meets a looser bound on its own peak (OWN_PEAK_TOL).
-OPERANDS = {
-    "z2": lambda s: s["x_e"][:, :2],
-    "z3": lambda s: s["dx_m"],
-    "z4": lambda s: s["F_L"],
-    "u": lambda s: VALVE_LIMIT,
-    "u_cmd": lambda s: VALVE_LIMIT,
-}
+# Signals compared on a larger scale than their own peak (see the module docstring and
+# tests/conftest.py): each also meets a looser bound on its own peak (OWN_PEAK_TOL).
 OWN_PEAK_TOL = {"z2": 1e-5, "z3": 1e-5, "z4": 1e-5, "u": 1e-8, "u_cmd": 1e-8}
 _native = backends.load_native()
 
@@ -99,24 +92,11 @@ def both(sc, controller: str, integrator: str = "rk4", **kw):
 
 
 def differences(ref: dict, nat: dict) -> dict[str, float]:
-    """max|native - python| / scale per signal (scale: see the module docstring)."""
-    out = {}
-    assert set(nat) == set(ref)
+    """max|native - python| / scale per signal (the rule of tests/conftest.py)."""
     assert set(SIGNAL_NAMES) <= set(ref) <= set(SIGNAL_NAMES) | set(OPTIONAL_SIGNALS)
     for name in ref:
-        a, b = ref[name], nat[name]
-        assert a.shape == b.shape, (name, a.shape, b.shape)
-        assert a.dtype == b.dtype == np.float64
-        if a.size == 0:
-            out[name] = 0.0
-            continue
-        scale = float(np.max(np.abs(a)))
-        if name in OPERANDS:
-            scale = max(scale, float(np.max(np.abs(OPERANDS[name](ref)))))
-        if name == "x_v":  # the spool follows the command: on the command's full scale
-            scale = max(scale, VALVE_LIMIT)
-        out[name] = float(np.max(np.abs(a - b))) / max(scale, 1e-300)
-    return out
+        assert ref[name].dtype == nat[name].dtype == np.float64, name
+    return signal_differences(ref, nat, VALVE_LIMIT)
 
 
 def assert_equivalent(ref, nat, tol: float = TOL, own_scale: float = 1.0) -> dict[str, float]:
@@ -134,7 +114,7 @@ def assert_equivalent(ref, nat, tol: float = TOL, own_scale: float = 1.0) -> dic
     own = {
         k: float(np.max(np.abs(ref.signals[k] - nat.signals[k])))
         / max(float(np.max(np.abs(ref.signals[k]))), 1e-300)
-        for k in OPERANDS
+        for k in OWN_PEAK_TOL
     }
     bad = {k: v for k, v in own.items() if not v <= OWN_PEAK_TOL[k] * own_scale}
     assert not bad, f"signals beyond their own-peak bounds {OWN_PEAK_TOL}: {bad}"
@@ -177,7 +157,11 @@ def test_rk45_closed_loop_matches_python(set_name, controller, interface, durati
     assert ref.status == nat.status == "complete"
     assert ref.meta["integrator"] == nat.meta["integrator"] == "rk45"
     assert nat.meta["integrator_stats"] == ref.meta["integrator_stats"]
-    assert ref.meta["integrator_stats"]["rejected"] >= 0
+    # the counters add up (sim/loop/integrator.py): one evaluation at the start of each period
+    # plus 6 per attempted step, and at least one accepted step per period
+    stats, periods = ref.meta["integrator_stats"], len(ref.signals["t"]) - 1
+    assert stats["evaluations"] == periods + 6 * (stats["accepted"] + stats["rejected"]), stats
+    assert stats["accepted"] >= periods, stats
     assert_equivalent(ref, nat)
 
 

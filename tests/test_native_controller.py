@@ -3,7 +3,7 @@ its Python reference (arc.ControllerSet), on recorded measurements: the same inp
 in the loop, so the two must step identically up to Eigen-vs-NumPy rounding.
 
 Bound: u and every signal to 1e-9 of its peak (the loop errors z2, z3, z4 on the scale of
-their operands x_m, dx_m, F_Ld, u_cmd on the valve's full scale, as in tests/test_native.py).
+their operands x_m, dx_m, F_Ld, u_cmd on the valve's full scale: the rule of tests/conftest.py).
 The failures raise the Python set's exceptions with its messages.
 """
 
@@ -13,6 +13,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import CONTROLLER_OPERANDS, signal_differences
 
 import arc
 from arc.base import Measurement
@@ -27,7 +28,6 @@ if not backends.native_available()[0]:
     pytest.skip(backends.native_available()[1], allow_module_level=True)
 
 TOL = 1e-9
-OPERANDS = {"z2": "x_m", "z3": "dx_m", "z4": "F_Ld"}
 
 
 def recorded(set_name: str, duration: float) -> list[Measurement]:
@@ -65,20 +65,12 @@ def test_compiled_set_steps_as_the_python_set(name):
     assert u_nat.shape == u_py.shape == (len(ms), 2)
     assert np.max(np.abs(u_nat - u_py)) <= TOL * 10.0
     assert set(s_nat) == set(s_py)
-    worst = 0.0
-    for k, a in s_py.items():
-        b = s_nat[k]
-        assert a.shape == b.shape, k
-        if a.size == 0:
-            continue
-        scale = float(np.max(np.abs(a)))
-        if k in OPERANDS:
-            scale = max(scale, float(np.max(np.abs(s_py[OPERANDS[k]]))))
-        if k == "u_cmd":
-            scale = max(scale, 10.0)
-        rel = float(np.max(np.abs(a - b))) / max(scale, 1e-300)
-        assert rel <= TOL, (k, rel)
-        worst = max(worst, rel)
+    # the rule of tests/conftest.py on the controller's own signals
+    diff = signal_differences(
+        s_py, s_nat, setup.nominal_hydraulics.valve_limit, CONTROLLER_OPERANDS
+    )
+    assert max(diff.values()) <= TOL, diff
+    worst = max(diff.values())
     # the set actually works on these inputs: commands and adaptation move
     assert np.ptp(u_py, axis=0).min() > 1e-3
     print(f"{name}: worst relative difference {worst:.1e}")

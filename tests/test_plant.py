@@ -20,6 +20,7 @@ import re
 
 import numpy as np
 import pytest
+from conftest import assert_backends_equivalent
 from scipy.integrate import solve_ivp
 
 from exodyn.errors import NonFiniteError, ParameterError, ShapeError, SimulationError
@@ -383,21 +384,11 @@ def test_plant_rejects_trajectories_of_the_wrong_dimension(default_leg, hydrauli
 
 
 # ============================================================================ a leg of one's own
-# Signals compared on the scale of the quantities they are differences of (z2 = x_2a - x_m,
-# z3 = x_3a - dx_r, z4 = F_L - F_Ld), as in tests/test_native.py: their absolute difference is
-# set by the rounding of the operands.
-_OPERANDS = {
-    "z2": lambda s: s["x_e"][:, :2],
-    "z3": lambda s: s["dx_m"],
-    "z4": lambda s: s["F_L"],
-}
-
-
 def test_tall_leg_from_a_users_file_runs_alike_on_both_backends(tmp_path):
     """sim.simulate(..., leg=PATH) with a URDF of one's own (a copy of the tall leg outside the
     package) and its scenario, 1 s (2 RK4 substeps per period, as tests/test_native.py): the
     native loop builds its model from that file and equals the Python reference to 1e-9 of
-    each signal's peak. A native side that fell back to the default leg would differ by ~10 %
+    each signal's peak (the rule of tests/conftest.py). A native side that fell back to the default leg would differ by ~10 %
     (the two legs' inertias differ by that much, tests/test_leg.py)."""
     import dataclasses
     from pathlib import Path
@@ -418,20 +409,7 @@ def test_tall_leg_from_a_users_file_runs_alike_on_both_backends(tmp_path):
     assert ref.meta["status"] == nat.meta["status"] == "complete"
     assert ref.parameters == nat.parameters
     assert ref.parameters["plant"]["urdf"] == str(own)
-    worst = {}
-    for name, a in ref.signals.items():
-        b = nat.signals[name]
-        assert a.shape == b.shape
-        if a.size == 0:
-            continue
-        scale = float(np.max(np.abs(a)))
-        if name in _OPERANDS:
-            scale = max(scale, float(np.max(np.abs(_OPERANDS[name](ref.signals)))))
-        worst[name] = float(np.max(np.abs(a - b))) / max(scale, 1e-300)
-    print(
-        "\n[tall leg, native vs python, 1 s] " + ", ".join(f"{k} {v:.1e}" for k, v in worst.items())
-    )
-    assert max(worst.values()) <= 1e-9
+    assert_backends_equivalent(ref, nat)  # the rule of tests/conftest.py
     # the run used the tall leg: the back stayed at its own Set 1 (out of the default's box)
     assert np.all(ref.signals["x_e"][:, 1] > 1.2)
 
@@ -520,7 +498,6 @@ def test_every_effect_zero_gives_todays_closed_loop_run():
     """A 0.05 s closed-loop run (Python reference, Set 3, cuff, FARC+C2+L1) with the §7 shapes
     set and every magnitude zero equals, signal for signal and bit for bit, the run whose plant
     evaluates the frozen pre-§7 derivative."""
-    import sim
     from sim.loop import SIGNAL_NAMES, run_python
     from sim.model.setup import build_setup
 
@@ -529,15 +506,21 @@ def test_every_effect_zero_gives_todays_closed_loop_run():
     a = run_python(build_setup(new, "farc-c2-l1", "cuff", hydraulics=hp))
     old = build_setup(new, "farc-c2-l1", "cuff")
     frozen = old.plant
-    frozen._evaluate = lambda t, x, u: (
-        today_evaluate(frozen, t, x, u),
-        Plant._evaluate(frozen, t, x, u)[1],
-    )  # type: ignore[method-assign]
+    calls = []
+
+    def frozen_evaluate(t, x, u):
+        calls.append(t)
+        return today_evaluate(frozen, t, x, u), Plant._evaluate(frozen, t, x, u)[1]
+
+    frozen._evaluate = frozen_evaluate  # type: ignore[method-assign]
     b = run_python(old)
     assert tuple(a.signals) == tuple(b.signals) == SIGNAL_NAMES  # no F_f, no x_v
     for name in SIGNAL_NAMES:
         np.testing.assert_array_equal(a[name], b[name], err_msg=name)
-    assert a.metrics().x.l2 > 0.0 and sim is not None
+    # the second run did go through the frozen derivative: at least the 4 RK4 stages of each
+    # of its 50 periods (the comparison is not of a run with itself)
+    assert len(calls) >= 4 * 50, len(calls)
+    assert a.metrics().x.l2 > 0.0
 
 
 def spool_step_oracle(t: np.ndarray, step: float, w: float, zeta: float):

@@ -2,7 +2,7 @@
 signals against their closed forms, the scenario tables and presets, seeded reproducibility,
 the older [noise] table's draws unchanged, a force-sensor bias in the closed loop against the
 high level's closed form, and the native loop equal to the Python reference with realistic
-sensors (2 s, cuff interface; 1e-9 of each signal's peak, the scales of tests/test_native.py)."""
+sensors (2 s, cuff interface; 1e-9 of each signal's peak, the rule of tests/conftest.py)."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import assert_backends_equivalent
 
 from exodyn.errors import ParameterError
 from sim.loop import SIGNAL_NAMES, measure, run_python
@@ -300,30 +301,6 @@ def test_seeded_runs_repeat_and_seeds_differ() -> None:
 
 
 # ------------------------------------------------------------------------- both backends
-VALVE_LIMIT = 10.0
-OPERANDS = {
-    "z2": lambda s: s["x_e"][:, :2],
-    "z3": lambda s: s["dx_m"],
-    "z4": lambda s: s["F_L"],
-    "u": lambda s: VALVE_LIMIT,
-    "u_cmd": lambda s: VALVE_LIMIT,
-}
-
-
-def _assert_equivalent(ref, nat, tol: float = 1e-9) -> None:
-    worst = {}
-    for name in SIGNAL_NAMES:
-        a, b = ref.signals[name], nat.signals[name]
-        assert a.shape == b.shape, name
-        if a.size == 0:
-            continue
-        scale = OPERANDS[name](ref.signals) if name in OPERANDS else a
-        scale = float(np.max(np.abs(scale)))
-        worst[name] = float(np.max(np.abs(a - b))) / scale if scale > 0 else 0.0
-    bad = {k: v for k, v in worst.items() if v > tol}
-    assert not bad, bad
-
-
 # The pressure quantiser makes the closed loop sensitive to its initial state: a perturbation
 # of 2e-13 of P1(0) grows to ~1e-2 of the force peak within 2 s with the realistic pressure
 # resolution (1e3 Pa), while the other quantisers absorb it (test_pressure_quantisation_...
@@ -344,7 +321,7 @@ def test_native_equals_python_with_realistic_sensors(controller: str) -> None:
     ref = run_python(build_setup(sc, controller, "cuff"))
     nat = run_native(build_setup(sc, controller, "cuff"))
     assert ref.status == nat.status == "complete"
-    _assert_equivalent(ref, nat)
+    assert_backends_equivalent(ref, nat)
     ideal = run_native(build_setup(_short(1.0), controller, "cuff"))
     assert not np.array_equal(ideal.signals["u"], nat.signals["u"])  # the sensors act
 
@@ -417,7 +394,7 @@ def test_native_equals_python_with_every_effect_on_every_quantity() -> None:
     ref = run_python(build_setup(sc, "farc-c2-l1", "cuff"))
     nat = run_native(build_setup(sc, "farc-c2-l1", "cuff"))
     assert ref.status == nat.status == "complete"
-    _assert_equivalent(ref, nat)
+    assert_backends_equivalent(ref, nat)
 
 
 def test_sensor_spec_checks_its_ranges() -> None:
@@ -455,4 +432,4 @@ def test_plant_stepper_measures_through_the_same_sensors() -> None:
     ref = run_python(build_setup(sc, "fsmc-c3-l1", "cuff"))
     nat = run_native_plant(build_setup(sc, "fsmc-c3-l1", "cuff"))
     assert ref.status == nat.status == "complete"
-    _assert_equivalent(ref, nat)
+    assert_backends_equivalent(ref, nat)

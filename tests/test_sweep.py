@@ -129,15 +129,16 @@ def test_gain_override_replaces_the_field():
     assert h.observer_bandwidth == 250.0 and h.arc == g.arc and h.high.Gamma1 == g.high.Gamma1
 
 
-def test_presets_pass_through_only_when_simulate_takes_them():
-    supported = sweep.presets_supported()
-    if "hydraulics" in supported:
-        assert sweep.load_spec({**SMALL, "hydraulics": "realistic"}).presets == {
-            "hydraulics": "realistic"
-        }
-    else:
-        with pytest.raises(ParameterError, match=r"hydraulics preset.*'realistic' .*not available"):
-            sweep.load_spec({**SMALL, "hydraulics": "realistic"})
+def test_presets_pass_through_only_when_simulate_takes_them(monkeypatch):
+    # sim.simulate takes a hydraulics preset (its signature names it): passed through
+    assert "hydraulics" in sweep.presets_supported()
+    assert sweep.load_spec({**SMALL, "hydraulics": "realistic"}).presets == {
+        "hydraulics": "realistic"
+    }
+    # a simulate without that argument: the spec is refused, naming the preset
+    monkeypatch.setattr(sweep, "presets_supported", lambda: ())
+    with pytest.raises(ParameterError, match=r"hydraulics preset.*'realistic' .*not available"):
+        sweep.load_spec({**SMALL, "hydraulics": "realistic"})
 
 
 def test_grid_times_random_points_and_seeds():

@@ -6,7 +6,7 @@ Oracles:
   backend must give exactly (bit for bit) the run of the name, on Sets 1-4 (2 s).
 * A second implementation of the plant: the native plant (``exodyn._native.PlantStepper``)
   with the Python controller set must equal the named Python-reference run to 1e-9 of each
-  signal's peak (the rule of tests/test_native.py: the loop errors z2, z3, z4 on the scale of
+  signal's peak (the rule of tests/conftest.py: the loop errors z2, z3, z4 on the scale of
   their operands, u and u_cmd on the valve's full scale), on Sets 1-4 (2 s, one paper set each,
   2 RK4 substeps as in tests/test_native.py).
 * Behaviour as for the built-in sets: the valve limit (a command beyond it is applied
@@ -23,6 +23,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import signal_differences
 
 import arc
 from arc.base import Measurement
@@ -39,13 +40,6 @@ needs_native = pytest.mark.skipif(not NATIVE, reason="the native extension is no
 
 TOL = 1e-9
 VALVE_LIMIT = 10.0
-OPERANDS = {
-    "z2": lambda s: s["x_e"][:, :2],
-    "z3": lambda s: s["dx_m"],
-    "z4": lambda s: s["F_L"],
-    "u": lambda s: VALVE_LIMIT,
-    "u_cmd": lambda s: VALVE_LIMIT,
-}
 # Sets 1-4, each with one of the paper's controller sets
 SET_CONTROLLERS = [
     ("set1", "farc-c2-l1"),
@@ -61,19 +55,8 @@ def scenario(name: str, duration: float, substeps: int = 2, **changes):
 
 
 def relative_differences(ref: dict, other: dict) -> dict[str, float]:
-    out = {}
-    assert set(ref) == set(other)
-    for name, a in ref.items():
-        b = other[name]
-        assert a.shape == b.shape, (name, a.shape, b.shape)
-        if a.size == 0:
-            out[name] = 0.0
-            continue
-        scale = float(np.max(np.abs(a)))
-        if name in OPERANDS:
-            scale = max(scale, float(np.max(np.abs(OPERANDS[name](ref)))))
-        out[name] = float(np.max(np.abs(a - b))) / max(scale, 1e-300)
-    return out
+    """max|other - ref| / scale per signal (the rule of tests/conftest.py)."""
+    return signal_differences(ref, other, VALVE_LIMIT)
 
 
 class HoldPD:
