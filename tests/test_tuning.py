@@ -21,6 +21,8 @@ from arc.gains import (
     default_gains,
     gain_workspace,
     leg_bounds,
+    leg_fingerprint,
+    tune_gains_for_leg,
     workspace_from_scenario,
 )
 from arc.tuning import (
@@ -465,3 +467,104 @@ def test_grid_poses_out_of_reach_are_skipped_and_none_reachable_is_an_error():
         ParameterError, match=r"leaves the leg's reach: back pose x_e = .* unreachable"
     ):
         leg_bounds(leg, far)
+
+
+# ============================================================================ cached bounds
+# arc.gains caches leg_bounds by value (the leg's fingerprint, the workspace, n) and a
+# scenario's box of poses by its trajectories: the oracle is the uncached computation
+# (cache=False) and, for the default leg, the grid written out above.
+def test_cached_bounds_equal_the_uncached_ones_for_each_leg_and_workspace():
+    default, tall = load_leg(), load_leg("tall_leg")
+    heavy = default.with_params(added_payload_mass=5.0)
+    small = Workspace(x=(-0.0599, -0.0499), y=(1.0769, 1.0869), posture=(-1.6, -1.5))
+    seen = {}
+    for name, leg, box in (
+        ("default", default, PAPER_WORKSPACE),
+        ("default, small box", default, small),
+        ("payload", heavy, PAPER_WORKSPACE),
+        ("tall", tall, PAPER_WORKSPACE),
+    ):
+        first = leg_bounds(leg, box)
+        assert leg_bounds(leg, box) == first == leg_bounds(leg, box, cache=False), name
+        assert leg_bounds(leg, box, n=3) == leg_bounds(leg, box, n=3, cache=False), name
+        seen[name] = first["m_ea_max"]
+    assert len(set(seen.values())) == len(seen), seen  # each case its own bounds
+    # the default leg against the grid written out (no arc.gains code)
+    lam = [
+        np.linalg.eigvalsh(
+            default.constrained_dynamics(default.inverse_kinematics([x, y, z]), np.zeros(3)).M_ea
+        )[-1]
+        for x in np.linspace(*PAPER_WORKSPACE.x, 7)
+        for y in np.linspace(*PAPER_WORKSPACE.y, 7)
+        for z in np.linspace(*PAPER_WORKSPACE.posture, 7)
+    ]
+    assert seen["default"] == max(lam)
+    # a leg loaded again from the same file and parameters is the same value
+    assert leg_fingerprint(load_leg()) == leg_fingerprint(default)
+    assert leg_fingerprint(heavy) != leg_fingerprint(default)
+
+
+def test_a_leg_changed_in_place_or_on_disk_gets_its_own_bounds(tmp_path):
+    import pinocchio as pin
+
+    leg = load_leg()
+    before = leg_bounds(leg)
+    knee = leg.model.getJointId("knee")
+    leg.model.inertias[knee] = leg.model.inertias[knee] + pin.Inertia(
+        2.0, np.array([0.1, 0.0, 0.0]), np.zeros((3, 3))
+    )
+    after = leg_bounds(leg)
+    assert after == leg_bounds(leg, cache=False) and after["m_ea_max"] != before["m_ea_max"]
+    # a URDF file rewritten between two loads (same path): the new content's bounds
+    own = tmp_path / "leg.urdf"
+    text = leg_urdf_path("stance_leg").read_text()
+    own.write_text(text)
+    first = leg_bounds(load_leg(own))
+    masses = re.findall(r'<mass value="([0-9.]+)"', text)
+    own.write_text(text.replace(f'<mass value="{masses[-1]}"', '<mass value="30.0"', 1))
+    heavier = load_leg(own)
+    assert leg_bounds(heavier) == leg_bounds(heavier, cache=False) != first
+
+
+def test_interfaces_share_the_leg_bounds_and_get_their_own_gains():
+    leg = load_leg()
+    for name in ("paper", "cuff"):
+        itf = load_interface_params(name)
+        g = default_gains(leg, itf)
+        expected = tune_gains_for_leg(leg, itf)
+        assert g.rule["m_ea_max"] == leg_bounds(leg, cache=False)["m_ea_max"]
+        assert g.rule["kf_max"] == 1.0 / min(itf.stiffness)
+        assert (g.high.K1[0], g.low.K4[0]) == (expected.K1, expected.K4), name
+    paper = default_gains(leg, load_interface_params("paper"))
+    cuff = default_gains(leg, load_interface_params("cuff"))
+    assert paper.high.K1 != cuff.high.K1
+
+
+def test_a_second_setup_evaluates_no_leg_dynamics(monkeypatch):
+    """The cache is hit: build_setup("set1") after the first evaluates the constrained dynamics
+    at no grid pose (the uncached bounds evaluate 7^3 = 343) and samples no trajectory densely
+    (the uncached box samples x_h and x_ezd at 20001 instants)."""
+    from exodyn.leg import StanceLeg
+    from sim.model.setup import build_setup
+
+    calls = {"dynamics": 0, "trajectory": 0}
+    dynamics, evaluate = StanceLeg.constrained_dynamics, SinusoidTrajectory.evaluate
+
+    def counted_dynamics(self, q, dq):
+        calls["dynamics"] += 1
+        return dynamics(self, q, dq)
+
+    def counted_evaluate(self, t):
+        calls["trajectory"] += 1
+        return evaluate(self, t)
+
+    monkeypatch.setattr(StanceLeg, "constrained_dynamics", counted_dynamics)
+    monkeypatch.setattr(SinusoidTrajectory, "evaluate", counted_evaluate)
+    leg_bounds(load_leg(), cache=False)
+    assert calls["dynamics"] == 343
+    build_setup("set1")
+    calls.update(dynamics=0, trajectory=0)
+    setup = build_setup("set1")
+    assert calls == {"dynamics": 0, "trajectory": calls["trajectory"]}
+    assert calls["trajectory"] < 100, calls
+    assert setup.gains.rule["m_ea_max"] == leg_bounds(load_leg(), cache=False)["m_ea_max"]
