@@ -4,10 +4,12 @@ rigid-body algorithms scale with the degrees of freedom.
 
 Run ``python -m benchmarks`` (about 5 minutes: it includes one full 20 s Python run) or
 ``python -m benchmarks --quick`` (about a minute; the full runs are 2 s long); installed with
-the package as ``exodyn-bench`` too. Results go to ``benchmarks/results/latest.md`` and
-``latest.json``; ``--readme`` also refreshes the targets table at the end of README.md.
-``python -m benchmarks.accuracy`` compares the ``rk45`` integrator with ``rk4`` on every
-scenario. Not part of the tests: these machines are shared and noisy, so speed is
+the package as ``exodyn-bench`` too. Results go to ``latest.md`` and ``latest.json`` in
+``--out DIR`` (default ``$TMPDIR/exodyn-benchmarks``, outside the source tree); ``--readme``
+writes the checkout's tracked ``benchmarks/results/`` and refreshes the targets table at the
+end of README.md. ``python -m benchmarks.accuracy`` compares the ``rk45`` integrator with
+``rk4`` on every scenario; ``python -m benchmarks.costs`` measures a setup's build time and a
+sweep's core use. Not part of the tests: these machines are shared and noisy, so speed is
 reported as ratios measured side by side in one process, never asserted. See
 docs/benchmarks.md.
 """

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from sim.loop.integrator import DEFAULT_INTEGRATOR
+
 README_START = "<!-- benchmarks:start (python -m benchmarks --readme rewrites this part) -->"
 README_END = "<!-- benchmarks:end -->"
 
@@ -409,3 +411,46 @@ of freedom on example-robot-data's models. All tables: `benchmarks/results/lates
 `latest.json`); how it is measured: [docs/benchmarks.md](docs/benchmarks.md). Not part of the
 tests: the machines are shared and noisy. The targets of the latest run:
 """
+
+
+def targets(results: dict) -> dict:
+    """The targets of issues 5 and 12 and whether this run meets them."""
+    full = results["full_runs"]
+    pieces = results["pieces"]["times"]
+    deriv, floor = pieces["native.derivative"]["min"], pieces["native.floor"]["min"]
+    measured = full["duration"] >= 20.0
+    loop = full["native_loop_median"] * 20.0 / full["duration"]
+    ctl = results["controllers"]
+    out = {
+        "ratio": {
+            "value": full["ratio_loop_median"],
+            "target": 100.0,
+            "met": full["ratio_loop_median"] >= 100.0,
+            "what": f"Python / native loop wall time, full {full['duration']:g} s Set 1 run "
+            f"({DEFAULT_INTEGRATOR} on both)",
+        },
+        "twenty_second_run": {
+            "value": loop,
+            "target": 0.4,
+            "met": loop <= 0.4,
+            "measured": measured,
+            "what": f"loop wall time of a 20 s Set 1 FARC+C2+L1 run (native, {DEFAULT_INTEGRATOR}"
+            ", one core; 0.4 s = 50x real time)",
+        },
+        "derivative_over_floor": {
+            "value": deriv / floor,
+            "target": 2.0,
+            "met": deriv / floor <= 2.0,
+            "what": "one native plant derivative / its Pinocchio calls (both timed in C++)",
+        },
+    }
+    for name, key in (("farc-c2-l1", "c2_step"), ("fsmc-c3-l1", "c3_step")):
+        if name in ctl:
+            v = ctl[name]["native"]["min"]
+            out[key] = {
+                "value": v,
+                "target": 3e-6,
+                "met": v <= 3e-6,
+                "what": f"one native {name} controller step (C++ timing)",
+            }
+    return out

@@ -15,15 +15,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime as _dt
-import importlib.metadata as _md
 import json
-import math
 import os
 import platform
 import statistics
 import subprocess
 import sys
-import sysconfig
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -34,7 +31,6 @@ import pinocchio as pin
 from arc.base import Measurement
 from arc.controller_set import CONTROLLER_NAMES, ControllerSet
 from arc.regressor import ConstrainedRegressor
-from exodyn.leg import default_urdf_path
 from sim import backends
 from sim.loop import SIGNAL_NAMES, run_python
 from sim.loop.integrator import DEFAULT_INTEGRATOR
@@ -42,23 +38,10 @@ from sim.model.scenario import SCENARIO_NAMES, load_scenario
 from sim.model.setup import build_setup
 
 from . import report
+from .output import checkout_root, default_out, json_default, out_folder
+from .robots import dof_models, robots_dir
 
-
-def _root() -> Path:
-    """The checkout whose benchmarks/results/ and README.md the run writes: the one the command
-    was started from (``EXODYN_BENCH_ROOT``, set by benchmarks/__main__.py when it re-runs
-    itself), else the current directory if it is a checkout, else this package's parent."""
-    env = os.environ.get("EXODYN_BENCH_ROOT")
-    if env:
-        return Path(env)
-    cwd = Path.cwd()
-    if (cwd / "benchmarks" / "__init__.py").is_file() and (cwd / "pyproject.toml").is_file():
-        return cwd
-    return Path(__file__).resolve().parents[1]
-
-
-ROOT = _root()
-DEFAULT_OUT = ROOT / "benchmarks" / "results"
+ROOT = checkout_root()
 SET = "set1"
 CONTROLLER = "farc-c2-l1"  # the full runs and the pieces
 #: Controller sets timed one control step each: the paper's three first, then the variants.
@@ -66,21 +49,6 @@ CONTROLLERS = ("farc-c1-l1", "farc-c2-l1", "fsmc-c3-l1") + tuple(
     c for c in CONTROLLER_NAMES if c not in ("farc-c1-l1", "farc-c2-l1", "fsmc-c3-l1")
 )
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-#: example-robot-data models for the scaling with the degrees of freedom (path under robots/);
-#: the exodyn leg (3 DOF) is added from the package.
-ERD_MODELS = (
-    "asr_twodof_description/urdf/TwoDofs.urdf",
-    "ur_description/urdf/ur5_robot.urdf",
-    "panda_description/urdf/panda.urdf",
-    "solo_description/robots/solo12.urdf",
-    "allegro_hand_description/urdf/allegro_right_hand.urdf",
-    "baxter_description/urdf/baxter.urdf",
-    "g1_description/urdf/g1_29dof_rev_1_0.urdf",
-    "talos_data/robots/talos_reduced.urdf",
-    "human_description/robots/human.urdf",
-    "centauro_description/urdf/centauro.urdf",
-    "talos_data/robots/talos_full_v2.urdf",
-)
 RIGID_BODY_ALGOS = ("crba", "nle", "gravity", "aba", "coriolis", "frame_jacobian")
 
 
@@ -484,33 +452,6 @@ def measure_growth(plan: Plan) -> dict:
 
 
 # ------------------------------------------------------------------------------ DOF scaling
-def _robots_dir() -> Path | None:
-    """example-robot-data's robots/ folder inside the installed package (it has no loader)."""
-    try:
-        dist = _md.distribution("example-robot-data")
-        for f in dist.files or ():
-            s = str(f).replace("\\", "/")
-            if "/share/example-robot-data/robots/" in s:
-                p = Path(dist.locate_file(f))
-                return Path(str(p).split("/share/example-robot-data/robots/")[0]) / (
-                    "share/example-robot-data/robots"
-                )
-    except _md.PackageNotFoundError:
-        pass
-    cand = Path(sysconfig.get_paths()["purelib"]) / "cmeel.prefix/share/example-robot-data/robots"
-    return cand if cand.is_dir() else None
-
-
-def dof_models() -> list[tuple[str, Path]]:
-    """(name, URDF path) of the models of the scaling table; missing ones are skipped."""
-    out = [("exodyn stance_leg", Path(default_urdf_path()))]
-    robots = _robots_dir()
-    for rel in ERD_MODELS:
-        if robots is not None and (robots / rel).is_file():
-            out.append((Path(rel).stem, robots / rel))
-    return out
-
-
 def _rigid_body_calls(model, data, q, v, tau, fid) -> dict[str, Callable]:
     """The Python-binding calls timed against ``exodyn._native.time_rigid_body``."""
     return {
@@ -526,7 +467,7 @@ def _rigid_body_calls(model, data, q, v, tau, fid) -> dict[str, Callable]:
 def measure_dof(native, plan: Plan) -> dict:
     """Pinocchio's rigid-body algorithms on models from 2 to 44 DOF, C++ and Python."""
     rows, skipped = [], []
-    robots = _robots_dir()
+    robots = robots_dir()
     for name, path in dof_models():
         try:
             model = pin.buildModelFromUrdf(str(path))
@@ -574,50 +515,6 @@ def measure_dof(native, plan: Plan) -> dict:
     return {"models": rows, "skipped": skipped, "robots_dir": str(robots) if robots else None}
 
 
-# ------------------------------------------------------------------------------ targets
-def targets(results: dict) -> dict:
-    """The targets of issues 5 and 12 and whether this run meets them."""
-    full = results["full_runs"]
-    pieces = results["pieces"]["times"]
-    deriv, floor = pieces["native.derivative"]["min"], pieces["native.floor"]["min"]
-    measured = full["duration"] >= 20.0
-    loop = full["native_loop_median"] * 20.0 / full["duration"]
-    ctl = results["controllers"]
-    out = {
-        "ratio": {
-            "value": full["ratio_loop_median"],
-            "target": 100.0,
-            "met": full["ratio_loop_median"] >= 100.0,
-            "what": f"Python / native loop wall time, full {full['duration']:g} s Set 1 run "
-            f"({DEFAULT_INTEGRATOR} on both)",
-        },
-        "twenty_second_run": {
-            "value": loop,
-            "target": 0.4,
-            "met": loop <= 0.4,
-            "measured": measured,
-            "what": f"loop wall time of a 20 s Set 1 FARC+C2+L1 run (native, {DEFAULT_INTEGRATOR}"
-            ", one core; 0.4 s = 50x real time)",
-        },
-        "derivative_over_floor": {
-            "value": deriv / floor,
-            "target": 2.0,
-            "met": deriv / floor <= 2.0,
-            "what": "one native plant derivative / its Pinocchio calls (both timed in C++)",
-        },
-    }
-    for name, key in (("farc-c2-l1", "c2_step"), ("fsmc-c3-l1", "c3_step")):
-        if name in ctl:
-            v = ctl[name]["native"]["min"]
-            out[key] = {
-                "value": v,
-                "target": 3e-6,
-                "met": v <= 3e-6,
-                "what": f"one native {name} controller step (C++ timing)",
-            }
-    return out
-
-
 # ------------------------------------------------------------------------------ main
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
@@ -633,8 +530,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--out",
         type=Path,
-        default=DEFAULT_OUT,
-        help=f"output folder (default {DEFAULT_OUT})",
+        default=None,
+        help=f"output folder (default {default_out()}, outside the source tree; with --readme "
+        "the checkout's benchmarks/results)",
     )
     ap.add_argument(
         "--cpu",
@@ -645,9 +543,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--readme",
         action="store_true",
-        help="also replace the table of README.md's Benchmarks section",
+        help="the maintainers' refresh: write the checkout's benchmarks/results (unless --out) "
+        "and replace the table of README.md's Benchmarks section",
     )
     args = ap.parse_args(argv)
+    args.out = out_folder(args.out, args.readme)
     plan = QUICK_PLAN if args.quick else DEFAULT_PLAN
     native = backends.load_native()
     if not (hasattr(native.Simulator, "time_pieces") and hasattr(native, "time_rigid_body")):
@@ -674,13 +574,13 @@ def main(argv: list[str] | None = None) -> int:
     results["growth"] = measure_growth(plan)
     _say("rigid-body scaling with the degrees of freedom ...")
     results["dof"] = measure_dof(native, plan)
-    results["targets"] = targets(results)
+    results["targets"] = report.targets(results)
     env = results["environment"]
     env["load_average_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
     env["benchmark_wall"] = time.perf_counter() - t_start
     args.out.mkdir(parents=True, exist_ok=True)
     md = report.markdown(results)
-    (args.out / "latest.json").write_text(json.dumps(results, indent=1, default=_json_default))
+    (args.out / "latest.json").write_text(json.dumps(results, indent=1, default=json_default))
     (args.out / "latest.md").write_text(md)
     _say(f"wrote {args.out / 'latest.md'} and {args.out / 'latest.json'}")
     if args.readme:
@@ -689,13 +589,3 @@ def main(argv: list[str] | None = None) -> int:
     _say("")
     _say(report.summary_table(results))
     return 0
-
-
-def _json_default(o: object) -> object:
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, float) and not math.isfinite(o):
-        return None
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")

@@ -32,9 +32,11 @@ import tempfile
 import time
 from pathlib import Path
 
+from benchmarks.output import default_out
+
 __all__ = ["measure", "markdown", "main"]
 
-DEFAULT_OUT = Path(__file__).resolve().parent / "results"
+DEFAULT_OUT = default_out()  # outside the source tree (benchmarks/output.py)
 
 
 def _spec(n_freq: int, duration: float) -> dict:
@@ -221,7 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=int, default=None, help="frequencies (2 runs each)")
     ap.add_argument("--duration", type=float, default=None, help="s per run")
     ap.add_argument("--repeats", type=int, default=None)
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})"
+    )
     args = ap.parse_args(argv)
     n_freq = args.runs or (4 if args.quick else 8)
     duration = args.duration or (1.0 if args.quick else 2.0)

@@ -15,7 +15,8 @@ the user's own (docs/extending.md), measured side by side in one process.
    three sets, beside the same statistics of the Python ``ControllerSet.step``.
 
 Writes ``DIR/user_controller.md`` and ``DIR/user_controller.json`` (default
-benchmarks/results). Speed is measured here, never asserted in tests.
+``$TMPDIR/exodyn-benchmarks``, outside the source tree). Speed is measured here, never asserted
+in tests.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ import numpy as np
 from arc.base import Measurement
 from arc.controller_set import PAPER_CONTROLLERS
 from arc.native_controller import NativeControllerSet
+from benchmarks.output import default_out
 from sim import backends
 from sim.api import run
 from sim.loop import run_python
@@ -40,7 +42,7 @@ from sim.model.setup import build_setup
 
 __all__ = ["main", "measure_latency", "measure_runs"]
 
-DEFAULT_OUT = Path(__file__).resolve().parent / "results"
+DEFAULT_OUT = default_out()  # outside the source tree (benchmarks/output.py)
 SET = "set1"
 #: The full runs: the adaptive C2 set (the regressor makes its Python step the costliest) and
 #: the PID C1 set (the cheapest Python step).
@@ -219,7 +221,9 @@ def main(argv: list[str] | None = None) -> int:
         "step latency of the compiled controller sets (docs/benchmarks.md).",
     )
     ap.add_argument("--quick", action="store_true", help="0.5 s runs, fewer repeats")
-    ap.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
+    ap.add_argument(
+        "--out", type=Path, default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})"
+    )
     args = ap.parse_args(argv)
     backends.load_native()
     load0 = os.getloadavg()[0]

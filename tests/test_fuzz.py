@@ -1,9 +1,14 @@
-"""Fuzzed inputs: mutated scenario, parameter and gain files and command lines.
+"""Fuzzed inputs: mutated scenario, parameter and gain files, sweep specs and command lines.
 
-Property: every case ends either in a valid run or in an exodyn error (a subclass of
-:class:`exodyn.errors.ExodynError`) with a one-line message; never another exception, a hang
-or, on the command line, a traceback. Each case runs the native backend for a few control
-periods, so the whole file stays within about a minute.
+Property: every case ends in its expected outcome class. A value that is NaN or infinite (and,
+in a parameter or gains file, every key of which has a declared range, also +-1e300) is an
+exodyn error (a subclass of :class:`exodyn.errors.ExodynError`) whose one-line message names
+the key, never a run; any other mutation ends either in a valid run or in an exodyn error with
+a one-line message; never another exception, a hang or, on the command line, a traceback. The
+same for a sweep spec's and ``exodyn optimise``'s numbers: NaN, infinite, negative or absurd
+(a point count or budget of 1e9) values are refused before any run, naming the key or option.
+Each run uses the native backend for a few control periods, so the file stays within about a
+minute.
 
 The cases are derived deterministically (``derandomize``) so that CI is repeatable. Set
 ``EXODYN_FUZZ_EXAMPLES=N`` for N random cases per property instead (a deeper local run); with
@@ -31,7 +36,7 @@ from hypothesis import strategies as st
 
 from exodyn.errors import ExodynError
 from exodyn.hydraulics import load_hydraulic_params
-from exodyn.interface import load_interface_params
+from exodyn.interface import INTERFACE_PRESETS, load_interface_params
 from exodyn.leg import load_leg
 from sim.api import simulate
 from sim.backends import native_available
@@ -101,9 +106,11 @@ def outcome_summary():
     print("\n" + "\n".join(lines), file=sys.stderr)
 
 
-def record(target: str, case: Callable[[], object]) -> str:
+def record(target: str, case: Callable[[], object], names: frozenset[str] | None = None) -> str:
     """Run ``case``; return and count its outcome: "run" or the exodyn error's class. Any
-    other exception fails the test (it propagates), as does a message of several lines."""
+    other exception fails the test (it propagates), as does a message of several lines. With
+    ``names`` (the case holds a value that must be refused), the outcome must be an exodyn
+    error whose message contains one of ``names``."""
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a TimingWarning is a valid outcome
@@ -111,8 +118,11 @@ def record(target: str, case: Callable[[], object]) -> str:
     except ExodynError as exc:
         message = str(exc)
         assert message.strip() and "\n" not in message, repr(message)
+        if names is not None:
+            assert any(n in message for n in names), f"the error names none of {names}: {message}"
         outcome = f"error {type(exc).__name__}"
     else:
+        assert names is None, f"a run although a value of {sorted(names)} must be refused"
         outcome = "run"
     OUTCOMES[(target, outcome)] += 1
     return outcome
@@ -211,34 +221,55 @@ BAD_VALUES = st.sampled_from(
 )
 
 
+def refused(value: Any, absurd: bool) -> bool:
+    """Whether ``value`` (or a number inside it) must be refused wherever it is put: NaN or
+    infinite; with ``absurd`` also a magnitude of 1e300 or more."""
+    if isinstance(value, bool) or isinstance(value, str):
+        return False
+    if isinstance(value, float):
+        return not math.isfinite(value) or (absurd and abs(value) >= 1e300)
+    if isinstance(value, list):
+        return any(refused(v, absurd) for v in value)
+    if isinstance(value, dict):
+        return any(refused(v, absurd) for v in value.values())
+    return False
+
+
 @st.composite
-def mutated_document(draw: st.DrawFn, text: str) -> bytes:
-    """``text`` with one or two structural mutations, or damaged as bytes."""
+def mutated_document(
+    draw: st.DrawFn, text: str, absurd: bool = False
+) -> tuple[bytes, frozenset[str] | None]:
+    """``text`` with one or two structural mutations, or damaged as bytes; and the names one
+    of which the error must contain when the result holds a value that must be refused
+    (:func:`refused`; None: a run or any exodyn error is a valid outcome)."""
     kind = draw(st.sampled_from(["value", "value", "drop", "add", "truncate", "bytes", "utf16"]))
     raw = text.encode()
     if kind == "truncate":
-        return raw[: draw(st.integers(0, len(raw) - 1))]
+        return raw[: draw(st.integers(0, len(raw) - 1))], None
     if kind == "bytes":
         at = draw(st.integers(0, len(raw)))
-        return raw[:at] + draw(st.binary(min_size=1, max_size=8)) + raw[at:]
+        return raw[:at] + draw(st.binary(min_size=1, max_size=8)) + raw[at:], None
     if kind == "utf16":
-        return text.encode("utf-16")
+        return text.encode("utf-16"), None
     doc = tomllib.loads(text)
+    names: set[str] = set()
     for _ in range(draw(st.integers(1, 2))):
         paths = _paths(doc)
         if not paths:  # the first mutation dropped the only table
             break
         path = draw(st.sampled_from(paths))
         parent = _parent(doc, path)
+        names.update(k for k in path if isinstance(k, str))
         if kind == "drop":
             del parent[path[-1]]
         elif kind == "add":
             target = parent if isinstance(parent, dict) else doc
             key = draw(st.sampled_from(["colour", "speed", "dt", "payload"]))
             target[key] = copy.deepcopy(draw(BAD_VALUES))  # never the shared sample itself
+            names.add(key)
         else:
             parent[path[-1]] = copy.deepcopy(draw(BAD_VALUES))
-    return to_toml(doc).encode()
+    return to_toml(doc).encode(), frozenset(names) if refused(doc, absurd) else None
 
 
 def write(tmp_path: Path, name: str, data: bytes) -> Path:
@@ -261,9 +292,9 @@ def run_scenario_file(path: Path) -> None:
 @given(data=st.data())
 def test_mutated_scenario_files(tmp_path_factory, data):
     text = data.draw(st.sampled_from(SCENARIOS))
-    blob = data.draw(mutated_document(text))
+    blob, names = data.draw(mutated_document(text))
     path = write(tmp_path_factory.mktemp("scenario"), "scenario.toml", blob)
-    record("scenario", lambda: run_scenario_file(path))
+    record("scenario", lambda: run_scenario_file(path), names)
 
 
 def run_with_parameter_file(which: str, path: Path) -> None:
@@ -271,7 +302,11 @@ def run_with_parameter_file(which: str, path: Path) -> None:
 
     leg = load_leg(params=path) if which == "leg" else load_leg()
     hydraulics = load_hydraulic_params(path) if which == "hydraulics" else None
-    interface = load_interface_params("paper", path) if which == "interface" else None
+    interface = None
+    if which == "interface":  # every preset of the file is read (a bad cuff is an error too)
+        for preset in INTERFACE_PRESETS:
+            loaded = load_interface_params(preset, path)
+            interface = interface or loaded
     from exodyn.interface import load_interface_params as itf
 
     gains = (
@@ -294,9 +329,48 @@ def run_with_parameter_file(which: str, path: Path) -> None:
 @given(data=st.data())
 def test_mutated_parameter_and_gain_files(tmp_path_factory, data):
     which = data.draw(st.sampled_from(sorted(PARAMETER_FILES)))
-    blob = data.draw(mutated_document(PARAMETER_FILES[which].read_text()))
+    blob, names = data.draw(mutated_document(PARAMETER_FILES[which].read_text(), absurd=True))
     path = write(tmp_path_factory.mktemp(which), f"{which}.toml", blob)
-    record(which, lambda: run_with_parameter_file(which, path))
+    record(which, lambda: run_with_parameter_file(which, path), names)
+
+
+def _leaves(node: Any, prefix: tuple = ()) -> list[tuple]:
+    return [p for p in _paths(node, prefix) if not isinstance(_get(node, p), (dict, list))]
+
+
+def _get(doc: Any, path: tuple) -> Any:
+    for key in path:
+        doc = doc[key]
+    return doc
+
+
+#: Every number of every file, each to be set to NaN: (target, path).
+NUMBER_LEAVES = [
+    ("scenario", path)
+    for path in _leaves(tomllib.loads(FULL_SCENARIO))
+    if isinstance(_get(tomllib.loads(FULL_SCENARIO), path), (int, float))
+] + [
+    (which, path)
+    for which, file in sorted(PARAMETER_FILES.items())
+    for path in _leaves(tomllib.loads(file.read_text()))
+    if isinstance(_get(tomllib.loads(file.read_text()), path), (int, float))
+    and not isinstance(_get(tomllib.loads(file.read_text()), path), bool)
+]
+
+
+def test_every_number_set_to_nan_is_refused_naming_its_key(tmp_path):
+    """Each number of the full scenario and of each parameter and gains file, set to NaN in
+    turn: an exodyn error naming its key (the last name on its path), never a run."""
+    for target, path in NUMBER_LEAVES:
+        text = FULL_SCENARIO if target == "scenario" else PARAMETER_FILES[target].read_text()
+        doc = tomllib.loads(text)
+        _parent(doc, path)[path[-1]] = math.nan
+        file = write(tmp_path, f"{target}.toml", to_toml(doc).encode())
+        key = [k for k in path if isinstance(k, str)][-1]
+        if target == "scenario":
+            record(target, lambda f=file: run_scenario_file(f), frozenset([key]))
+        else:
+            record(target, lambda f=file, w=target: run_with_parameter_file(w, f), frozenset([key]))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -446,3 +520,127 @@ def test_mutated_command_lines(tmp_path_factory, saved_result, data):
         errors = [line for line in err.splitlines() if ": error: " in line]
         assert len(errors) == 1, (argv, err)
     OUTCOMES[("command", f"exit {code}")] += 1
+
+
+# ---------------------------------------------------------------------------------------------
+# Sweep specs and optimise arguments: numbers refused before any run
+# ---------------------------------------------------------------------------------------------
+
+
+class RunStarted(BaseException):
+    """Raised by the engine stub: the refusal did not come before the runs."""
+
+
+@pytest.fixture
+def no_engine(monkeypatch):
+    """The batch engine made to refuse to start (a bad value must be refused before it)."""
+    from sim.batch import engine
+
+    def refuse(self, *args, **kwargs):
+        raise RunStarted("the engine started although a value must be refused")
+
+    monkeypatch.setattr(engine.Engine, "__init__", refuse)
+
+
+def sweep_spec(
+    duration: object = PERIODS * 1e-3, grid: object = "[0.0, 1.0]", random: str = ""
+) -> str:
+    return f"""
+scenario = "set1"
+controllers = ["farc-c2-l1"]
+duration = {duration}
+backend = "native"
+[grid]
+"plant.added_payload_mass" = {grid}
+{random}
+"""
+
+
+#: (the key the error must name, spec text): NaN, infinite, negative and absurd numbers.
+SWEEP_CASES = [
+    *[("duration", sweep_spec(duration=v)) for v in ("nan", "inf", "-1.0", "1e300", "0.0")],
+    *[
+        ("added_payload_mass", sweep_spec(grid=v))
+        for v in ("[nan]", "[inf]", "[-1.0]", "[1e300]", "[0.0, -inf]")
+    ],
+    *[
+        ("n", sweep_spec(random=f"[random]\nn = {v}\nseed = 1\n" + BULK))
+        for v in ("-1", "0", "nan", "1000000000")
+        for BULK in ['"plant.bulk_modulus" = {loguniform = [5e8, 9e8]}']
+    ],
+    *[
+        ("seed", sweep_spec(random=f"[random]\nn = 2\nseed = {v}\n" + BULK))
+        for v in ("-1", "nan", "1e300")
+        for BULK in ['"plant.bulk_modulus" = {loguniform = [5e8, 9e8]}']
+    ],
+    *[
+        ("bulk_modulus", sweep_spec(random=f'[random]\nn = 2\n"plant.bulk_modulus" = {v}'))
+        for v in (
+            "{loguniform = [nan, 9e8]}",
+            "{loguniform = [5e8, inf]}",
+            "{loguniform = [-1.0, 9e8]}",
+            "{loguniform = [5e8, 1e300]}",
+        )
+    ],
+]
+
+
+@pytest.mark.parametrize(
+    ("key", "text"), SWEEP_CASES, ids=[f"{k}-{i}" for i, (k, _) in enumerate(SWEEP_CASES)]
+)
+def test_bad_sweep_numbers_are_refused_naming_the_key(tmp_path, monkeypatch, no_engine, key, text):
+    """Through the command line (``exodyn sweep SPEC``): exit 2, one ``error:`` line naming the
+    key, before the engine starts and before the points are expanded (a spec of 1e9 points is
+    refused from its count)."""
+    from sim.batch import sweep
+    from sim.cli import main
+
+    expand = sweep.expand_points
+
+    def bounded_expand(spec, *args, **kwargs):
+        assert spec.n_points <= 10**5, f"expanding {spec.n_points} points"
+        return expand(spec, *args, **kwargs)
+
+    monkeypatch.setattr(sweep, "expand_points", bounded_expand)
+    path = write(tmp_path, "spec.toml", text.encode())
+    stderr = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(stderr):
+        try:
+            code = main(["sweep", str(path), "--out", str(tmp_path / "out"), "--quiet"])
+        except RunStarted:
+            pytest.fail(f"{key}: the sweep started its runs")
+    errors = [line for line in stderr.getvalue().splitlines() if "error:" in line]
+    assert code == 2 and len(errors) == 1, (code, stderr.getvalue())
+    assert key in errors[0], errors[0]
+    OUTCOMES[("sweep spec", f"exit {code}")] += 1
+
+
+OPTIMISE_CASES = (
+    [("budget", ["--budget", v]) for v in ("nan", "inf", "-5", "0", "2.5", "1000000000")]
+    + [("duration", ["--budget", "2", "--duration", v]) for v in ("nan", "inf", "-1", "1e300")]
+    + [("seed", ["--budget", "2", "--seed", v]) for v in ("nan", "-1", "1e300")]
+    + [("sigma0", ["--budget", "2", "--sigma0", v]) for v in ("nan", "inf", "-0.3", "0", "1e300")]
+    + [("popsize", ["--budget", "2", "--popsize", v]) for v in ("nan", "-1", "0", "1000000000")]
+)
+
+
+@pytest.mark.parametrize(
+    ("option", "args"), OPTIMISE_CASES, ids=[f"{o}-{a[-1]}" for o, a in OPTIMISE_CASES]
+)
+def test_bad_optimise_numbers_are_refused_naming_the_option(tmp_path, no_engine, option, args):
+    """``exodyn optimise`` with a NaN, infinite, negative or absurd number: exit 2, one
+    ``error:`` line naming the option, before the engine starts."""
+    from sim.cli import main
+
+    argv = ["optimise", "--scenario", "set1", "--controller", "farc-c2-l1", "--quiet"]
+    argv += ["--out", str(tmp_path / "out"), "--workers", "1", *args]
+    stderr = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(stderr):
+        try:
+            code = main(argv)
+        except RunStarted:
+            pytest.fail(f"{args}: the optimisation started its runs")
+    errors = [line for line in stderr.getvalue().splitlines() if "error:" in line]
+    assert code == 2 and len(errors) == 1, (code, stderr.getvalue())
+    assert option in errors[0], errors[0]
+    OUTCOMES[("optimise", f"exit {code}")] += 1
