@@ -15,6 +15,7 @@ widened by :data:`WORKSPACE_MARGIN`.
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import itertools
 import math
@@ -174,11 +175,13 @@ def _compute_leg_bounds(leg: StanceLeg, workspace: Workspace, n: int) -> dict[st
     return {"m_ea_max": lam_max, "m_ea_min": lam_min}
 
 
-#: Cached leg bounds (:func:`leg_bounds`) and scenario boxes (:func:`workspace_from_scenario`),
-#: at most this many entries each (the oldest dropped first).
+#: Cached leg bounds (:func:`leg_bounds`), scenario boxes (:func:`workspace_from_scenario`) and
+#: design inputs (:func:`load_design_inputs`), at most this many entries each (the oldest
+#: dropped first).
 _CACHE_SIZE = 64
 _LEG_BOUNDS_CACHE: dict[tuple, dict[str, float]] = {}
 _WORKSPACE_CACHE: dict[tuple, Workspace] = {}
+_DESIGN_CACHE: dict[tuple, dict] = {}
 
 
 def _cached(store: dict, key: tuple, compute, *args):
@@ -300,8 +303,18 @@ def load_design_inputs(path: str | Path | None = None) -> dict:
     read, every table checked first by
     :func:`exodyn.config.from_mapping` against its dataclass (:data:`DESIGN_TABLES`): an
     unknown or missing table or key, a wrong type or a value out of range raises
-    :class:`ParameterError` naming the file, the key and the allowed range."""
+    :class:`ParameterError` naming the file, the key and the allowed range. A file read and
+    checked once is cached by its path and the SHA-256 of its content (each call gets its own
+    copy)."""
     p = gains_path(path)
+    try:
+        key = (str(p.resolve()), hashlib.sha256(p.read_bytes()).hexdigest())
+    except OSError:
+        return _read_design_inputs(p)  # raises the loader's error
+    return copy.deepcopy(_cached(_DESIGN_CACHE, key, _read_design_inputs, p))
+
+
+def _read_design_inputs(p: Path) -> dict:
     data = read_toml(p)
     allowed = set(DESIGN_TABLES)
     extra = set(data) - allowed

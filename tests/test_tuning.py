@@ -568,3 +568,20 @@ def test_a_second_setup_evaluates_no_leg_dynamics(monkeypatch):
     assert calls == {"dynamics": 0, "trajectory": calls["trajectory"]}
     assert calls["trajectory"] < 100, calls
     assert setup.gains.rule["m_ea_max"] == leg_bounds(load_leg(), cache=False)["m_ea_max"]
+
+
+def test_design_inputs_are_read_again_when_the_file_changes(tmp_path):
+    from arc.gains import gains_path, load_design_inputs
+
+    own = tmp_path / "gains.toml"
+    text = gains_path().read_text()
+    own.write_text(text)
+    first = load_design_inputs(own)
+    first["rule"]["beta_ratio"] = -1.0  # a caller's change does not reach the next caller
+    again = load_design_inputs(own)
+    assert again == load_design_inputs(gains_path()) and again["rule"]["beta_ratio"] > 0
+    bandwidth = again["rule"]["bandwidth"]
+    new = [2.0 * b for b in bandwidth]
+    own.write_text(text.replace(f"bandwidth = {bandwidth}", f"bandwidth = {new}", 1))
+    assert f"bandwidth = {new}" in own.read_text()
+    assert load_design_inputs(own)["rule"]["bandwidth"] == new
