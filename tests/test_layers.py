@@ -43,8 +43,11 @@ MAX_LINES = 600
 #: Imports that break the layer order today, each with its reason; every other one fails.
 #: Keep this empty unless a violation cannot be fixed (say why next to it).
 LAYER_ALLOWED: dict[tuple[str, str], str] = {}
-#: Modules allowed to exceed MAX_LINES today (path: reason); the rule is for every module.
-LONG_ALLOWED: dict[str, str] = {}
+#: Files allowed to exceed MAX_LINES today (path: reason); the rule is for every module.
+LONG_ALLOWED: dict[str, str] = {
+    # the native engineer's test file (branch native): 667 lines; split it there
+    "tests/test_native.py": "owned by another branch, to be split there",
+}
 
 
 def module_name(path: Path) -> str:
