@@ -16,7 +16,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from cli_helpers import (
-    ROOT,
     SHORT,
     assert_one_line_error,
     run,
@@ -25,11 +24,22 @@ from cli_helpers import (
 
 from exodyn.errors import SimulationError
 from sim import cli, report
+from sim.model.scenario import scenario_path
 from sim.results.result import SimulationResult
 
 # --------------------------------------------------------------------------------------------
 # Reliability: outputs checked first, --force, SIGTERM, parallel Ctrl-C, partial runs marked
 # --------------------------------------------------------------------------------------------
+
+
+def fake_memory(monkeypatch, available) -> None:
+    """Make the run-size check see ``available()`` bytes of memory: patched where it is looked
+    up (sim.model.setup.check_run_size, and the native loop's allocation-failure message)."""
+    import sim.backends.native
+    import sim.model.setup
+
+    monkeypatch.setattr(sim.model.setup, "available_memory", available)
+    monkeypatch.setattr(sim.backends.native, "available_memory", available)
 
 
 def never_run(monkeypatch) -> list:
@@ -172,10 +182,8 @@ def test_duration_above_the_scenario_limit_on_the_command_line(capsys):
 
 
 def test_a_run_too_large_for_memory_is_refused_before_it_starts(capsys, monkeypatch):
-    import sim.loop
-
     calls = never_run(monkeypatch)
-    monkeypatch.setattr(sim.loop, "available_memory", lambda: 1_000_000_000)
+    fake_memory(monkeypatch, lambda: 1_000_000_000)
     code, _, err = run(capsys, "simulate", "--duration", "1e4", "--backend", "native")
     assert code == cli.EXIT_USAGE
     assert_one_line_error(err, "--duration", "16.8 GB of memory", "more than the 1 GB available")
@@ -184,7 +192,7 @@ def test_a_run_too_large_for_memory_is_refused_before_it_starts(capsys, monkeypa
 
 def test_a_utf16_scenario_file_is_a_clear_error(capsys, tmp_path):
     path = tmp_path / "s.toml"
-    path.write_bytes((ROOT / "sim" / "scenarios" / "set1.toml").read_text().encode("utf-16"))
+    path.write_bytes(scenario_path("set1").read_text().encode("utf-16"))
     code, _, err = run(capsys, "simulate", "--scenario", str(path))
     assert code == cli.EXIT_USAGE
     assert_one_line_error(err, str(path), "not a UTF-8 text file")

@@ -1,14 +1,12 @@
-"""Fuzzed inputs: mutated scenario, parameter and gain files, sweep specs and command lines.
+"""Fuzzed inputs: mutated scenario, parameter and gain files and command lines.
 
 Property: every case ends in its expected outcome class. A value that is NaN or infinite (and,
 in a parameter or gains file, every key of which has a declared range, also +-1e300) is an
 exodyn error (a subclass of :class:`exodyn.errors.ExodynError`) whose one-line message names
 the key, never a run; any other mutation ends either in a valid run or in an exodyn error with
-a one-line message; never another exception, a hang or, on the command line, a traceback. The
-same for a sweep spec's and ``exodyn optimise``'s numbers: NaN, infinite, negative or absurd
-(a point count or budget of 1e9) values are refused before any run, naming the key or option.
+a one-line message; never another exception, a hang or, on the command line, a traceback.
 Each run uses the native backend for a few control periods, so the file stays within about a
-minute.
+minute. Sweep specs and ``exodyn optimise`` arguments: tests/test_fuzz_batch.py.
 
 The cases are derived deterministically (``derandomize``) so that CI is repeatable. Set
 ``EXODYN_FUZZ_EXAMPLES=N`` for N random cases per property instead (a deeper local run); with
@@ -520,127 +518,3 @@ def test_mutated_command_lines(tmp_path_factory, saved_result, data):
         errors = [line for line in err.splitlines() if ": error: " in line]
         assert len(errors) == 1, (argv, err)
     OUTCOMES[("command", f"exit {code}")] += 1
-
-
-# ---------------------------------------------------------------------------------------------
-# Sweep specs and optimise arguments: numbers refused before any run
-# ---------------------------------------------------------------------------------------------
-
-
-class RunStarted(BaseException):
-    """Raised by the engine stub: the refusal did not come before the runs."""
-
-
-@pytest.fixture
-def no_engine(monkeypatch):
-    """The batch engine made to refuse to start (a bad value must be refused before it)."""
-    from sim.batch import engine
-
-    def refuse(self, *args, **kwargs):
-        raise RunStarted("the engine started although a value must be refused")
-
-    monkeypatch.setattr(engine.Engine, "__init__", refuse)
-
-
-def sweep_spec(
-    duration: object = PERIODS * 1e-3, grid: object = "[0.0, 1.0]", random: str = ""
-) -> str:
-    return f"""
-scenario = "set1"
-controllers = ["farc-c2-l1"]
-duration = {duration}
-backend = "native"
-[grid]
-"plant.added_payload_mass" = {grid}
-{random}
-"""
-
-
-#: (the key the error must name, spec text): NaN, infinite, negative and absurd numbers.
-SWEEP_CASES = [
-    *[("duration", sweep_spec(duration=v)) for v in ("nan", "inf", "-1.0", "1e300", "0.0")],
-    *[
-        ("added_payload_mass", sweep_spec(grid=v))
-        for v in ("[nan]", "[inf]", "[-1.0]", "[1e300]", "[0.0, -inf]")
-    ],
-    *[
-        ("n", sweep_spec(random=f"[random]\nn = {v}\nseed = 1\n" + BULK))
-        for v in ("-1", "0", "nan", "1000000000")
-        for BULK in ['"plant.bulk_modulus" = {loguniform = [5e8, 9e8]}']
-    ],
-    *[
-        ("seed", sweep_spec(random=f"[random]\nn = 2\nseed = {v}\n" + BULK))
-        for v in ("-1", "nan", "1e300")
-        for BULK in ['"plant.bulk_modulus" = {loguniform = [5e8, 9e8]}']
-    ],
-    *[
-        ("bulk_modulus", sweep_spec(random=f'[random]\nn = 2\n"plant.bulk_modulus" = {v}'))
-        for v in (
-            "{loguniform = [nan, 9e8]}",
-            "{loguniform = [5e8, inf]}",
-            "{loguniform = [-1.0, 9e8]}",
-            "{loguniform = [5e8, 1e300]}",
-        )
-    ],
-]
-
-
-@pytest.mark.parametrize(
-    ("key", "text"), SWEEP_CASES, ids=[f"{k}-{i}" for i, (k, _) in enumerate(SWEEP_CASES)]
-)
-def test_bad_sweep_numbers_are_refused_naming_the_key(tmp_path, monkeypatch, no_engine, key, text):
-    """Through the command line (``exodyn sweep SPEC``): exit 2, one ``error:`` line naming the
-    key, before the engine starts and before the points are expanded (a spec of 1e9 points is
-    refused from its count)."""
-    from sim.batch import sweep
-    from sim.cli import main
-
-    expand = sweep.expand_points
-
-    def bounded_expand(spec, *args, **kwargs):
-        assert spec.n_points <= 10**5, f"expanding {spec.n_points} points"
-        return expand(spec, *args, **kwargs)
-
-    monkeypatch.setattr(sweep, "expand_points", bounded_expand)
-    path = write(tmp_path, "spec.toml", text.encode())
-    stderr = io.StringIO()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(stderr):
-        try:
-            code = main(["sweep", str(path), "--out", str(tmp_path / "out"), "--quiet"])
-        except RunStarted:
-            pytest.fail(f"{key}: the sweep started its runs")
-    errors = [line for line in stderr.getvalue().splitlines() if "error:" in line]
-    assert code == 2 and len(errors) == 1, (code, stderr.getvalue())
-    assert key in errors[0], errors[0]
-    OUTCOMES[("sweep spec", f"exit {code}")] += 1
-
-
-OPTIMISE_CASES = (
-    [("budget", ["--budget", v]) for v in ("nan", "inf", "-5", "0", "2.5", "1000000000")]
-    + [("duration", ["--budget", "2", "--duration", v]) for v in ("nan", "inf", "-1", "1e300")]
-    + [("seed", ["--budget", "2", "--seed", v]) for v in ("nan", "-1", "1e300")]
-    + [("sigma0", ["--budget", "2", "--sigma0", v]) for v in ("nan", "inf", "-0.3", "0", "1e300")]
-    + [("popsize", ["--budget", "2", "--popsize", v]) for v in ("nan", "-1", "0", "1000000000")]
-)
-
-
-@pytest.mark.parametrize(
-    ("option", "args"), OPTIMISE_CASES, ids=[f"{o}-{a[-1]}" for o, a in OPTIMISE_CASES]
-)
-def test_bad_optimise_numbers_are_refused_naming_the_option(tmp_path, no_engine, option, args):
-    """``exodyn optimise`` with a NaN, infinite, negative or absurd number: exit 2, one
-    ``error:`` line naming the option, before the engine starts."""
-    from sim.cli import main
-
-    argv = ["optimise", "--scenario", "set1", "--controller", "farc-c2-l1", "--quiet"]
-    argv += ["--out", str(tmp_path / "out"), "--workers", "1", *args]
-    stderr = io.StringIO()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(stderr):
-        try:
-            code = main(argv)
-        except RunStarted:
-            pytest.fail(f"{args}: the optimisation started its runs")
-    errors = [line for line in stderr.getvalue().splitlines() if "error:" in line]
-    assert code == 2 and len(errors) == 1, (code, stderr.getvalue())
-    assert option in errors[0], errors[0]
-    OUTCOMES[("optimise", f"exit {code}")] += 1

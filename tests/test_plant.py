@@ -338,18 +338,17 @@ def test_tall_leg_from_a_users_file_runs_alike_on_both_backends(tmp_path):
     each signal's peak (the rule of tests/conftest.py). A native side that fell back to the default leg would differ by ~10 %
     (the two legs' inertias differ by that much, tests/test_leg.py)."""
     import dataclasses
-    from pathlib import Path
 
     from exodyn.leg import leg_urdf_path
     from sim.api import simulate
     from sim.backends import native_available
-    from sim.model.scenario import load_scenario
+    from sim.model.scenario import load_scenario, scenario_path
 
     if not native_available()[0]:
         pytest.skip(native_available()[1])
     own = tmp_path / "my_tall_leg.urdf"
     own.write_text(leg_urdf_path("tall_leg").read_text())
-    path = Path(__file__).resolve().parents[1] / "sim" / "scenarios" / "tall_set1.toml"
+    path = scenario_path("tall_set1")
     sc = dataclasses.replace(load_scenario(path), substeps=2)
     runs = {b: simulate(sc, duration=1.0, backend=b, leg=own) for b in ("python", "native")}
     ref, nat = runs["python"], runs["native"]

@@ -26,6 +26,16 @@ from sim.model.setup import MAX_PLANT_STEPS, build_setup
 SET1_TEXT = scenario_path("set1").read_text()
 
 
+def fake_memory(monkeypatch, available) -> None:
+    """Make the run-size check see ``available()`` bytes of memory: patched where it is looked
+    up (sim.model.setup.check_run_size, and the native loop's allocation-failure message)."""
+    import sim.backends.native
+    import sim.model.setup
+
+    monkeypatch.setattr(sim.model.setup, "available_memory", available)
+    monkeypatch.setattr(sim.backends.native, "available_memory", available)
+
+
 def write_scenario(tmp_path: Path, extra: str, duration: float | None = None) -> Path:
     """Set 1 with ``extra`` TOML appended (and its duration replaced)."""
     text = SET1_TEXT
@@ -141,7 +151,7 @@ def test_payload_change_after_the_end_is_warned_about(tmp_path):
 
 def test_a_run_whose_log_does_not_fit_is_refused_with_the_estimate(monkeypatch):
     # 1e4 s at 1 ms: 1e7 + 1 samples; the native loop holds 1680 B per sample: 16.8 GB.
-    monkeypatch.setattr(sim.loop, "available_memory", lambda: 8_000_000_000)
+    fake_memory(monkeypatch, lambda: 8_000_000_000)
     with pytest.raises(
         ParameterError,
         match=r"^run refused: duration 10000 s at dt = 0.001 s is 1e\+07 logged samples, "
@@ -155,14 +165,14 @@ def test_a_run_whose_log_does_not_fit_is_refused_with_the_estimate(monkeypatch):
 
 
 def test_the_longest_duration_on_a_23_gb_machine_is_refused(monkeypatch):
-    monkeypatch.setattr(sim.loop, "available_memory", lambda: 23_000_000_000)
+    fake_memory(monkeypatch, lambda: 23_000_000_000)
     with pytest.raises(ParameterError, match=r"about 168 GB of memory"):
         simulate("set1", duration=1e5, backend="native")
 
 
 def test_an_absurd_step_count_is_refused_before_the_run(tmp_path, monkeypatch):
     # each value in range, together 1e10 periods x 1e4 substeps = 1e14 RK4 steps
-    monkeypatch.setattr(sim.loop, "available_memory", lambda: None)  # memory not the reason
+    fake_memory(monkeypatch, lambda: None)  # memory not the reason
     path = write_scenario(tmp_path, "[sampling]\ndt = 1e-9\nsubsteps = 10000")
     with pytest.raises(
         ParameterError,

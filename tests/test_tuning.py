@@ -39,7 +39,7 @@ from exodyn.leg import leg_urdf_path, load_leg
 from exodyn.trajectory import SinusoidTrajectory
 from sim.api import simulate
 from sim.cli.tune import tune_command
-from sim.model.scenario import load_scenario
+from sim.model.scenario import load_scenario, scenario_path
 from sim.model.setup import build_setup
 
 # Sec. 4.1, as printed in the paper (K3 rounded there to 4 significant digits).
@@ -279,7 +279,7 @@ def test_cli_rejects_bad_defaults_and_bad_options(capsys):
 # The gain rule's bounds over a scenario's own workspace (arc.gains.gain_workspace,
 # docs/gain_tuning.md "Which workspace"), checked against numbers that do not come from it.
 REPO = Path(__file__).resolve().parents[1]
-TALL_SET1 = REPO / "sim" / "scenarios" / "tall_set1.toml"
+TALL_SET1 = scenario_path("tall_set1")
 
 # Today's packaged gains: printed by arc.gains.default_gains(load_leg(), interface) at commit
 # b4778fe (before the rule took the scenario's workspace into account; the paper's box
