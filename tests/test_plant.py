@@ -208,6 +208,7 @@ def _rk4(f, x0: np.ndarray, dt: float, n: int) -> np.ndarray:
 #   Set 3: x1a 1.9e-12/1.9e-12, x_ea 3.5e-15/3.6e-13, dx_ea 1.6e-12/1.6e-12,
 #          P1 4.0e-13/2.3e-12, P2 4.0e-13/4.2e-12
 # Asserted: 1e-9 relative to the peak excursion (7x the worst figure).
+@pytest.mark.slow
 @pytest.mark.parametrize(("case", "posture"), [("Set 1", SET1_POSTURE), ("Set 3", SET3_POSTURE)])
 def test_rk4_agrees_with_radau(leg, x_h0, hydraulics, case, posture):
     plant = make_plant(leg, hydraulics, "paper", posture, x_h0=x_h0)
@@ -331,6 +332,7 @@ def test_plant_rejects_trajectories_of_the_wrong_dimension(default_leg, hydrauli
 
 
 # ============================================================================ a leg of one's own
+@pytest.mark.slow
 def test_tall_leg_from_a_users_file_runs_alike_on_both_backends(tmp_path):
     """sim.simulate(..., leg=PATH) with a URDF of one's own (a copy of the tall leg outside the
     package) and its scenario, 1 s (2 RK4 substeps per period, as tests/test_native.py): the

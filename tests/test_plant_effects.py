@@ -246,6 +246,7 @@ def friction_oracle(v: float, hp) -> float:
     return level * s + hp.viscous_friction * v
 
 
+@pytest.mark.slow
 def test_friction_work_in_the_passive_power_balance(leg, x_h0, hydraulics):
     """Valves closed, friction on (realistic values, no other effect): over 1 s,
     Delta(T + V_g + 1/2 K |x_h - x_e|^2 + E_fluid) = -int dq^T B dq dt - int sum F_f v dt,
@@ -308,6 +309,7 @@ def fast_motion(tmp_path_factory):
     return str(path)
 
 
+@pytest.mark.slow
 def test_entrained_air_keeps_the_pressure_positive(fast_motion):
     """FARC+C1+L1, cuff, 1 Hz 2 cm motion (Python reference, 0.3 s): the ideal plant's hip cap
     chamber reaches 0 Pa at about 0.22 s (the run stops: a pressure below 0 is not physical);

@@ -312,6 +312,7 @@ def _realistic_without_pressure_resolution() -> SensorSuite:
     return dataclasses.replace(real, pressure=dataclasses.replace(real.pressure, resolution=0.0))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("controller", ["farc-c2-l1", "fsmc-c3-l1"])
 def test_native_equals_python_with_realistic_sensors(controller: str) -> None:
     # the Python reference at 2 substeps (about 1.3 s of wall time per simulated second)
@@ -377,6 +378,7 @@ def test_pressure_quantisation_makes_the_loop_sensitive_to_its_initial_state() -
     assert growth(_realistic_without_pressure_resolution()) < 1e-9
 
 
+@pytest.mark.slow
 def test_native_equals_python_with_every_effect_on_every_quantity() -> None:
     from sim.backends import run_native
 
