@@ -17,6 +17,7 @@ import pytest
 from arc.controller_set import CONTROLLER_NAMES
 from exodyn.errors import ParameterError
 from exodyn.hydraulics import load_hydraulic_params
+from sim.analysis.l1_loop import L1Loop
 from sim.batch import study
 from sim.model.sensors import SensorSuite, load_sensors
 from sim.results.result import SimulationResult
@@ -69,7 +70,7 @@ def test_a_limit_cycle_that_completes_is_flagged_saturated() -> None:
     # 1 - (2/pi) asin(10/12) = 0.3728 of the time
     t = np.linspace(0.0, 4.0, 40001)
     u = np.column_stack([12.0 * np.sin(2 * np.pi * t), np.zeros_like(t)])
-    rec = study._record(_result(u, t), "complete", "")
+    rec = study.run_record(_result(u, t), "complete", "")
     expected = 1.0 - 2.0 / math.pi * math.asin(10.0 / 12.0)
     assert rec.status == "saturated"
     assert rec.saturation_fraction == pytest.approx(expected, abs=1e-3)
@@ -77,16 +78,16 @@ def test_a_limit_cycle_that_completes_is_flagged_saturated() -> None:
     assert d["saturated"] is True and d["x"]["l2"] > 0 and "limit" in d["message"]
     # below the 5 % criterion: clean
     small = np.column_stack([10.0 * np.sin(2 * np.pi * t) + 0.02, np.zeros_like(t)])
-    ok = study._record(_result(small, t), "complete", "")
+    ok = study.run_record(_result(small, t), "complete", "")
     assert ok.status == "complete" and ok.clean and 0 < ok.saturation_fraction < 0.05
 
 
 def test_a_diverged_run_is_kept_with_its_partial_metrics() -> None:
     t = np.linspace(0.0, 0.5, 501)
-    rec = study._record(_result(np.zeros((t.size, 2)), t, "diverged"), "diverged", "P < 0")
+    rec = study.run_record(_result(np.zeros((t.size, 2)), t, "diverged"), "diverged", "P < 0")
     assert rec.status == "diverged" and rec.message == "P < 0"
     assert rec.metrics is not None and rec.duration == pytest.approx(0.5)
-    assert study._record(None, "diverged", "x").as_dict()["x"] is None
+    assert study.run_record(None, "diverged", "x").as_dict()["x"] is None
 
 
 # ------------------------------------------------------------------------- bisection
@@ -118,6 +119,9 @@ def test_bisection_reports_both_ends_of_the_range() -> None:
 
 
 # ------------------------------------------------------------------------- the linear loop
+LOOP = L1Loop(K4, BETA_RATIO, GAMMA3, DT)
+
+
 def test_linear_loop_tends_to_the_continuous_closed_form() -> None:
     # L(s) = (Kp + Gamma3 / s) / s, Kp = K4 beta_ratio: |L| = 1 at
     # w_c^2 = (Kp^2 + sqrt(Kp^4 + 4 Gamma3^2)) / 2, PM = atan(Kp w_c / Gamma3); the zero-order
@@ -125,12 +129,14 @@ def test_linear_loop_tends_to_the_continuous_closed_form() -> None:
     kp = K4 * BETA_RATIO
     wc = math.sqrt((kp**2 + math.sqrt(kp**4 + 4 * GAMMA3**2)) / 2)
     pm = math.atan(kp * wc / GAMMA3)
-    fine = study.l1_loop_margins(K4, BETA_RATIO, GAMMA3, 1e-6)
+    fine = dataclasses.replace(LOOP, dt=1e-6).margins()
     assert fine.crossover == pytest.approx(wc, rel=1e-3)
     assert fine.phase_margin == pytest.approx(pm - wc * 1e-6 / 2, abs=2e-3)
-    coarse = study.l1_loop_margins(K4, BETA_RATIO, GAMMA3, DT)
+    coarse = LOOP.margins()
     assert coarse.phase_margin == pytest.approx(pm - coarse.crossover * DT / 2, abs=math.radians(3))
     assert 40.0 < coarse.phase_margin_deg < 50.0
+    # the crossover is a root of |L| = 1 to machine precision
+    assert abs(LOOP.response(coarse.crossover)[0]) == pytest.approx(1.0, abs=1e-12)
 
 
 def test_linear_loop_response_against_a_direct_zoh_discretisation() -> None:
@@ -143,42 +149,72 @@ def test_linear_loop_response_against_a_direct_zoh_discretisation() -> None:
     M[:3, :3], M[:3, 3] = A * DT, B * DT
     E = expm(M)
     omega = np.array([50.0, 500.0, 1000.0, 2500.0])
-    got = study.l1_loop_response(omega, K4, BETA_RATIO, GAMMA3, DT, w_v, zeta)
+    got = L1Loop(K4, BETA_RATIO, GAMMA3, DT, w_v, zeta).response(omega)
     for wi, g in zip(omega, got, strict=True):
         z = np.exp(1j * wi * DT)
         P = np.array([1.0, 0.0, 0.0]) @ np.linalg.solve(z * np.eye(3) - E[:3, :3], E[:3, 3])
         C = K4 * BETA_RATIO + GAMMA3 * DT / (z - 1.0)
         assert g == pytest.approx(C * P, rel=1e-9)
-    plain = study.l1_loop_response(omega, K4, BETA_RATIO, GAMMA3, DT)
+    plain = LOOP.response(omega)
     z = np.exp(1j * omega * DT)
     np.testing.assert_allclose(plain, (K4 * BETA_RATIO + GAMMA3 * DT / (z - 1)) * DT / (z - 1))
 
 
 def test_stability_boundary_is_where_the_phase_margin_vanishes() -> None:
-    w_est = study.linear_bandwidth_estimate(K4, BETA_RATIO, GAMMA3, DT, 0.7)
+    w_est = LOOP.slowest_stable_valve()
     # closed-loop poles on the unit circle <=> zero phase margin (two independent criteria)
-    m = study.l1_loop_margins(K4, BETA_RATIO, GAMMA3, DT, w_est, 0.7)
+    m = LOOP.with_valve(w_est).margins()
     assert abs(m.phase_margin_deg) < 0.5
-    assert study.l1_closed_loop_radius(K4, BETA_RATIO, GAMMA3, DT, 1.05 * w_est) < 1.0
-    assert study.l1_closed_loop_radius(K4, BETA_RATIO, GAMMA3, DT, 0.95 * w_est) > 1.0
+    assert LOOP.with_valve(w_est).pole_radius() == pytest.approx(1.0, abs=1e-12)
+    assert LOOP.with_valve(1.05 * w_est).stable
+    assert not LOOP.with_valve(0.95 * w_est).stable
     # the small-lag estimate 2 zeta w_c / PM0 is within 10 %
-    m0 = study.l1_loop_margins(K4, BETA_RATIO, GAMMA3, DT)
+    m0 = LOOP.margins()
     assert 2 * 0.7 * m0.crossover / m0.phase_margin == pytest.approx(w_est, rel=0.1)
 
 
 def test_gain_factor_puts_the_boundary_at_the_valve() -> None:
     w_v = 2 * math.pi * 100.0
-    f = study.gain_factor_for_valve(w_v, K4, BETA_RATIO, GAMMA3, DT)
+    f = LOOP.gain_factor_for_valve(w_v)
     assert 0.0 < f < 1.0
-    at = study.linear_bandwidth_estimate(K4 * f, BETA_RATIO, GAMMA3 * f * f, DT, 0.7)
-    assert at == pytest.approx(w_v, rel=1e-3)
+    at = LOOP.scaled(f).slowest_stable_valve()
+    assert at == pytest.approx(w_v, rel=1e-9)
     # K4 and beta_e/beta_emin enter as a product
-    alt = study.linear_bandwidth_estimate(K4, BETA_RATIO * f, GAMMA3 * f * f, DT, 0.7)
+    alt = L1Loop(K4, BETA_RATIO * f, GAMMA3 * f * f, DT).slowest_stable_valve()
     assert alt == pytest.approx(at, rel=1e-9)
     # the proportional part alone is unstable behind a 100 Hz spool: Gamma3 cannot fix it
-    assert study.l1_closed_loop_radius(K4, BETA_RATIO, 0.0, DT, w_v) > 1.0
-    assert study.gain_factor_for_valve(w_v, K4, BETA_RATIO, GAMMA3, DT, scale_gamma=False) is None
-    assert study.gain_factor_for_valve(2 * math.pi * 2000.0, K4, BETA_RATIO, GAMMA3, DT) == 1.0
+    assert not L1Loop(K4, BETA_RATIO, 0.0, DT, w_v).stable
+    assert LOOP.gain_factor_for_valve(w_v, scale_gamma=False) is None
+    assert LOOP.gain_factor_for_valve(2 * math.pi * 2000.0) == 1.0
+
+
+def test_root_finders_give_the_values_of_the_bisections_they_replace() -> None:
+    # the values the 60-step bisections gave (sim/batch/study.py before Brent's method) for
+    # the rule's gains: the roots agree to far below the bisections' 1e-15 bracket
+    assert LOOP.slowest_stable_valve() == pytest.approx(1546.9506035580578, rel=1e-12)
+    m0 = LOOP.margins()
+    assert m0.crossover == pytest.approx(943.259025283976, rel=1e-12)
+    assert m0.phase_margin == pytest.approx(0.8260631637118943, rel=1e-12)
+    m600 = LOOP.with_valve(2 * math.pi * 600).margins()
+    assert m600.crossover == pytest.approx(875.6208549504563, rel=1e-12)
+    assert m600.phase_margin == pytest.approx(0.50983632866502, rel=1e-12)
+    assert LOOP.gain_factor_for_valve(2 * math.pi * 100) == pytest.approx(
+        0.4867051518344833, rel=1e-12
+    )
+    assert LOOP.gain_factor_for_valve(2 * math.pi * 50) == pytest.approx(
+        0.26507858202129936, rel=1e-12
+    )
+    assert (
+        L1Loop(K4, BETA_RATIO, GAMMA3, 1e-3, None, 0.7)
+        .with_valve(2 * math.pi * 250)
+        .gain_factor_for_valve(2 * math.pi * 250)
+        == 1.0
+    )
+    lin = study.linear_summary(LOOP, [{"lowest_clean": 2 * math.pi * 700}])
+    assert lin["boundary"] == pytest.approx(1546.9506035580578, rel=1e-12)
+    assert lin["factors"]["100"]["K4"] == pytest.approx(0.4867051518344833, rel=1e-12)
+    assert lin["factors"]["100"]["Gamma3_alone"] is None
+    assert "246 Hz" in lin["text"] and "2.84 times the linear estimate" in lin["text"]
 
 
 # ------------------------------------------------------------------------- the report

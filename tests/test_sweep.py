@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from exodyn.errors import ParameterError
-from sim.analysis import crossover
+from sim.analysis import closed_forms as crossover
 from sim.backends import native_available
 from sim.batch import sweep
 from sim.report import closed_form_force

@@ -10,14 +10,14 @@ depend on the hydraulics, and this module checks them for a tuned :class:`arc.tu
    value over the pressures the valve can impose, [P_t, P_s] (tank to supply), is compared
    with beta_emin. beta(P) increases with P, so the lowest is at P_t; it is taken over a grid
    all the same, with the end points included.
-2. **The valve's speed.** The linear L1 loop (docs/realistic_plant.md, :mod:`sim.batch.study`):
+2. **The valve's speed.** The linear L1 loop (docs/realistic_plant.md, :class:`sim.analysis.l1_loop.L1Loop`):
    proportional gain K4 beta_e/beta_emin, the Delta_4an adaptation Gamma3 as an integral, the
    force integrator with zero-order hold at t_s, behind the spool's second-order lag
    (omega_v, zeta_v; none when ``valve_bandwidth`` is 0). Reported: the largest closed-loop
    pole radius (< 1 stable), the crossover and phase margin, the slowest spool this loop
    tolerates and, when the given spool is too slow, the largest omega_d3 that is stable with
    it (K4 scales with omega_d3 and Gamma3 with omega_d3², so a factor f on omega_d3 is the
-   factor f on K4 with f² on Gamma3 of :func:`sim.batch.study.gain_factor_for_valve`).
+   factor f on K4 with f² on Gamma3 of :meth:`sim.analysis.l1_loop.L1Loop.gain_factor_for_valve`).
 """
 
 from __future__ import annotations
@@ -30,12 +30,7 @@ import numpy as np
 from arc.tuning import GainSet
 from exodyn.errors import ParameterError
 from exodyn.hydraulics import HydraulicParams, effective_bulk_modulus
-from sim.batch.study import (
-    gain_factor_for_valve,
-    l1_closed_loop_radius,
-    l1_loop_margins,
-    linear_bandwidth_estimate,
-)
+from sim.analysis.l1_loop import L1Loop
 
 __all__ = ["HydraulicCheck", "check_rule_on_hydraulics", "format_hydraulic_check"]
 
@@ -121,18 +116,20 @@ def check_rule_on_hydraulics(
             f"(Eq. 25); beta_e/beta_emin >= {be / low:.4g} covers it (--beta-ratio)"
         )
     wv = params.valve_bandwidth
-    spool = wv if wv > 0.0 else None
-    args = (gains.K4, gains.beta_ratio, gains.Gamma3, dt)
-    radius = l1_closed_loop_radius(*args, spool, params.valve_damping)
-    slowest = linear_bandwidth_estimate(*args, valve_damping=params.valve_damping)
+    loop = L1Loop(
+        gains.K4, gains.beta_ratio, gains.Gamma3, dt, wv if wv > 0.0 else None,
+        params.valve_damping,
+    )  # fmt: skip
+    radius = loop.pole_radius()
+    slowest = loop.slowest_stable_valve()
     crossover = margin = None
     w3 = gains.bandwidth[2]
     if radius < 1.0:
-        margins = l1_loop_margins(*args, spool, params.valve_damping)
+        margins = loop.margins()
         crossover, margin = margins.crossover, margins.phase_margin_deg
         inner: float | None = w3
     else:
-        factor = gain_factor_for_valve(wv, *args, valve_damping=params.valve_damping)
+        factor = loop.gain_factor_for_valve(wv)
         inner = None if factor is None else factor * w3
         remedy = (
             f"omega_d3 <= {inner:.4g} rad/s keeps it stable (--bandwidth W1 W2 {inner:.4g})"

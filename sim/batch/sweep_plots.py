@@ -3,7 +3,7 @@
 :func:`summary_markdown`: per controller, the median and the 5th/95th percentiles of every
 metric over the complete runs, and the counts by status (and of saturated runs); with a
 ``[summary.crossover]`` table, where the two controllers' metric curves cross in the grid, beside
-the closed form of docs/design.md §6 (:mod:`sim.analysis.crossover`) when the parameter is the wearer's
+the closed form of docs/design.md §6 (:mod:`sim.analysis.closed_forms`) when the parameter is the wearer's
 motion frequency ``human.omega``. :func:`crossover_report` gives the same numbers as a dict.
 :func:`draw_figures`: each metric against each grid parameter per controller (median line over
 the other parameters, every run as a dot), and histograms of the metrics for random draws.
@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.analysis.crossover import closed_form_crossover, grid_crossovers, steady_amplitude
+from sim.analysis.closed_forms import closed_form_crossover, grid_crossovers, steady_amplitude
 from sim.batch.sweep import METRIC_COLUMNS, STATUSES, SweepSpec
 
 __all__ = [

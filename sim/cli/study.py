@@ -1,4 +1,4 @@
-"""``exodyn study layers``: which control layer sets the interaction force (sim/batch/study.py).
+"""``exodyn study layers``: which control layer sets the interaction force (sim/batch/study/).
 
 Every controller set under the ladder of plant conditions (ideal; + valve dynamics; + friction;
 + leakage; + entrained air; + realistic sensors; all together), then the slowest clean spool of

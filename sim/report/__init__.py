@@ -10,20 +10,8 @@ simulation. A *metrics dict* of one scenario maps a controller-set name to the p
 :data:`PAPER_TABLES` holds the paper's Tables 1-4 in that shape, and :data:`PAPER_TABLE_TEXT`
 the same numbers as printed in the paper (``"5.8e-3"`` keeps its two significant digits).
 
-The closed-form predictions (docs/design.md §6): with ideal sensors and fast inner loops the
-back follows the inferred intent, :math:`x_e = x_m`, and the high level alone sets the force.
-The high level integrates the force, :math:`\dot x_m = K_1 F + \Gamma_1 \int F\,dt` (FARC,
-with the adapted offset rate :math:`\Gamma_1`) or :math:`\dot x_m = K_1 F` (FSMC), so with the
-interface :math:`F = (K + B s)(x_h - x_e)` per axis
-
-.. math::
-
-    F_\mathrm{FARC} = \frac{(K + B s) s^2}{(1 + B K_1) s^2 + (K K_1 + B \Gamma_1) s
-        + K \Gamma_1} x_h, \qquad
-    F_\mathrm{FSMC} = \frac{(K + B s) s}{(1 + B K_1) s + K K_1} x_h,
-
-which for :math:`B = 0` (Sets 1-3) are the closed forms of docs/design.md §6, :math:`K s^2 x_h / (s^2 + K K_1 s + K\Gamma_1)`
-and :math:`K s x_h / (s + K K_1)`; the damper of Set 4 enters through :math:`B`.
+The closed-form predictions of the high level (docs/design.md §6) are
+:mod:`sim.analysis.closed_forms`'s, re-exported here.
 """
 
 from __future__ import annotations

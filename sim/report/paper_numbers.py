@@ -7,6 +7,8 @@ from __future__ import annotations
 from collections.abc import Mapping
 from types import MappingProxyType
 
+from sim.analysis.closed_forms import AXES
+
 __all__ = [
     "AXES",
     "FORCE_KEYS",
@@ -21,9 +23,6 @@ __all__ = [
     "PAPER_TABLES",
     "controller_label",
 ]
-
-#: Cartesian axes of the tables (rows x then y).
-AXES: tuple[str, str] = ("x", "y")
 
 #: Columns of the paper's tables: [F]_M, [F]_F, L2[F] (N) and u_M (V).
 FORCE_KEYS: tuple[str, str, str, str] = ("max", "final", "l2", "u_max")
