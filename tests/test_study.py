@@ -319,3 +319,20 @@ def test_run_case_on_the_valve_rung_and_the_command(tmp_path: Path) -> None:
     assert "## Which level sets the force" in report and "Linear estimate" in report
     assert len(json.loads((out / "bandwidth.json").read_text())) == len(two)
     assert "Spread of the slowest clean spool" in report
+
+
+def test_a_run_shorter_than_one_motion_period_draws_no_findings() -> None:
+    # the packaged sets' wearer moves at omega_h = pi/2 rad/s: one period is 4 s
+    from sim.model.scenario import load_scenario
+
+    assert study.findings_minimum_duration(load_scenario("set1")) == pytest.approx(4.0)
+    metrics = {"valve": _metrics({c: 1.0 for c in CONTROLLER_NAMES})}
+    short = {"duration": 0.001, "findings_minimum_duration": 4.0}
+    text = study.study_report(metrics, settings=short)
+    assert "the **high level** sets the force" not in text
+    assert "No findings" in text and "--duration 4 or longer" in text
+    assert "holds" not in text.split("## The paper's ranking")[1]
+    long = {"duration": 4.0, "findings_minimum_duration": 4.0}
+    assert "the **high level** sets the force of every clean run" in study.study_report(
+        metrics, settings=long
+    )

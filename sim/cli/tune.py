@@ -8,9 +8,12 @@ example (Sec. 4.1); with it, the bounds come from the leg's model (the packaged 
 ``--leg``) over the scenario's workspace (the second entry point of the rule,
 :func:`arc.gains.rule_inputs_for_leg`) and the interface preset's stiffness. ``--gains FILE``
 takes the rule's design inputs from a gains file instead of arc/params/gains.toml. An option
-given on the command line replaces its default either way. ``--out FILE.toml`` writes the
-design inputs in force as a gains file (:func:`arc.gains_file.save_gains`, the format
-``--gains`` reads in simulate, compare and tune). The hydraulic parameters do not enter the
+given on the command line replaces its default either way. The first line printed says which
+gains these are. ``--out FILE.toml`` writes the design inputs in force as a gains file
+(:func:`arc.gains_file.save_gains`, the format ``--gains`` reads in simulate, compare and tune);
+a gains file is for runs, so ``--out`` takes the bounds from the leg as ``--from-leg`` does (the
+paper's worked example is no run's): without other options the file gives a run the packaged
+gains. The hydraulic parameters do not enter the
 rule (beta_e / beta_emin is a design input); ``--hydraulics NAME|FILE`` checks the rule's L1
 assumptions on them (:mod:`sim.analysis.rule_hydraulics`: the bulk modulus bound with entrained air,
 the linear L1 loop behind the spool) and prints what it finds after the gains, with a remedy
@@ -168,7 +171,8 @@ def add_tune_options(parser: argparse.ArgumentParser, defaults: Mapping[str, obj
         type=Path,
         default=None,
         metavar="FILE.toml",
-        help="also write the design inputs in force (bandwidths, damping ratios, "
+        help="also write the design inputs in force (implies --from-leg: the gains printed "
+        "are those a run of the file has) (bandwidths, damping ratios, "
         "beta_e/beta_emin, regressor bounds; the other tables from --gains or "
         "arc/params/gains.toml) as a gains file, the format --gains reads; sup "
         "lambda_max(M_ea) and sup lambda_max(K_f) are not stored: they follow from the leg and "
@@ -236,7 +240,11 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
             )
         except (ParameterError, TypeError, ValueError) as exc:
             return _bad_defaults(exc)
-    if args.from_leg or args.leg is not None or args.scenario is not None:
+    # a gains file is for runs: --out takes the bounds from the leg, as a run does, so that the
+    # gains printed are those a run of the file has (the paper's worked example is no run's)
+    implied = args.out is not None and defaults is PAPER_INPUTS
+    from_leg = args.from_leg or args.leg is not None or args.scenario is not None or implied
+    if from_leg:
         from arc.gains import PAPER_WORKSPACE, gain_workspace, rule_inputs_for_leg
         from exodyn import load_interface_params, load_leg
 
@@ -288,6 +296,7 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
             out["hydraulics"] = {"source": args.hydraulics, **check.as_dict()}
         print(json.dumps(out, indent=2))
     else:
+        print(gains_source(args, from_leg, defaults is PAPER_INPUTS, gains_file, leg_file))
         print(format_table(gains))
         if check is not None:
             from sim.analysis.rule_hydraulics import format_hydraulic_check
@@ -303,6 +312,60 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
             return EXIT_USAGE
         print(f"gains file: {args.out}", file=sys.stderr)
     return EXIT_OK
+
+
+def gains_source(
+    args: argparse.Namespace,
+    from_leg: bool,
+    paper_defaults: bool,
+    gains_file: str | None,
+    leg_file: str | None,
+) -> str:
+    """The first line ``exodyn tune`` prints: which gains these are (the paper's worked
+    example, which no packaged run uses, or the gains of a run), and the options that change
+    them."""
+    given = [
+        "--" + name.replace("_", "-")
+        for name in ("bandwidth", "damping", *SCALAR_HELP)
+        if getattr(args, name) is not None
+    ]
+    changed = f", changed by {', '.join(given)}" if given else ""
+    design = (
+        f"design inputs of {gains_file}" if gains_file is not None else "packaged design inputs"
+    )
+    if not from_leg:
+        if not paper_defaults:
+            return f"gains: the rule of Eq. (34) with the caller's defaults{changed}."
+        if gains_file is not None:
+            return (
+                f"gains: the rule of Eq. (34) with the {design} and the paper's bounds "
+                f"m_ea_max = {PAPER_INPUTS['m_ea_max']:g} kg, kf_max = "
+                f"{PAPER_INPUTS['kf_max']:g} m/N (Sec. 4.1){changed}; a run's bounds come from "
+                f"its leg: add --from-leg or --scenario NAME."
+            )
+        return (
+            f"gains: the paper's worked example (Sec. 4.1: m_ea_max = "
+            f"{PAPER_INPUTS['m_ea_max']:g} kg, phi3_min = {PAPER_INPUTS['phi3_min']:g}){changed}; "
+            f"no packaged run uses them: 'exodyn tune --from-leg' gives the gains of the packaged "
+            f"sets, --scenario NAME those of a scenario's runs."
+        )
+    interface = f"interface {args.interface}"
+    if args.scenario is not None:
+        return (
+            f"gains: those of a run of scenario {args.scenario} ({interface}, leg "
+            f"{leg_file or 'stance_leg'}, {design}){changed}."
+        )
+    if leg_file is not None:
+        return (
+            f"gains: the rule of Eq. (34) for the leg {leg_file} over the paper's Sets 1-4 "
+            f"workspace ({interface}, {design}){changed}."
+        )
+    runs = f"exodyn simulate --scenario set1..set4 --interface {args.interface}"
+    implied = (
+        "; --out takes them from the leg" if args.out is not None and not args.from_leg else ""
+    )
+    extra = f", {design}" if gains_file is not None else ""
+    return f"gains: those of a run of the packaged sets 1-4 ({runs}{extra}){changed}{implied}."
 
 
 #: The scalar design inputs of [rule] in a gains file (besides bandwidth and damping).

@@ -75,6 +75,7 @@ from sim.batch.study.ladder import (
     Condition,
     RunRecord,
     StudyCase,
+    findings_minimum_duration,
     ladder,
     map_in_workers,
     run_case,
@@ -82,7 +83,13 @@ from sim.batch.study.ladder import (
     run_record,
 )
 from sim.batch.study.plots import plot_study
-from sim.batch.study.report import closed_form_ratios, layer_spreads, study_report, study_table
+from sim.batch.study.report import (
+    closed_form_ratios,
+    layer_spreads,
+    study_report,
+    study_table,
+    too_short_for_findings,
+)
 from sim.batch.study.run import StudyResult, run_study
 
 __all__ = [
@@ -106,6 +113,7 @@ __all__ = [
     "bandwidth_search",
     "bisect_bandwidth",
     "closed_form_ratios",
+    "findings_minimum_duration",
     "ladder",
     "layer_spreads",
     "linear_summary",
@@ -117,4 +125,5 @@ __all__ = [
     "run_study",
     "study_report",
     "study_table",
+    "too_short_for_findings",
 ]

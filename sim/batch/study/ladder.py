@@ -28,6 +28,7 @@ __all__ = [
     "Condition",
     "RunRecord",
     "StudyCase",
+    "findings_minimum_duration",
     "ladder",
     "map_in_workers",
     "run_case",
@@ -102,6 +103,15 @@ def ladder(
     rungs.append(Condition("sensors", CONDITION_LABELS["sensors"], ideal_h, real_s))
     rungs.append(Condition("all", CONDITION_LABELS["all"], real_h, real_s))
     return tuple(rungs)
+
+
+def findings_minimum_duration(scenario: Any) -> float | None:
+    """The shortest run the study's findings need, s: one period of the wearer's slowest
+    motion, 2 pi / min(omega_h) over the terms of a sinusoidal ``[human]`` (4 s for the
+    packaged sets; :func:`sim.batch.study.report.too_short_for_findings` says why); None for a
+    sampled motion or one without a period."""
+    omegas = [float(w) for w in getattr(scenario.human, "omega", ()) if float(w) > 0.0]
+    return 2.0 * math.pi / min(omegas) if omegas else None
 
 
 @dataclass(frozen=True)

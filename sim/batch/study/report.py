@@ -17,7 +17,13 @@ from sim.batch.study.ladder import (
 )
 from sim.report import AXES, controller_label, format_value, ranking_holds
 
-__all__ = ["closed_form_ratios", "layer_spreads", "study_report", "study_table"]
+__all__ = [
+    "closed_form_ratios",
+    "layer_spreads",
+    "study_report",
+    "study_table",
+    "too_short_for_findings",
+]
 
 
 def _l2(metrics: Mapping[str, Any], controller: str, axis: str, clean_only: bool) -> float | None:
@@ -133,6 +139,31 @@ def _bandwidth_by_level(bandwidths: Sequence[Mapping[str, Any]]) -> str:
     return text
 
 
+def too_short_for_findings(settings: Mapping[str, Any] | None) -> str:
+    """Why the study's runs are too short for its findings, or ``""``.
+
+    The findings compare L2[F] of whole runs: which level sets the force, the paper's ranking
+    and whether a spool is clean. Over less than one period of the wearer's motion
+    (``settings["findings_minimum_duration"]``, 2 pi / omega_h, 4 s for the packaged sets)
+    L2[F] measures only the start of the motion, where the force grows from zero with the
+    motion and every controller set's force is close to the high level's closed form, so the
+    verdicts would say nothing about the controllers."""
+    if not settings:
+        return ""
+    duration = settings.get("duration")
+    minimum = settings.get("findings_minimum_duration")
+    if duration is None or minimum is None or duration >= minimum:
+        return ""
+    return (
+        f"The runs last {duration:g} s, less than one period of the wearer's motion "
+        f"({minimum:.4g} s, 2 pi / omega_h): L2[F] over them measures the start of the motion "
+        f"only, where every controller set's force grows from zero close to the high level's "
+        f"closed form. The tables give the numbers; which level sets the force, the paper's "
+        f"ranking and the clean spools are not judged. Run with --duration {minimum:.4g} or "
+        f"longer for them."
+    )
+
+
 def study_report(
     metrics: Mapping[str, Any],
     bandwidths: Sequence[Mapping[str, Any]] | None = None,
@@ -146,6 +177,9 @@ def study_report(
     if settings:
         lines.append(", ".join(f"{k} {v}" for k, v in settings.items() if v is not None) + ".")
         lines.append("")
+    short = too_short_for_findings(settings)
+    if short:
+        lines += [f"**No findings.** {short}", ""]
     lines += [
         "Two measures, both from L2[F]. *Closed-form ratio*: a run's L2[F] over the L2[F] the "
         "high level alone predicts with x_e = x_m (docs/design.md §6) from the same human motion "
@@ -188,7 +222,9 @@ def study_report(
                 + "), across high levels "
                 + ", ".join(f"{m.upper()} {_fmt_spread(v)}" for m, v in s["high"].items())
             )
-        if not clean:
+        if short:
+            verdict = "not drawn (the run is too short, see above)"
+        elif not clean:
             verdict = "no clean run"
         elif not excess and high_sets:
             verdict = "the **high level** sets the force of every clean run"
@@ -210,6 +246,8 @@ def study_report(
         for axis in AXES:
             holds = ranking_holds(cm, axis, order=PAPER_RANKING)
             word = {True: "holds", False: "breaks", None: "cannot be checked"}[holds]
+            if short:
+                holds, word = None, "not checked (the run is too short)"
             dirty = [c for c in PAPER_RANKING if cm.get(c, {}).get("status") != "complete"]
             if dirty and holds is not None:
                 word += " (not clean: " + ", ".join(controller_label(c) for c in dirty) + ")"
@@ -242,7 +280,12 @@ def study_report(
                 + ("n/a" if lin_hz is None else f"{lin_hz:.0f}")
                 + f" | {len(b.get('evaluations', []))} |"
             )
-        lines += ["", _bandwidth_by_level(bandwidths)]
+        lines += [
+            "",
+            "Not judged: the runs are too short (see above)."
+            if short
+            else _bandwidth_by_level(bandwidths),
+        ]
     if linear:
         lines += ["", "## Linear estimate from the L1 loop", ""]
         lines.append(linear["text"])

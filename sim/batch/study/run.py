@@ -16,6 +16,7 @@ from sim.batch.study.ladder import (
     BANDWIDTH_RANGE,
     BANDWIDTH_STEPS,
     StudyCase,
+    findings_minimum_duration,
     ladder,
     run_cases,
 )
@@ -101,5 +102,6 @@ def run_study(
         "backend": backend,
         "bandwidth_range_hz": [round(b / (2 * math.pi), 6) for b in bounds] if bandwidth else None,
         "bisection_steps": steps if bandwidth else None,
+        "findings_minimum_duration": findings_minimum_duration(sc),
     }
     return StudyResult(metrics, searches, linear, settings)
