@@ -19,7 +19,8 @@ from exodyn.errors import ParameterError
 from exodyn.hydraulics import load_hydraulic_params
 from sim.analysis.l1_loop import L1Loop
 from sim.batch import study
-from sim.model.sensors import SensorSuite, load_sensors
+from sim.batch.tasks import RunRecord, execute
+from sim.model.sensors import load_sensors
 from sim.results.result import SimulationResult
 
 K4, BETA_RATIO, GAMMA3, DT = 100.0, 10.0, 2.5e5, 1e-3  # the rule's L1 gains (Section 4.1)
@@ -65,57 +66,91 @@ def _result(u_cmd: np.ndarray, t: np.ndarray, status: str = "complete") -> Simul
     )
 
 
-def test_a_limit_cycle_that_completes_is_flagged_saturated() -> None:
+def _executed(monkeypatch: pytest.MonkeyPatch, result: SimulationResult) -> dict:
+    """The metrics.json entry of a study run whose simulation returns ``result``: the batch's
+    one run task and record (sim.batch.tasks.execute), then the study's entry."""
+    import sim.api
+
+    def fake(*args, **kwargs):
+        if result.status == "diverged":
+            from exodyn.errors import SimulationError
+
+            exc = SimulationError("P < 0")
+            exc.result = result
+            raise exc
+        return result
+
+    monkeypatch.setattr(sim.api, "simulate", fake)
+    rung = study.ladder()[0]
+    return study.study_entry(execute(study.study_task(rung, "farc-c2-l1", "set1", "cuff", 1.0)))
+
+
+def test_a_limit_cycle_that_completes_is_flagged_saturated(monkeypatch) -> None:
     # u_cmd = 12 sin(2 pi t) over whole periods: |u_cmd| > 10 V a fraction
     # 1 - (2/pi) asin(10/12) = 0.3728 of the time
     t = np.linspace(0.0, 4.0, 40001)
     u = np.column_stack([12.0 * np.sin(2 * np.pi * t), np.zeros_like(t)])
-    rec = study.run_record(_result(u, t), "complete", "")
+    d = _executed(monkeypatch, _result(u, t))
     expected = 1.0 - 2.0 / math.pi * math.asin(10.0 / 12.0)
-    assert rec.status == "saturated"
-    assert rec.saturation_fraction == pytest.approx(expected, abs=1e-3)
-    d = rec.as_dict()
-    assert d["saturated"] is True and d["x"]["l2"] > 0 and "limit" in d["message"]
+    assert d["status"] == "complete" and d["saturated"] is True
+    assert study.run_word(d) == "saturated" and not study.is_clean(d)
+    assert d["saturation_fraction"] == pytest.approx(expected, abs=1e-3)
+    assert d["x"]["l2"] > 0 and "limit" in d["message"]
     # below the 5 % criterion: clean
     small = np.column_stack([10.0 * np.sin(2 * np.pi * t) + 0.02, np.zeros_like(t)])
-    ok = study.run_record(_result(small, t), "complete", "")
-    assert ok.status == "complete" and ok.clean and 0 < ok.saturation_fraction < 0.05
+    ok = _executed(monkeypatch, _result(small, t))
+    assert ok["status"] == "complete" and study.is_clean(ok)
+    assert 0 < ok["saturation_fraction"] < 0.05
 
 
-def test_a_diverged_run_is_kept_with_its_partial_metrics() -> None:
+def test_a_diverged_run_is_kept_with_its_partial_metrics(monkeypatch) -> None:
     t = np.linspace(0.0, 0.5, 501)
-    rec = study.run_record(_result(np.zeros((t.size, 2)), t, "diverged"), "diverged", "P < 0")
-    assert rec.status == "diverged" and rec.message == "P < 0"
-    assert rec.metrics is not None and rec.duration == pytest.approx(0.5)
-    assert study.run_record(None, "diverged", "x").as_dict()["x"] is None
+    d = _executed(monkeypatch, _result(np.zeros((t.size, 2)), t, "diverged"))
+    assert d["status"] == "diverged" and d["message"].startswith("P < 0")
+    assert d["x"] is not None and d["duration"] == pytest.approx(0.5)
+    assert study.study_entry(RunRecord("error", message="x"))["x"] is None
 
 
 # ------------------------------------------------------------------------- bisection
+def _run(status: str, saturated: bool = False) -> RunRecord:
+    return RunRecord(status, saturated=saturated)
+
+
 def test_bisection_finds_a_known_boundary_to_the_bracket_ratio() -> None:
     boundary = 2 * math.pi * 437.0
     calls: list[float] = []
 
-    def status_at(w: float) -> str:
+    def run_at(w: float) -> RunRecord:
         calls.append(w)
-        return "complete" if w >= boundary else "saturated"
+        return _run("complete", saturated=w < boundary)
 
-    res = study.bisect_bandwidth(status_at, "farc-c2-l1", steps=8)
+    res = study.bisect_bandwidth(run_at, "farc-c2-l1", steps=8)
     lo, hi = study.BANDWIDTH_RANGE
     ratio = (hi / lo) ** (1 / 2**8)
     assert res.highest_failing < boundary <= res.lowest_clean
     assert res.lowest_clean / res.highest_failing == pytest.approx(ratio, rel=1e-9)
     assert len(calls) == len(res.evaluations) == 2 + 8
     assert res.as_dict()["lowest_clean_hz"] == pytest.approx(res.lowest_clean / (2 * math.pi))
+    assert res.status == "complete"
 
 
 def test_bisection_reports_both_ends_of_the_range() -> None:
-    top = study.bisect_bandwidth(lambda w: "diverged")
+    top = study.bisect_bandwidth(lambda w: _run("diverged"))
     assert top.lowest_clean is None and top.highest_failing == study.BANDWIDTH_RANGE[1]
     assert len(top.evaluations) == 1
-    bottom = study.bisect_bandwidth(lambda w: "complete")
+    bottom = study.bisect_bandwidth(lambda w: _run("complete"))
     assert bottom.highest_failing is None and bottom.lowest_clean == study.BANDWIDTH_RANGE[0]
     with pytest.raises(ParameterError, match="0 < lo < hi"):
-        study.bisect_bandwidth(lambda w: "complete", bounds=(10.0, 1.0))
+        study.bisect_bandwidth(lambda w: _run("complete"), bounds=(10.0, 1.0))
+
+
+def test_an_interrupted_run_ends_the_bisection_with_its_bracket() -> None:
+    runs = iter([_run("complete"), _run("diverged"), _run("complete"), _run("interrupted")])
+    res = study.bisect_bandwidth(lambda w: next(runs))
+    lo, hi = study.BANDWIDTH_RANGE
+    mid = math.sqrt(lo * hi)
+    assert res.status == "interrupted" and len(res.evaluations) == 4
+    assert res.lowest_clean == pytest.approx(mid) and res.highest_failing == lo
 
 
 # ------------------------------------------------------------------------- the linear loop
@@ -286,19 +321,17 @@ def test_run_case_on_the_valve_rung_and_the_command(tmp_path: Path) -> None:
         pytest.skip("native backend not built")
     rungs = {r.name: r for r in study.ladder()}
     r = rungs["valve"]
-    rec = study.run_case(
-        study.StudyCase("valve", "fsmc-c3-l1", "set1", "cuff", r.hydraulics, r.sensors, 0.2, "native")
-    )  # fmt: skip
-    assert rec.status == "complete" and rec.saturation_fraction == 0.0
-    assert rec.hydraulics["spool_lag_max"] is not None
-    # the high level's closed form (x_e = x_m) explains FSMC + C3 + L1's force
-    assert rec.metrics["x"]["l2"] == pytest.approx(rec.closed_form["x"]["l2"], rel=0.05)
-    # a spool far too slow for L1 (20 Hz): kept and marked, never dropped
-    slow = dataclasses.replace(r.hydraulics, valve_bandwidth=2 * math.pi * 20.0)
-    bad = study.run_case(
-        study.StudyCase("valve", "fsmc-c3-l1", "set1", "cuff", slow, SensorSuite(), 0.5, "native")
+    rec = study.study_entry(
+        execute(study.study_task(r, "fsmc-c3-l1", "set1", "cuff", 0.2, "native"))
     )
-    assert bad.status in ("saturated", "diverged") and bad.metrics is not None
+    assert rec["status"] == "complete" and rec["saturation_fraction"] == 0.0
+    assert rec["hydraulics"]["spool_lag_max"] is not None
+    # the high level's closed form (x_e = x_m) explains FSMC + C3 + L1's force
+    assert rec["x"]["l2"] == pytest.approx(rec["closed_form"]["x"]["l2"], rel=0.05)
+    # a spool far too slow for L1 (20 Hz): kept and marked, never dropped
+    slow = dataclasses.replace(r, hydraulics=dataclasses.replace(r.hydraulics, valve_bandwidth=2 * math.pi * 20.0))  # fmt: skip
+    bad = study.study_entry(execute(study.study_task(slow, "fsmc-c3-l1", "set1", "cuff", 0.5, "native")))  # fmt: skip
+    assert not study.is_clean(bad) and bad["x"] is not None
 
     from sim.cli import main
 
@@ -318,7 +351,8 @@ def test_run_case_on_the_valve_rung_and_the_command(tmp_path: Path) -> None:
     report = (out / "report.md").read_text()
     assert "## Which level sets the force" in report and "Linear estimate" in report
     assert len(json.loads((out / "bandwidth.json").read_text())) == len(two)
-    assert "Spread of the slowest clean spool" in report
+    # 0.05 s is less than one period of the motion (4 s): the numbers, no finding
+    assert "No findings" in report and "Spread of the slowest clean spool" not in report
 
 
 def test_a_run_shorter_than_one_motion_period_draws_no_findings() -> None:
@@ -330,9 +364,51 @@ def test_a_run_shorter_than_one_motion_period_draws_no_findings() -> None:
     short = {"duration": 0.001, "findings_minimum_duration": 4.0}
     text = study.study_report(metrics, settings=short)
     assert "the **high level** sets the force" not in text
-    assert "No findings" in text and "--duration 4 or longer" in text
+    assert "No findings" in text and "--duration 4 or longer" in text and "not drawn" in text
     assert "holds" not in text.split("## The paper's ranking")[1]
     long = {"duration": 4.0, "findings_minimum_duration": 4.0}
     assert "the **high level** sets the force of every clean run" in study.study_report(
         metrics, settings=long
     )
+
+
+def test_ctrl_c_keeps_the_finished_ladder_runs_and_stops_the_bar_first(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    # found by hand: Ctrl-C during `exodyn study layers` discarded the finished runs and wrote
+    # nothing, and the progress bar was redrawn after the "interrupted" line. The third run
+    # here is interrupted as the loop reports a Ctrl-C (status interrupted, partial result)
+    import sim.batch.study.run as study_run
+    from sim.cli import main
+
+    calls: list[str] = []
+
+    def fake(task):
+        calls.append(task.label)
+        if len(calls) == 3:
+            return RunRecord("interrupted", message="interrupted by the user at t = 0.1 s")
+        return RunRecord("complete", saturation_fraction=0.0, duration=0.2)
+
+    monkeypatch.setattr(study_run, "execute", fake)
+    out = tmp_path / "layers"
+    code = main(["study", "layers", "--duration", "0.2", "--backend", "python", "--out",
+                 str(out), "--controllers", "farc-c2-l1,fsmc-c3-l1"])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 130 and len(calls) == 3  # no run after the interrupted one
+    metrics = json.loads((out / "metrics.json").read_text())
+    statuses = [(c, k, r["status"]) for c, recs in metrics.items() for k, r in recs.items()]
+    assert statuses == [
+        ("ideal", "farc-c2-l1", "complete"),
+        ("ideal", "fsmc-c3-l1", "complete"),
+        ("valve", "farc-c2-l1", "interrupted"),
+    ]
+    marker = json.loads((out / "run.json").read_text())
+    assert marker["interrupted"] == "the user" and len(marker["runs"]) == 3
+    table = (out / "table.md").read_text()
+    assert table.startswith("**Interrupted by the user: 3 of 14 ladder runs finished")
+    assert "No finding is drawn" in (out / "report.md").read_text()
+    assert json.loads((out / "bandwidth.json").read_text()) == []  # no search after Ctrl-C
+    # the bar is closed before the lines about the interruption, which end the output
+    lines = err.rstrip().splitlines()
+    assert lines[-1] == "exodyn study: interrupted by the user"
+    assert lines[-2].startswith("exodyn study layers: Interrupted by the user: 3 of 14")

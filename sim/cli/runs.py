@@ -30,6 +30,8 @@ from sim.runtime.progress import DISPLAY_DELAY, progress_bar
 from sim.runtime.shutdown import deferred_signals, ignore_sigint, last_signal, workers_start_deaf
 
 __all__ = [
+    "add_scheduler_option",
+    "scheduler_arg",
     "RunOutcome",
     "RunSpec",
     "exit_code",
@@ -38,6 +40,29 @@ __all__ = [
     "run_one",
     "summary",
 ]
+
+
+def scheduler_arg(text: str) -> str:
+    """``--scheduler ADDRESS``: a Dask scheduler address (:func:`sim.batch.engine.check_scheduler_address`)."""
+    from sim.batch.engine import check_scheduler_address
+
+    try:
+        return check_scheduler_address(text)
+    except ExodynError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_scheduler_option(parser: argparse.ArgumentParser) -> None:
+    """``--scheduler ADDRESS``: run on an existing Dask scheduler's workers instead of
+    ``--jobs`` local ones."""
+    parser.add_argument(
+        "--scheduler",
+        type=scheduler_arg,
+        default=None,
+        metavar="ADDRESS",
+        help="run on the workers of an existing Dask scheduler, e.g. tcp://host:8786 (instead "
+        "of --jobs local worker processes)",
+    )
 
 
 @dataclass(frozen=True)

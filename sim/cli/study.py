@@ -5,7 +5,10 @@ Every controller set under the ladder of plant conditions (ideal; + valve dynami
 each set by bisection on ``valve_bandwidth``, beside the linear estimate from the L1 loop. With
 ``--out DIR``: ``metrics.json`` ({condition: {controller: {"status", "x", "y", ...}}}),
 ``table.md``, ``figure.png`` (L2[F], log scale), ``report.md``, ``bandwidth.json``,
-``linear.json`` and ``run.json``.
+``linear.json`` and ``run.json``. The runs go on the batch engine (``--jobs N`` local
+workers, ``--scheduler ADDRESS`` a Dask scheduler's); Ctrl-C or SIGTERM keeps the runs that had
+finished: the folder is written with them (the table and report headed "Interrupted", no
+finding drawn) and the exit code is 130 (143).
 """
 
 from __future__ import annotations
@@ -27,7 +30,9 @@ from sim.cli.options import (
     jobs_arg,
 )
 from sim.cli.output import RUN_MARKER, STUDY_LAYOUT, StagedFolder, check_output_folder, write_json
+from sim.cli.runs import add_scheduler_option
 from sim.results.result import software_versions
+from sim.runtime.shutdown import Terminated, deferred_signals
 
 __all__ = ["add_parser", "layers_command"]
 
@@ -78,8 +83,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     lay.add_argument("--out", type=Path, required=True, metavar="DIR", help="write the study there")
     lay.add_argument(
-        "--jobs", type=jobs_arg, default=1, metavar="N", help="worker processes (default: 1)"
+        "--jobs",
+        type=jobs_arg,
+        default=1,
+        metavar="N",
+        help="worker processes of a local Dask cluster; 1 runs in this process (default: 1)",
     )
+    add_scheduler_option(lay)
     lay.add_argument(
         "--steps",
         type=int,
@@ -136,51 +146,73 @@ def layers_command(args: argparse.Namespace) -> int:
             prog,
             f"{args.scenario}, interface {args.interface}, T = {duration:g} s, backend "
             f"{args.backend}: {len(study.CONDITIONS)} conditions x {n_ctrl} controller sets"
-            + ("" if args.no_bandwidth else f", then {n_ctrl} bandwidth bisections"),
+            + ("" if args.no_bandwidth else f", then {n_ctrl} bandwidth bisections")
+            + (f", on {args.scheduler}" if args.scheduler else ""),
         )
-    result = study.run_study(
-        args.scenario,
-        args.interface,
-        args.duration,
-        args.backend,
-        controllers=args.controllers,
-        jobs=args.jobs,
-        bandwidth=not args.no_bandwidth,
-        steps=args.steps,
-        progress=progress,
+    from sim.model.scenario import load_scenario
+
+    minimum = study.findings_minimum_duration(load_scenario(args.scenario))
+    short = study.too_short_for_findings(
+        {"duration": duration, "findings_minimum_duration": minimum}
     )
-    for bar in bars.values():
-        bar.close()
-    staged = StagedFolder(args.out)
+    if short:
+        note(prog, f"no findings: {short}")
     try:
-        out = staged.path
-        write_json(out / "metrics.json", result.metrics)
-        write_json(out / "bandwidth.json", result.bandwidths)
-        write_json(out / "linear.json", result.linear)
-        (out / "table.md").write_text(result.table(), encoding="utf-8")
-        report_text = result.report()
-        (out / "report.md").write_text(report_text, encoding="utf-8")
-        study.plot_study(result.metrics, out / "figure.png")
-        write_json(
-            out / RUN_MARKER,
-            {
-                "format": "exodyn-study-layers",
-                "format_version": 1,
-                "command": ["exodyn", *getattr(args, "argv", ["study", "layers"])],
-                "settings": result.settings,
-                "created": datetime.now(UTC).isoformat(timespec="seconds"),
-                "saved_with": software_versions(),
-                "runs": [
-                    {"condition": cond, "controller": ctrl, "status": rec["status"]}
-                    for cond, recs in result.metrics.items()
-                    for ctrl, rec in recs.items()
-                ],
-            },
+        result = study.run_study(
+            args.scenario,
+            args.interface,
+            args.duration,
+            args.backend,
+            controllers=args.controllers,
+            jobs=args.jobs,
+            bandwidth=not args.no_bandwidth,
+            steps=args.steps,
+            progress=progress,
+            scheduler=args.scheduler,
         )
-        staged.publish()
-    except BaseException:
-        staged.discard()
-        raise
+    finally:
+        for bar in bars.values():  # before any line about an interruption
+            bar.close()
+    with deferred_signals():  # a Ctrl-C now: the output is finished first
+        staged = StagedFolder(args.out)
+        try:
+            out = staged.path
+            write_json(out / "metrics.json", result.metrics)
+            write_json(out / "bandwidth.json", result.bandwidths)
+            write_json(out / "linear.json", result.linear)
+            (out / "table.md").write_text(result.table(), encoding="utf-8")
+            report_text = result.report()
+            (out / "report.md").write_text(report_text, encoding="utf-8")
+            study.plot_study(result.metrics, out / "figure.png")
+            write_json(
+                out / RUN_MARKER,
+                {
+                    "format": "exodyn-study-layers",
+                    "format_version": 2,
+                    "command": ["exodyn", *getattr(args, "argv", ["study", "layers"])],
+                    "settings": result.settings,
+                    "interrupted": result.interrupted,
+                    "created": datetime.now(UTC).isoformat(timespec="seconds"),
+                    "saved_with": software_versions(),
+                    "runs": [
+                        {
+                            "condition": cond,
+                            "controller": ctrl,
+                            "status": rec["status"],
+                            "saturated": rec["saturated"],
+                        }
+                        for cond, recs in result.metrics.items()
+                        for ctrl, rec in recs.items()
+                    ],
+                },
+            )
+            staged.publish()
+        except BaseException:
+            staged.discard()
+            raise
+    if result.interrupted is not None:
+        note(prog, f"{result.interruption_note()} Written to {args.out}.")
+        raise Terminated() if result.interrupted == "SIGTERM" else KeyboardInterrupt()
     print(report_text)
     print(f"written to {args.out}")
     errors = [

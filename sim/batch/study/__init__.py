@@ -22,8 +22,11 @@ The scenario's own trajectories, payload and ``[plant]`` overrides apply in ever
 
 **A clean run** completes and no valve sits at its limit for more than
 :data:`SATURATION_FRACTION` (5 %) of the run (docs/design.md §7: a limit cycle is not a
-success). A run that diverges is kept (its partial metrics) and marked ``diverged``; one that
-completes saturated is marked ``saturated``.
+success). Every run is one :class:`sim.batch.tasks.RunTask` on the
+:class:`sim.batch.engine.Engine` (in process, local workers or a Dask scheduler), with the
+batch's status words (complete, diverged, interrupted, error) and its ``saturated`` flag; a run
+that diverges is kept (its partial metrics), one that completes saturated is flagged (the tables
+mark it ``sat.``). Ctrl-C or SIGTERM keeps the runs that finished.
 
 **Which level sets the force** (:func:`layer_spreads`): per condition and axis, the spread of
 L2[F] (max / min) across the middle levels under one high level, against the spread across the
@@ -58,9 +61,11 @@ from arc.controller_set import CONTROLLER_NAMES
 from sim.analysis.l1_loop import L1Loop, LoopMargins
 from sim.batch.study.bandwidth import (
     BandwidthSearch,
-    bandwidth_search,
+    SearchJob,
     bisect_bandwidth,
     linear_summary,
+    search_bandwidth,
+    search_jobs,
 )
 from sim.batch.study.ladder import (
     BANDWIDTH_RANGE,
@@ -73,14 +78,14 @@ from sim.batch.study.ladder import (
     SATURATION_FRACTION,
     STUDY_INTEGRATOR,
     Condition,
-    RunRecord,
-    StudyCase,
+    as_record,
     findings_minimum_duration,
+    is_clean,
     ladder,
-    map_in_workers,
-    run_case,
-    run_cases,
-    run_record,
+    run_word,
+    study_entry,
+    study_extra,
+    study_task,
 )
 from sim.batch.study.plots import plot_study
 from sim.batch.study.report import (
@@ -107,23 +112,25 @@ __all__ = [
     "Condition",
     "L1Loop",
     "LoopMargins",
-    "RunRecord",
-    "StudyCase",
+    "SearchJob",
     "StudyResult",
-    "bandwidth_search",
+    "as_record",
     "bisect_bandwidth",
     "closed_form_ratios",
     "findings_minimum_duration",
+    "is_clean",
     "ladder",
     "layer_spreads",
     "linear_summary",
-    "map_in_workers",
     "plot_study",
-    "run_case",
-    "run_cases",
-    "run_record",
     "run_study",
+    "run_word",
+    "search_bandwidth",
+    "search_jobs",
+    "study_entry",
+    "study_extra",
     "study_report",
     "study_table",
+    "study_task",
     "too_short_for_findings",
 ]

@@ -11,16 +11,18 @@ from typing import Any
 from exodyn.errors import ParameterError
 from exodyn.hydraulics import HydraulicParams
 from sim.analysis.l1_loop import L1Loop
-from sim.batch.study.ladder import (
-    BANDWIDTH_RANGE,
-    BANDWIDTH_STEPS,
-    StudyCase,
-    map_in_workers,
-    run_case,
-)
+from sim.batch.study.ladder import BANDWIDTH_RANGE, BANDWIDTH_STEPS, Condition, study_task
+from sim.batch.tasks import RunRecord, execute
 from sim.model.sensors import SensorSuite
 
-__all__ = ["BandwidthSearch", "bandwidth_search", "bisect_bandwidth", "linear_summary"]
+__all__ = [
+    "BandwidthSearch",
+    "SearchJob",
+    "bisect_bandwidth",
+    "linear_summary",
+    "search_bandwidth",
+    "search_jobs",
+]
 
 
 @dataclass(frozen=True)
@@ -32,63 +34,89 @@ class BandwidthSearch:
         lowest_clean: The slowest bandwidth found clean (None: not clean even at the top of the
             range).
         highest_failing: The fastest bandwidth found not clean (None: clean even at the bottom).
-        evaluations: ``(bandwidth, status)`` of every run, in order.
+        evaluations: ``(bandwidth, status, saturated)`` of every run, in order.
+        status: ``complete``, or ``interrupted`` when a run of the search was (the search
+            stops there; the bracket is what it had reached).
     """
 
     controller: str
     lowest_clean: float | None
     highest_failing: float | None
-    evaluations: tuple[tuple[float, str], ...] = field(default_factory=tuple)
+    evaluations: tuple[tuple[float, str, bool], ...] = field(default_factory=tuple)
+    status: str = "complete"
 
     def as_dict(self) -> dict[str, Any]:
         """Plain dict, bandwidths in rad/s and Hz."""
         hz = lambda w: None if w is None else w / (2 * math.pi)  # noqa: E731
         return {
             "controller": self.controller,
+            "status": self.status,
             "lowest_clean": self.lowest_clean,
             "lowest_clean_hz": hz(self.lowest_clean),
             "highest_failing": self.highest_failing,
             "highest_failing_hz": hz(self.highest_failing),
-            "evaluations": [[w, s] for w, s in self.evaluations],
+            "evaluations": [[w, st, sat] for w, st, sat in self.evaluations],
         }
 
 
+class _Interrupted(Exception):
+    pass
+
+
 def bisect_bandwidth(
-    status_at: Callable[[float], str],
+    run_at: Callable[[float], RunRecord],
     controller: str = "",
     bounds: tuple[float, float] = BANDWIDTH_RANGE,
     steps: int = BANDWIDTH_STEPS,
 ) -> BandwidthSearch:
-    """Bisection in log(omega_v) for the slowest bandwidth at which ``status_at(omega_v)`` is
-    ``"complete"`` (a clean run), assuming clean above one boundary and not clean below it.
+    """Bisection in log(omega_v) for the slowest bandwidth at which the run ``run_at(omega_v)``
+    is clean (complete, not saturated), assuming clean above one boundary and not clean below
+    it: a pass/fail search over runs, so a bisection.
 
     Both ends are tried first: clean at the bottom gives ``highest_failing = None``, not clean
-    at the top ``lowest_clean = None``; else ``steps`` halvings of the bracket follow."""
+    at the top ``lowest_clean = None``; else ``steps`` halvings of the bracket follow. A run
+    ``interrupted`` ends the search with status ``interrupted``."""
     lo, hi = float(bounds[0]), float(bounds[1])
     if not (0.0 < lo < hi and math.isfinite(hi)):
         raise ParameterError(f"bandwidth bounds must satisfy 0 < lo < hi, got {bounds}")
-    evals: list[tuple[float, str]] = []
+    evals: list[tuple[float, str, bool]] = []
 
     def clean(w: float) -> bool:
-        s = status_at(w)
-        evals.append((w, s))
-        return s == "complete"
+        rec = run_at(w)
+        evals.append((w, rec.status, bool(rec.saturated)))
+        if rec.status == "interrupted":
+            raise _Interrupted
+        return rec.clean
 
-    if not clean(hi):
-        return BandwidthSearch(controller, None, hi, tuple(evals))
-    if clean(lo):
-        return BandwidthSearch(controller, lo, None, tuple(evals))
-    for _ in range(int(steps)):
-        mid = math.sqrt(lo * hi)
-        if clean(mid):
-            hi = mid
-        else:
-            lo = mid
+    try:
+        if not clean(hi):
+            return BandwidthSearch(controller, None, hi, tuple(evals))
+        if clean(lo):
+            return BandwidthSearch(controller, lo, None, tuple(evals))
+        for _ in range(int(steps)):
+            mid = math.sqrt(lo * hi)
+            if clean(mid):
+                hi = mid
+            else:
+                lo = mid
+    except _Interrupted:
+        found = [w for w, st, sat in evals if st == "complete" and not sat]
+        failed = [w for w, st, sat in evals if st != "interrupted" and (st != "complete" or sat)]
+        return BandwidthSearch(
+            controller,
+            min(found) if found else None,
+            max(failed) if failed else None,
+            tuple(evals),
+            "interrupted",
+        )
     return BandwidthSearch(controller, hi, lo, tuple(evals))
 
 
 @dataclass(frozen=True)
-class _SearchJob:
+class SearchJob:
+    """One controller set's spool search, picklable (one engine task: its runs follow each
+    other, each bracket depends on the last run)."""
+
     controller: str
     scenario: str
     interface: str
@@ -99,19 +127,20 @@ class _SearchJob:
     steps: int
 
 
-def _search(job: _SearchJob) -> BandwidthSearch:
-    def status_at(w: float) -> str:
-        hp = replace(job.hydraulics, valve_bandwidth=w)
-        case = StudyCase(
-            "valve", job.controller, job.scenario, job.interface, hp, SensorSuite(),
-            job.duration, job.backend,
-        )  # fmt: skip
-        return run_case(case).status
+def search_bandwidth(job: SearchJob) -> BandwidthSearch:
+    """:func:`bisect_bandwidth` on simulated runs (:func:`sim.batch.tasks.execute`) of
+    ``job``: its hydraulics with ``valve_bandwidth`` set, ideal sensors."""
+    condition = Condition("valve", "+ valve dynamics", job.hydraulics, SensorSuite())
 
-    return bisect_bandwidth(status_at, job.controller, job.bounds, job.steps)
+    def run_at(w: float) -> RunRecord:
+        rung = replace(condition, hydraulics=replace(job.hydraulics, valve_bandwidth=w))
+        task = study_task(rung, job.controller, job.scenario, job.interface, job.duration, job.backend)  # fmt: skip
+        return execute(replace(task, extra=None))
+
+    return bisect_bandwidth(run_at, job.controller, job.bounds, job.steps)
 
 
-def bandwidth_search(
+def search_jobs(
     controllers: Sequence[str],
     scenario: str,
     interface: str,
@@ -120,17 +149,13 @@ def bandwidth_search(
     backend: str | None = None,
     bounds: tuple[float, float] = BANDWIDTH_RANGE,
     steps: int = BANDWIDTH_STEPS,
-    jobs: int = 1,
-    progress: Callable[[int, int], None] | None = None,
-) -> list[BandwidthSearch]:
-    """:func:`bisect_bandwidth` on simulated runs for each controller set: ``hydraulics`` (the
-    ideal plant with the spool's damping) with ``valve_bandwidth`` set, ideal sensors; one
-    controller set per worker when ``jobs`` > 1."""
-    items = [
-        _SearchJob(c, scenario, interface, hydraulics, duration, backend, bounds, steps)
+) -> list[SearchJob]:
+    """One :class:`SearchJob` per controller set: ``hydraulics`` (the ideal plant with the
+    spool's damping) with ``valve_bandwidth`` searched in ``bounds``."""
+    return [
+        SearchJob(c, scenario, interface, hydraulics, duration, backend, bounds, steps)
         for c in controllers
     ]
-    return map_in_workers(_search, items, jobs, progress)
 
 
 def linear_summary(

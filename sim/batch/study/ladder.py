@@ -4,16 +4,15 @@ set on a rung and the record of what came of it (:mod:`sim.batch.study`)."""
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
-from exodyn.errors import ExodynError, SimulationError
+from exodyn.errors import ExodynError
 from exodyn.hydraulics import HydraulicParams, load_hydraulic_params
 from sim.analysis.closed_forms import AXES, closed_form_prediction
+from sim.batch.tasks import SATURATION_FRACTION, RunRecord, RunTask
 from sim.model.sensors import SensorSuite, load_sensors
-from sim.runtime.shutdown import deferred_signals, interruptible_worker, workers_start_deaf
 
 __all__ = [
     "BANDWIDTH_RANGE",
@@ -26,14 +25,14 @@ __all__ = [
     "SATURATION_FRACTION",
     "STUDY_INTEGRATOR",
     "Condition",
-    "RunRecord",
-    "StudyCase",
+    "as_record",
     "findings_minimum_duration",
+    "is_clean",
     "ladder",
-    "map_in_workers",
-    "run_case",
-    "run_cases",
-    "run_record",
+    "run_word",
+    "study_entry",
+    "study_extra",
+    "study_task",
 ]
 
 #: The paper's ranking in L2[F], smallest first (C2 < C3 < C1).
@@ -62,9 +61,6 @@ EFFECT_FIELDS: dict[str, tuple[str, ...]] = {
     "leakage": ("internal_leakage",),
     "air": ("air_fraction",),
 }
-#: A run whose valve sits at its limit for more than this fraction of its duration is
-#: ``saturated`` (docs/design.md §7).
-SATURATION_FRACTION = 0.05
 #: A run whose L2[F] is within this fraction of the high level's closed form (x_e = x_m) has its
 #: force set by the high level (docs/design.md §6).
 CLOSED_FORM_TOLERANCE = 0.05
@@ -114,107 +110,6 @@ def findings_minimum_duration(scenario: Any) -> float | None:
     return 2.0 * math.pi / min(omegas) if omegas else None
 
 
-@dataclass(frozen=True)
-class StudyCase:
-    """One run of the study; picklable, so it can go to a worker process."""
-
-    condition: str
-    controller: str
-    scenario: str
-    interface: str
-    hydraulics: HydraulicParams
-    sensors: SensorSuite
-    duration: float | None = None
-    backend: str | None = None
-
-
-@dataclass(frozen=True)
-class RunRecord:
-    """What came of one run, without its signals.
-
-    Attributes:
-        status: ``complete``, ``saturated`` (completed, a valve at its limit more than
-            :data:`SATURATION_FRACTION` of the time), ``diverged`` or ``error`` (could not run).
-        message: Why, for a status other than ``complete``.
-        saturation_fraction: Largest time at the limit of the two valves over the run's
-            duration (None without metrics).
-        metrics: ``{"x": {"max", "final", "l2", "u_max"}, "y": {...}}`` (N, N, N, V) of the run
-            (of the part computed for a diverged run); None when none could be computed.
-        hydraulics: The run's hydraulic metrics (``low_pressure_time``, ...) when reported.
-        duration: Simulated time reached, s.
-        wall_time: s.
-        closed_form: ``{"x": {"max", "final", "l2"}, "y": ...}`` (N) of the force the high
-            level alone predicts with x_e = x_m (docs/design.md §6,
-            :func:`sim.report.closed_form_prediction`) over the same samples.
-    """
-
-    status: str
-    message: str = ""
-    saturation_fraction: float | None = None
-    metrics: dict[str, dict[str, float]] | None = None
-    hydraulics: dict[str, Any] | None = None
-    duration: float = 0.0
-    wall_time: float = 0.0
-    closed_form: dict[str, dict[str, float]] | None = None
-
-    @property
-    def clean(self) -> bool:
-        """Completed without sitting at the valve limit (a limit cycle is not a success)."""
-        return self.status == "complete"
-
-    def as_dict(self) -> dict[str, Any]:
-        """``{"status", "message", "saturated", "saturation_fraction", "x", "y", "hydraulics",
-        "duration", "wall_time"}`` (``x``/``y`` None without metrics)."""
-        m = self.metrics or {}
-        return {
-            "status": self.status,
-            "message": self.message,
-            "saturated": self.saturation_fraction is not None
-            and self.saturation_fraction > SATURATION_FRACTION,
-            "saturation_fraction": self.saturation_fraction,
-            "x": m.get("x"),
-            "y": m.get("y"),
-            "hydraulics": self.hydraulics,
-            "closed_form": self.closed_form,
-            "duration": self.duration,
-            "wall_time": self.wall_time,
-        }
-
-
-def run_record(result: Any, status: str, message: str) -> RunRecord:
-    """The record of a run that ended with ``status`` (``message`` says why): its metrics, the
-    closed form and its saturation; a ``complete`` run whose valve sits at its limit more than
-    :data:`SATURATION_FRACTION` of the time becomes ``saturated``."""
-    metrics = hyd = frac = closed = None
-    duration = 0.0
-    if result is not None:
-        try:
-            closed = closed_form_prediction(result)
-        except ExodynError:
-            closed = None
-        t = result.signals.get("t")
-        duration = float(t[-1] - t[0]) if t is not None and len(t) else 0.0
-        try:
-            m = result.metrics(valve_limit=result.meta.get("valve_limit"))
-        except ExodynError:
-            m = None
-        if m is not None:
-            d = m.as_dict()
-            metrics = {axis: d[axis] for axis in AXES}
-            hyd = d.get("hydraulics")
-            sat = [s for s in m.saturation_time if s is not None]
-            if sat and m.duration > 0:
-                frac = max(sat) / m.duration
-    if status == "complete" and frac is not None and frac > SATURATION_FRACTION:
-        status = "saturated"
-        message = (
-            f"a valve sits at its limit {100 * frac:.1f} % of the time (more than "
-            f"{100 * SATURATION_FRACTION:g} %)"
-        )
-    wall = float(result.meta.get("wall_time", 0.0)) if result is not None else 0.0
-    return RunRecord(status, message, frac, metrics, hyd, duration, wall, closed)
-
-
 #: The study integrates with fixed-step RK4 (20 substeps per period) on every rung, the same
 #: integrator on every rung whether the spool is modelled or not; its reported numbers were
 #: obtained with it. (rk45 with the 600 Hz spool takes about 20 steps per 1 ms period, 1.5x the
@@ -222,71 +117,97 @@ def run_record(result: Any, status: str, message: str) -> RunRecord:
 STUDY_INTEGRATOR = "rk4"
 
 
-def run_case(case: StudyCase) -> RunRecord:
-    """Run one case and say what came of it; never raises for a run that fails."""
-    from sim.api import simulate
-
-    try:
-        result = simulate(
-            case.scenario,
-            case.controller,
-            case.interface,
-            case.duration,
-            backend=case.backend,
-            hydraulics=case.hydraulics,
-            sensors=case.sensors,
-            integrator=STUDY_INTEGRATOR,
-        )
-    except SimulationError as exc:
-        return run_record(getattr(exc, "result", None), "diverged", str(exc))
-    except ExodynError as exc:
-        return RunRecord("error", str(exc))
-    return run_record(result, result.status, str(result.meta.get("message", "")))
-
-
-def run_cases(
-    cases: Sequence[StudyCase],
-    jobs: int = 1,
-    progress: Callable[[int, int], None] | None = None,
-    runner: Callable[[StudyCase], RunRecord] = run_case,
-) -> list[RunRecord]:
-    """Run ``cases`` (in ``jobs`` worker processes when > 1), in order; ``progress(done, n)``
-    after each."""
-    return map_in_workers(runner, cases, jobs, progress)
-
-
-def map_in_workers(
-    fn: Callable, items: Sequence, jobs: int, progress: Callable | None = None
-) -> list:
-    """``[fn(item) for item in items]``, in ``jobs`` worker processes when > 1; ``progress(done,
-    n)`` after each, in order."""
-    n = len(items)
-    out: list = []
-    if jobs <= 1 or n <= 1:
-        for i, item in enumerate(items):
-            out.append(fn(item))
-            if progress is not None:
-                progress(i + 1, n)
-        return out
-    import multiprocessing
-
-    ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(
-        max_workers=min(jobs, n), mp_context=ctx, initializer=interruptible_worker
+def study_task(
+    condition: Condition,
+    controller: str,
+    scenario: str,
+    interface: str,
+    duration: float | None = None,
+    backend: str | None = None,
+) -> RunTask:
+    """The run of ``controller`` on the rung ``condition``: the rung's hydraulics and sensors
+    (the scenario's ``[noise]``/``[sensors]`` replaced), :data:`STUDY_INTEGRATOR`, and
+    :func:`study_extra` computed in the worker."""
+    return RunTask(
+        scenario,
+        controller,
+        interface,
+        duration,
+        backend,
+        STUDY_INTEGRATOR,
+        hydraulics=condition.hydraulics,
+        sensors=condition.sensors,
+        label=f"{condition.name} {controller}",
+        extra=study_extra,
     )
+
+
+def study_extra(result: Any) -> dict[str, Any]:
+    """What the study keeps of a run besides the record (computed where it ran): the force
+    metrics per axis ``{"x": {"max", "final", "l2", "u_max"}, "y": ...}`` (N, N, N, V; of the
+    part computed for a diverged run), the hydraulic metrics, and the force the high level alone
+    predicts with x_e = x_m (docs/design.md §6, :func:`sim.report.closed_form_prediction`) over
+    the same samples; None for what cannot be computed."""
     try:
-        # the workers start with Ctrl-C blocked (sim.runtime.shutdown): none prints a traceback when a
-        # terminal's Ctrl-C comes while it imports; a Ctrl-C during its run interrupts the run.
-        # Here a Ctrl-C is held until every run is submitted (another thread may take it, and
-        # one raised while a worker is being started leaves that worker without its data)
-        with deferred_signals(), workers_start_deaf():
-            futures = [pool.submit(fn, item) for item in items]
-        for i, future in enumerate(futures):
-            out.append(future.result())
-            if progress is not None:
-                progress(i + 1, n)
-    except BaseException:
-        pool.shutdown(wait=True, cancel_futures=True)  # no queued run starts after Ctrl-C
-        raise
-    pool.shutdown(wait=True)
-    return out
+        closed = closed_form_prediction(result)
+    except ExodynError:
+        closed = None
+    try:
+        d = result.metrics(valve_limit=result.meta.get("valve_limit")).as_dict()
+    except ExodynError:
+        return {"metrics": None, "hydraulics": None, "closed_form": closed}
+    return {
+        "metrics": {axis: d[axis] for axis in AXES},
+        "hydraulics": d.get("hydraulics"),
+        "closed_form": closed,
+    }
+
+
+def study_entry(record: RunRecord) -> dict[str, Any]:
+    """One run's entry of ``metrics.json``: ``{"status", "message", "saturated",
+    "saturation_fraction", "x", "y", "hydraulics", "closed_form", "duration", "wall_time"}``
+    (``status`` one of :data:`sim.batch.tasks.STATUSES`; ``x``/``y`` None without metrics)."""
+    extra = record.extra or {}
+    m = extra.get("metrics") or {}
+    frac = record.saturation_fraction
+    message = record.message
+    if record.saturated and record.status == "complete" and not message:
+        message = (
+            f"a valve sits at its limit {100 * frac:.1f} % of the time (more than "
+            f"{100 * SATURATION_FRACTION:g} %)"
+        )
+    return {
+        "status": record.status,
+        "message": message,
+        "saturated": bool(record.saturated),
+        "saturation_fraction": float(frac) if math.isfinite(frac) else None,
+        "x": m.get("x"),
+        "y": m.get("y"),
+        "hydraulics": extra.get("hydraulics"),
+        "closed_form": extra.get("closed_form"),
+        "duration": record.duration,
+        "wall_time": record.wall_time,
+    }
+
+
+def is_clean(entry: Mapping[str, Any] | None) -> bool:
+    """A ``metrics.json`` entry of a clean run: complete and not saturated (docs/design.md §7:
+    a limit cycle is not a success)."""
+    return bool(entry) and entry.get("status") == "complete" and not entry.get("saturated")
+
+
+def run_word(entry: Mapping[str, Any] | None) -> str:
+    """What the tables and the report call a run: its status, or ``saturated`` for a complete
+    run at the valve limit."""
+    if not entry:
+        return "missing"
+    status = str(entry.get("status"))
+    return "saturated" if status == "complete" and entry.get("saturated") else status
+
+
+def as_record(result: Any) -> RunRecord:
+    """An engine result as a record: a :class:`~sim.batch.engine.TaskFailure` (a lost worker)
+    is an ``error``."""
+    if isinstance(result, RunRecord):
+        return result
+    return RunRecord("error", message=str(getattr(result, "message", result)))

@@ -6,7 +6,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from sim.batch.study.ladder import CONDITION_LABELS, CONDITIONS
+from sim.batch.study.ladder import CONDITION_LABELS, CONDITIONS, run_word
 from sim.report import AXES, controller_label
 
 __all__ = ["plot_study"]
@@ -41,7 +41,7 @@ def plot_study(metrics: Mapping[str, Any], path: Any) -> Any:
                     continue
                 xs.append(i + (j - (len(ctrls) - 1) / 2) * width)
                 ys.append(v)
-                hatch.append(rec.get("status") == "saturated")
+                hatch.append(run_word(rec) == "saturated")
                 div.append(rec.get("status") == "diverged")
             bars = ax.bar(xs, ys, width, label=controller_label(ctrl), color=f"C{j}")
             for bar, h, d in zip(bars, hatch, div, strict=True):

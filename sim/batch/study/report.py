@@ -14,6 +14,8 @@ from sim.batch.study.ladder import (
     CONDITIONS,
     PAPER_RANKING,
     SATURATION_FRACTION,
+    is_clean,
+    run_word,
 )
 from sim.report import AXES, controller_label, format_value, ranking_holds
 
@@ -30,7 +32,7 @@ def _l2(metrics: Mapping[str, Any], controller: str, axis: str, clean_only: bool
     rec = metrics.get(controller)
     if not rec or rec.get(axis) is None:
         return None
-    if clean_only and rec.get("status") != "complete":
+    if clean_only and not is_clean(rec):
         return None
     v = rec[axis].get("l2")
     return float(v) if v is not None and math.isfinite(v) and v > 0 else None
@@ -63,11 +65,8 @@ def layer_spreads(condition_metrics: Mapping[str, Any], axis: str) -> dict[str, 
 
 
 def _mark(rec: Mapping[str, Any] | None) -> str:
-    if rec is None:
-        return " (missing)"
-    return {"complete": "", "saturated": " (sat.)", "diverged": " (div.)"}.get(
-        rec.get("status", ""), f" ({rec.get('status')})"
-    )
+    word = run_word(rec)
+    return {"complete": "", "saturated": " (sat.)", "diverged": " (div.)"}.get(word, f" ({word})")
 
 
 def study_table(metrics: Mapping[str, Any], controllers: Sequence[str] | None = None) -> str:
@@ -169,17 +168,22 @@ def study_report(
     bandwidths: Sequence[Mapping[str, Any]] | None = None,
     linear: Mapping[str, Any] | None = None,
     settings: Mapping[str, Any] | None = None,
+    interruption: str = "",
 ) -> str:
     """The report: from the numbers, which level sets the force under which condition, where
     the paper's ranking C2 < C3 < C1 holds or breaks, and the spool bandwidth each controller
-    set needs beside the linear estimate."""
+    set needs beside the linear estimate. ``interruption`` (what an interruption left) heads it,
+    and then no finding is drawn from the partial ladder."""
     lines = ["# Which control layer sets the interaction force", ""]
+    if interruption:
+        lines += [f"**{interruption}** No finding is drawn from a partial ladder.", ""]
     if settings:
         lines.append(", ".join(f"{k} {v}" for k, v in settings.items() if v is not None) + ".")
         lines.append("")
     short = too_short_for_findings(settings)
     if short:
         lines += [f"**No findings.** {short}", ""]
+    short = short or interruption
     lines += [
         "Two measures, both from L2[F]. *Closed-form ratio*: a run's L2[F] over the L2[F] the "
         "high level alone predicts with x_e = x_m (docs/design.md §6) from the same human motion "
@@ -195,8 +199,8 @@ def study_report(
     ]
     for cond in [c for c in CONDITIONS if c in metrics]:
         cm = metrics[cond]
-        bad = [f"{controller_label(c)} {r.get('status')}" for c, r in cm.items() if r.get("status") != "complete"]  # fmt: skip
-        clean = [c for c, r in cm.items() if r.get("status") == "complete"]
+        bad = [f"{controller_label(c)} {run_word(r)}" for c, r in cm.items() if not is_clean(r)]
+        clean = [c for c, r in cm.items() if is_clean(r)]
         parts = []
         high_sets: set[str] = set(clean)
         excess: dict[str, float] = {}
@@ -223,7 +227,7 @@ def study_report(
                 + ", ".join(f"{m.upper()} {_fmt_spread(v)}" for m, v in s["high"].items())
             )
         if short:
-            verdict = "not drawn (the run is too short, see above)"
+            verdict = "not drawn (see above)"
         elif not clean:
             verdict = "no clean run"
         elif not excess and high_sets:
@@ -247,8 +251,8 @@ def study_report(
             holds = ranking_holds(cm, axis, order=PAPER_RANKING)
             word = {True: "holds", False: "breaks", None: "cannot be checked"}[holds]
             if short:
-                holds, word = None, "not checked (the run is too short)"
-            dirty = [c for c in PAPER_RANKING if cm.get(c, {}).get("status") != "complete"]
+                holds, word = None, "not checked (see above)"
+            dirty = [c for c in PAPER_RANKING if not is_clean(cm.get(c))]
             if dirty and holds is not None:
                 word += " (not clean: " + ", ".join(controller_label(c) for c in dirty) + ")"
             nums = " < ".join(format_value(_l2(cm, c, axis, False)) for c in PAPER_RANKING)
@@ -282,9 +286,7 @@ def study_report(
             )
         lines += [
             "",
-            "Not judged: the runs are too short (see above)."
-            if short
-            else _bandwidth_by_level(bandwidths),
+            "Not judged (see above)." if short else _bandwidth_by_level(bandwidths),
         ]
     if linear:
         lines += ["", "## Linear estimate from the L1 loop", ""]

@@ -11,16 +11,25 @@ from typing import Any
 from arc.controller_set import CONTROLLER_NAMES
 from exodyn.hydraulics import load_hydraulic_params
 from sim.analysis.l1_loop import L1Loop
-from sim.batch.study.bandwidth import bandwidth_search, linear_summary
+from sim.batch.engine import Engine
+from sim.batch.study.bandwidth import (
+    BandwidthSearch,
+    linear_summary,
+    search_bandwidth,
+    search_jobs,
+)
 from sim.batch.study.ladder import (
     BANDWIDTH_RANGE,
     BANDWIDTH_STEPS,
-    StudyCase,
+    as_record,
     findings_minimum_duration,
     ladder,
-    run_cases,
+    study_entry,
+    study_task,
 )
 from sim.batch.study.report import study_report, study_table
+from sim.batch.tasks import execute
+from sim.runtime.shutdown import Terminated
 
 __all__ = ["StudyResult", "run_study"]
 
@@ -30,24 +39,63 @@ class StudyResult:
     """Everything the study computed.
 
     Attributes:
-        metrics: ``{condition: {controller: RunRecord.as_dict()}}`` (the shape of metrics.json).
-        bandwidths: One :meth:`BandwidthSearch.as_dict` per controller set (empty if skipped).
+        metrics: ``{condition: {controller: entry}}`` (:func:`study_entry`, the shape of
+            metrics.json); after an interruption, the runs that had finished.
+        bandwidths: One :meth:`BandwidthSearch.as_dict` per controller set searched (empty if
+            skipped or interrupted before).
         linear: The linear estimate (:func:`linear_summary`).
         settings: Scenario, interface, duration, backend, bisection range and steps.
+        interrupted: None, or who interrupted the study (``"the user"``, ``"SIGTERM"``).
+        planned: The number of ladder runs the study was to make.
     """
 
     metrics: dict[str, dict[str, dict[str, Any]]]
     bandwidths: list[dict[str, Any]]
     linear: dict[str, Any]
     settings: dict[str, Any]
+    interrupted: str | None = None
+    planned: int = 0
 
     def report(self) -> str:
         """The report (:func:`study_report`)."""
-        return study_report(self.metrics, self.bandwidths, self.linear, self.settings)
+        return study_report(
+            self.metrics, self.bandwidths, self.linear, self.settings, self.interruption_note()
+        )
 
     def table(self) -> str:
-        """The L2[F] tables (:func:`study_table`)."""
-        return study_table(self.metrics)
+        """The L2[F] tables (:func:`study_table`), headed by the interruption if there was one."""
+        note = self.interruption_note()
+        return (f"**{note}**\n\n" if note else "") + study_table(self.metrics)
+
+    def interruption_note(self) -> str:
+        """``""``, or what an interruption left: the runs that finished out of those planned."""
+        if self.interrupted is None:
+            return ""
+        done = sum(len(v) for v in self.metrics.values())
+        return (
+            f"Interrupted by {self.interrupted}: {done} of {self.planned} ladder runs finished "
+            f"(an interrupted run is kept with status interrupted), "
+            f"{len(self.bandwidths)} spool searches."
+        )
+
+
+def _collect(
+    engine: Engine,
+    fn: Callable[[Any], Any],
+    tasks: Sequence[Any],
+    progress: Callable[[int, int], None] | None,
+) -> tuple[dict[int, Any], str | None]:
+    """``{index: fn(task)}`` of the tasks that finished on ``engine``, and who interrupted
+    (None: nobody; the finished ones are kept)."""
+    out: dict[int, Any] = {}
+    try:
+        for i, result in engine.map(fn, tasks):
+            out[i] = result
+            if progress is not None:
+                progress(len(out), len(tasks))
+    except KeyboardInterrupt as exc:
+        return out, "SIGTERM" if isinstance(exc, Terminated) else "the user"
+    return out, None
 
 
 def run_study(
@@ -61,10 +109,13 @@ def run_study(
     bounds: tuple[float, float] = BANDWIDTH_RANGE,
     steps: int = BANDWIDTH_STEPS,
     progress: Callable[[str, int, int], None] | None = None,
+    scheduler: str | None = None,
 ) -> StudyResult:
     """Run the ladder for every controller set, then (with ``bandwidth``) the spool-bandwidth
-    bisection, and the linear estimate. ``progress(stage, done, total)`` after each run
-    (stage ``"ladder"``) and each finished bisection (stage ``"bandwidth"``)."""
+    bisection, and the linear estimate, on one :class:`~sim.batch.engine.Engine` (``jobs``
+    local workers, or the Dask ``scheduler``'s). ``progress(stage, done, total)`` after each run
+    (stage ``"ladder"``) and each finished bisection (stage ``"bandwidth"``). Ctrl-C or SIGTERM
+    stops it: the result holds what had finished, ``interrupted`` says by whom."""
     from arc.gains import default_gains
     from exodyn.interface import load_interface_params
     from exodyn.leg import load_leg
@@ -72,29 +123,32 @@ def run_study(
 
     sc = load_scenario(scenario)
     rungs = ladder()
-    cases = [
-        StudyCase(r.name, c, scenario, interface, r.hydraulics, r.sensors, duration, backend)
-        for r in rungs
-        for c in controllers
+    keys = [(r.name, c) for r in rungs for c in controllers]
+    tasks = [
+        study_task(r, c, scenario, interface, duration, backend) for r in rungs for c in controllers
     ]
-    ladder_progress = None if progress is None else (lambda k, n: progress("ladder", k, n))
-    records = run_cases(cases, jobs, ladder_progress)
-    metrics: dict[str, dict[str, dict[str, Any]]] = {r.name: {} for r in rungs}
-    for case, rec in zip(cases, records, strict=True):
-        metrics[case.condition][case.controller] = rec.as_dict()
     realistic = load_hydraulic_params("realistic")
     searches: list[dict[str, Any]] = []
-    if bandwidth:
-        valve_h = replace(load_hydraulic_params("ideal"), valve_damping=realistic.valve_damping)
-        bw_progress = None if progress is None else (lambda k, n: progress("bandwidth", k, n))
-        found = bandwidth_search(
-            controllers, scenario, interface, valve_h, duration, backend, bounds, steps, jobs,
-            bw_progress,
-        )  # fmt: skip
-        searches = [b.as_dict() for b in found]
+    with Engine(workers=jobs, scheduler=scheduler) as engine:
+        stage = None if progress is None else (lambda k, n: progress("ladder", k, n))
+        done, interrupted = _collect(engine, execute, tasks, stage)
+        metrics: dict[str, dict[str, dict[str, Any]]] = {r.name: {} for r in rungs}
+        for i, (cond, ctrl) in enumerate(keys):
+            if i in done:
+                metrics[cond][ctrl] = study_entry(as_record(done[i]))
+        if bandwidth and interrupted is None:
+            valve_h = replace(load_hydraulic_params("ideal"), valve_damping=realistic.valve_damping)
+            jobs_ = search_jobs(controllers, scenario, interface, valve_h, duration, backend, bounds, steps)  # fmt: skip
+            stage = None if progress is None else (lambda k, n: progress("bandwidth", k, n))
+            found, interrupted = _collect(engine, search_bandwidth, jobs_, stage)
+            searches = [
+                found[i].as_dict() for i in sorted(found) if isinstance(found[i], BandwidthSearch)
+            ]
+    if interrupted is not None:
+        metrics = {cond: recs for cond, recs in metrics.items() if recs}
     low = default_gains(load_leg(), load_interface_params(interface)).low
     loop = L1Loop(low.K4[0], low.beta_ratio, low.Gamma3[2], sc.dt, None, realistic.valve_damping)
-    linear = linear_summary(loop, searches)
+    linear = linear_summary(loop, [b for b in searches if b.get("status") == "complete"])
     settings = {
         "scenario": scenario,
         "interface": interface,
@@ -104,4 +158,4 @@ def run_study(
         "bisection_steps": steps if bandwidth else None,
         "findings_minimum_duration": findings_minimum_duration(sc),
     }
-    return StudyResult(metrics, searches, linear, settings)
+    return StudyResult(metrics, searches, linear, settings, interrupted, len(tasks))
