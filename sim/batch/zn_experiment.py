@@ -24,6 +24,7 @@ import json
 import math
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -237,8 +238,19 @@ def closed_loop_check(
 
 
 # ---------------------------------------------------------------------------------- CLI
-def _search(args: tuple[str, dict]) -> tuple[UltimateGain, StepRun]:
-    axis, kw = args
+def _search(args: tuple[str, dict]) -> tuple[UltimateGain, StepRun] | Any:
+    """One axis's search (one engine task); an exodyn error (a bad input, a run too short to
+    measure) is returned as the task's failure, a one-line message."""
+    from sim.batch.engine import TaskFailure
+
+    try:
+        return _search_axis(*args)
+    except ExodynError as exc:
+        return TaskFailure(str(exc))
+
+
+def _search_axis(axis: str, kw: dict) -> tuple[UltimateGain, StepRun]:
+    kw = dict(kw)
     exp = ZNExperiment(
         scenario=kw.pop("scenario"),
         substeps=kw.pop("substeps"),
@@ -336,7 +348,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--substeps", type=int, default=20, help="RK4 substeps per 1 ms sample")
     p.add_argument("--step", type=float, default=10.0, help="step of x_m on the tested axis, µm")
     p.add_argument("--plot", metavar="PNG", help="save the oscillation at Ku to this file")
-    p.add_argument("--serial", action="store_true", help="search the axes one after the other")
+    p.add_argument(
+        "--serial",
+        action="store_true",
+        help="search the axes one after the other, in this process",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="search on the workers of an existing Dask scheduler, e.g. tcp://host:8786 "
+        "(default: one local worker process per axis)",
+    )
     p.add_argument(
         "--backend",
         default=None,
@@ -374,18 +397,20 @@ def main(argv: list[str] | None = None) -> int:
         )
         for ax in axes
     ]
-    if len(jobs) > 1 and not a.serial:
-        from concurrent.futures import ProcessPoolExecutor
+    # one engine task per axis (each search's trials follow each other): in this process with
+    # --serial or one axis, else on local workers or the --scheduler's
+    from sim.batch.engine import Engine, TaskFailure
 
-        from sim.runtime.shutdown import deferred_signals, interruptible_worker, workers_start_deaf
-
-        with ProcessPoolExecutor(len(jobs), initializer=interruptible_worker) as pool:
-            # no traceback from a worker that Ctrl-C meets importing, none while one starts
-            with deferred_signals(), workers_start_deaf():
-                futures = [pool.submit(_search, job) for job in jobs]
-            out = [f.result() for f in futures]
-    else:
-        out = [_search(j) for j in jobs]
+    workers = 1 if a.serial or len(jobs) == 1 else len(jobs)
+    try:
+        with Engine(workers=workers, scheduler=a.scheduler) as engine:
+            out = engine.run(_search, jobs)
+    except ExodynError as exc:  # a scheduler that cannot be reached
+        p.error(str(exc))
+    failed = [r.message for r in out if isinstance(r, TaskFailure)]
+    if failed:
+        print(f"{p.prog}: error: {failed[0]}", file=sys.stderr)
+        return 1
     results = [r for r, _ in out]
     if a.plot:
         plot_ultimate([run for _, run in out], results, a.plot)

@@ -19,6 +19,7 @@ from sim.cli.options import (
     add_scenario_option,
     check_duration,
     controller_list_arg,
+    jobs_arg,
 )
 from sim.cli.output import (
     COMPARE_LAYOUT,
@@ -30,7 +31,7 @@ from sim.cli.output import (
     save_runs,
     write_json,
 )
-from sim.cli.runs import RunOutcome, RunSpec, exit_code, run_all
+from sim.cli.runs import RunOutcome, RunSpec, add_scheduler_option, exit_code, run_all
 from sim.model.scenario import load_scenario
 from sim.results.result import SimulationResult
 from sim.runtime.shutdown import deferred_signals
@@ -58,6 +59,15 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_run_options(p)
     add_model_options(p)
     p.add_argument("--out", type=Path, metavar="DIR", help="write the comparison there")
+    p.add_argument(
+        "--jobs",
+        type=jobs_arg,
+        default=1,
+        metavar="N",
+        help="worker processes of a local Dask cluster; 1 runs in this process, in order "
+        "(default: 1)",
+    )
+    add_scheduler_option(p)
     p.set_defaults(handler=compare_command)
 
 
@@ -90,7 +100,7 @@ def compare_command(args: argparse.Namespace) -> int:
         )
         for name in args.controllers
     ]
-    outcomes, interrupted = run_all(specs, args, prog)
+    outcomes, interrupted = run_all(specs, args, prog, args.jobs, args.scheduler)
     metrics = run_entries(outcomes)
     name = load_scenario(args.scenario).name
     print(report.format_text_table(metrics, title=f"{name}, interface {args.interface}"))

@@ -27,7 +27,7 @@ from sim.cli.output import (
     save_runs,
     write_json,
 )
-from sim.cli.runs import RunOutcome, RunSpec, exit_code, run_all
+from sim.cli.runs import RunOutcome, RunSpec, add_scheduler_option, exit_code, run_all
 from sim.runtime.shutdown import deferred_signals
 
 __all__ = ["add_parser", "paper_command"]
@@ -54,8 +54,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         type=jobs_arg,
         default=1,
         metavar="N",
-        help="run in N parallel processes (default: 1)",
+        help="worker processes of a local Dask cluster; 1 runs in this process, in order "
+        "(default: 1)",
     )
+    add_scheduler_option(p)
     add_run_options(p)
     p.set_defaults(handler=paper_command)
 
@@ -71,7 +73,7 @@ def paper_command(args: argparse.Namespace) -> int:
     ]
     durations = {s: check_duration(s, args.duration, args.backend) for s in args.sets}
     wall0 = time.perf_counter()
-    outcomes, interrupted = run_all(specs, args, prog, args.jobs)
+    outcomes, interrupted = run_all(specs, args, prog, args.jobs, args.scheduler)
     wall = time.perf_counter() - wall0
 
     by_set: dict[str, list[RunOutcome]] = {}

@@ -1,16 +1,15 @@
 """Runs of the command line: what one run needs (:class:`RunSpec`), what came of it
-(:class:`RunOutcome`), :func:`run_one`, and several runs one after the other or in worker
-processes (``compare``, ``paper``).
+(:class:`RunOutcome`), :func:`run_one` (``simulate``), and several runs on the batch engine
+(:func:`run_all`, ``compare`` and ``paper``: the one run task :class:`sim.batch.tasks.RunTask`,
+in this process or on local or Dask workers).
 """
 
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import signal
 import sys
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed, wait
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,12 +21,13 @@ from exodyn.errors import (
 )
 from sim import report
 from sim.api import simulate
-from sim.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, UsageError, note
+from sim.batch.tasks import RunRecord, RunTask, execute
+from sim.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, UsageError
 from sim.cli.options import check_duration
 from sim.loop.integrator import DEFAULT_INTEGRATOR
 from sim.results.result import SimulationResult
-from sim.runtime.progress import DISPLAY_DELAY, progress_bar
-from sim.runtime.shutdown import deferred_signals, ignore_sigint, last_signal, workers_start_deaf
+from sim.runtime.progress import DISPLAY_DELAY
+from sim.runtime.shutdown import last_signal
 
 __all__ = [
     "add_scheduler_option",
@@ -36,6 +36,7 @@ __all__ = [
     "RunSpec",
     "exit_code",
     "metrics_dict",
+    "outcome_of",
     "run_all",
     "run_one",
     "summary",
@@ -105,6 +106,24 @@ class RunSpec:
             kwargs["gains"] = load_gains(self.gains, leg, self.interface, gain_workspace(sc))
         return kwargs
 
+    def task(self) -> RunTask:
+        """The run as the batch's one run task (:class:`sim.batch.tasks.RunTask`), keeping its
+        result."""
+        return RunTask(
+            self.scenario,
+            self.controller,
+            self.interface,
+            self.duration,
+            self.backend,
+            self.integrator,
+            hydraulics=self.hydraulics,
+            sensors=self.sensors,
+            leg=self.leg,
+            gains=self.gains,
+            label=f"{self.scenario} {self.controller}",
+            keep_result=True,
+        )
+
 
 @dataclass(frozen=True)
 class RunOutcome:
@@ -166,42 +185,6 @@ def run_one(spec: RunSpec, progress: Callable[[int, int], None] | None = None) -
     return RunOutcome(spec, result, result.status, str(result.meta.get("message", "")))
 
 
-#: In a worker process: set by the main process when the user interrupts (Ctrl-C, SIGTERM).
-_STOP: Any = None
-
-#: Message of a run that a Ctrl-C stopped before it began.
-NOT_STARTED = "not started: interrupted before this run began"
-
-
-def _init_worker(stop: Any) -> None:
-    """Worker initialiser: ignore Ctrl-C outside a run (it is handled inside :func:`run_one`),
-    and keep the main process's stop event."""
-    global _STOP
-    _STOP = stop
-    ignore_sigint()  # and drop a Ctrl-C that came while this worker was starting
-
-
-def _check_stop(k: int, n: int) -> None:
-    """Progress callback in a worker: stop the run (as a Ctrl-C would) once the stop is set."""
-    if _STOP is not None and _STOP.is_set():
-        raise KeyboardInterrupt
-
-
-def _run_in_worker(spec: RunSpec) -> RunOutcome:
-    """:func:`run_one` in a worker process: Ctrl-C interrupts the run, as in the main process;
-    a run that comes up after the user interrupted does not start, and a running one stops at
-    its next progress report once the main process sets the stop event."""
-    if _STOP is not None and _STOP.is_set():
-        return RunOutcome(spec, None, "interrupted", NOT_STARTED)
-    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        return run_one(spec, _check_stop)
-    except KeyboardInterrupt:
-        return RunOutcome(spec, None, "interrupted", "interrupted by the user")
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def metrics_dict(result: SimulationResult | None) -> dict[str, Any] | None:
     """The public part of the metrics, ``{"x": {...}, "y": {...}}``, or None if unavailable."""
     if result is None:
@@ -232,121 +215,68 @@ def summary(outcome: RunOutcome, wall: float | None = None) -> str:
     return text
 
 
-def _run_sequentially(
-    specs: Sequence[RunSpec], args: argparse.Namespace, prog: str
+def outcome_of(spec: RunSpec, result: Any) -> RunOutcome:
+    """What came of ``spec`` from the engine's result: a :class:`~sim.batch.tasks.RunRecord`,
+    or a :class:`~sim.batch.engine.TaskFailure` (a lost worker: status ``error``)."""
+    if isinstance(result, RunRecord):
+        return RunOutcome(spec, result.result, result.status, result.message)
+    return RunOutcome(spec, None, "error", str(getattr(result, "message", result)))
+
+
+def run_all(
+    specs: Sequence[RunSpec],
+    args: argparse.Namespace,
+    prog: str,
+    jobs: int = 1,
+    scheduler: str | None = None,
 ) -> tuple[list[RunOutcome], bool]:
-    """Run ``specs`` one after the other, with a bar per run; stop at an interrupt or at an
+    """Run ``specs`` on the batch engine (:class:`sim.batch.engine.Engine`): in this process,
+    in order, with ``jobs`` = 1; else on ``jobs`` local worker processes or on the Dask
+    ``scheduler``'s workers. One bar over the runs and a line per finished run (only those that
+    did not complete with ``--quiet``); stop at an interruption (Ctrl-C, SIGTERM) and at an
     error that would repeat (a bad parameter, an unavailable backend: :class:`UsageError`).
 
     Returns:
-        The outcomes so far and whether the user interrupted.
-    """
-    outcomes: list[RunOutcome] = []
-    for i, spec in enumerate(specs):
-        duration = check_duration(spec.scenario, spec.duration)
-        bar = progress_bar(
-            f"{spec.scenario} {spec.controller} ({i + 1}/{len(specs)})",
-            duration=duration,
-            backend=spec.backend,
-            quiet=args.quiet,
-            leave=False,
-        )
-        with bar:
-            outcome = run_one(spec, bar)
-        outcomes.append(outcome)
-        if outcome.status == "error":
-            raise UsageError(outcome.message)
-        if not args.quiet or outcome.status != "complete":
-            note(prog, summary(outcome))
-        if outcome.status == "interrupted":
-            return outcomes, True
-    return outcomes, False
-
-
-def _run_in_parallel(
-    specs: Sequence[RunSpec], args: argparse.Namespace, prog: str, jobs: int
-) -> tuple[list[RunOutcome], bool]:
-    """Run ``specs`` in ``jobs`` worker processes (spawned), with one bar over the runs.
-
-    A Ctrl-C from the terminal reaches the workers too: each running simulation stops with a
-    partial result, which is collected; runs not started are cancelled.
-
-    Returns:
-        The outcomes in the order of ``specs`` (runs cancelled by a Ctrl-C are missing) and
-        whether the user interrupted.
+        The outcomes in the order of ``specs`` (runs that had not finished at an interruption
+        are missing; in this process the interrupted run is kept with its partial result) and
+        whether the run was interrupted.
     """
     from tqdm import tqdm
 
-    outcomes: dict[RunSpec, RunOutcome] = {}
-    context = multiprocessing.get_context("spawn")
-    stop = context.Event()
-    pool = ProcessPoolExecutor(
-        max_workers=jobs, mp_context=context, initializer=_init_worker, initargs=(stop,)
-    )
-    futures: dict[Future[RunOutcome], RunSpec] = {}
+    from sim.batch.engine import Engine
+
+    for spec in specs:
+        check_duration(spec.scenario, spec.duration)
+    workers = min(jobs, len(specs)) if scheduler is None and len(specs) > 1 else 1
+    outcomes: dict[int, RunOutcome] = {}
     interrupted = False
+    where = f" on {scheduler}" if scheduler else (f" ({workers} jobs)" if workers > 1 else "")
     bar = tqdm(
         total=len(specs),
-        desc=f"{prog} ({jobs} jobs)",
+        desc=f"{prog}{where}",
         unit="run",
         disable=args.quiet,
         delay=DISPLAY_DELAY,
     )
     try:
-        # a Ctrl-C while the pool starts its processes and its manager thread would leave the
-        # pool unable to shut down ("cannot join thread before it is started"): hold it until
-        # every run is submitted, then handle it below
-        # the workers start (one per submit) with Ctrl-C blocked; it reaches this process
-        # when they are all submitted, and the workers only inside a run (_run_in_worker)
-        with deferred_signals(), workers_start_deaf():
-            futures = {pool.submit(_run_in_worker, spec): spec for spec in specs}
-        for future in as_completed(futures):
-            outcome = future.result()
-            outcomes[outcome.spec] = outcome
-            bar.update(1)
-            if not args.quiet or outcome.status != "complete":
-                bar.write(f"{prog}: {summary(outcome)}", file=sys.stderr)
+        with Engine(workers=workers, scheduler=scheduler) as engine:
+            for i, result in engine.map(execute, [spec.task() for spec in specs]):
+                outcome = outcome_of(specs[i], result)
+                outcomes[i] = outcome
+                bar.update(1)
+                if outcome.status == "error" and engine.in_process:
+                    break
+                if not args.quiet or outcome.status != "complete":
+                    bar.write(f"{prog}: {summary(outcome)}", file=sys.stderr)
     except KeyboardInterrupt:
-        # no new run: queued ones return at once, running ones stop at their next progress
-        # report (a SIGTERM reaches only this process, a Ctrl-C the workers too)
         interrupted = True
-        stop.set()
-        for future in futures:
-            future.cancel()
-        try:
-            running = [f for f in futures if not f.cancelled()]
-            wait(running)
-            for future in running:
-                if future.exception() is None:
-                    outcome = future.result()
-                    outcomes.setdefault(outcome.spec, outcome)
-        except KeyboardInterrupt:
-            pass
     finally:
         bar.close()
-        # the workers end promptly (queued runs return at once, running ones stop at their
-        # next progress report): wait, so that none is left starting up after this process
-        pool.shutdown(wait=True, cancel_futures=True)
-    ordered = [
-        outcomes[spec]
-        for spec in specs
-        if spec in outcomes and outcomes[spec].message != NOT_STARTED
-    ]
+    ordered = [outcomes[i] for i in sorted(outcomes)]
     errors = [o for o in ordered if o.status == "error"]
     if errors:
         raise UsageError(errors[0].message)
     return ordered, interrupted
-
-
-def run_all(
-    specs: Sequence[RunSpec], args: argparse.Namespace, prog: str, jobs: int = 1
-) -> tuple[list[RunOutcome], bool]:
-    """Run ``specs``, in ``jobs`` processes when > 1; see :func:`_run_sequentially`."""
-    if jobs > 1 and len(specs) > 1:
-        for spec in specs:
-            check_duration(spec.scenario, spec.duration)
-        return _run_in_parallel(specs, args, prog, min(jobs, len(specs)))
-    return _run_sequentially(specs, args, prog)
 
 
 def exit_code(outcomes: Sequence[RunOutcome], interrupted: bool = False) -> int:
