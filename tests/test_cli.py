@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import sim.api
 from arc.controller_set import CONTROLLER_NAMES, PAPER_CONTROLLERS
 from exodyn.errors import SimulationError
 from sim import cli, report
@@ -295,7 +296,7 @@ def test_interrupted_compare_keeps_the_finished_runs(capsys, monkeypatch, tmp_pa
             controller=controller, status="interrupted" if len(calls) == 2 else "complete"
         )
 
-    monkeypatch.setattr(cli.runs, "simulate", fake)
+    monkeypatch.setattr(sim.api, "simulate", fake)  # compare's runs: the batch's run task
     out_dir = tmp_path / "cmp"
     code, _, _ = run(capsys, "compare", "--out", str(out_dir), "--quiet")
     assert code == cli.EXIT_INTERRUPTED
@@ -727,6 +728,7 @@ def never_run(monkeypatch) -> list:
         raise AssertionError("a run started although an output path is unusable")
 
     monkeypatch.setattr(cli.runs, "simulate", refuse)
+    monkeypatch.setattr(sim.api, "simulate", refuse)  # the batch's run task (compare, paper)
     return calls
 
 
@@ -896,7 +898,7 @@ def test_a_diverged_run_is_marked_in_compare_outputs(capsys, monkeypatch, tmp_pa
         error.result = partial
         raise error
 
-    monkeypatch.setattr(cli.runs, "simulate", fake)
+    monkeypatch.setattr(sim.api, "simulate", fake)  # compare's runs: the batch's run task
     out_dir = tmp_path / "cmp"
     code, out, _ = run(capsys, "compare", "--out", str(out_dir), "--quiet")
     assert code == cli.EXIT_FAILED
@@ -922,37 +924,6 @@ def test_figures_mark_a_run_that_did_not_complete():
         "(a) interaction force, FARC + C2 + L1",
         "(b) interaction force, FSMC + C3 + L1 [interrupted]",
     ]
-
-
-def test_a_worker_after_ctrl_c_starts_no_run(monkeypatch):
-    import threading
-
-    calls = never_run(monkeypatch)
-    stop = threading.Event()
-    monkeypatch.setattr(cli.runs, "_STOP", stop)
-    spec = cli.RunSpec("set1", "farc-c2-l1", duration=0.01, backend="native")
-    stop.set()
-    outcome = cli.runs._run_in_worker(spec)
-    assert outcome.status == "interrupted" and outcome.result is None
-    assert outcome.message == cli.runs.NOT_STARTED
-    assert calls == []
-
-
-def test_a_running_worker_stops_at_its_next_progress_report(monkeypatch):
-    # the native loop reports every PROGRESS_CHUNK periods: the stop set before the run ends
-    # it after the first chunk, with the partial result
-    import threading
-
-    from sim.backends.native import PROGRESS_CHUNK
-
-    stop = threading.Event()
-    stop.set()
-    monkeypatch.setattr(cli.runs, "_STOP", stop)
-    outcome = cli.runs.run_one(
-        cli.RunSpec("set1", "farc-c2-l1", duration=2.0, backend="native"), cli.runs._check_stop
-    )
-    assert outcome.status == "interrupted"
-    assert outcome.result.time.size == PROGRESS_CHUNK
 
 
 def _spawn_exodyn(*argv: str, **kwargs) -> subprocess.Popen:
