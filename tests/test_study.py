@@ -21,6 +21,7 @@ from sim.analysis.l1_loop import L1Loop
 from sim.batch import study
 from sim.batch.tasks import RunRecord, execute
 from sim.model.sensors import load_sensors
+from sim.report import layers
 from sim.results.result import SimulationResult
 
 K4, BETA_RATIO, GAMMA3, DT = 100.0, 10.0, 2.5e5, 1e-3  # the rule's L1 gains (Section 4.1)
@@ -275,10 +276,10 @@ def test_layer_spreads_and_the_verdicts() -> None:
     high_sets = {c: (1.0 if c.startswith("farc") else 4.0) * (1.0 + 0.01 * i)
                  for i, c in enumerate(CONTROLLER_NAMES)}  # fmt: skip
     mid_sets = {c: {"c1": 10.0, "c2": 1.0, "c3": 3.0}[c.split("-")[1]] for c in CONTROLLER_NAMES}
-    s = study.layer_spreads(_metrics(high_sets), "x")
+    s = layers.layer_spreads(_metrics(high_sets), "x")
     assert s["high"]["c2"] == pytest.approx(4.0 * 1.04 / 1.01)
     assert s["middle"]["farc"] == pytest.approx(1.02)
-    s2 = study.layer_spreads(_metrics(mid_sets), "y")
+    s2 = layers.layer_spreads(_metrics(mid_sets), "y")
     assert s2["middle"]["fsmc"] == pytest.approx(10.0) and s2["high"]["c1"] == 1.0
     assert s2["middle_c2_c3"]["farc"] == pytest.approx(3.0)
     # the high level's closed form explains every run of "ideal"; in "valve" C1's and C3's
@@ -287,13 +288,13 @@ def test_layer_spreads_and_the_verdicts() -> None:
         "ideal": _metrics(high_sets),
         "valve": _metrics(mid_sets, closed={c: 1.0 for c in CONTROLLER_NAMES}),
     }
-    text = study.study_report(metrics)
+    text = layers.study_report(metrics)
     ideal_line = next(line for line in text.splitlines() if line.startswith("- **ideal**"))
     valve_line = next(line for line in text.splitlines() if "+ valve dynamics**" in line)
     assert "the **high level** sets the force of every clean run" in ideal_line
     assert "the **high level** sets the force of FARC + C2 + L1, FSMC + C2 + L1" in valve_line
     assert "FARC + C1 + L1 (up to 10x)" in valve_line and "FSMC + C3 + L1 (up to 3x)" in valve_line
-    ratios = study.closed_form_ratios(metrics["valve"], "x")
+    ratios = layers.closed_form_ratios(metrics["valve"], "x")
     assert ratios["farc-c1-l1"] == pytest.approx(10.0) and ratios["fsmc-c2-l1"] == 1.0
     # ranking C2 < C3 < C1: holds in "valve" (1 < 3 < 10), breaks in "ideal" (FSMC+C3 > FARC+C1)
     rank = text.split("## The paper's ranking")[1]
@@ -305,11 +306,11 @@ def test_not_clean_runs_are_left_out_of_the_spreads_and_named() -> None:
     l2 = {c: 1.0 for c in CONTROLLER_NAMES}
     l2["farc-c2-l1"] = 100.0
     m = _metrics(l2, {"farc-c2-l1": "saturated"})
-    assert study.layer_spreads(m, "x")["middle"]["farc"] == 1.0
-    text = study.study_report({"valve": m})
+    assert layers.layer_spreads(m, "x")["middle"]["farc"] == 1.0
+    text = layers.study_report({"valve": m})
     assert "Not clean: FARC + C2 + L1 saturated" in text
     assert "(not clean: FARC + C2 + L1)" in text
-    table = study.study_table({"valve": m})
+    table = layers.study_table({"valve": m})
     assert "| 1.00e2 (sat.) |" in table
 
 
@@ -362,12 +363,12 @@ def test_a_run_shorter_than_one_motion_period_draws_no_findings() -> None:
     assert study.findings_minimum_duration(load_scenario("set1")) == pytest.approx(4.0)
     metrics = {"valve": _metrics({c: 1.0 for c in CONTROLLER_NAMES})}
     short = {"duration": 0.001, "findings_minimum_duration": 4.0}
-    text = study.study_report(metrics, settings=short)
+    text = layers.study_report(metrics, settings=short)
     assert "the **high level** sets the force" not in text
     assert "No findings" in text and "--duration 4 or longer" in text and "not drawn" in text
     assert "holds" not in text.split("## The paper's ranking")[1]
     long = {"duration": 4.0, "findings_minimum_duration": 4.0}
-    assert "the **high level** sets the force of every clean run" in study.study_report(
+    assert "the **high level** sets the force of every clean run" in layers.study_report(
         metrics, settings=long
     )
 

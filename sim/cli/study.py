@@ -31,6 +31,7 @@ from sim.cli.options import (
 )
 from sim.cli.output import RUN_MARKER, STUDY_LAYOUT, StagedFolder, check_output_folder, write_json
 from sim.cli.runs import add_scheduler_option
+from sim.report import layers
 from sim.results.result import software_versions
 from sim.runtime.shutdown import Terminated, deferred_signals
 
@@ -152,7 +153,7 @@ def layers_command(args: argparse.Namespace) -> int:
     from sim.model.scenario import load_scenario
 
     minimum = study.findings_minimum_duration(load_scenario(args.scenario))
-    short = study.too_short_for_findings(
+    short = layers.too_short_for_findings(
         {"duration": duration, "findings_minimum_duration": minimum}
     )
     if short:
@@ -180,10 +181,10 @@ def layers_command(args: argparse.Namespace) -> int:
             write_json(out / "metrics.json", result.metrics)
             write_json(out / "bandwidth.json", result.bandwidths)
             write_json(out / "linear.json", result.linear)
-            (out / "table.md").write_text(result.table(), encoding="utf-8")
-            report_text = result.report()
+            (out / "table.md").write_text(layers.layers_table(result), encoding="utf-8")
+            report_text = layers.layers_report(result)
             (out / "report.md").write_text(report_text, encoding="utf-8")
-            study.plot_study(result.metrics, out / "figure.png")
+            layers.plot_study(result.metrics, out / "figure.png")
             write_json(
                 out / RUN_MARKER,
                 {

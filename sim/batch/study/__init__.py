@@ -28,12 +28,12 @@ batch's status words (complete, diverged, interrupted, error) and its ``saturate
 that diverges is kept (its partial metrics), one that completes saturated is flagged (the tables
 mark it ``sat.``). Ctrl-C or SIGTERM keeps the runs that finished.
 
-**Which level sets the force** (:func:`layer_spreads`): per condition and axis, the spread of
-L2[F] (max / min) across the middle levels under one high level, against the spread across the
+**Which level sets the force** (:func:`sim.report.layers.layer_spreads`): per condition and
+axis, the spread of L2[F] (max / min) across the middle levels under one high level, against the spread across the
 high levels under one middle level. C1 runs with the paper's own high-level gains under FARC
 (docs/design.md §5), so the spread between C2 and C3 (same high-level gains) is reported too.
 
-**The spool bandwidth a controller set needs** (:func:`bandwidth_search`): bisection in
+**The spool bandwidth a controller set needs** (:func:`search_bandwidth`): bisection in
 log(omega_v) on ``valve_bandwidth`` (ideal plant plus the spool, ``valve_damping`` of
 ``realistic``) between :data:`BANDWIDTH_RANGE` for the slowest spool at which the run is clean,
 assuming one boundary (clean above, not clean below). Beside it, the linear estimate
@@ -50,9 +50,9 @@ t_s with zero-order hold (docs/realistic_plant.md derives it):
 the omega_v at which L's phase margin vanishes.
 
 The modules: :mod:`~sim.batch.study.ladder` (the rungs, one run and its record),
-:mod:`~sim.batch.study.bandwidth` (the bisection over runs and the linear summary),
-:mod:`~sim.batch.study.report` (spreads, tables, the report's prose),
-:mod:`~sim.batch.study.plots` (the figure) and :mod:`~sim.batch.study.run` (the whole study).
+:mod:`~sim.batch.study.bandwidth` (the bisection over runs and the linear summary) and
+:mod:`~sim.batch.study.run` (the whole study); its report, tables and figure are
+:mod:`sim.report.layers`'s.
 """
 
 from __future__ import annotations
@@ -87,14 +87,6 @@ from sim.batch.study.ladder import (
     study_extra,
     study_task,
 )
-from sim.batch.study.plots import plot_study
-from sim.batch.study.report import (
-    closed_form_ratios,
-    layer_spreads,
-    study_report,
-    study_table,
-    too_short_for_findings,
-)
 from sim.batch.study.run import StudyResult, run_study
 
 __all__ = [
@@ -116,21 +108,15 @@ __all__ = [
     "StudyResult",
     "as_record",
     "bisect_bandwidth",
-    "closed_form_ratios",
     "findings_minimum_duration",
     "is_clean",
     "ladder",
-    "layer_spreads",
     "linear_summary",
-    "plot_study",
     "run_study",
     "run_word",
     "search_bandwidth",
     "search_jobs",
     "study_entry",
     "study_extra",
-    "study_report",
-    "study_table",
     "study_task",
-    "too_short_for_findings",
 ]

@@ -104,7 +104,7 @@ def ladder(
 def findings_minimum_duration(scenario: Any) -> float | None:
     """The shortest run the study's findings need, s: one period of the wearer's slowest
     motion, 2 pi / min(omega_h) over the terms of a sinusoidal ``[human]`` (4 s for the
-    packaged sets; :func:`sim.batch.study.report.too_short_for_findings` says why); None for a
+    packaged sets; :func:`sim.report.layers.too_short_for_findings` says why); None for a
     sampled motion or one without a period."""
     omegas = [float(w) for w in getattr(scenario.human, "omega", ()) if float(w) > 0.0]
     return 2.0 * math.pi / min(omegas) if omegas else None
@@ -146,7 +146,7 @@ def study_extra(result: Any) -> dict[str, Any]:
     """What the study keeps of a run besides the record (computed where it ran): the force
     metrics per axis ``{"x": {"max", "final", "l2", "u_max"}, "y": ...}`` (N, N, N, V; of the
     part computed for a diverged run), the hydraulic metrics, and the force the high level alone
-    predicts with x_e = x_m (docs/design.md §6, :func:`sim.report.closed_form_prediction`) over
+    predicts with x_e = x_m (docs/design.md §6, :func:`sim.analysis.closed_forms.closed_form_prediction`) over
     the same samples; None for what cannot be computed."""
     try:
         closed = closed_form_prediction(result)

@@ -27,7 +27,6 @@ from sim.batch.study.ladder import (
     study_entry,
     study_task,
 )
-from sim.batch.study.report import study_report, study_table
 from sim.batch.tasks import execute
 from sim.runtime.shutdown import Terminated
 
@@ -55,17 +54,6 @@ class StudyResult:
     settings: dict[str, Any]
     interrupted: str | None = None
     planned: int = 0
-
-    def report(self) -> str:
-        """The report (:func:`study_report`)."""
-        return study_report(
-            self.metrics, self.bandwidths, self.linear, self.settings, self.interruption_note()
-        )
-
-    def table(self) -> str:
-        """The L2[F] tables (:func:`study_table`), headed by the interruption if there was one."""
-        note = self.interruption_note()
-        return (f"**{note}**\n\n" if note else "") + study_table(self.metrics)
 
     def interruption_note(self) -> str:
         """``""``, or what an interruption left: the runs that finished out of those planned."""

@@ -1,13 +1,16 @@
-"""The layer study's analysis and report: spreads of L2[F] across levels, ratios to the high
-level's closed form, the tables and the report's prose (:mod:`sim.batch.study`)."""
+"""The layer study's report (``exodyn study layers``, :mod:`sim.batch.study`): spreads of L2[F]
+across levels, ratios to the high level's closed form, the tables, the report's prose and the
+figure, from the study's plain ``metrics.json`` dicts."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from arc.controller_set import parse_controller_name
+from sim.analysis.closed_forms import AXES
 from sim.batch.study.ladder import (
     CLOSED_FORM_TOLERANCE,
     CONDITION_LABELS,
@@ -17,11 +20,19 @@ from sim.batch.study.ladder import (
     is_clean,
     run_word,
 )
-from sim.report import AXES, controller_label, format_value, ranking_holds
+from sim.report.paper_numbers import controller_label
+from sim.report.rankings import ranking_holds
+from sim.report.tables import format_value
+
+if TYPE_CHECKING:
+    from sim.batch.study import StudyResult
 
 __all__ = [
     "closed_form_ratios",
     "layer_spreads",
+    "layers_report",
+    "layers_table",
+    "plot_study",
     "study_report",
     "study_table",
     "too_short_for_findings",
@@ -292,3 +303,75 @@ def study_report(
         lines += ["", "## Linear estimate from the L1 loop", ""]
         lines.append(linear["text"])
     return "\n".join(lines) + "\n"
+
+
+def layers_report(result: StudyResult) -> str:
+    """The report of a study (:func:`study_report`), headed by its interruption if there was
+    one."""
+    return study_report(
+        result.metrics,
+        result.bandwidths,
+        result.linear,
+        result.settings,
+        result.interruption_note(),
+    )
+
+
+def layers_table(result: StudyResult) -> str:
+    """The L2[F] tables of a study (:func:`study_table`), headed by its interruption if there
+    was one."""
+    note = result.interruption_note()
+    return (f"**{note}**\n\n" if note else "") + study_table(result.metrics)
+
+
+def plot_study(metrics: Mapping[str, Any], path: str | Path) -> str | Path:
+    """L2[F] per controller set (bars) and condition (groups), log scale, one panel per axis;
+    a hatched bar is a saturated run, a cross above its bar a diverged one."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    conds = [c for c in CONDITIONS if c in metrics]
+    ctrls = list(next(iter(metrics.values()), {}).keys())
+    fig, axes = plt.subplots(len(AXES), 1, figsize=(11, 7), sharex=True)
+    width = 0.8 / max(1, len(ctrls))
+    values = [
+        v
+        for cond in conds
+        for rec in metrics[cond].values()
+        for axis in AXES
+        if (v := ((rec or {}).get(axis) or {}).get("l2")) is not None and v > 0 and math.isfinite(v)
+    ]
+    for ax, axis in zip(axes, AXES, strict=True):
+        for j, ctrl in enumerate(ctrls):
+            xs, ys, hatch, div = [], [], [], []
+            for i, cond in enumerate(conds):
+                rec = metrics[cond].get(ctrl) or {}
+                v = (rec.get(axis) or {}).get("l2")
+                if v is None or not (v > 0 and math.isfinite(v)):
+                    continue
+                xs.append(i + (j - (len(ctrls) - 1) / 2) * width)
+                ys.append(v)
+                hatch.append(run_word(rec) == "saturated")
+                div.append(rec.get("status") == "diverged")
+            bars = ax.bar(xs, ys, width, label=controller_label(ctrl), color=f"C{j}")
+            for bar, h, d in zip(bars, hatch, div, strict=True):
+                if h:
+                    bar.set_hatch("//")
+                if d:
+                    ax.plot(bar.get_x() + bar.get_width() / 2, bar.get_height() * 1.5, "kx")
+        ax.set_yscale("log")
+        if values:
+            ax.set_ylim(min(values) / 3.0, max(values) * 4.0)
+        ax.set_ylabel(f"L2[F] {axis} (N)")
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+    axes[-1].set_xticks(range(len(conds)), [CONDITION_LABELS.get(c, c) for c in conds])
+    axes[0].legend(fontsize=8, ncol=3)
+    axes[0].set_title(
+        "L2[F] per controller set and plant condition (hatched: saturated, x: diverged)"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
