@@ -118,3 +118,38 @@ def test_unavailable_backend_is_not_the_default():
         assert backends.default_backend() != "never"
     finally:
         backends.unregister("never")
+
+
+# ------------------------------------------------------------ compare/paper on the batch engine
+@needs_native
+def test_compare_on_two_workers_writes_what_it_writes_in_process(tmp_path, capsys) -> None:
+    # the same runs in this process (--jobs 1) and on a local Dask cluster (--jobs 2) through
+    # the one run task: metrics.json and table.csv byte for byte, and the saved signals
+    import json
+
+    from sim.cli import main
+    from sim.results.result import SimulationResult
+
+    common = ["compare", "--duration", "0.05", "--backend", "native", "--quiet",
+              "--controllers", "farc-c2-l1,fsmc-c3-l1"]  # fmt: skip
+    one, two = tmp_path / "one", tmp_path / "two"
+    assert main([*common, "--out", str(one)]) == 0
+    assert main([*common, "--jobs", "2", "--out", str(two)]) == 0
+    capsys.readouterr()
+    for name in ("metrics.json", "table.csv"):
+        assert (one / name).read_bytes() == (two / name).read_bytes(), name
+    assert list(json.loads((two / "metrics.json").read_text())) == ["farc-c2-l1", "fsmc-c3-l1"]
+    _assert_same(
+        SimulationResult.load(one / "fsmc-c3-l1"), SimulationResult.load(two / "fsmc-c3-l1")
+    )
+
+
+@pytest.mark.parametrize(
+    "command", [["compare"], ["paper", "--out", "X"], ["study", "layers", "--out", "X"]]
+)
+def test_a_bad_scheduler_address_is_a_usage_error_naming_it(command, capsys) -> None:
+    from sim.cli import main
+
+    assert main([*command, "--scheduler", "http://host:8786"]) == 2
+    err = capsys.readouterr().err
+    assert "--scheduler" in err and "http" in err and "tcp://host:port" in err
