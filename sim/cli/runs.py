@@ -23,7 +23,7 @@ from sim import report
 from sim.api import simulate
 from sim.batch.tasks import RunRecord, RunTask, execute
 from sim.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, UsageError
-from sim.cli.options import check_duration
+from sim.cli.options import check_duration, scheduler_arg
 from sim.loop.integrator import DEFAULT_INTEGRATOR
 from sim.results.result import SimulationResult
 from sim.runtime.progress import DISPLAY_DELAY
@@ -31,7 +31,6 @@ from sim.runtime.shutdown import last_signal
 
 __all__ = [
     "add_scheduler_option",
-    "scheduler_arg",
     "RunOutcome",
     "RunSpec",
     "exit_code",
@@ -41,16 +40,6 @@ __all__ = [
     "run_one",
     "summary",
 ]
-
-
-def scheduler_arg(text: str) -> str:
-    """``--scheduler ADDRESS``: a Dask scheduler address (:func:`sim.batch.engine.check_scheduler_address`)."""
-    from sim.batch.engine import check_scheduler_address
-
-    try:
-        return check_scheduler_address(text)
-    except ExodynError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def add_scheduler_option(parser: argparse.ArgumentParser) -> None:
