@@ -19,7 +19,7 @@ from exodyn.errors import ParameterError
 from exodyn.hydraulics import load_hydraulic_params
 from sim.analysis.l1_loop import L1Loop
 from sim.batch import study
-from sim.batch.tasks import RunRecord, execute
+from sim.batch.tasks import RunRecord
 from sim.model.sensors import load_sensors
 from sim.report import layers
 from sim.results.result import SimulationResult
@@ -83,7 +83,9 @@ def _executed(monkeypatch: pytest.MonkeyPatch, result: SimulationResult) -> dict
 
     monkeypatch.setattr(sim.api, "simulate", fake)
     rung = study.ladder()[0]
-    return study.study_entry(execute(study.study_task(rung, "farc-c2-l1", "set1", "cuff", 1.0)))
+    return study.study_entry(
+        study.execute_study(study.study_task(rung, "farc-c2-l1", "set1", "cuff", 1.0))
+    )
 
 
 def test_a_limit_cycle_that_completes_is_flagged_saturated(monkeypatch) -> None:
@@ -323,7 +325,7 @@ def test_run_case_on_the_valve_rung_and_the_command(tmp_path: Path) -> None:
     rungs = {r.name: r for r in study.ladder()}
     r = rungs["valve"]
     rec = study.study_entry(
-        execute(study.study_task(r, "fsmc-c3-l1", "set1", "cuff", 0.2, "native"))
+        study.execute_study(study.study_task(r, "fsmc-c3-l1", "set1", "cuff", 0.2, "native"))
     )
     assert rec["status"] == "complete" and rec["saturation_fraction"] == 0.0
     assert rec["hydraulics"]["spool_lag_max"] is not None
@@ -331,7 +333,7 @@ def test_run_case_on_the_valve_rung_and_the_command(tmp_path: Path) -> None:
     assert rec["x"]["l2"] == pytest.approx(rec["closed_form"]["x"]["l2"], rel=0.05)
     # a spool far too slow for L1 (20 Hz): kept and marked, never dropped
     slow = dataclasses.replace(r, hydraulics=dataclasses.replace(r.hydraulics, valve_bandwidth=2 * math.pi * 20.0))  # fmt: skip
-    bad = study.study_entry(execute(study.study_task(slow, "fsmc-c3-l1", "set1", "cuff", 0.5, "native")))  # fmt: skip
+    bad = study.study_entry(study.execute_study(study.study_task(slow, "fsmc-c3-l1", "set1", "cuff", 0.5, "native")))  # fmt: skip
     assert not study.is_clean(bad) and bad["x"] is not None
 
     from sim.cli import main
@@ -390,7 +392,7 @@ def test_ctrl_c_keeps_the_finished_ladder_runs_and_stops_the_bar_first(
             return RunRecord("interrupted", message="interrupted by the user at t = 0.1 s")
         return RunRecord("complete", saturation_fraction=0.0, duration=0.2)
 
-    monkeypatch.setattr(study_run, "execute", fake)
+    monkeypatch.setattr(study_run, "execute_study", fake)
     out = tmp_path / "layers"
     code = main(["study", "layers", "--duration", "0.2", "--backend", "python", "--out",
                  str(out), "--controllers", "farc-c2-l1,fsmc-c3-l1"])  # fmt: skip
@@ -413,3 +415,26 @@ def test_ctrl_c_keeps_the_finished_ladder_runs_and_stops_the_bar_first(
     lines = err.rstrip().splitlines()
     assert lines[-1] == "exodyn study: interrupted by the user"
     assert lines[-2].startswith("exodyn study layers: Interrupted by the user: 3 of 14")
+
+
+def test_a_ctrl_c_after_the_run_keeps_its_record_and_ends_the_study(monkeypatch) -> None:
+    # found by hand: a SIGTERM that came while the closed form of a finished run was computed
+    # (scipy's first import) left the study without that run; it is kept, marked interrupted
+    # (the engine stops after it), with the run's metrics
+    import sys
+
+    ladder_module = sys.modules["sim.batch.study.ladder"]  # (the package's `ladder` is the rungs)
+
+    def interrupted(result):
+        raise KeyboardInterrupt
+
+    t = np.linspace(0.0, 0.5, 501)
+    monkeypatch.setattr(ladder_module, "study_extra", interrupted)
+    import sim.api
+
+    monkeypatch.setattr(sim.api, "simulate", lambda *a, **k: _result(np.zeros((t.size, 2)), t))
+    rec = study.execute_study(
+        study.study_task(study.ladder()[0], "farc-c2-l1", "set1", "cuff", 0.5)
+    )
+    assert rec.status == "interrupted" and "after the run (complete)" in rec.message
+    assert rec.metrics["l2_x"] > 0 and rec.result is None

@@ -11,8 +11,9 @@ from typing import Any
 from exodyn.errors import ExodynError
 from exodyn.hydraulics import HydraulicParams, load_hydraulic_params
 from sim.analysis.closed_forms import AXES, closed_form_prediction
-from sim.batch.tasks import SATURATION_FRACTION, RunRecord, RunTask
+from sim.batch.tasks import SATURATION_FRACTION, RunRecord, RunTask, execute
 from sim.model.sensors import SensorSuite, load_sensors
+from sim.runtime.shutdown import interrupted_by
 
 __all__ = [
     "BANDWIDTH_RANGE",
@@ -26,6 +27,7 @@ __all__ = [
     "STUDY_INTEGRATOR",
     "Condition",
     "as_record",
+    "execute_study",
     "findings_minimum_duration",
     "is_clean",
     "ladder",
@@ -126,8 +128,8 @@ def study_task(
     backend: str | None = None,
 ) -> RunTask:
     """The run of ``controller`` on the rung ``condition``: the rung's hydraulics and sensors
-    (the scenario's ``[noise]``/``[sensors]`` replaced), :data:`STUDY_INTEGRATOR`, and
-    :func:`study_extra` computed in the worker."""
+    (the scenario's ``[noise]``/``[sensors]`` replaced), :data:`STUDY_INTEGRATOR`; run it with
+    :func:`execute_study`."""
     return RunTask(
         scenario,
         controller,
@@ -138,8 +140,26 @@ def study_task(
         hydraulics=condition.hydraulics,
         sensors=condition.sensors,
         label=f"{condition.name} {controller}",
-        extra=study_extra,
     )
+
+
+def execute_study(task: RunTask) -> RunRecord:
+    """:func:`sim.batch.tasks.execute` of a study run, then :func:`study_extra` of its result
+    (where it ran), kept as the record's ``extra`` without the result. A Ctrl-C or SIGTERM that
+    comes while the extra is computed (after the run) ends the study after this run: the record
+    says ``interrupted`` and keeps the run's metrics, its message what was not computed."""
+    record = execute(replace(task, extra=None, keep_result=True))
+    try:
+        extra = study_extra(record.result) if record.result is not None else {}
+    except KeyboardInterrupt:
+        return replace(
+            record,
+            status="interrupted",
+            message=f"interrupted by {interrupted_by()} after the run ({record.status}), before "
+            f"its closed form and metrics were computed",
+            result=None,
+        )
+    return replace(record, extra=extra, result=None)
 
 
 def study_extra(result: Any) -> dict[str, Any]:

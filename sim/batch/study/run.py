@@ -22,12 +22,12 @@ from sim.batch.study.ladder import (
     BANDWIDTH_RANGE,
     BANDWIDTH_STEPS,
     as_record,
+    execute_study,
     findings_minimum_duration,
     ladder,
     study_entry,
     study_task,
 )
-from sim.batch.tasks import execute
 from sim.runtime.shutdown import Terminated
 
 __all__ = ["StudyResult", "run_study"]
@@ -119,7 +119,7 @@ def run_study(
     searches: list[dict[str, Any]] = []
     with Engine(workers=jobs, scheduler=scheduler) as engine:
         stage = None if progress is None else (lambda k, n: progress("ladder", k, n))
-        done, interrupted = _collect(engine, execute, tasks, stage)
+        done, interrupted = _collect(engine, execute_study, tasks, stage)
         metrics: dict[str, dict[str, dict[str, Any]]] = {r.name: {} for r in rungs}
         for i, (cond, ctrl) in enumerate(keys):
             if i in done:
