@@ -1,8 +1,10 @@
-"""The layer study (sim/batch/study.py): the ladder's definition, the run records (saturated and
-diverged runs kept and marked; the saturated fraction against its closed form), the bisection
-against a known boundary, the linear L1 loop against the continuous closed form, an independent
-zero-order-hold discretisation and its own two stability criteria, the report's verdicts on
-metrics built to a known answer, and the command on a short run."""
+"""The layer study (sim/batch/study/, sim/report/layers.py) and the linear L1 loop
+(sim/analysis/l1_loop.py): the ladder's definition, the run records (saturated and diverged runs
+kept and marked; the saturated fraction against its closed form), the bisection against a known
+boundary, the linear L1 loop against the continuous closed form, an independent zero-order-hold
+discretisation and its own two stability criteria, the root finders against the bisections they
+replace, the report's verdicts on metrics built to a known answer, runs too short for findings,
+Ctrl-C keeping the finished runs, and the command on a short run."""
 
 from __future__ import annotations
 
