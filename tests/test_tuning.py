@@ -236,7 +236,8 @@ def test_cli_json_prints_the_paper_values(capsys):
 def test_cli_table_and_options(capsys):
     assert tune_command(["--bandwidth", "10", "60", "500", "--m-ea-max", "28"]) == 0
     out = capsys.readouterr().out
-    assert out.splitlines()[0].split() == ["gain", "value", "formula"]
+    assert out.splitlines()[0].startswith("gains: the paper's worked example")  # which gains
+    assert out.splitlines()[1].split() == ["gain", "value", "formula"]
     assert "4751.04" in out  # K3 = 2 x 1.414 x 60 x 28
 
 

@@ -218,6 +218,7 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
     """
     # a scenario brings its leg and its gains file (keys leg, gains), as for a run of it;
     # --leg and --gains replace them
+    paper = dict(defaults) == dict(PAPER_INPUTS)  # the worked example (Sec. 4.1), no run's
     scenario = None
     if args.scenario is not None:
         try:
@@ -242,7 +243,7 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
             return _bad_defaults(exc)
     # a gains file is for runs: --out takes the bounds from the leg, as a run does, so that the
     # gains printed are those a run of the file has (the paper's worked example is no run's)
-    implied = args.out is not None and defaults is PAPER_INPUTS
+    implied = args.out is not None and paper
     from_leg = args.from_leg or args.leg is not None or args.scenario is not None or implied
     if from_leg:
         from arc.gains import PAPER_WORKSPACE, gain_workspace, rule_inputs_for_leg
@@ -296,7 +297,7 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
             out["hydraulics"] = {"source": args.hydraulics, **check.as_dict()}
         print(json.dumps(out, indent=2))
     else:
-        print(gains_source(args, from_leg, defaults is PAPER_INPUTS, gains_file, leg_file))
+        print(gains_source(args, from_leg, paper, gains_file, leg_file))
         print(format_table(gains))
         if check is not None:
             from sim.analysis.rule_hydraulics import format_hydraulic_check
