@@ -29,6 +29,7 @@ from cli_helpers import (
     synthetic_result,
 )
 
+import sim.api
 from arc.controller_set import CONTROLLER_NAMES, PAPER_CONTROLLERS
 from exodyn.errors import SimulationError
 from sim import cli, report
@@ -246,7 +247,7 @@ def test_interrupted_compare_keeps_the_finished_runs(capsys, monkeypatch, tmp_pa
             controller=controller, status="interrupted" if len(calls) == 2 else "complete"
         )
 
-    monkeypatch.setattr(cli.runs, "simulate", fake)
+    monkeypatch.setattr(sim.api, "simulate", fake)  # compare's runs: the batch's run task
     out_dir = tmp_path / "cmp"
     code, _, _ = run(capsys, "compare", "--out", str(out_dir), "--quiet")
     assert code == cli.EXIT_INTERRUPTED
