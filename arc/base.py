@@ -9,6 +9,7 @@ third (docs/extending.md).
 
 from __future__ import annotations
 
+import inspect
 from collections.abc import Mapping
 from typing import NamedTuple, Protocol, runtime_checkable
 
@@ -17,6 +18,7 @@ import numpy as np
 from exodyn.errors import NonFiniteError, ParameterError, ShapeError
 
 __all__ = [
+    "ARM_SIGNS",
     "CONTROLLER_METHODS",
     "Controller",
     "Measurement",
@@ -24,10 +26,18 @@ __all__ = [
     "check_controller",
     "check_measurement",
     "controller_name",
+    "initialise_controller",
+    "takes_sampling_time",
 ]
 
 #: The methods of the :class:`Controller` protocol.
 CONTROLLER_METHODS = ("initialise", "step", "signals")
+
+#: Sign of the moment arm dl/dq of the [knee, hip] cylinder of the packaged legs (Eq. 1;
+#: :meth:`exodyn.hydraulics.Cylinder.moment_arm`): a positive valve voltage extends the piston,
+#: which turns the knee towards negative and the hip towards positive joint angles. A joint
+#: controller of the valves applies u_i = s_i (...) with s_i of this sign (docs/extending.md).
+ARM_SIGNS: tuple[float, float] = (-1.0, 1.0)
 
 
 class Measurement(NamedTuple):
@@ -64,7 +74,8 @@ def check_measurement(m: Measurement) -> None:
 class Controller(Protocol):
     """A discrete-time controller of the two valves, stepped at t_s with zero-order hold.
 
-    The loop calls ``initialise`` once with the first measurement (t = 0), then ``step`` once
+    The loop calls ``initialise`` once with the first measurement (t = 0) (and the sampling
+    time as ``dt=`` when it takes that keyword: :func:`initialise_controller`), then ``step`` once
     per control period k with the measurement at t_k = k t_s; the command it returns is held
     over [t_k, t_k + t_s] (saturated at +-valve_limit by the loop, as the valves do).
     ``signals`` is called after each ``step`` and its entries are logged under their own
@@ -74,7 +85,11 @@ class Controller(Protocol):
     """
 
     def initialise(self, measurement: Measurement) -> None:
-        """Start from the first measurement (the leg at rest, held)."""
+        """Start from the first measurement (the leg at rest, held).
+
+        A controller that declares a keyword parameter ``dt`` (``initialise(self, m, dt)``,
+        or ``**kwargs``) is given the sampling time t_s (s) there
+        (:func:`initialise_controller`); ``initialise(self, m)`` keeps working."""
 
     def step(self, measurement: Measurement) -> np.ndarray:
         """One sample: measurement -> valve voltages u = [u_knee, u_hip] (V), shape (2,)."""
@@ -103,21 +118,42 @@ def check_controller(controller: object) -> None:
         )
 
 
-def check_command(u: object, name: str, t: float) -> np.ndarray:
+def takes_sampling_time(controller: object) -> bool:
+    """Whether ``controller.initialise`` accepts the keyword ``dt`` (a parameter named
+    ``dt`` or ``**kwargs``)."""
+    try:
+        params = inspect.signature(controller.initialise).parameters  # type: ignore[attr-defined]
+    except (TypeError, ValueError, AttributeError):
+        return False
+    return "dt" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
+def initialise_controller(controller: Controller, measurement: object, dt: float) -> None:
+    """Call ``controller.initialise(measurement)``, with ``dt=`` the sampling time t_s (s)
+    when it takes that keyword (:func:`takes_sampling_time`)."""
+    if takes_sampling_time(controller):
+        controller.initialise(measurement, dt=dt)  # type: ignore[call-arg]
+    else:
+        controller.initialise(measurement)
+
+
+def check_command(u: object, name: str, t: float, size: int = 2) -> np.ndarray:
     """The valve command ``u`` returned by controller ``name`` at time t as a float array of
-    shape (2,): :class:`ShapeError` for another shape or a non-numeric value,
-    :class:`NonFiniteError` (the message of the built-in sets) for NaN or inf."""
+    shape (size,) (the stance leg's (2,) [u_knee, u_hip]): :class:`ShapeError` for another
+    shape or a non-numeric value, :class:`NonFiniteError` (the message of the built-in sets)
+    for NaN or inf."""
+    what = "(2,) [u_knee, u_hip]" if size == 2 else f"({size},)"
     try:
         arr = np.asarray(u, dtype=float)
     except (TypeError, ValueError) as exc:
         raise ShapeError(
             f"controller {name}.step returned {u!r} at t = {t} s; a valve command is an "
-            f"array of shape (2,) [u_knee, u_hip] in V"
+            f"array of shape {what} in V"
         ) from exc
-    if arr.shape != (2,):
+    if arr.shape != (size,):
         raise ShapeError(
             f"controller {name}.step returned an array of shape {arr.shape} at t = {t} s; a "
-            f"valve command has shape (2,) [u_knee, u_hip] in V"
+            f"valve command has shape {what} in V"
         )
     if not np.all(np.isfinite(arr)):
         raise NonFiniteError(

@@ -20,7 +20,7 @@ __all__ = ["run", "simulate"]
 
 def simulate(
     scenario: Scenario | str | os.PathLike[str] = "set1",
-    controller: str | Controller = "farc-c2-l1",
+    controller: str | Controller | None = None,
     interface: str | InterfaceParams = "paper",
     duration: float | None = None,
     backend: str | None = None,
@@ -33,9 +33,11 @@ def simulate(
 
     ``controller``: a controller-set name or an :class:`arc.Controller` object of the user's
     own (docs/extending.md); with ``backend="native"`` an object runs on the compiled plant,
-    called once per control period.
+    called once per control period. None: the family's default (``farc-c2-l1`` for the
+    stance leg, ``cylinder-pd`` for ``cylinder_mass``, docs/design.md §11).
 
-    ``scenario``: a :class:`Scenario`, a packaged name (``set1``..``set4``) or a TOML file path
+    ``scenario``: a :class:`Scenario`, a packaged name (``set1``..``set4``, ``tall_set1``,
+    ``cylinder_mass``) or a TOML file path
     (str or :class:`os.PathLike`). ``duration``: s, in (0, 1e5], a whole number of control
     periods (default: the scenario's). ``backend``: ``"python"`` (the reference), ``"native"``
     (the compiled loop, same result), another registered name (:mod:`sim.backends`) or None

@@ -20,8 +20,14 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 import exodyn
-from arc.base import Controller, Measurement, check_command
-from exodyn.errors import KinematicsError, NonFiniteError, ParameterError, SimulationError
+from arc.base import Controller, Measurement, check_command, initialise_controller
+from exodyn.errors import (
+    ExodynError,
+    KinematicsError,
+    NonFiniteError,
+    ParameterError,
+    SimulationError,
+)
 from exodyn.leg import StanceLeg
 from exodyn.plant import Plant
 from sim.loop.controller_log import ControllerLog
@@ -29,7 +35,6 @@ from sim.loop.integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES, INTEGRAT
 from sim.model.scenario import Scenario
 from sim.model.sensors import SensorChain, noise_width
 from sim.model.setup import Setup, check_progress, check_run_size
-from sim.model.signals import PLANT_SIGNALS, SIGNAL_NAMES, signal_names
 from sim.results.result import SimulationResult
 from sim.runtime.shutdown import forget_last_signal, interrupted_by
 
@@ -69,12 +74,106 @@ def sensor_rng(sc: Scenario) -> np.random.Generator | None:
     return np.random.default_rng(suite.seed) if suite.noise_active else None
 
 
+class _StanceLoop:
+    """What the loop does specially for the stance leg: its sensors, payload changes, the
+    spool started at the first command, and the plant outputs it logs (docs/design.md §7-8)."""
+
+    def __init__(self, setup: Setup, names: tuple[str, ...]) -> None:
+        self.setup = setup
+        self.sc = setup.scenario
+        self.plant = setup.plant
+        self.rng = sensor_rng(self.sc)
+        self.chain = SensorChain(self.sc.sensor_suite)
+        self.changes = list(setup.payload_legs)
+        self.names = names
+
+    def initial(self) -> tuple[np.ndarray, Measurement, object]:
+        x = self.plant.initial_state(0.0)
+        m, out = measure(self.plant, 0.0, x, self.rng, self.sc, self.chain)
+        return x, m, out
+
+    def begin(self, t: float) -> None:
+        while self.changes and t >= self.changes[0][0] - 1e-12:
+            self.plant = self.plant.with_leg(self.changes.pop(0)[1])
+
+    def measure(self, t: float, x: np.ndarray) -> tuple[Measurement, object]:
+        return measure(self.plant, t, x, self.rng, self.sc, self.chain)
+
+    def first_command(self, x: np.ndarray, u: np.ndarray, out: object) -> object:
+        if self.plant.hydraulics.has_spool:
+            # the spool starts at rest at the first command (docs/design.md §7)
+            x[10:12] = u
+            x[12:14] = 0.0
+            out = out._replace(valve_position=x[10:12].copy())  # type: ignore[attr-defined]
+        return out
+
+    def sample(self, t: float, out: object, u: np.ndarray) -> dict[str, object]:
+        """The logged values of one sample, by schema name (docs/design.md §8)."""
+        values = {
+            "t": t,
+            "x_h": out.x_h,
+            "x_e": out.x_e,
+            "F_hm": out.force_xy,
+            "tau_ez": out.tau_ez,
+            "q": out.q,
+            "dq": out.dq,
+            "P1": out.p1,
+            "P2": out.p2,
+            "F_L": out.cylinder_force,
+            "x_L": out.piston_position,
+            "u": u.copy(),
+            "F_f": out.friction_force,
+            "x_v": out.valve_position,
+        }  # type: ignore[attr-defined]
+        return {k: values[k] for k in self.names}
+
+    def radau_scale(self) -> np.ndarray:
+        return np.array([1e-6] * 6 + [1.0] * 4 + [1e-3, 1e-3, 1.0, 1.0][: self.plant.state_size - 10])
+
+    @property
+    def leg(self) -> StanceLeg:
+        return self.plant.leg
+
+
+class _FamilyLoop:
+    """The loop's view of a family's plant (docs/architecture.md): its initial state, its
+    measurement, the samples it logs by schema name; exact sensors, no schedule."""
+
+    def __init__(self, setup: object, names: tuple[str, ...]) -> None:
+        self.plant = setup.plant  # type: ignore[attr-defined]
+        self.names = names
+
+    def initial(self) -> tuple[np.ndarray, object, np.ndarray]:
+        x = self.plant.initial_state(0.0)
+        return x, self.plant.measure(0.0, x), x
+
+    def begin(self, t: float) -> None:
+        pass
+
+    def measure(self, t: float, x: np.ndarray) -> tuple[object, np.ndarray]:
+        return self.plant.measure(t, x), x
+
+    def first_command(self, x: np.ndarray, u: np.ndarray, out: object) -> object:
+        return out
+
+    def sample(self, t: float, out: np.ndarray, u: np.ndarray) -> dict[str, object]:
+        values = self.plant.log_sample(t, out, u)
+        return {k: values[k] for k in self.names}
+
+    def radau_scale(self) -> np.ndarray:
+        return np.ones(self.plant.state_size)
+
+    leg = None
+
+
 def run_python(
     setup: Setup,
     integrator: str = DEFAULT_INTEGRATOR,
     progress: Callable[[int, int], None] | None = None,
 ) -> SimulationResult:
-    """Run the closed loop in Python (the reference backend)."""
+    """Run the closed loop in Python (the reference backend), for the setup's plant family:
+    the signals logged are the family's schema (:mod:`exodyn.family`), those with a condition
+    when it holds, and the controller's own."""
     if integrator not in INTEGRATORS:
         raise ParameterError(
             f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}, got {integrator!r}"
@@ -82,43 +181,43 @@ def run_python(
     check_progress(progress)
     sc = setup.scenario
     check_run_size(sc, "python")
-    plant = setup.plant
+    family = setup.family
+    names = family.logged(setup.plant)
+    loop = _StanceLoop(setup, names) if isinstance(setup, Setup) else _FamilyLoop(setup, names)
     dt, sub = sc.dt, sc.substeps
     n_steps = int(round(sc.duration / dt))
     ctrl = setup.make_controller()
     name = setup.controller_name
     limit = setup.nominal_hydraulics.valve_limit
-    rng = sensor_rng(sc)
-    chain = SensorChain(sc.sensor_suite)
-    x = plant.initial_state(0.0)
-    m, out = measure(plant, 0.0, x, rng, sc, chain)
-    ctrl.initialise(m)
-    names = PLANT_SIGNALS + signal_names(plant)[len(SIGNAL_NAMES) :]  # + F_f, x_v (§7)
+    size = family.command_size
+    x, m, out = loop.initial()
+    initialise_controller(ctrl, m, dt)
     logs: dict[str, list] = {k: [] for k in names}
     ctrl_log = ControllerLog(name, names)
     status, message, error = "complete", "", None
     forget_last_signal()  # this run's interruption is named by what happens during it
     wall0 = _time.perf_counter()
-    changes = list(setup.payload_legs)
     h = dt / sub
-    rk45 = Rk45(DEFAULT_TOLERANCES, plant.error_scale_floor)  # docs/design.md §6
+    rk45 = Rk45(DEFAULT_TOLERANCES, loop.plant.error_scale_floor)  # docs/design.md §6
     n_eval = 0
+    t = 0.0
     try:
         for k in range(n_steps + 1):
             t = k * dt
-            while changes and t >= changes[0][0] - 1e-12:
-                plant = plant.with_leg(changes.pop(0)[1])
+            loop.begin(t)
+            plant = loop.plant
             if k > 0:
-                m, out = measure(plant, t, x, rng, sc, chain)
-            u_cmd = check_command(ctrl.step(m), name, t)
+                m, out = loop.measure(t, x)
+            u_cmd = check_command(_controller_call(ctrl.step, m, name, "step", t), name, t, size)
             u = np.clip(u_cmd, -limit, limit)  # the valves saturate (L1 does so already)
-            if k == 0 and plant.hydraulics.has_spool:
-                # the spool starts at rest at the first command (docs/design.md §7)
-                x[10:12] = u
-                x[12:14] = 0.0
-                out = out._replace(valve_position=x[10:12].copy())
-            _log(logs, t, out, u)
-            ctrl_log.append(controller_signals(ctrl, u_cmd), t)
+            if k == 0:
+                out = loop.first_command(x, u, out)
+            for key, value in loop.sample(t, out, u).items():
+                logs[key].append(value)
+            ctrl_log.append(
+                _controller_call(lambda _m: controller_signals(ctrl, u_cmd), m, name, "signals", t),
+                t,
+            )
             if k == n_steps:
                 break
             if integrator == "rk45":
@@ -135,9 +234,7 @@ def run_python(
             else:
                 from scipy.integrate import solve_ivp
 
-                scale = np.array(
-                    [1e-6] * 6 + [1.0] * 4 + [1e-3, 1e-3, 1.0, 1.0][: plant.state_size - 10]
-                )
+                scale = loop.radau_scale()
                 sol = solve_ivp(
                     lambda tt, xx, u=u, plant=plant: plant.derivatives_unchecked(tt, xx, u),
                     (t, t + dt),
@@ -170,11 +267,31 @@ def run_python(
         stats = {**rk45.stats.as_dict(), "tolerances": DEFAULT_TOLERANCES.as_dict()}
     else:
         stats = {"evaluations": n_eval}
-    result = make_result(setup, logs, "python", status, message, wall, integrator, plant.leg, stats)
+    if not logs["t"]:
+        # nothing was logged (the first command failed): no result to attach
+        if error is not None:
+            error.result = None  # type: ignore[attr-defined]
+            raise error
+        raise KeyboardInterrupt  # pragma: no cover - interrupted before the first sample
+    result = make_result(setup, logs, "python", status, message, wall, integrator, loop.leg, stats)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
         raise error
     return result
+
+
+def _controller_call(fn: Callable[[object], object], m: object, name: str, what: str, t: float):
+    """``fn(m)``: an exception of the controller's own (not an exodyn error, nor Ctrl-C) is
+    the run's divergence at t, as the plant's are, with the partial result kept."""
+    try:
+        return fn(m)
+    except (ExodynError, KeyboardInterrupt):
+        raise
+    except Exception as exc:
+        error = SimulationError(
+            f"t = {t:.6f} s: controller {name}.{what} raised {type(exc).__name__}: {exc}"
+        )
+        raise error from exc
 
 
 def controller_signals(ctrl: Controller, u_cmd: np.ndarray) -> dict:
@@ -184,25 +301,6 @@ def controller_signals(ctrl: Controller, u_cmd: np.ndarray) -> dict:
     if not isinstance(s, Mapping) or "u_cmd" in s:
         return s  # (not a mapping: ControllerLog.append names the error)
     return {"u_cmd": u_cmd, **s}
-
-
-def _log(logs: dict[str, list], t: float, out: object, u: np.ndarray) -> None:
-    logs["t"].append(t)
-    logs["x_h"].append(out.x_h)
-    logs["x_e"].append(out.x_e)
-    logs["F_hm"].append(out.force_xy)
-    logs["tau_ez"].append(out.tau_ez)
-    logs["q"].append(out.q)
-    logs["dq"].append(out.dq)
-    logs["P1"].append(out.p1)
-    logs["P2"].append(out.p2)
-    logs["F_L"].append(out.cylinder_force)
-    logs["x_L"].append(out.piston_position)
-    logs["u"].append(u.copy())
-    if "F_f" in logs:
-        logs["F_f"].append(out.friction_force)
-    if "x_v" in logs:
-        logs["x_v"].append(out.valve_position)
 
 
 def make_result(
@@ -220,17 +318,23 @@ def make_result(
     for every backend; ``plant_leg`` is the plant leg the run ended with (its parameters are
     recorded, see :meth:`Setup.parameters`)."""
     # every signal cut to the samples all of them hold (Ctrl-C may stop the loop mid-log);
-    # the loop's own signals first, in the order of SIGNAL_NAMES, then the controller's
+    # the schema's signals logged in every run first, in its order, then the others
+    # (conditional and the controller's own) in the order logged; a schema signal with
+    # non-scalar samples is stored as (N, k) even when logged as scalars
+    family = setup.family
+    always = [s.name for s in family.schema if not s.condition]
     n = min(len(v) for v in logs.values())
-    order = [k for k in SIGNAL_NAMES if k in logs] + [k for k in logs if k not in SIGNAL_NAMES]
+    order = [k for k in always if k in logs] + [k for k in logs if k not in always]
     signals = {}
     for k in order:
         arr = np.asarray(logs[k][:n], dtype=float)
-        if arr.ndim == 1 and n and k in SIGNAL_NAMES and k not in ("t", "tau_ez"):
-            arr = arr.reshape(n, -1)
+        spec = family.signal(k) if k in always else None
+        if spec is not None and spec.shape != () and n:
+            if arr.ndim == 1:
+                arr = arr.reshape(n, -1)
+            elif arr.size == 0 and spec.shape is None:
+                arr = np.zeros((n, 0))
         signals[k] = arr
-    if "theta_q" in signals and signals["theta_q"].size == 0:
-        signals["theta_q"] = np.zeros((n, 0))
     sc = setup.scenario
     meta = {
         "status": status,

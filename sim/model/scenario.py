@@ -93,9 +93,10 @@ HYDRAULIC_OVERRIDES: tuple[str, ...] = tuple(
     f.name for f in fields(HydraulicParams) if f.type not in ("CylinderMount", CylinderMount)
 )
 SCENARIO_NAMES = ("set1", "set2", "set3", "set4")
-#: Every packaged scenario: the paper's Sets 1-4 and ``tall_set1`` (Set 1's motion on the
-#: packaged tall leg, ``urdf/tall_leg.urdf``).
-PACKAGED_SCENARIOS = (*SCENARIO_NAMES, "tall_set1")
+#: Every packaged scenario: the paper's Sets 1-4, ``tall_set1`` (Set 1's motion on the
+#: packaged tall leg, ``urdf/tall_leg.urdf``) and ``cylinder_mass`` (the second plant family,
+#: docs/design.md §11).
+PACKAGED_SCENARIOS = (*SCENARIO_NAMES, "tall_set1", "cylinder_mass")
 #: Longest simulated duration, s (a scenario file's ``duration``, ``--duration``, ``simulate``).
 MAX_DURATION: float = 1e5
 #: Largest payload added to the plant, kg ([plant] and [[payload_change]]).
@@ -226,6 +227,7 @@ class ScenarioFile:
 
     name: str | None = param(None, kind="text")
     description: str = param("", kind="text")
+    family: str = param("stance", kind="text", empty=False, doc="a plant family (exodyn.family)")
     duration: float = param(10.0, lo=0.0, hi=MAX_DURATION, lo_open=True, unit="s")
     leg: str | None = param(
         None,
@@ -239,8 +241,9 @@ class ScenarioFile:
         empty=False,
         doc=f"packaged gains, {', '.join(GAINS_PRESETS)}, or a gains file path",
     )
-    human: dict = param(kind="table")
-    posture: dict = param(kind="table")
+    human: dict | None = param(None, kind="table")
+    posture: dict | None = param(None, kind="table")
+    reference: dict | None = param(None, kind="table")
     interface: InterfaceTable = param(InterfaceTable(), kind="table", of=InterfaceTable)
     plant: dict | None = param(None, kind="table")
     payload_change: tuple[PayloadChange, ...] = param((), kind="tables", of=PayloadChange)
@@ -278,6 +281,9 @@ class Scenario:
     #: the packaged ``default``; ``build_setup(gains=...)`` and ``--gains`` replace it.
     gains: str | None = None
     sensors: SensorSuite = field(default_factory=SensorSuite)
+    #: The plant family (key ``family``, docs/design.md §11) and its options (None: stance).
+    family: str = "stance"
+    family_options: Any = None
 
     @property
     def sensor_suite(self) -> SensorSuite:
@@ -412,6 +418,11 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
     data = read_toml(path)
     src = str(path)
     top = from_mapping(ScenarioFile, data, src)
+    if top.family != "stance":
+        return _family_scenario(top, data, src)
+    for key in ("human", "posture"):
+        if getattr(top, key) is None:
+            raise ParameterError(f"{src}: missing key(s) {key}")
     leg = _packaged_or_file(
         top.leg, f"{src}: key 'leg'", path.parent, LEG_NAMES, "a packaged leg", leg_urdf_path
     )
@@ -463,4 +474,30 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
         leg=leg,
         sensors=sensors,
         gains=gains,
+    )
+
+
+def _family_scenario(top: ScenarioFile, data: dict[str, Any], src: str) -> Scenario:
+    """A scenario of another plant family than the stance leg (docs/design.md §11): its
+    options parsed by the family (:mod:`sim.model.families`), no stance-leg tables."""
+    from sim.model.families import family_builder
+    builder = family_builder(top.family, f"{src}: key 'family'")
+    options = builder.parse_options(top, data, src)
+    check_timing(top.duration, top.sampling.dt, (), f"{src}: key 'duration'")
+    return Scenario(
+        name=top.name if top.name is not None else Path(src).stem,
+        description=top.description,
+        duration=top.duration,
+        human=SinusoidTrajectory(offset=(0.0, 0.0)),  # no wearer in this family
+        posture=SinusoidTrajectory(offset=(0.0,)),
+        interface_damping=(0.0, 0.0),
+        plant_overrides={},
+        payload_changes=(),
+        noise=NoiseSpec(),
+        dt=top.sampling.dt,
+        substeps=top.sampling.substeps,
+        source=src,
+        definition=data,
+        family=top.family,
+        family_options=options,
     )

@@ -7,12 +7,14 @@ from __future__ import annotations
 import os
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from arc.base import Controller, check_controller, controller_name
 from arc.controller_set import ControllerSet, parse_controller_name
 from arc.gains import ControllerGains, default_gains, gain_workspace
 from exodyn.config import as_plain_dict
 from exodyn.errors import ParameterError
+from exodyn.family import STANCE, PlantFamily
 from exodyn.hydraulics import HydraulicParams, load_hydraulic_params
 from exodyn.interface import InterfaceParams, load_interface_params
 from exodyn.leg import StanceLeg, load_leg
@@ -119,6 +121,11 @@ class Setup:
     pressure_margin: float = 1.0e6
 
     @property
+    def family(self) -> PlantFamily:
+        """The plant family of the run: the stance leg (:data:`exodyn.family.STANCE`)."""
+        return STANCE
+
+    @property
     def controller_name(self) -> str:
         """The controller's name in results: the set's name or the object's
         (:func:`arc.base.controller_name`)."""
@@ -173,7 +180,7 @@ class Setup:
 
 def build_setup(
     scenario: Scenario | str = "set1",
-    controller: str | Controller = "farc-c2-l1",
+    controller: str | Controller | None = None,
     interface: str | InterfaceParams = "paper",
     leg: StanceLeg | str | Path | None = None,
     hydraulics: HydraulicParams | str | None = None,
@@ -184,7 +191,12 @@ def build_setup(
     plant only).
 
     ``controller``: a controller-set name or an :class:`arc.Controller` object (checked here:
-    :class:`ParameterError` naming a missing method).
+    :class:`ParameterError` naming a missing method); None for the family's default
+    (``farc-c2-l1`` for the stance leg).
+
+    A scenario of another plant family (``family = "..."``, docs/design.md §11) gives that
+    family's setup (:class:`sim.model.families.FamilySetup`); ``leg``, ``gains``, ``sensors``
+    and a non-default ``interface`` are the stance leg's and are refused for it.
     ``leg``: a :class:`StanceLeg`, a URDF path or a packaged leg name (loaded with the packaged
     leg.toml), or None for the scenario's ``leg`` (the default leg if it names none).
     ``gains``: None for the rule of Eq. (34) over the scenario's own workspace
@@ -200,6 +212,10 @@ def build_setup(
     or a sensor file; it replaces the scenario's ``[noise]`` and ``[sensors]`` (None: keep
     them)."""
     sc = as_scenario(scenario)
+    if sc.family != STANCE.name:
+        return _family_setup(sc, controller, interface, leg, hydraulics, gains, sensors)
+    if controller is None:
+        controller = "farc-c2-l1"
     if sensors is not None:
         sc = sc.with_sensors(load_sensors(sensors))
     if leg is None:
@@ -241,6 +257,33 @@ def build_setup(
     else:
         check_controller(controller)
     return Setup(sc, controller, plant, nominal_leg, nominal_h, itf, g, payload_legs)
+
+
+def _family_setup(
+    sc: Scenario,
+    controller: str | Controller | None,
+    interface: object,
+    leg: object,
+    hydraulics: HydraulicParams | str | None,
+    gains: object,
+    sensors: object,
+) -> Any:
+    """The setup of a scenario of a family other than the stance leg."""
+    from sim.model.families import family_builder
+
+    given = [
+        name
+        for name, value in (("leg", leg), ("gains", gains), ("sensors", sensors))
+        if value is not None
+    ]
+    if interface != "paper":
+        given.append("interface")
+    if given:
+        raise ParameterError(
+            f"{', '.join(given)}: stance-leg option(s), not used by the {sc.family} family of "
+            f"scenario {sc.name}"
+        )
+    return family_builder(sc.family).build(sc, controller, hydraulics)
 
 
 def as_scenario(scenario: object) -> Scenario:

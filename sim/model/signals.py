@@ -1,59 +1,39 @@
-"""The signals a stance-leg run logs: the plant's outputs, the applied command and the controller
-set's own signals (docs/design.md §8)."""
+"""The signals a run logs, read from its plant family's schema (:mod:`exodyn.family`,
+docs/design.md §8 and §11): the plant's outputs, the applied command and the controller set's
+own signals. The stance leg's names are kept as the constants below."""
 
 from __future__ import annotations
 
-from exodyn.plant import Plant
+from exodyn.family import STANCE, PlantFamily, Signal, family_names, get_family
 
 __all__ = [
     "CONTROLLER_SIGNALS",
     "OPTIONAL_SIGNALS",
     "PLANT_SIGNALS",
     "SIGNAL_NAMES",
+    "PlantFamily",
+    "Signal",
+    "family_names",
+    "get_family",
     "signal_names",
 ]
 
-#: Signals the controller set reports (ControllerSet.signals()), logged as they are.
-CONTROLLER_SIGNALS = (
-    "u_cmd",
-    "theta_F",
-    "theta_q",
-    "theta_u",
-    "z1a",
-    "z2",
-    "z3",
-    "z4",
-    "x_m",
-    "dx_m",
-    "tau_actd",
-    "F_Ld",
-)
-SIGNAL_NAMES = (
-    "t",
-    "x_h",
-    "x_e",
-    "F_hm",
-    "tau_ez",
-    "q",
-    "dq",
-    "P1",
-    "P2",
-    "F_L",
-    "u",
-    *CONTROLLER_SIGNALS,
-    "x_L",
-)
+#: Signals the stance leg's controller set reports (ControllerSet.signals()), logged as they are.
+CONTROLLER_SIGNALS: tuple[str, ...] = STANCE.names_of("controller")
+#: The stance leg's signals logged in every run, in the order results hold them.
+SIGNAL_NAMES: tuple[str, ...] = tuple(s.name for s in STANCE.schema if not s.condition)
 #: The signals the loop logs whatever the controller: the plant's outputs and the applied
 #: command u (a controller's own signals are logged beside them under their names).
-PLANT_SIGNALS = tuple(k for k in SIGNAL_NAMES if k not in CONTROLLER_SIGNALS)
+PLANT_SIGNALS: tuple[str, ...] = tuple(k for k in SIGNAL_NAMES if k not in CONTROLLER_SIGNALS)
 #: Signals logged only when their effect is on (docs/design.md §7): the cylinder friction force
 #: F_f (N, knee and hip) with friction, the spool position x_v (V) with spool dynamics.
-OPTIONAL_SIGNALS = ("F_f", "x_v")
+OPTIONAL_SIGNALS: tuple[str, ...] = tuple(s.name for s in STANCE.schema if s.condition)
 
 
-def signal_names(plant: Plant) -> tuple[str, ...]:
-    """The signals a run of ``plant`` logs: :data:`SIGNAL_NAMES`, then ``F_f`` with friction
-    and ``x_v`` with the spool modelled."""
-    hp = plant.hydraulics
-    extra = (("F_f",) if hp.has_friction else ()) + (("x_v",) if hp.has_spool else ())
-    return SIGNAL_NAMES + extra
+def signal_names(plant: object, family: PlantFamily = STANCE) -> tuple[str, ...]:
+    """The signals a run of ``plant`` logs: for the stance leg :data:`SIGNAL_NAMES`, then
+    ``F_f`` with friction and ``x_v`` with the spool modelled; for another family its
+    schema's signals, those with a condition when it holds for ``plant``."""
+    held = family.conditions(plant)
+    always = tuple(s.name for s in family.schema if not s.condition)
+    return always + tuple(s.name for s in family.schema if s.condition and s.condition in held)

@@ -46,7 +46,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from exodyn.errors import ExodynError, ParameterError, ShapeError
-from sim.results.metrics import REQUIRED_SIGNALS, Metrics, compute_metrics
+from exodyn.family import STANCE, PlantFamily, result_family
+from sim.results.metrics import Metrics, compute_metrics
 from sim.runtime.shutdown import deferred_signals
 
 if TYPE_CHECKING:
@@ -90,30 +91,6 @@ _FORMAT_VERSION = 1
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 # Keyword names of np.savez, which a signal cannot take.
 _RESERVED_NAMES = frozenset({"file", "allow_pickle"})
-
-# Column suffixes of the known multi-column signals in signals.csv; any other signal, or one
-# with a different number of columns, gets 1-based indices (q_1, theta_F_4, ...).
-_CARTESIAN = ("x", "y")
-_VALVES = ("knee", "hip")
-_COLUMN_SUFFIXES: dict[str, tuple[str, ...]] = {
-    "x_h": _CARTESIAN,
-    "F_hm": _CARTESIAN,
-    "x_e": ("x", "y", "z"),  # the angle is the paper's x_ez, about z
-    "z1a": _CARTESIAN,
-    "z2": _CARTESIAN,
-    "z3": _CARTESIAN,
-    "x_m": _CARTESIAN,
-    "dx_m": _CARTESIAN,
-    "u": _VALVES,
-    "u_cmd": _VALVES,
-    "P1": _VALVES,
-    "P2": _VALVES,
-    "F_L": _VALVES,
-    "F_Ld": _VALVES,
-    "tau_actd": _VALVES,
-    "z4": _VALVES,
-}
-
 
 class OutputFolderError(ExodynError, FileExistsError):
     """An output folder or file is in the way: it exists, is not exodyn's, or another process
@@ -291,17 +268,21 @@ def software_versions() -> dict[str, str]:
     }
 
 
-def column_names(name: str, shape: tuple[int, ...]) -> list[str]:
+def column_names(
+    name: str, shape: tuple[int, ...], family: PlantFamily | None = None
+) -> list[str]:
     """CSV column names of signal ``name`` with array shape ``shape`` (sample axis first).
 
-    A vector gives ``[name]``; a known multi-column signal gives named components
-    (``F_hm_x``, ``x_e_z``, ``u_knee``, ``P1_hip``); any other gives 1-based indices
-    (``q_1``, ``q_2``, ``q_3``; ``a_1_2`` for a 3-D array). A 0-column signal gives none.
+    A vector gives ``[name]``; a multi-column signal whose schema entry (``family``'s, the
+    stance leg's by default) names its columns gives named components (``F_hm_x``, ``x_e_z``,
+    ``u_knee``, ``P1_hip``); any other gives 1-based indices (``q_1``, ``q_2``, ``q_3``;
+    ``a_1_2`` for a 3-D array). A 0-column signal gives none.
     """
     component_shape = tuple(shape[1:])
     if not component_shape:
         return [name]
-    suffixes = _COLUMN_SUFFIXES.get(name)
+    spec = (STANCE if family is None else family).signal(name)
+    suffixes = spec.columns if spec is not None and spec.columns else None
     if suffixes is not None and component_shape == (len(suffixes),):
         return [f"{name}_{s}" for s in suffixes]
     return [name + "".join(f"_{i + 1}" for i in index) for index in np.ndindex(*component_shape)]
@@ -365,7 +346,9 @@ class SimulationResult:
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "signals", self._checked_signals(self.signals))
+        scenario = self.scenario if isinstance(self.scenario, Mapping) else {}
+        family = result_family(scenario)
+        object.__setattr__(self, "signals", self._checked_signals(self.signals, family))
         for name in ("controller", "backend"):
             value = getattr(self, name)
             if not isinstance(value, str):
@@ -380,16 +363,15 @@ class SimulationResult:
             raise ParameterError(f"meta['status'] must be one of {STATUSES}, got {status!r}")
 
     @staticmethod
-    def _checked_signals(signals: object) -> dict[str, np.ndarray]:
+    def _checked_signals(signals: object, family: PlantFamily) -> dict[str, np.ndarray]:
         if not isinstance(signals, Mapping):
             raise ParameterError(
                 f"signals must be a dict of name -> array, got {type(signals).__name__}"
             )
-        missing = [name for name in REQUIRED_SIGNALS if name not in signals]
+        required = family.required
+        missing = [name for name in required if name not in signals]
         if missing:
-            raise ParameterError(
-                f"signals must include {list(REQUIRED_SIGNALS)}; missing {missing}"
-            )
+            raise ParameterError(f"signals must include {list(required)}; missing {missing}")
         t = np.asarray(signals["t"])
         if t.ndim != 1 or t.size < 1:
             raise ShapeError(f"signal 't' must have shape (N,) with N >= 1, got {t.shape}")
@@ -413,7 +395,7 @@ class SimulationResult:
                     f"signal {name!r} must have {n} samples (the length of t) on its first "
                     f"axis, got shape {arr.shape}"
                 )
-            for column in column_names(name, arr.shape):
+            for column in column_names(name, arr.shape, family):
                 if column in columns:
                     raise ParameterError(
                         f"signals {columns[column]!r} and {name!r} both give the CSV column "
@@ -453,12 +435,18 @@ class SimulationResult:
         return float(t[-1] - t[0])
 
     @property
+    def family(self) -> PlantFamily:
+        """The run's plant family (``scenario["family"]``, default the stance leg)."""
+        return result_family(self.scenario)
+
+    @property
     def status(self) -> str:
         """``meta["status"]``: "complete", "diverged" or "interrupted" (default "complete")."""
         return self.meta.get("status", "complete")
 
-    def metrics(self, *, valve_limit: float | None = None) -> Metrics:
-        """Performance indexes of the run (paper Tables 1-4); see :func:`compute_metrics`.
+    def metrics(self, *, valve_limit: float | None = None) -> Metrics | Any:
+        """Performance indexes of the run: the family's metrics (:attr:`PlantFamily.metrics`),
+        for the stance leg the paper's Tables 1-4 (:func:`compute_metrics`).
 
         Args:
             valve_limit: Valve saturation limit, V; by default the limit the run recorded in
@@ -469,6 +457,14 @@ class SimulationResult:
             recorded = self.meta.get("valve_limit")
             if isinstance(recorded, int | float) and not isinstance(recorded, bool):
                 valve_limit = float(recorded)
+        family = self.family
+        if family.metrics is not None:
+            return family.metrics(
+                self.signals,
+                valve_limit=valve_limit,
+                parameters=self.parameters,
+                status=self.status,
+            )
         hyd = self.parameters.get("plant", {}).get("hydraulics", {})
         tank = hyd.get("tank_pressure") if isinstance(hyd, dict) else None
         return compute_metrics(self.signals, valve_limit=valve_limit, tank_pressure=tank)
@@ -547,11 +543,12 @@ class SimulationResult:
         """Write signals.csv: ``t`` first, one column per scalar component, ``%.17g``."""
         names = ["t", *(name for name in self.signals if name != "t")]
         n = self.signals["t"].shape[0]
+        family = self.family
         header: list[str] = []
         blocks: list[np.ndarray] = []
         for name in names:
             arr = self.signals[name]
-            header.extend(column_names(name, arr.shape))
+            header.extend(column_names(name, arr.shape, family))
             blocks.append(arr.reshape(n, -1).astype(float))
         np.savetxt(
             path,
