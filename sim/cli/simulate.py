@@ -7,10 +7,10 @@ it, ``--view`` and ``--html FILE`` show it in 3-D.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from arc.controller_set import CONTROLLER_NAMES
+from arc.cylinder_pd import CYLINDER_PD
 from exodyn.errors import ExodynError
 from sim import report
 from sim.cli.errors import UsageError, error, note
@@ -24,7 +24,9 @@ from sim.cli.options import (
 )
 from sim.cli.output import check_output_file, check_output_folder
 from sim.cli.runs import RunSpec, exit_code, run_one
-from sim.cli.view import load_view
+from sim.cli.view import check_replace_target, load_view, wait_for_interrupt
+from sim.model.families import family_builder
+from sim.model.scenario import load_scenario
 from sim.results.result import PLOT_FILE, RESULT_LAYOUT
 from sim.runtime.progress import progress_bar
 from sim.runtime.shutdown import deferred_signals
@@ -46,10 +48,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_scenario_option(p)
     p.add_argument(
         "--controller",
-        type=controller_arg,
-        default="farc-c2-l1",
+        type=simulate_controller_arg,
+        default=None,
         metavar="NAME",
-        help=f"controller set, one of {', '.join(CONTROLLER_NAMES)} (default: farc-c2-l1)",
+        help=f"controller set, one of {', '.join(CONTROLLER_NAMES)} (default: farc-c2-l1), or "
+        f"a controller of the scenario's plant family ({', '.join(FAMILY_CONTROLLERS)}; its "
+        f"default for a scenario of that family)",
     )
     add_run_options(p)
     add_model_options(p)
@@ -69,21 +73,38 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(handler=simulate_command)
 
 
+#: Controller names of the plant families other than the stance leg (docs/design.md §11).
+FAMILY_CONTROLLERS: tuple[str, ...] = (CYLINDER_PD,)
+
+
+def simulate_controller_arg(text: str) -> str:
+    """A controller-set name, or a controller name of another plant family."""
+    if text in FAMILY_CONTROLLERS:
+        return text
+    return controller_arg(text)
+
+
 def simulate_command(args: argparse.Namespace) -> int:
     """``exodyn simulate``: check every output first, run, print the table, save and draw."""
     prog = "exodyn simulate"
     duration = check_duration(args.scenario, args.duration, args.backend)
+    if args.controller is None:
+        family = load_scenario(args.scenario).family
+        args.controller = "farc-c2-l1" if family == "stance" else family_builder(family).controllers[0]
     if args.out is not None:
+        check_replace_target(args.out, args.force, "--out")
         check_output_folder(args.out, args.force, RESULT_LAYOUT)
     plot_path = None
     if args.plot:
         plot_path = args.out / PLOT_FILE if args.out is not None else Path(DEFAULT_PLOT_FILE)
         if args.out is None:
+            check_replace_target(plot_path, args.force, "--plot")
             check_output_file(plot_path, args.force)
     view = None
     if args.view or args.html is not None:
         view = load_view()
         if args.html is not None:
+            check_replace_target(args.html, args.force, "--html", args.out)
             check_output_file(args.html, args.force)
 
     spec = RunSpec(
@@ -134,12 +155,8 @@ def simulate_command(args: argparse.Namespace) -> int:
                 print(f"3-D replay: {args.html}")
         if view is not None and args.view:
             view.view_live(result, open_browser=True)
-            if sys.stdin is not None and sys.stdin.isatty():
-                # The scene is served by this process: keep it up until the user is done.
-                try:
-                    input("exodyn simulate: press Enter to close the 3-D view ")
-                except (EOFError, KeyboardInterrupt):
-                    print(file=sys.stderr)
+            # The scene is served by this process: keep it up until Ctrl-C, as printed.
+            wait_for_interrupt("exodyn simulate")
 
     if outcome.status == "diverged":
         saved = " (partial result saved)" if result is not None and args.out else ""

@@ -6,14 +6,23 @@ import argparse
 import importlib
 import math
 import sys
+import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from sim.cli.errors import UsageError
 from sim.cli.output import check_output_file
-from sim.results.result import SimulationResult
+from sim.results.result import RESULT_FORMAT, SimulationResult
 
-__all__ = ["add_parser", "load_view", "view_command"]
+__all__ = [
+    "add_parser",
+    "check_replace_target",
+    "load_view",
+    "result_folder_of",
+    "view_command",
+    "wait_for_interrupt",
+]
 
 #: The 3-D view, imported only when a command needs it.
 VIEW_MODULE = "sim.view"
@@ -49,6 +58,58 @@ def load_view() -> Any:
         ) from None
 
 
+def result_folder_of(path: Path) -> Path | None:
+    """The saved result folder (a ``meta.json`` of format :data:`RESULT_FORMAT`) that
+    ``path`` lies in, or None."""
+    import json
+
+    for folder in Path(path).absolute().parents:
+        marker = folder / "meta.json"
+        if marker.is_file():
+            try:
+                doc = json.loads(marker.read_text(encoding="utf-8"))
+            except (OSError, UnicodeDecodeError, ValueError):
+                continue
+            if isinstance(doc, dict) and doc.get("format") == RESULT_FORMAT:
+                return folder
+    return None
+
+
+def check_replace_target(
+    path: Path, force: bool, option: str, result_folder: Path | None = None
+) -> None:
+    """Raise :class:`UsageError` unless the output file ``path`` of ``option`` may be
+    written: ``--force`` replaces only a regular file, never a device, socket or FIFO, and no
+    output file goes inside a saved result folder (nor inside ``result_folder``, the folder
+    this command saves), whose files are exodyn's own."""
+    path = Path(path)
+    if path.exists() and not path.is_dir() and not path.is_file():
+        raise UsageError(
+            f"{option} {path}: not a regular file (a device, socket or FIFO); it is never "
+            f"replaced, even with --force; choose another file"
+        )
+    inside = result_folder_of(path)
+    if inside is None and result_folder is not None:
+        out = Path(result_folder).absolute()
+        if out in Path(path).absolute().parents:
+            inside = out
+    if inside is not None:
+        raise UsageError(
+            f"{option} {path}: inside the saved result folder {inside}, whose files are "
+            f"exodyn's own; write it elsewhere"
+        )
+
+
+def wait_for_interrupt(prog: str, sleep: Callable[[float], None] = time.sleep) -> None:
+    """Keep the process (and the 3-D scene it serves) alive until Ctrl-C."""
+    print(f"{prog}: the 3-D view stays open; press Ctrl-C to close it", flush=True)
+    try:
+        while True:
+            sleep(3600.0)
+    except KeyboardInterrupt:
+        print(file=sys.stderr)
+
+
 def view_command(args: argparse.Namespace) -> int:
     """``exodyn view RESULT_DIR [--html FILE]``: the 3-D view of a saved result."""
     view = load_view()
@@ -56,16 +117,17 @@ def view_command(args: argparse.Namespace) -> int:
         raise UsageError(f"--speed must be > 0, got {args.speed}")
     if not (args.result / "meta.json").is_file():
         raise UsageError(f"{args.result} is not a saved exodyn result (no meta.json there)")
-    result = SimulationResult.load(args.result)
     if args.html is not None:
+        check_replace_target(args.html, args.force, "--html")
         check_output_file(args.html, args.force)
+    try:
+        result = SimulationResult.load(args.result)
+    except FileNotFoundError as exc:
+        raise UsageError(str(exc)) from None
+    if args.html is not None:
         view.write_html(result, args.html, speed=args.speed)
         print(f"3-D replay: {args.html}")
         return 0
     view.view_live(result, speed=args.speed, open_browser=args.open)
-    if sys.stdin is not None and sys.stdin.isatty():
-        try:
-            input("exodyn view: press Enter to close the 3-D view ")
-        except (EOFError, KeyboardInterrupt):
-            print(file=sys.stderr)
+    wait_for_interrupt("exodyn view")
     return 0

@@ -10,6 +10,7 @@ and then the Agg backend is selected first if there is no display to show on.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 from collections.abc import Mapping, Sequence
@@ -92,19 +93,65 @@ def _title(result: SimulationResult) -> str:
     return text
 
 
+def _panels(result: SimulationResult) -> list[tuple[str, str, np.ndarray, list[str], dict]]:
+    """What :func:`plot_result` draws: (title, unit, values (N, k), labels, dashed) per panel:
+    the family's panels whose signals the result holds, then one per signal of the
+    controller's own (outside the family's schema); none without a column to draw."""
+    family = result.family
+    signals = result.signals
+    n = result.time.size
+    out = []
+    for panel in family.panels:
+        if not all(name in signals for name in panel.signals):
+            continue
+        if panel.values is not None:
+            values = np.asarray(panel.values(signals), dtype=float).reshape(n, -1)
+        else:
+            values = np.asarray(signals[panel.signals[0]], dtype=float).reshape(n, -1)
+            values = values * panel.scale
+        if values.shape[1] == 0:
+            continue
+        labels = list(panel.labels) if len(panel.labels) == values.shape[1] else []
+        if not labels:
+            labels = _labels(family, panel.signals[0], values.shape[1])
+        dashed = {
+            name: np.asarray(signals[name], dtype=float).reshape(n, -1)
+            for name in panel.dashed
+            if name in signals and np.asarray(signals[name]).size == values.size
+        }
+        out.append((panel.title, panel.unit, values, labels, dashed))
+    for name, arr in signals.items():
+        if name in family.names:
+            continue
+        values = np.asarray(arr, dtype=float).reshape(n, -1)
+        if values.shape[1] == 0:
+            continue
+        out.append((f"{name} (controller)", "", values, _labels(family, name, values.shape[1]), {}))
+    return out
+
+
+def _labels(family: object, name: str, k: int) -> list[str]:
+    spec = family.signal(name)  # type: ignore[attr-defined]
+    if spec is not None and len(spec.columns) == k:
+        return [f"{name} {c}" for c in spec.columns]
+    return [name] if k == 1 else [f"{name}_{j + 1}" for j in range(k)]
+
+
 def plot_result(
     result: SimulationResult,
     path: str | os.PathLike[str] | None = None,
     *,
     show: bool = False,
 ) -> Figure:
-    """Plot one run on a 4 x 2 grid of panels sharing the time axis (s).
+    """Plot one run, one panel per quantity, two columns sharing the time axis (s).
 
-    Panels: interaction force F_hm (N); tracking error x_h - x_e (m); valve voltages u (V,
-    commanded u_cmd dashed); cylinder pressures P1, P2 (MPa); wearer torque tau_ez (N m);
-    high-level estimates of 1/K (m/N) and of Delta_1an (m) from theta_F; change of the
-    middle-level estimates theta_q from their initial values. A signal that was not logged
-    leaves its panel with a note.
+    The panels are the run's plant family's (:attr:`exodyn.family.PlantFamily.panels`), each
+    drawn when the result holds its signals; for the stance leg: interaction force F_hm (N);
+    tracking error x_h - x_e (m); valve voltages u (V, commanded u_cmd dashed); cylinder
+    pressures P1, P2 (MPa); wearer torque tau_ez (N m); the high-level estimates of 1/K
+    (m/N) and of Delta_1an (m) from theta_F; the change of the middle-level estimates theta_q
+    from their initial values. Every signal of the controller's own (one the family's schema
+    does not declare) gets a panel of its own. No panel is left empty.
 
     Args:
         result: The run.
@@ -114,79 +161,29 @@ def plot_result(
     Returns:
         The figure.
     """
-    fig = _new_figure(show, (13.0, 12.0))
-    axes = fig.subplots(4, 2, sharex=True)
+    panels = _panels(result)
+    cols = 2
+    rows = max(1, math.ceil(len(panels) / cols))
+    fig = _new_figure(show, (13.0, 3.0 * rows))
+    axes = np.atleast_2d(fig.subplots(rows, cols, sharex=True, squeeze=False))
     t = result.time
-
-    _lines(axes[0, 0], t, result["F_hm"], ["x", "y"], "Interaction force $F_{hm}$", "N")
-    error = result["x_h"] - result["x_e"][:, :2]
-    _lines(axes[0, 1], t, error, ["x", "y"], "Tracking error $x_h - x_e$", "m")
-
-    ax = axes[1, 0]
-    _lines(ax, t, result["u"], ["u knee", "u hip"], "Valve voltage", "V")
-    if "u_cmd" in result:
-        ax.set_prop_cycle(None)
-        for j, label in enumerate(_VALVES):
-            ax.plot(t, result["u_cmd"][:, j], "--", lw=0.8, label=f"u_cmd {label}")
-        ax.legend(loc="best", fontsize="small")
-
-    ax = axes[1, 1]
-    if "P1" in result and "P2" in result:
-        pressures = np.column_stack([result["P1"], result["P2"]]) * 1e-6
-        labels = [f"{c} {v}" for c in ("P1", "P2") for v in _VALVES]
-        _lines(ax, t, pressures, labels, "Cylinder pressures", "MPa")
-    else:
-        _not_logged(ax, "P1, P2")
-        ax.set_title("Cylinder pressures")
-
-    ax = axes[2, 0]
-    if "tau_ez" in result:
-        tau = np.asarray(result["tau_ez"]).reshape(t.size, -1)
-        _lines(ax, t, tau, ["$\\tau_{ez}$"], "Wearer torque $\\tau_{ez}$", "N m")
-    else:
-        _not_logged(ax, "tau_ez")
-        ax.set_title("Wearer torque $\\tau_{ez}$")
-
-    if "theta_F" in result:
-        theta = result["theta_F"]
-        _lines(axes[2, 1], t, theta[:, 0:2], ["1/Kx", "1/Ky"], "Estimates of 1/K", "m/N")
-        _lines(
-            axes[3, 0],
-            t,
-            theta[:, 2:4],
-            ["$\\Delta_{1an,x}$", "$\\Delta_{1an,y}$"],
-            "Estimates of $\\Delta_{1an}$",
-            "m",
-        )
-    else:
-        for ax in (axes[2, 1], axes[3, 0]):
-            _not_logged(ax, "theta_F")
-        axes[2, 1].set_title("Estimates of 1/K")
-        axes[3, 0].set_title("Estimates of $\\Delta_{1an}$")
-
-    ax = axes[3, 1]
-    title = "Middle-level estimates $\\theta_q - \\theta_q(0)$"
-    theta_q = result.signals.get("theta_q")
-    if theta_q is None:
-        _not_logged(ax, "theta_q")
-        ax.set_title(title)
-    elif theta_q.ndim != 2 or theta_q.shape[1] == 0:
-        ax.text(
-            0.5,
-            0.5,
-            "no middle-level adaptation (theta_q has 0 columns)",
-            ha="center",
-            va="center",
-            transform=ax.transAxes,
-        )
-        ax.set_title(title)
-    else:
-        change = theta_q - theta_q[0]
-        labels = [f"$\\theta_{{q,{j + 1}}}$" for j in range(theta_q.shape[1])]
-        _lines(ax, t, change, labels, title, "parameter unit")
-
+    flat = list(axes.flat)
+    for ax, (title, unit, values, labels, dashed) in zip(flat, panels, strict=False):
+        _lines(ax, t, values, labels, title, unit)
+        if dashed:
+            ax.set_prop_cycle(None)
+            for name, v in dashed.items():
+                for j in range(v.shape[1]):
+                    suffix = f" {labels[j].split()[-1]}" if v.shape[1] > 1 else ""
+                    ax.plot(t, v[:, j], "--", lw=0.8, label=f"{name}{suffix}")
+            ax.legend(loc="best", fontsize="small")
+    for ax in flat[len(panels) :]:
+        ax.set_visible(False)
     for ax in axes[-1]:
         ax.set_xlabel("t (s)")
+    if len(panels) % cols and rows > 1:
+        axes[-2, -1].xaxis.set_tick_params(labelbottom=True)
+        axes[-2, -1].set_xlabel("t (s)")
     fig.suptitle(_title(result))
     return _finish(fig, path, show)
 

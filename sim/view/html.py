@@ -144,7 +144,9 @@ def _html(run: Run, *, fps: float, speed: float, loop: bool) -> str:
         "pause, scrub, speed"
     )
     if run.truncated:
-        legend.append(f"q is not finite after t = {run.t_end:.6g} s: the replay stops there")
+        legend.append(
+            f"{run.cut_signal} not finite after t = {run.t_end:.6g} s: the replay stops there"
+        )
     scene = {
         "commands": [base64.b64encode(c).decode("ascii") for c in window.commands()],
         "legend": legend,

@@ -84,7 +84,7 @@ def view_live(
     for line in run.scene.legend():
         print(f"  {line}")
     if run.truncated:
-        print(f"  q is not finite after t = {run.t_end:.6g} s: the view stops there")
+        print(f"  {run.cut_signal} not finite after t = {run.t_end:.6g} s: the view stops there")
     try:
         _play_live(vis, run, url, speed, fps, open_browser, wait_for_browser, replay)
     except zmq.Again as exc:

@@ -20,6 +20,7 @@ from exodyn.errors import ParameterError
 from exodyn.hydraulics import CylinderMount, HydraulicParams, load_hydraulic_params
 from exodyn.leg import JOINT_NAMES, default_urdf_path
 from sim.results.result import SimulationResult
+from sim.view.primitives import PrimitiveScene
 from sim.view.scene import ASPECT, FOV, ROOT, LegScene, SceneFrame
 
 __all__ = [
@@ -47,7 +48,10 @@ def _hydraulics_from(params: Mapping[str, Any] | None) -> HydraulicParams:
 
 
 class Run:
-    """The signals of a result that the view uses, cut at the first non-finite q."""
+    """The signals of a result that the view uses, cut at the first non-finite sample of the
+    signals that place the scene: for a family with a primitive scene
+    (:attr:`exodyn.family.PlantFamily.scene`) the signals its bodies follow, else (the stance
+    leg, drawn from its URDF) the joint angles q."""
 
     def __init__(self, result: SimulationResult) -> None:
         if not isinstance(result, SimulationResult):
@@ -55,6 +59,13 @@ class Run:
                 f"expected a SimulationResult (or a saved result folder), got "
                 f"{type(result).__name__}"
             )
+        self.title = _title(result)
+        family = result.family
+        if family.scene is not None:
+            self._init_primitive(result, family.scene, family.name)
+            return
+        self.primitive: dict[str, np.ndarray] | None = None
+        self.cut_signal = "q"
         if "q" not in result:
             raise ParameterError(
                 "the result has no joint angles 'q' (N, 3): the view needs them to draw the leg"
@@ -99,7 +110,29 @@ class Run:
             force_peak=force_peak,
             torque_peak=torque_peak,
         )
-        self.title = _title(result)
+        self.center, self.half_height, self.half_width = self._extent()
+
+    def _init_primitive(self, result: SimulationResult, bodies: tuple, family: str) -> None:
+        scene = PrimitiveScene(bodies, family)
+        t = np.asarray(result["t"], dtype=float)
+        values = {}
+        for name in scene.signals:
+            if name not in result:
+                raise ParameterError(
+                    f"the result has no signal {name!r}: the {family} scene needs it"
+                )
+            values[name] = np.asarray(result[name], dtype=float).reshape(len(t), -1)[:, 0]
+        finite = np.all([np.isfinite(v) for v in values.values()], axis=0) if values else None
+        n = len(t) if finite is None or finite.all() else int(np.argmin(finite))
+        if n == 0:
+            raise ParameterError(
+                f"the first sample of {', '.join(values)} is not finite: nothing to draw"
+            )
+        self.truncated = n < len(t)
+        self.cut_signal = ", ".join(values) or "t"
+        self.t = t[:n]
+        self.primitive = {k: v[:n] for k, v in values.items()}
+        self.scene = scene
         self.center, self.half_height, self.half_width = self._extent()
 
     @property
@@ -113,6 +146,8 @@ class Run:
     def sample(self, tau: float) -> SceneFrame:
         """The scene at time ``tau`` (linear interpolation between the logged samples)."""
         t = self.t
+        if self.primitive is not None:
+            return self.scene.frame({k: float(np.interp(tau, t, v)) for k, v in self.primitive.items()})
 
         def at(v: np.ndarray | None) -> np.ndarray | None:
             if v is None:
@@ -135,6 +170,13 @@ class Run:
     def _extent(self) -> tuple[np.ndarray, float, float]:
         """Centre (2,) and half height/width (m) of what the run draws, with a margin."""
         idx = np.unique(np.linspace(0, len(self.t) - 1, min(len(self.t), 200)).astype(int))
+        if self.primitive is not None:
+            p = np.vstack(
+                [self.scene.points({k: v[i] for k, v in self.primitive.items()}) for i in idx]
+            )
+            lo, hi = p.min(axis=0) - 0.1, p.max(axis=0) + np.array([0.1, 0.3])
+            center = (lo + hi) / 2.0
+            return center, float(hi[1] - lo[1]) / 2.0, float(hi[0] - lo[0]) / 2.0
         points = [np.array([[0.0, 0.0]])]
         for k in idx:
             self.scene.forward_kinematics(self.q[k])
