@@ -376,3 +376,79 @@ def test_object_with_the_radau_integrator_is_the_named_run():
         np.testing.assert_array_equal(obj.signals[k], a)
     with pytest.raises(ParameterError, match="integrates with .rk45. or .rk4."):
         run(build_setup(sc, HoldPD()), backend="native", integrator="radau")
+
+
+# ------------------------------------------------------------------------------ reliability
+def test_non_finite_first_command_is_the_divergence_of_a_later_step():
+    with pytest.raises(SimulationError, match="non-finite valve command") as info:
+        simulate(scenario("set1", 0.05), controller=HoldPD(nan_at=0.0), backend="python")
+    e = info.value
+    assert str(e).startswith("t = 0.000000 s: NonFiniteError: controller hold-pd produced")
+    assert isinstance(e.__cause__, NonFiniteError)
+    assert e.result is None  # nothing was logged before the first command
+
+
+class Raises(HoldPD):
+    """HoldPD whose 50th step raises a RuntimeError of its own."""
+
+    def step(self, m):
+        if self.k == 49:
+            raise RuntimeError("boom")
+        return super().step(m)
+
+
+def test_controller_exception_is_a_divergence_with_the_partial_result_and_time():
+    with pytest.raises(SimulationError) as info:
+        simulate(scenario("set1", 0.1), controller=Raises(), backend="python")
+    e = info.value
+    assert str(e) == "t = 0.049000 s: controller hold-pd.step raised RuntimeError: boom"
+    assert isinstance(e.__cause__, RuntimeError)
+    assert e.result.status == "diverged" and e.result.meta["message"] == str(e)
+    assert len(e.result["t"]) == 49 and e.result["t"][-1] == pytest.approx(0.048)
+    full = simulate(scenario("set1", 0.1), controller=HoldPD(), backend="python")
+    for k, v in e.result.signals.items():
+        assert np.array_equal(v, full[k][:49]), k
+
+
+class TakesDt(HoldPD):
+    def initialise(self, m, dt):
+        super().initialise(m)
+        self.dt = dt
+
+
+class TakesKwargs(HoldPD):
+    def initialise(self, m, **kwargs):
+        super().initialise(m)
+        self.kwargs = kwargs
+
+
+def test_the_sampling_time_is_given_at_initialise():
+    sc = dataclasses.replace(scenario("set1", 0.02), dt=5e-4)
+    a, b, c = TakesDt(), TakesKwargs(), HoldPD()
+    for ctrl in (a, b, c):
+        simulate(sc, controller=ctrl, backend="python")
+    assert a.dt == 5e-4 and b.kwargs == {"dt": 5e-4}
+    assert arc.base.takes_sampling_time(a) and not arc.base.takes_sampling_time(c)
+
+
+def test_arm_signs_are_the_packaged_cylinders_moment_arms():
+    from exodyn.hydraulics import Cylinder, load_hydraulic_params
+
+    hp = load_hydraulic_params()
+    arms = [Cylinder(m, hp).moment_arm(m.q_mid) for m in (hp.knee, hp.hip)]
+    assert tuple(float(np.sign(a)) for a in arms) == arc.base.ARM_SIGNS
+
+
+def test_plot_shows_what_the_result_holds(tmp_path):
+    r = simulate(scenario("set1", 0.05), controller=HoldPD(), backend="python")
+    fig = r.plot(tmp_path / "own.png")
+    visible = [ax for ax in fig.axes if ax.get_visible()]
+    titles = [ax.get_title() for ax in visible]
+    texts = [t.get_text() for ax in fig.axes for t in ax.texts]
+    assert not any("not logged" in t for t in texts)
+    assert all(ax.lines for ax in visible)  # no empty panel
+    assert "Estimates of 1/K" not in titles  # theta_F is the controller sets' signal
+    for own in ("joint_error", "steps", "outer"):
+        assert f"{own} (controller)" in titles
+    outer = visible[titles.index("outer (controller)")]
+    assert len(outer.lines) == 6  # (2, 3) per sample: every column drawn

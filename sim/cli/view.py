@@ -100,8 +100,10 @@ def check_replace_target(
         )
 
 
-def wait_for_interrupt(prog: str, sleep: Callable[[float], None] = time.sleep) -> None:
-    """Keep the process (and the 3-D scene it serves) alive until Ctrl-C."""
+def wait_for_interrupt(prog: str, sleep: Callable[[float], None] | None = None) -> None:
+    """Keep the process (and the 3-D scene it serves) alive until Ctrl-C (``sleep``: the
+    wait, default :func:`time.sleep`)."""
+    sleep = time.sleep if sleep is None else sleep
     print(f"{prog}: the 3-D view stays open; press Ctrl-C to close it", flush=True)
     try:
         while True:
