@@ -7,11 +7,11 @@ u = Kp (x_ref - x_p) + Kd (dx_ref - v), V, with the reference x_ref(t) = A sin(2
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
 from exodyn.config import param, validate_instance
-from dataclasses import dataclass
 
 __all__ = ["CYLINDER_PD", "CylinderPD", "CylinderPDGains", "SineReference"]
 

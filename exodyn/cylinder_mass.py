@@ -346,7 +346,11 @@ CYLINDER_MASS = register_family(
         scene=(
             SceneBody("wall", "box", (0.02, 0.2, 0.2), (-0.26, 0.0, 0.0), 0x505050),
             SceneBody(
-                "spring", "box", (0.2, 0.015, 0.015), (-0.15, 0.0, 0.0), 0xC8A000,
+                "spring",
+                "box",
+                (0.2, 0.015, 0.015),
+                (-0.15, 0.0, 0.0),
+                0xC8A000,
                 stretches_to="x_p",
             ),
             SceneBody("mass", "box", (0.1, 0.1, 0.1), (0.0, 0.0, 0.0), 0x1F77B4, moves_with="x_p"),

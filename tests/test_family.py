@@ -20,6 +20,7 @@ Oracles:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -311,3 +312,59 @@ def test_native_backend_matches_the_python_reference():
         assert a.shape == b.shape, k
         scale = max(float(np.max(np.abs(a))), 1e-300)
         assert float(np.max(np.abs(a - b))) / scale <= 1e-9, k
+
+
+def test_loop_with_a_period_of_another_integrator(plant):
+    """run_loop(period=...): the loop of a compiled plant (docs/architecture.md), here with
+    scipy's DOP853 as the second integrator: the same run to the integrators' accuracy."""
+    from scipy.integrate import solve_ivp
+
+    from sim.loop import run_loop
+    from sim.model.setup import build_setup
+
+    setup = build_setup("cylinder_mass")
+    setup = dataclasses.replace(setup, scenario=setup.scenario.with_duration(0.2))
+
+    def period(t, x, u):
+        sol = solve_ivp(
+            lambda tt, xx: setup.plant.derivatives_unchecked(tt, xx, u), (t, t + 1e-3), x,
+            method="DOP853", rtol=1e-12, atol=[1e-15, 1e-12, 1e-3, 1e-3],
+        )  # fmt: skip
+        return sol.y[:, -1]
+
+    ref = run_loop(setup)
+    other = run_loop(setup, period=period, backend="scipy")
+    assert other.backend == "scipy" and list(other.signals) == list(ref.signals)
+    for k, a in ref.signals.items():
+        scale = max(float(np.max(np.abs(a))), 1e-300)
+        assert float(np.max(np.abs(a - other[k]))) / scale < 1e-6, k
+
+
+def test_native_config_is_the_contract(plant):
+    from exodyn.native_config import hydraulics_config
+
+    cfg = plant.native_config("rk45", 20, 1e-3)
+    assert set(cfg) == {"mass", "spring_stiffness", "damping", "hydraulics", "integrator",
+                        "substeps", "dt"}  # fmt: skip
+    assert cfg["hydraulics"] == hydraulics_config(plant.hydraulics)
+    assert (cfg["mass"], cfg["spring_stiffness"], cfg["damping"]) == (20.0, 2.0e4, 400.0)
+
+
+@pytest.mark.skipif(not HAS_NATIVE_PLANT, reason="exodyn._native has no CylinderMassPlant")
+def test_compiled_derivatives_and_period_match_the_python_plant(plant):
+    from sim.loop import Rk45
+    from sim.loop.integrator import DEFAULT_TOLERANCES
+
+    compiled = _native.CylinderMassPlant(plant.native_config("rk45", 20, 1e-3))
+    rng = np.random.default_rng(0)
+    x0 = plant.initial_state()
+    for _ in range(20):
+        x = x0 + rng.normal(size=4) * [1e-3, 1e-2, 1e5, 1e5]
+        u = rng.normal(size=1) * 3.0
+        a, b = plant.derivatives(0.0, x, u), np.asarray(compiled.derivatives(0.0, x, u))
+        assert np.all(np.abs(a - b) <= 1e-12 * np.maximum(np.abs(a), 1.0))
+        ref = Rk45(DEFAULT_TOLERANCES, None).period(
+            lambda tt, xx, u=u: plant.derivatives_unchecked(tt, xx, u), 0.0, x, 1e-3
+        )
+        got = np.asarray(compiled.period(0.0, x, u, 1e-3))
+        assert np.all(np.abs(ref - got) <= 1e-9 * np.maximum(np.abs(ref), 1.0))

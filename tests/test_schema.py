@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from exodyn.family import STANCE, PlantFamily, Signal, family_names, get_family
 from exodyn.errors import ParameterError
+from exodyn.family import STANCE, PlantFamily, Signal, family_names, get_family
 from sim.api import simulate
 from sim.loop import CONTROLLER_SIGNALS, OPTIONAL_SIGNALS, PLANT_SIGNALS, SIGNAL_NAMES
 

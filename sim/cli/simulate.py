@@ -90,7 +90,9 @@ def simulate_command(args: argparse.Namespace) -> int:
     duration = check_duration(args.scenario, args.duration, args.backend)
     if args.controller is None:
         family = load_scenario(args.scenario).family
-        args.controller = "farc-c2-l1" if family == "stance" else family_builder(family).controllers[0]
+        args.controller = (
+            "farc-c2-l1" if family == "stance" else family_builder(family).controllers[0]
+        )
     if args.out is not None:
         check_replace_target(args.out, args.force, "--out")
         check_output_folder(args.out, args.force, RESULT_LAYOUT)

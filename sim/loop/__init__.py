@@ -6,7 +6,14 @@ from __future__ import annotations
 
 from sim.loop.controller_log import ControllerLog
 from sim.loop.integrator import DEFAULT_INTEGRATOR, DEFAULT_TOLERANCES, INTEGRATORS, Rk45
-from sim.loop.reference import controller_signals, make_result, measure, run_python, sensor_rng
+from sim.loop.reference import (
+    controller_signals,
+    make_result,
+    measure,
+    run_loop,
+    run_python,
+    sensor_rng,
+)
 from sim.model.setup import (
     LOG_BYTES_PER_SAMPLE,
     MAX_PLANT_STEPS,
@@ -43,6 +50,7 @@ __all__ = [
     "controller_signals",
     "make_result",
     "measure",
+    "run_loop",
     "run_python",
     "run_size_message",
     "sensor_rng",

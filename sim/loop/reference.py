@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import time as _time
 from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -38,7 +39,7 @@ from sim.model.setup import Setup, check_progress, check_run_size
 from sim.results.result import SimulationResult
 from sim.runtime.shutdown import forget_last_signal, interrupted_by
 
-__all__ = ["controller_signals", "make_result", "measure", "run_python", "sensor_rng"]
+__all__ = ["controller_signals", "make_result", "measure", "run_loop", "run_python", "sensor_rng"]
 
 
 def measure(
@@ -128,7 +129,9 @@ class _StanceLoop:
         return {k: values[k] for k in self.names}
 
     def radau_scale(self) -> np.ndarray:
-        return np.array([1e-6] * 6 + [1.0] * 4 + [1e-3, 1e-3, 1.0, 1.0][: self.plant.state_size - 10])
+        return np.array(
+            [1e-6] * 6 + [1.0] * 4 + [1e-3, 1e-3, 1.0, 1.0][: self.plant.state_size - 10]
+        )
 
     @property
     def leg(self) -> StanceLeg:
@@ -174,6 +177,21 @@ def run_python(
     """Run the closed loop in Python (the reference backend), for the setup's plant family:
     the signals logged are the family's schema (:mod:`exodyn.family`), those with a condition
     when it holds, and the controller's own."""
+    return run_loop(setup, integrator, progress)
+
+
+def run_loop(
+    setup: Setup,
+    integrator: str = DEFAULT_INTEGRATOR,
+    progress: Callable[[int, int], None] | None = None,
+    *,
+    period: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None,
+    backend: str = "python",
+) -> SimulationResult:
+    """The step loop of :func:`run_python`; with ``period(t, x, u) -> x(t + dt)`` (e.g. a
+    compiled plant's one control period with ``integrator``, docs/architecture.md) the plant
+    is advanced by it instead of the Python integrators, and the result is ``backend``'s;
+    the measurement, logging, state checks and errors are the reference loop's."""
     if integrator not in INTEGRATORS:
         raise ParameterError(
             f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}, got {integrator!r}"
@@ -208,19 +226,20 @@ def run_python(
             plant = loop.plant
             if k > 0:
                 m, out = loop.measure(t, x)
-            u_cmd = check_command(_controller_call(ctrl.step, m, name, "step", t), name, t, size)
+            command = _controller_call(ctrl.step, (m,), name, "step", t)
+            u_cmd = check_command(command, name, t, size)
             u = np.clip(u_cmd, -limit, limit)  # the valves saturate (L1 does so already)
             if k == 0:
                 out = loop.first_command(x, u, out)
             for key, value in loop.sample(t, out, u).items():
                 logs[key].append(value)
-            ctrl_log.append(
-                _controller_call(lambda _m: controller_signals(ctrl, u_cmd), m, name, "signals", t),
-                t,
-            )
+            s = _controller_call(controller_signals, (ctrl, u_cmd), name, "signals", t)
+            ctrl_log.append(s, t)
             if k == n_steps:
                 break
-            if integrator == "rk45":
+            if period is not None:
+                x = np.array(period(t, x, u), dtype=float)
+            elif integrator == "rk45":
                 x = rk45.period(
                     lambda tt, xx, u=u, plant=plant: plant.derivatives_unchecked(tt, xx, u),
                     t,
@@ -263,7 +282,9 @@ def run_python(
         )
     wall = _time.perf_counter() - wall0
     logs = {**logs, **ctrl_log.arrays(len(logs["t"]))}
-    if integrator == "rk45":
+    if period is not None:
+        stats = {}
+    elif integrator == "rk45":
         stats = {**rk45.stats.as_dict(), "tolerances": DEFAULT_TOLERANCES.as_dict()}
     else:
         stats = {"evaluations": n_eval}
@@ -273,18 +294,18 @@ def run_python(
             error.result = None  # type: ignore[attr-defined]
             raise error
         raise KeyboardInterrupt  # pragma: no cover - interrupted before the first sample
-    result = make_result(setup, logs, "python", status, message, wall, integrator, loop.leg, stats)
+    result = make_result(setup, logs, backend, status, message, wall, integrator, loop.leg, stats)
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
         raise error
     return result
 
 
-def _controller_call(fn: Callable[[object], object], m: object, name: str, what: str, t: float):
-    """``fn(m)``: an exception of the controller's own (not an exodyn error, nor Ctrl-C) is
-    the run's divergence at t, as the plant's are, with the partial result kept."""
+def _controller_call(fn: Callable[..., Any], args: tuple, name: str, what: str, t: float) -> Any:
+    """``fn(*args)``: an exception of the controller's own (not an exodyn error, nor Ctrl-C)
+    is the run's divergence at t, as the plant's are, with the partial result kept."""
     try:
-        return fn(m)
+        return fn(*args)
     except (ExodynError, KeyboardInterrupt):
         raise
     except Exception as exc:

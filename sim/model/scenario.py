@@ -481,6 +481,7 @@ def _family_scenario(top: ScenarioFile, data: dict[str, Any], src: str) -> Scena
     """A scenario of another plant family than the stance leg (docs/design.md §11): its
     options parsed by the family (:mod:`sim.model.families`), no stance-leg tables."""
     from sim.model.families import family_builder
+
     builder = family_builder(top.family, f"{src}: key 'family'")
     options = builder.parse_options(top, data, src)
     check_timing(top.duration, top.sampling.dt, (), f"{src}: key 'duration'")

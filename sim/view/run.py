@@ -147,7 +147,9 @@ class Run:
         """The scene at time ``tau`` (linear interpolation between the logged samples)."""
         t = self.t
         if self.primitive is not None:
-            return self.scene.frame({k: float(np.interp(tau, t, v)) for k, v in self.primitive.items()})
+            return self.scene.frame(
+                {k: float(np.interp(tau, t, v)) for k, v in self.primitive.items()}
+            )
 
         def at(v: np.ndarray | None) -> np.ndarray | None:
             if v is None:
