@@ -596,3 +596,68 @@ def test_live_view_fails_instead_of_hanging_when_the_server_is_gone(result):
         assert time.perf_counter() - start < 10.0
     finally:
         view.close_server(vis)
+
+
+# ------------------------------------------------------------------ a family without a URDF
+@pytest.fixture(scope="module")
+def cylinder_result() -> SimulationResult:
+    from sim.api import simulate
+
+    return simulate("cylinder_mass", duration=0.5, backend="python")
+
+
+def test_primitive_scene_follows_the_logged_signal(cylinder_result):
+    """The cylinder_mass scene (exodyn.family.SceneBody): the mass and the rod move with x_p,
+    the spring spans from the wall to the mass's face, the rod stays in the barrel."""
+    from exodyn.cylinder_mass import CYLINDER_MASS
+
+    run = view.run.Run(cylinder_result)
+    bodies = {b.name: b for b in CYLINDER_MASS.scene}
+    mass, spring, rod, barrel, wall = (
+        bodies[k] for k in ("mass", "spring", "rod", "barrel", "wall")
+    )
+    t, x_p = cylinder_result["t"], cylinder_result["x_p"]
+    assert run.t_end == t[-1] and not run.truncated
+    for k in range(0, len(t), 37):
+        frame = run.sample(float(t[k]))
+        m = frame.poses["bodies/mass"][:3, 3]
+        assert m[0] == pytest.approx(mass.origin[0] + x_p[k], abs=1e-15)
+        spring_pose = frame.poses["bodies/spring"][:3, 3]
+        length = spring.size[0] * frame.scales["bodies/spring"][0]
+        assert spring_pose[0] - length / 2 == pytest.approx(wall.origin[0] + wall.size[0] / 2)
+        assert spring_pose[0] + length / 2 == pytest.approx(m[0] - mass.size[0] / 2, abs=1e-12)
+        r = frame.poses["bodies/rod"][:3, 3]
+        assert r[0] - rod.size[0] / 2 == pytest.approx(m[0] + mass.size[0] / 2, abs=1e-12)
+        assert barrel.origin[0] - barrel.size[0] / 2 < r[0] + rod.size[0] / 2
+        assert r[0] + rod.size[0] / 2 < barrel.origin[0] + barrel.size[0] / 2
+    assert any("moves with x_p" in line for line in run.scene.legend())
+
+
+def test_primitive_scene_html_replay(cylinder_result, tmp_path):
+    path = view.write_html(cylinder_result, tmp_path / "cm.html")
+    commands = decode(path.read_text())
+    objects = [c["path"] for c in commands if c["type"] == "set_object"]
+    assert sorted(objects) == sorted(
+        f"/meshcat/exodyn/bodies/{b}" for b in ("wall", "spring", "mass", "rod", "barrel")
+    )
+    anim = [c for c in commands if c["type"] == "set_animation"]
+    assert len(anim) == 1
+    # a diverged run is drawn up to its first non-finite sample
+    signals = dict(cylinder_result.signals)
+    x_p = signals["x_p"].copy()
+    x_p[300:] = np.nan
+    signals["x_p"] = x_p
+    bad = SimulationResult(
+        signals=signals,
+        scenario=cylinder_result.scenario,
+        parameters=cylinder_result.parameters,
+        controller=cylinder_result.controller,
+        backend="python",
+        meta={**cylinder_result.meta, "status": "diverged"},
+    )
+    run = view.run.Run(bad)
+    assert run.truncated and run.t_end == pytest.approx(cylinder_result["t"][299])
+
+
+def decode(html: str) -> list[dict]:
+    return view.decode_html_commands(html)

@@ -79,6 +79,7 @@ __all__ = [
     "MAX_DURATION",
     "SCENARIO_NAMES",
     "PACKAGED_SCENARIOS",
+    "FAMILY_SCENARIOS",
     "TimingWarning",
     "check_timing",
     "check_duration",
@@ -93,10 +94,11 @@ HYDRAULIC_OVERRIDES: tuple[str, ...] = tuple(
     f.name for f in fields(HydraulicParams) if f.type not in ("CylinderMount", CylinderMount)
 )
 SCENARIO_NAMES = ("set1", "set2", "set3", "set4")
-#: Every packaged scenario: the paper's Sets 1-4, ``tall_set1`` (Set 1's motion on the
-#: packaged tall leg, ``urdf/tall_leg.urdf``) and ``cylinder_mass`` (the second plant family,
-#: docs/design.md §11).
-PACKAGED_SCENARIOS = (*SCENARIO_NAMES, "tall_set1", "cylinder_mass")
+#: Every packaged scenario: the paper's Sets 1-4 and ``tall_set1`` (Set 1's motion on the
+#: packaged tall leg, ``urdf/tall_leg.urdf``).
+PACKAGED_SCENARIOS = (*SCENARIO_NAMES, "tall_set1")
+#: Packaged scenarios of the other plant families (docs/design.md §11).
+FAMILY_SCENARIOS = ("cylinder_mass",)
 #: Longest simulated duration, s (a scenario file's ``duration``, ``--duration``, ``simulate``).
 MAX_DURATION: float = 1e5
 #: Largest payload added to the plant, kg ([plant] and [[payload_change]]).
@@ -358,13 +360,14 @@ class TimingWarning(UserWarning):
 def scenario_path(name_or_file: str | Path) -> Path:
     """Resolve a packaged scenario name (:data:`PACKAGED_SCENARIOS`) or a file path."""
     s = str(name_or_file)
-    if s in PACKAGED_SCENARIOS:
+    if s in PACKAGED_SCENARIOS or s in FAMILY_SCENARIOS:
         return _DIR / f"{s}.toml"
     p = Path(s)
     if p.is_file():
         return p
     raise ParameterError(
         f"unknown scenario '{s}': not a packaged scenario ({', '.join(PACKAGED_SCENARIOS)}) nor an existing file"
+        f" (packaged scenarios of other plant families: {', '.join(FAMILY_SCENARIOS)})"
     )
 
 
@@ -423,6 +426,10 @@ def load_scenario(name_or_file: str | Path) -> Scenario:
     for key in ("human", "posture"):
         if getattr(top, key) is None:
             raise ParameterError(f"{src}: missing key(s) {key}")
+    if top.reference is not None:
+        raise ParameterError(
+            f"{src}: [reference] is not read by the stance leg (it is another family's table)"
+        )
     leg = _packaged_or_file(
         top.leg, f"{src}: key 'leg'", path.parent, LEG_NAMES, "a packaged leg", leg_urdf_path
     )
