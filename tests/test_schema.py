@@ -18,6 +18,7 @@ import pytest
 
 from exodyn.errors import ParameterError
 from exodyn.family import STANCE, PlantFamily, Signal, family_names, get_family
+from sim import backends
 from sim.api import simulate
 from sim.loop import CONTROLLER_SIGNALS, OPTIONAL_SIGNALS, PLANT_SIGNALS, SIGNAL_NAMES
 
@@ -111,3 +112,17 @@ def test_the_generic_layers_name_no_signal_of_the_second_family():
         for path in sorted((ROOT / layer).glob("*.py")):
             for i, line in enumerate(path.read_text().splitlines(), 1):
                 assert not pattern.search(line), f"{path.relative_to(ROOT)}:{i}: {line}"
+
+
+@pytest.mark.skipif(not backends.native_available()[0], reason="the native extension is not built")
+def test_native_stance_run_logs_the_same_schema():
+    """The C++ loop is held to the schema: the same names, order and shapes as the Python
+    reference, for the ideal and the realistic plant."""
+    for hydraulics in ("ideal", "realistic"):
+        py = simulate("set1", duration=0.02, backend="python", hydraulics=hydraulics)
+        nat = simulate("set1", duration=0.02, backend="native", hydraulics=hydraulics)
+        check_against_schema(nat, STANCE)
+        assert list(nat.signals) == list(py.signals)
+        assert {k: v.shape for k, v in nat.signals.items()} == {
+            k: v.shape for k, v in py.signals.items()
+        }
