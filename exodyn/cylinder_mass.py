@@ -41,6 +41,7 @@ __all__ = [
     "STATE_NAMES",
     "cylinder_mass_metrics",
     "load_cylinder_mass_params",
+    "native_plant",
 ]
 
 _PARAMS_FILE = Path(__file__).parent / "params" / "cylinder_mass.toml"
@@ -310,6 +311,31 @@ def cylinder_mass_metrics(
     )
 
 
+def native_plant(setup: Any, integrator: str = "rk45") -> Any:
+    """The compiled plant of a run of ``setup`` (a setup of this family):
+    ``exodyn._native.CylinderMassPlant(config)`` with the config of
+    :meth:`CylinderMassPlant.native_config` (docs/architecture.md).
+
+    Raises:
+        BackendUnavailableError: The extension is not built or has no compiled plant of
+            this family.
+    """
+    from .errors import BackendUnavailableError
+
+    try:
+        from . import _native
+    except ImportError as exc:
+        raise BackendUnavailableError(f"the native extension is not built ({exc})") from None
+    cls = getattr(_native, "CylinderMassPlant", None)
+    if cls is None:
+        raise BackendUnavailableError(
+            "this build of the native extension has no CylinderMassPlant (the cylinder_mass "
+            "family's compiled plant); rebuild it or use backend='python'"
+        )
+    sc = setup.scenario
+    return cls(setup.plant.native_config(integrator, sc.substeps, sc.dt))
+
+
 _C = "controller"
 CYLINDER_MASS = register_family(
     PlantFamily(
@@ -361,5 +387,6 @@ CYLINDER_MASS = register_family(
         ),
         command_size=1,
         state_names=STATE_NAMES,
+        native_plant=native_plant,
     )
 )

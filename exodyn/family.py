@@ -143,6 +143,10 @@ class PlantFamily:
             URDF (the stance leg's scene, :mod:`sim.view.scene`).
         command_size: Entries of the command u (V).
         state_names: Names of the plant's state entries (the native loop's state vector).
+        native_plant: ``native_plant(setup, integrator="rk45")`` -> the compiled plant of a
+            run (``derivatives(t, x, u)``, ``period(t, x, u, dt)``, docs/architecture.md);
+            None: no compiled plant of this family (the stance leg's native loop is
+            :mod:`sim.backends.native`'s own).
     """
 
     name: str
@@ -155,6 +159,7 @@ class PlantFamily:
     scene: tuple[SceneBody, ...] | None = None
     command_size: int = 2
     state_names: tuple[str, ...] = ()
+    native_plant: Callable[..., Any] | None = None
 
     def __post_init__(self) -> None:
         names = [s.name for s in self.schema]

@@ -368,3 +368,19 @@ def test_compiled_derivatives_and_period_match_the_python_plant(plant):
         )
         got = np.asarray(compiled.period(0.0, x, u, 1e-3))
         assert np.all(np.abs(ref - got) <= 1e-9 * np.maximum(np.abs(ref), 1.0))
+
+
+def test_native_plant_of_the_family():
+    from exodyn.errors import BackendUnavailableError
+    from sim.model.setup import build_setup
+
+    setup = build_setup("cylinder_mass")
+    assert setup.family.native_plant is not None
+    if HAS_NATIVE_PLANT:
+        compiled = setup.family.native_plant(setup, "rk4")
+        x = setup.plant.initial_state()
+        d = np.asarray(compiled.derivatives(0.0, x, np.array([1.0])))
+        assert np.allclose(d, setup.plant.derivatives(0.0, x, [1.0]), rtol=1e-12, atol=1e-9)
+    else:
+        with pytest.raises(BackendUnavailableError, match="CylinderMassPlant"):
+            setup.family.native_plant(setup)
