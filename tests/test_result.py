@@ -585,3 +585,38 @@ def test_l2_of_saved_metrics_matches_closed_form(tmp_path: Path):
     metrics = json.loads((folder / "metrics.json").read_text())
     for axis in ("x", "y"):
         assert metrics[axis]["l2"] == pytest.approx(2.41e-4 / math.sqrt(2), rel=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------
+# Plant families (docs/design.md §11)
+# ---------------------------------------------------------------------------------------------
+
+
+def cylinder_signals(n: int = 11) -> dict[str, np.ndarray]:
+    t = np.arange(n) * 1e-3
+    x = 1e-3 * np.sin(t * 50.0)
+    return {"t": t, "x_p": x, "v": np.gradient(x, t), "u": np.ones((n, 1)), "e": -x}
+
+
+def test_the_family_sets_required_signals_columns_and_metrics(tmp_path: Path):
+    from exodyn.family import STANCE, get_family
+
+    assert make_result().family is STANCE  # no "family" key: the stance leg
+    scenario = {"name": "cm", "family": "cylinder_mass"}
+    r = make_result(signals=cylinder_signals(), scenario=scenario, meta={"valve_limit": 10.0})
+    assert r.family is get_family("cylinder_mass")
+    with pytest.raises(ParameterError, match=r"\['t', 'x_p', 'u'\]; missing \['x_p'\]"):
+        make_result(signals={"t": np.arange(3.0), "u": np.ones((3, 1))}, scenario=scenario)
+    # the stance leg's required signals are not asked of another family, and vice versa
+    with pytest.raises(ParameterError, match="missing"):
+        make_result(signals=cylinder_signals())
+    m = r.metrics()
+    assert m.error_max == pytest.approx(np.max(np.abs(cylinder_signals()["e"])))
+    assert m.u_max == 1.0 and m.saturated is None  # no u_cmd logged
+    r.save(tmp_path / "cm")
+    header = (tmp_path / "cm" / "signals.csv").read_text().splitlines()[0]
+    assert header == "t,x_p,v,u_1,e"
+    assert json.loads((tmp_path / "cm" / "metrics.json").read_text()) == m.as_dict()
+    assert_same(SimulationResult.load(tmp_path / "cm"), r)
+    assert column_names("P1", (5,), get_family("cylinder_mass")) == ["P1"]
+    assert column_names("P1", (5, 2), STANCE) == ["P1_knee", "P1_hip"]
