@@ -22,6 +22,10 @@ What is drawn (URDF frame: x forward, y up, joints about +z, ankle at the origin
   proportional to ``tau_ez`` (positive, counter-clockwise: towards the back frame's +y);
 * the simulated time.
 
+A plant family without a URDF (:attr:`exodyn.family.PlantFamily.scene`) is drawn as the
+primitive bodies it declares instead (:class:`~sim.view.primitives.PrimitiveScene`): boxes and
+spheres fixed, moved along x by a logged signal, or stretched to it.
+
 Entry points: :func:`view_live` (a Meshcat server on 127.0.0.1, played in real time or at a
 chosen speed), :func:`write_html` (one HTML file that replays the run offline: no server, no
 network) and :func:`view_result` (notebooks). See docs/view.md.
