@@ -401,7 +401,7 @@ def test_controller_exception_is_a_divergence_with_the_partial_result_and_time()
     with pytest.raises(SimulationError) as info:
         simulate(scenario("set1", 0.1), controller=Raises(), backend="python")
     e = info.value
-    assert str(e) == "t = 0.049000 s: controller hold-pd.step raised RuntimeError: boom"
+    assert str(e) == "t = 0.049000 s: controller hold-pd raised RuntimeError: boom"
     assert isinstance(e.__cause__, RuntimeError)
     assert e.result.status == "diverged" and e.result.meta["message"] == str(e)
     assert len(e.result["t"]) == 49 and e.result["t"][-1] == pytest.approx(0.048)

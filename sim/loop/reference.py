@@ -309,8 +309,9 @@ def _controller_call(fn: Callable[..., Any], args: tuple, name: str, what: str, 
     except (ExodynError, KeyboardInterrupt):
         raise
     except Exception as exc:
+        where = name if what == "step" else f"{name}.{what}()"  # as the native loop's message
         error = SimulationError(
-            f"t = {t:.6f} s: controller {name}.{what} raised {type(exc).__name__}: {exc}"
+            f"t = {t:.6f} s: controller {where} raised {type(exc).__name__}: {exc}"
         )
         raise error from exc
 
