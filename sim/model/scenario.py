@@ -81,6 +81,7 @@ __all__ = [
     "MAX_DURATION",
     "SCENARIO_NAMES",
     "PACKAGED_SCENARIOS",
+    "FAMILY_SCENARIOS",
     "TimingWarning",
     "check_timing",
     "check_duration",
@@ -99,6 +100,8 @@ SCENARIO_NAMES = ("set1", "set2", "set3", "set4")
 #: Every packaged scenario: the paper's Sets 1-4 and ``tall_set1`` (Set 1's motion on the
 #: packaged tall leg, ``urdf/tall_leg.urdf``).
 PACKAGED_SCENARIOS = (*SCENARIO_NAMES, "tall_set1")
+#: Packaged scenarios of the other plant families (docs/design.md §11).
+FAMILY_SCENARIOS = ("cylinder_mass",)
 #: Longest simulated duration, s (a scenario file's ``duration``, ``--duration``, ``simulate``).
 MAX_DURATION: float = 1e5
 #: Largest payload added to the plant, kg ([plant] and [[payload_change]]).
@@ -229,6 +232,7 @@ class ScenarioFile:
 
     name: str | None = param(None, kind="text")
     description: str = param("", kind="text")
+    family: str = param("stance", kind="text", empty=False, doc="a plant family (exodyn.family)")
     duration: float = param(10.0, lo=0.0, hi=MAX_DURATION, lo_open=True, unit="s")
     leg: str | None = param(
         None,
@@ -242,8 +246,9 @@ class ScenarioFile:
         empty=False,
         doc=f"packaged gains, {', '.join(GAINS_PRESETS)}, or a gains file path",
     )
-    human: dict = param(kind="table")
-    posture: dict = param(kind="table")
+    human: dict | None = param(None, kind="table")
+    posture: dict | None = param(None, kind="table")
+    reference: dict | None = param(None, kind="table")
     interface: InterfaceTable = param(InterfaceTable(), kind="table", of=InterfaceTable)
     plant: dict | None = param(None, kind="table")
     payload_change: tuple[PayloadChange, ...] = param((), kind="tables", of=PayloadChange)
@@ -281,6 +286,9 @@ class Scenario:
     #: the packaged ``default``; ``build_setup(gains=...)`` and ``--gains`` replace it.
     gains: str | None = None
     sensors: SensorSuite = field(default_factory=SensorSuite)
+    #: The plant family (key ``family``, docs/design.md §11) and its options (None: stance).
+    family: str = "stance"
+    family_options: Any = None
 
     @property
     def sensor_suite(self) -> SensorSuite:
@@ -355,13 +363,14 @@ class TimingWarning(UserWarning):
 def scenario_path(name_or_file: str | Path) -> Path:
     """Resolve a packaged scenario name (:data:`PACKAGED_SCENARIOS`) or a file path."""
     s = str(name_or_file)
-    if s in PACKAGED_SCENARIOS:
+    if s in PACKAGED_SCENARIOS or s in FAMILY_SCENARIOS:
         return _DIR / f"{s}.toml"
     p = Path(s)
     if p.is_file():
         return p
     raise ParameterError(
         f"unknown scenario '{s}': not a packaged scenario ({', '.join(PACKAGED_SCENARIOS)}) nor an existing file"
+        f" (packaged scenarios of other plant families: {', '.join(FAMILY_SCENARIOS)})"
     )
 
 
@@ -446,6 +455,15 @@ def load_scenario(
         base = Path(base_dir) if base_dir is not None else path.parent
         stem = path.stem
     top = from_mapping(ScenarioFile, data, src)
+    if top.family != "stance":
+        return _family_scenario(top, data, src)
+    for key in ("human", "posture"):
+        if getattr(top, key) is None:
+            raise ParameterError(f"{src}: missing key(s) {key}")
+    if top.reference is not None:
+        raise ParameterError(
+            f"{src}: [reference] is not read by the stance leg (it is another family's table)"
+        )
     leg = resolve_file_key(top.leg, f"{src}: key 'leg'", base, "leg")
     gains = resolve_file_key(top.gains, f"{src}: key 'gains'", base, "gains")
     human = _trajectory(top.human, 2, src, "human", base)
@@ -493,4 +511,31 @@ def load_scenario(
         leg=leg,
         sensors=sensors,
         gains=gains,
+    )
+
+
+def _family_scenario(top: ScenarioFile, data: dict[str, Any], src: str) -> Scenario:
+    """A scenario of another plant family than the stance leg (docs/design.md §11): its
+    options parsed by the family (:mod:`sim.model.families`), no stance-leg tables."""
+    from sim.model.families import family_builder
+
+    builder = family_builder(top.family, f"{src}: key 'family'")
+    options = builder.parse_options(top, data, src)
+    check_timing(top.duration, top.sampling.dt, (), f"{src}: key 'duration'")
+    return Scenario(
+        name=top.name if top.name is not None else Path(src).stem,
+        description=top.description,
+        duration=top.duration,
+        human=SinusoidTrajectory(offset=(0.0, 0.0)),  # no wearer in this family
+        posture=SinusoidTrajectory(offset=(0.0,)),
+        interface_damping=(0.0, 0.0),
+        plant_overrides={},
+        payload_changes=(),
+        noise=NoiseSpec(),
+        dt=top.sampling.dt,
+        substeps=top.sampling.substeps,
+        source=src,
+        definition=data,
+        family=top.family,
+        family_options=options,
     )

@@ -46,7 +46,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from exodyn.errors import ExodynError, ParameterError, ShapeError
-from sim.results.metrics import REQUIRED_SIGNALS, Metrics, compute_metrics
+from exodyn.family import STANCE, PlantFamily, result_family
+from sim.results.folders import FolderLayout, OutputFolderError, check_can_write, publish_folder
+from sim.results.metrics import Metrics, compute_metrics
 from sim.runtime.shutdown import deferred_signals
 
 if TYPE_CHECKING:
@@ -91,129 +93,6 @@ _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 # Keyword names of np.savez, which a signal cannot take.
 _RESERVED_NAMES = frozenset({"file", "allow_pickle"})
 
-# Column suffixes of the known multi-column signals in signals.csv; any other signal, or one
-# with a different number of columns, gets 1-based indices (q_1, theta_F_4, ...).
-_CARTESIAN = ("x", "y")
-_VALVES = ("knee", "hip")
-_COLUMN_SUFFIXES: dict[str, tuple[str, ...]] = {
-    "x_h": _CARTESIAN,
-    "F_hm": _CARTESIAN,
-    "x_e": ("x", "y", "z"),  # the angle is the paper's x_ez, about z
-    "z1a": _CARTESIAN,
-    "z2": _CARTESIAN,
-    "z3": _CARTESIAN,
-    "x_m": _CARTESIAN,
-    "dx_m": _CARTESIAN,
-    "u": _VALVES,
-    "u_cmd": _VALVES,
-    "P1": _VALVES,
-    "P2": _VALVES,
-    "F_L": _VALVES,
-    "F_Ld": _VALVES,
-    "tau_actd": _VALVES,
-    "z4": _VALVES,
-}
-
-
-class OutputFolderError(ExodynError, FileExistsError):
-    """An output folder or file is in the way: it exists, is not exodyn's, or another process
-    wrote it meanwhile (nothing of it is deleted)."""
-
-
-#: How many unrecognised entries a refusal names before "and N more".
-_LISTED_ENTRIES = 8
-
-
-@dataclass(frozen=True)
-class FolderLayout:
-    """What exodyn writes into one kind of output folder, to recognise such a folder.
-
-    Attributes:
-        marker: The marker file, a JSON object whose ``"format"`` is ``format`` (None: a folder
-            without a marker, e.g. the per-set folders of ``exodyn paper``).
-        format: The marker's ``"format"``.
-        files: Names of the other files exodyn writes there.
-        folders: Names of the subfolders exodyn writes there, each with its layout.
-    """
-
-    marker: str | None
-    format: str | None
-    files: frozenset[str]
-    folders: Mapping[str, FolderLayout] = field(default_factory=dict)
-
-    def unrecognised(self, folder: Path) -> list[str]:
-        """Entries of ``folder`` (relative paths, folders ending in ``/``) that this layout
-        does not account for; [] for exodyn's own folder. A marker file that is not exodyn's
-        counts as unrecognised (see :meth:`marker_missing` for a missing one)."""
-        found: list[str] = []
-        for entry in sorted(folder.iterdir(), key=lambda p: p.name):
-            name = entry.name
-            if name in self.folders and entry.is_dir() and not entry.is_symlink():
-                sub = self.folders[name]
-                missing = sub.marker_missing(entry)
-                found.extend([f"{name}/ (no {missing})"] if missing else [])
-                found.extend(f"{name}/{e}" for e in sub.unrecognised(entry))
-            elif name == self.marker and entry.is_file():
-                if _marker_format(entry) != self.format:
-                    found.append(name)
-            elif name in self.files and entry.is_file() and not entry.is_symlink():
-                continue
-            else:
-                found.append(name + ("/" if entry.is_dir() else ""))
-        return found
-
-    def marker_missing(self, folder: Path) -> str:
-        """ "" when ``folder`` has this layout's marker file, else a description of it."""
-        if self.marker is None or (folder / self.marker).is_file():
-            return ""
-        return f"{self.marker} with format {self.format!r}"
-
-    def check_replaceable(self, folder: Path, what: str, force_hint: str) -> bool:
-        """Return whether ``folder`` exists (and may be replaced); raise if it may not.
-
-        A missing folder or an empty one may be written; a non-empty one only with force (the
-        caller passes ``force_hint`` = "" when force is given, else the hint to give it), and
-        only when it is exodyn's own (its marker present, :meth:`unrecognised` finds nothing).
-
-        Raises:
-            OutputFolderError: ``folder`` is a file, or is not empty and may not be replaced.
-        """
-        if not folder.exists():
-            return False
-        if not folder.is_dir():
-            raise OutputFolderError(f"cannot save {what} to {folder}: it is a file, not a folder")
-        if not any(folder.iterdir()):
-            return True
-        if force_hint:
-            raise OutputFolderError(
-                f"cannot save {what} to {folder}: the folder exists and is not empty; "
-                f"{force_hint} to replace it, or choose another folder"
-            )
-        missing = self.marker_missing(folder)
-        unknown = self.unrecognised(folder)
-        if missing or unknown:
-            reasons = [f"no exodyn output marker ({missing})"] if missing else []
-            if unknown:
-                listed = ", ".join(unknown[:_LISTED_ENTRIES])
-                if len(unknown) > _LISTED_ENTRIES:
-                    listed += f" and {len(unknown) - _LISTED_ENTRIES} more"
-                reasons.append(f"entries exodyn did not write: {listed}")
-            raise OutputFolderError(
-                f"cannot save {what} to {folder}: it is not a folder exodyn wrote "
-                f"({'; '.join(reasons)}), so it is not replaced even with --force (force=True); "
-                f"move those entries or choose another folder"
-            )
-        return True
-
-
-def _marker_format(path: Path) -> object:
-    """The ``"format"`` of the JSON marker file ``path``, or None if it is not one."""
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
-        return None
-    return doc.get("format") if isinstance(doc, dict) else None
-
 
 #: A saved result folder: meta.json (the marker), the other result files, and the plot.
 RESULT_LAYOUT = FolderLayout(
@@ -221,61 +100,6 @@ RESULT_LAYOUT = FolderLayout(
     format=_FORMAT,
     files=frozenset(RESULT_FILES) | {PLOT_FILE},
 )
-
-
-def check_can_write(path: Path, what: str = "output", inside: bool = False) -> None:
-    """Raise :class:`OutputFolderError` unless ``path`` (a file or folder to create or
-    replace; with ``inside``, a folder to write into when it exists) can be written: the folder
-    that would receive the new entry (its nearest existing ancestor) is one in which this
-    process can create an entry. The check creates and removes an empty hidden folder there,
-    since permission bits do not tell (root may write anywhere by them, yet not under /proc, a
-    read-only mount or a full quota)."""
-    parent = path if inside and path.is_dir() else path.parent
-    while not parent.exists() and parent != parent.parent:
-        parent = parent.parent
-    if not parent.is_dir():
-        raise OutputFolderError(
-            f"{what} {path}: {parent} is a file, not a folder; choose another path"
-        )
-    probe = parent / f".exodyn-write-check-{uuid.uuid4().hex[:12]}"
-    try:
-        probe.mkdir()
-    except OSError as exc:
-        reason = exc.strerror or type(exc).__name__
-        raise OutputFolderError(
-            f"{what} {path}: cannot write in the folder {parent} ({reason}); choose another path"
-        ) from None
-    probe.rmdir()
-
-
-def publish_folder(partial: Path, folder: Path, existing: bool, what: str) -> None:
-    """Rename the written folder ``partial`` to ``folder`` (replacing it if ``existing``).
-
-    When another process saved to ``folder`` at the same time, the first rename wins and this
-    one raises :class:`OutputFolderError` (``partial`` removed, the other's folder kept)."""
-    previous = folder.parent / f".{folder.name}.previous-{uuid.uuid4().hex[:12]}"
-    moved = False
-    try:
-        if existing:
-            try:
-                folder.rename(previous)
-                moved = True
-            except FileNotFoundError:
-                pass  # another save moved it away meanwhile; the rename below decides
-        partial.rename(folder)
-    except OSError as exc:
-        shutil.rmtree(partial, ignore_errors=True)
-        if moved:
-            if folder.exists():  # the other save's folder took its place: drop the old one
-                shutil.rmtree(previous, ignore_errors=True)
-            else:
-                previous.rename(folder)
-        raise OutputFolderError(
-            f"cannot save {what} to {folder}: another process saved there at the same time "
-            f"and finished first ({exc.strerror or exc}); {what} was not saved"
-        ) from exc
-    if moved:
-        shutil.rmtree(previous, ignore_errors=True)
 
 
 def software_versions() -> dict[str, str]:
@@ -291,17 +115,19 @@ def software_versions() -> dict[str, str]:
     }
 
 
-def column_names(name: str, shape: tuple[int, ...]) -> list[str]:
+def column_names(name: str, shape: tuple[int, ...], family: PlantFamily | None = None) -> list[str]:
     """CSV column names of signal ``name`` with array shape ``shape`` (sample axis first).
 
-    A vector gives ``[name]``; a known multi-column signal gives named components
-    (``F_hm_x``, ``x_e_z``, ``u_knee``, ``P1_hip``); any other gives 1-based indices
-    (``q_1``, ``q_2``, ``q_3``; ``a_1_2`` for a 3-D array). A 0-column signal gives none.
+    A vector gives ``[name]``; a multi-column signal whose schema entry (``family``'s, the
+    stance leg's by default) names its columns gives named components (``F_hm_x``, ``x_e_z``,
+    ``u_knee``, ``P1_hip``); any other gives 1-based indices (``q_1``, ``q_2``, ``q_3``;
+    ``a_1_2`` for a 3-D array). A 0-column signal gives none.
     """
     component_shape = tuple(shape[1:])
     if not component_shape:
         return [name]
-    suffixes = _COLUMN_SUFFIXES.get(name)
+    spec = (STANCE if family is None else family).signal(name)
+    suffixes = spec.columns if spec is not None and spec.columns else None
     if suffixes is not None and component_shape == (len(suffixes),):
         return [f"{name}_{s}" for s in suffixes]
     return [name + "".join(f"_{i + 1}" for i in index) for index in np.ndindex(*component_shape)]
@@ -365,7 +191,9 @@ class SimulationResult:
     meta: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "signals", self._checked_signals(self.signals))
+        scenario = self.scenario if isinstance(self.scenario, Mapping) else {}
+        family = result_family(scenario)
+        object.__setattr__(self, "signals", self._checked_signals(self.signals, family))
         for name in ("controller", "backend"):
             value = getattr(self, name)
             if not isinstance(value, str):
@@ -380,16 +208,15 @@ class SimulationResult:
             raise ParameterError(f"meta['status'] must be one of {STATUSES}, got {status!r}")
 
     @staticmethod
-    def _checked_signals(signals: object) -> dict[str, np.ndarray]:
+    def _checked_signals(signals: object, family: PlantFamily) -> dict[str, np.ndarray]:
         if not isinstance(signals, Mapping):
             raise ParameterError(
                 f"signals must be a dict of name -> array, got {type(signals).__name__}"
             )
-        missing = [name for name in REQUIRED_SIGNALS if name not in signals]
+        required = family.required
+        missing = [name for name in required if name not in signals]
         if missing:
-            raise ParameterError(
-                f"signals must include {list(REQUIRED_SIGNALS)}; missing {missing}"
-            )
+            raise ParameterError(f"signals must include {list(required)}; missing {missing}")
         t = np.asarray(signals["t"])
         if t.ndim != 1 or t.size < 1:
             raise ShapeError(f"signal 't' must have shape (N,) with N >= 1, got {t.shape}")
@@ -413,7 +240,7 @@ class SimulationResult:
                     f"signal {name!r} must have {n} samples (the length of t) on its first "
                     f"axis, got shape {arr.shape}"
                 )
-            for column in column_names(name, arr.shape):
+            for column in column_names(name, arr.shape, family):
                 if column in columns:
                     raise ParameterError(
                         f"signals {columns[column]!r} and {name!r} both give the CSV column "
@@ -453,12 +280,18 @@ class SimulationResult:
         return float(t[-1] - t[0])
 
     @property
+    def family(self) -> PlantFamily:
+        """The run's plant family (``scenario["family"]``, default the stance leg)."""
+        return result_family(self.scenario)
+
+    @property
     def status(self) -> str:
         """``meta["status"]``: "complete", "diverged" or "interrupted" (default "complete")."""
         return self.meta.get("status", "complete")
 
-    def metrics(self, *, valve_limit: float | None = None) -> Metrics:
-        """Performance indexes of the run (paper Tables 1-4); see :func:`compute_metrics`.
+    def metrics(self, *, valve_limit: float | None = None) -> Metrics | Any:
+        """Performance indexes of the run: the family's metrics (:attr:`PlantFamily.metrics`),
+        for the stance leg the paper's Tables 1-4 (:func:`compute_metrics`).
 
         Args:
             valve_limit: Valve saturation limit, V; by default the limit the run recorded in
@@ -469,6 +302,14 @@ class SimulationResult:
             recorded = self.meta.get("valve_limit")
             if isinstance(recorded, int | float) and not isinstance(recorded, bool):
                 valve_limit = float(recorded)
+        family = self.family
+        if family.metrics is not None:
+            return family.metrics(
+                self.signals,
+                valve_limit=valve_limit,
+                parameters=self.parameters,
+                status=self.status,
+            )
         hyd = self.parameters.get("plant", {}).get("hydraulics", {})
         tank = hyd.get("tank_pressure") if isinstance(hyd, dict) else None
         return compute_metrics(self.signals, valve_limit=valve_limit, tank_pressure=tank)
@@ -547,11 +388,12 @@ class SimulationResult:
         """Write signals.csv: ``t`` first, one column per scalar component, ``%.17g``."""
         names = ["t", *(name for name in self.signals if name != "t")]
         n = self.signals["t"].shape[0]
+        family = self.family
         header: list[str] = []
         blocks: list[np.ndarray] = []
         for name in names:
             arr = self.signals[name]
-            header.extend(column_names(name, arr.shape))
+            header.extend(column_names(name, arr.shape, family))
             blocks.append(arr.reshape(n, -1).astype(float))
         np.savetxt(
             path,
