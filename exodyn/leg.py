@@ -9,6 +9,7 @@ with th3 = q1 + q2 + q3 the absolute angle of the back segment.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import NamedTuple
@@ -16,9 +17,11 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from .checks import as_vector, inertia_problem
-from .config import from_mapping, param, read_toml, validate_instance
+from .checks import as_vector
+from .config import from_mapping, not_a_file, param, read_toml, validate_instance
 from .errors import KinematicsError, ModelError, ParameterError
+from .urdf import CONTACT_FRAME, JOINT_NAMES, MeshFile, MeshWarning, usable_visual_urdf
+from .urdf import validate_leg_urdf as _validate_leg_urdf
 
 __all__ = [
     "LegParams",
@@ -33,10 +36,10 @@ __all__ = [
     "SINGULAR_SIN_Q2",
     "JOINT_NAMES",
     "CONTACT_FRAME",
+    "MeshFile",
+    "MeshWarning",
 ]
 
-JOINT_NAMES = ("ankle", "knee", "hip")
-CONTACT_FRAME = "back_contact"
 #: The packaged leg models (urdf/NAME.urdf): the default leg of docs/design.md §2 and a taller
 #: leg with a heavier back frame (urdf/tall_leg.urdf, its numbers in the file's header).
 LEG_NAMES = ("stance_leg", "tall_leg")
@@ -73,7 +76,8 @@ def leg_urdf_path(name_or_file: str | Path) -> Path:
     if p.is_file():
         return p
     raise ModelError(
-        f"unknown leg '{s}': not a packaged leg ({', '.join(LEG_NAMES)}) nor an existing URDF file"
+        not_a_file(p, "a URDF file")
+        or f"unknown leg '{s}': not a packaged leg ({', '.join(LEG_NAMES)}) nor an existing URDF file"
     )
 
 
@@ -137,6 +141,12 @@ class StanceLeg:
     Pinocchio supplies M(q), C(q, dq), G(q) (joint space, Eq. 1) and the frame Jacobian of the
     back contact; this class maps them to the Cartesian form of Eq. (3) and the constrained
     2-DOF form of Eq. (7).
+
+    The URDF is validated by :func:`exodyn.urdf.validate_leg_urdf` (standard-library XML, no
+    mesh library). Its visual meshes are checked once, here: :attr:`meshes` lists every one
+    (:class:`MeshFile`, with ``problem`` None when usable), :attr:`links_without_mesh` the
+    links whose every visual mesh is unusable (drawn as a primitive), each of which gave a
+    :class:`MeshWarning`; :meth:`visual_urdf` is the URDF text holding only the usable meshes.
     """
 
     def __init__(self, urdf: str | Path | None = None, params: LegParams | None = None) -> None:
@@ -149,11 +159,24 @@ class StanceLeg:
         else:
             self.urdf_path = Path(urdf)
         self.params = params if params is not None else load_leg_params()
-        geometry = _validate_urdf(self.urdf_path)
-        self.link_lengths: tuple[float, float, float] = geometry
+        checked = _validate_leg_urdf(self.urdf_path)
+        self.link_lengths: tuple[float, float, float] = checked.link_lengths
+        self.meshes: tuple[MeshFile, ...] = checked.meshes
+        usable = {m.link for m in self.meshes if m.usable}
+        self.links_without_mesh: tuple[str, ...] = tuple(
+            dict.fromkeys(m.link for m in self.meshes if m.link not in usable)
+        )
+        for m in self.meshes:
+            if not m.usable:
+                warnings.warn(
+                    f"{self.urdf_path}: link '{m.link}': mesh '{m.filename}' {m.problem}; "
+                    "the view draws the link without it (the dynamics do not use meshes)",
+                    MeshWarning,
+                    stacklevel=3,
+                )
         try:
             model = pin.buildModelFromUrdf(str(self.urdf_path))
-        except Exception as exc:  # pragma: no cover - yourdfpy validation runs first
+        except Exception as exc:
             raise ModelError(
                 f"{self.urdf_path}: Pinocchio could not build the model: {exc}"
             ) from exc
@@ -389,6 +412,12 @@ class StanceLeg:
         q = as_vector(q, 3, "q")
         return float(pin.computePotentialEnergy(self.model, self.data, q))
 
+    def visual_urdf(self) -> str:
+        """The URDF text with the unusable visual meshes dropped and the usable ones made
+        absolute (:func:`exodyn.urdf.usable_visual_urdf`): the input for
+        ``pinocchio.buildGeomFromUrdfString``, which then opens only meshes checked here."""
+        return usable_visual_urdf(self.urdf_path, self.meshes)
+
     def with_params(self, **changes: float) -> StanceLeg:
         """A copy of this leg with some :class:`LegParams` fields changed (e.g. added payload)."""
         current = {f.name: getattr(self.params, f.name) for f in fields(self.params)}
@@ -415,162 +444,3 @@ def load_leg(
             f"params must be LegParams or a TOML path, got {type(params).__name__}"
         )
     return StanceLeg(urdf, params)
-
-
-def _validate_urdf(path: Path) -> tuple[float, float, float]:
-    """Validate a leg URDF with yourdfpy; return the link lengths (l1, l2, l3) in m."""
-    import xml.etree.ElementTree as ET
-
-    import yourdfpy
-
-    if not path.is_file():
-        raise ModelError(f"URDF file not found: {path}")
-    # yourdfpy re-parses broken XML leniently (lxml recover mode) and would then report a
-    # consequence (a missing joint, a default axis) instead of the malformed file: parse strictly.
-    try:
-        tree = ET.parse(path)
-    except ET.ParseError as exc:
-        raise ModelError(f"{path}: malformed URDF (not well-formed XML): {exc}") from exc
-    # urdfdom (behind Pinocchio) reads a NaN mass as 0 and accepts any inertia: check the
-    # numbers of the file itself before any parser interprets them.
-    _check_physical_numbers(path, tree.getroot())
-    try:
-        robot = yourdfpy.URDF.load(str(path), load_meshes=False, build_scene_graph=False)
-    except Exception as exc:
-        raise ModelError(f"{path}: malformed URDF: {exc}") from exc
-    joints = robot.joint_map
-    for name in JOINT_NAMES:
-        if name not in joints:
-            raise ModelError(
-                f"{path}: missing joint '{name}'; a stance leg needs revolute joints {JOINT_NAMES}"
-            )
-        j = joints[name]
-        if j.type != "revolute":
-            raise ModelError(f"{path}: joint '{name}' must be revolute, it is '{j.type}'")
-        axis = np.asarray(j.axis, dtype=float)
-        if not np.allclose(axis / max(np.linalg.norm(axis), 1e-300), [0.0, 0.0, 1.0], atol=1e-9):
-            raise ModelError(
-                f"{path}: joint '{name}' must turn about +z, its axis is {axis.tolist()}"
-            )
-    other = [n for n, j in joints.items() if n not in JOINT_NAMES and j.type != "fixed"]
-    if other:
-        raise ModelError(
-            f"{path}: unexpected movable joint(s) {other}; only {JOINT_NAMES} may move"
-        )
-    if CONTACT_FRAME not in robot.link_map:
-        raise ModelError(f"{path}: missing link '{CONTACT_FRAME}' (the back contact frame)")
-    # chain: ankle -> knee -> hip -> ... -> back_contact, planar along the link x axes
-    chain = [joints["ankle"], joints["knee"], joints["hip"]]
-    if chain[1].parent != chain[0].child or chain[2].parent != chain[1].child:
-        raise ModelError(f"{path}: joints ankle, knee, hip must form a serial chain")
-
-    def origin(j: object) -> np.ndarray:
-        T = np.eye(4) if j.origin is None else np.asarray(j.origin)  # type: ignore[attr-defined]
-        return T
-
-    for j in chain:
-        T = origin(j)
-        if not np.allclose(T[:3, :3], np.eye(3), atol=1e-9):
-            raise ModelError(
-                f"{path}: joint '{j.name}' has a rotated origin; the analytic inverse kinematics "
-                "needs every joint frame aligned with its link (rpy = 0)"
-            )
-    l1_vec = origin(chain[1])[:3, 3]
-    l2_vec = origin(chain[2])[:3, 3]
-    # hip -> back_contact through fixed joints
-    link, offset = CONTACT_FRAME, np.eye(4)
-    parent_of = {j.child: j for j in joints.values()}
-    while link != chain[2].child:
-        if link not in parent_of:
-            raise ModelError(f"{path}: link '{CONTACT_FRAME}' is not attached below the hip joint")
-        j = parent_of[link]
-        offset = origin(j) @ offset
-        link = j.parent
-    l3_vec = offset[:3, 3]
-    for name, vec in (("shank", l1_vec), ("thigh", l2_vec), ("back", l3_vec)):
-        if abs(vec[1]) > 1e-9 or abs(vec[2]) > 1e-9 or vec[0] <= 0.0:
-            raise ModelError(
-                f"{path}: the {name} segment must lie along its link's +x axis, found offset "
-                f"{vec.tolist()} m"
-            )
-    if not np.allclose(offset[:3, :3], np.eye(3), atol=1e-9):
-        raise ModelError(
-            f"{path}: the back contact frame must not be rotated relative to the back link"
-        )
-    return float(l1_vec[0]), float(l2_vec[0]), float(l3_vec[0])
-
-
-_INERTIA_KEYS = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
-
-
-def _floats(path: Path, where: str, text: str | None, count: int) -> list[float]:
-    """``count`` numbers (NaN and inf included) from an attribute's text, or a ModelError."""
-    if text is None:
-        raise ModelError(f"{path}: {where} is missing")
-    try:
-        values = [float(v) for v in text.split()]
-    except ValueError:
-        raise ModelError(f"{path}: {where} = '{text}' is not a number") from None
-    if len(values) != count:
-        raise ModelError(f"{path}: {where} = '{text}' must hold {count} number(s)")
-    return values
-
-
-def _check_origin(path: Path, where: str, origin: object) -> None:
-    if origin is None:
-        return
-    for key, unit in (("xyz", "m"), ("rpy", "rad")):
-        text = origin.get(key)  # type: ignore[attr-defined]
-        if text is not None and not all(map(math.isfinite, _floats(path, where, text, 3))):
-            raise ModelError(f"{path}: {where} {key} = '{text}' {unit} is not finite")
-
-
-def _check_physical_numbers(path: Path, root: object) -> None:
-    """Every link's mass (finite, >= 0) and inertia (finite, >= 0 on the diagonal, positive
-    semi-definite, triangle inequality: exodyn.checks.inertia_problem) and every origin
-    (finite), read from the XML itself."""
-    for joint in root.iter("joint"):  # type: ignore[attr-defined]
-        _check_origin(path, f"joint '{joint.get('name')}' origin", joint.find("origin"))
-    for link in root.iter("link"):  # type: ignore[attr-defined]
-        inertial = link.find("inertial")
-        if inertial is None:
-            continue
-        where = f"link '{link.get('name')}'"
-        _check_origin(path, f"{where} inertial origin", inertial.find("origin"))
-        mass_el = inertial.find("mass")
-        if mass_el is not None:
-            (mass,) = _floats(path, f"{where} mass value", mass_el.get("value"), 1)
-            if not math.isfinite(mass):
-                raise ModelError(
-                    f"{path}: {where} has mass {mass} kg; a mass must be finite, "
-                    "allowed range [0, inf) kg"
-                )
-            if mass < 0.0:
-                raise ModelError(f"{path}: {where} has mass {mass:g} kg; allowed range [0, inf) kg")
-        inertia_el = inertial.find("inertia")
-        if inertia_el is None:
-            continue
-        v = {}
-        for key in _INERTIA_KEYS:
-            (v[key],) = _floats(path, f"{where} inertia {key}", inertia_el.get(key), 1)
-            if not math.isfinite(v[key]):
-                raise ModelError(
-                    f"{path}: {where} has inertia {key} = {v[key]} kg m^2; an inertia must be "
-                    "finite"
-                )
-        for key in ("ixx", "iyy", "izz"):
-            if v[key] < 0.0:
-                raise ModelError(
-                    f"{path}: {where} has a negative inertia {key} = {v[key]:g} kg m^2; a "
-                    "moment of inertia is >= 0"
-                )
-        matrix = np.array(
-            [
-                [v["ixx"], v["ixy"], v["ixz"]],
-                [v["ixy"], v["iyy"], v["iyz"]],
-                [v["ixz"], v["iyz"], v["izz"]],
-            ]
-        )
-        problem = inertia_problem(matrix)
-        if problem is not None:
-            raise ModelError(f"{path}: {where} has an inertia that {problem}")
