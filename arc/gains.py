@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exodyn.config import from_mapping, param, read_toml, validate_instance
+from exodyn.config import from_mapping, not_a_file, param, read_toml, validate_instance
 from exodyn.errors import KinematicsError, ParameterError
 from exodyn.interface import InterfaceParams
 from exodyn.leg import StanceLeg
@@ -77,7 +77,8 @@ def gains_path(name_or_file: str | Path | None = None) -> Path:
     p = Path(name_or_file)
     if not p.is_file():
         raise ParameterError(
-            f"gains file not found: {p} (packaged gains: {', '.join(GAINS_PRESETS)})"
+            (not_a_file(p) or f"gains file not found: {p}")
+            + f" (packaged gains: {', '.join(GAINS_PRESETS)})"
         )
     return p
 

@@ -29,6 +29,8 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import os
+import stat
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
@@ -41,6 +43,8 @@ __all__ = [
     "from_mapping",
     "check_value",
     "read_toml",
+    "not_a_file",
+    "MAX_INPUT_BYTES",
     "validate_instance",
     "as_plain_dict",
     "KINDS",
@@ -50,6 +54,9 @@ T = TypeVar("T")
 
 #: What a field may hold (see the module's docstring).
 KINDS: tuple[str, ...] = ("number", "integer", "text", "table", "tables")
+#: Largest input file (parameter TOML, URDF) read, in bytes: 10 MB, a thousand times the
+#: packaged files; a larger file is refused with its size before it is parsed.
+MAX_INPUT_BYTES = 10_000_000
 
 
 def param(
@@ -256,11 +263,40 @@ def check_value(cls: type, key: str, value: Any, where: str) -> Any:
     return _check_field(fields[key], value, where, where, key)
 
 
+def not_a_file(path: str | Path, what: str = "a TOML file") -> str | None:
+    """Why an existing ``path`` cannot be read as ``what``: ``"<path>: a folder, not a TOML
+    file"``, ``"<path>: a character device, not a regular file"`` (a named pipe, a socket...);
+    None for a regular file or a path that does not exist (whose caller says "not found")."""
+    try:
+        mode = os.stat(path).st_mode
+    except (OSError, ValueError):  # missing, a broken link, a path through a file, a NUL byte
+        return None
+    if stat.S_ISREG(mode):
+        return None
+    if stat.S_ISDIR(mode):
+        return f"{path}: a folder, not {what}"
+    kinds = (
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISFIFO, "a named pipe (FIFO)"),
+        (stat.S_ISSOCK, "a socket"),
+    )
+    kind = next((name for test, name in kinds if test(mode)), "a special file")
+    return f"{path}: {kind}, not a regular file"
+
+
 def read_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; a syntax error names the file."""
+    """Read a TOML file; a syntax error names the file, a path that is a folder or a device
+    says so, a file over :data:`MAX_INPUT_BYTES` is refused with its size before it is read."""
     p = Path(path)
     if not p.is_file():
-        raise ParameterError(f"parameter file not found: {p}")
+        raise ParameterError(not_a_file(p) or f"parameter file not found: {p}")
+    size = p.stat().st_size
+    if size > MAX_INPUT_BYTES:
+        raise ParameterError(
+            f"{p}: {size / 1e6:.1f} MB, larger than the {MAX_INPUT_BYTES / 1e6:.0f} MB a "
+            "parameter file may have; not read"
+        )
     try:
         with p.open("rb") as fh:
             return tomllib.load(fh)
@@ -270,6 +306,8 @@ def read_toml(path: str | Path) -> dict[str, Any]:
         raise ParameterError(
             f"{p}: not a UTF-8 text file, so not valid TOML (byte {exc.start}: {exc.reason})"
         ) from exc
+    except OSError as exc:  # no read permission, an I/O error
+        raise ParameterError(f"{p}: cannot be read: {exc.strerror or exc}") from exc
 
 
 def as_plain_dict(obj: Any) -> dict[str, Any]:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import from_mapping, param, read_toml, validate_instance
+from .config import from_mapping, not_a_file, param, read_toml, validate_instance
 from .errors import ParameterError
 
 __all__ = [
@@ -196,8 +196,8 @@ def load_hydraulic_params(path: str | Path | None = None) -> HydraulicParams:
         p = Path(path)
         if not p.is_file():
             raise ParameterError(
-                f"parameter file not found: {p} (nor a hydraulic preset: "
-                f"{', '.join(HYDRAULIC_PRESETS)})"
+                (not_a_file(p) or f"parameter file not found: {p}")
+                + f" (nor a hydraulic preset: {', '.join(HYDRAULIC_PRESETS)})"
             )
     data = read_toml(p)
     allowed = {"hydraulics", "knee", "hip"}

@@ -366,7 +366,7 @@ def _mesh_problem(p: Path) -> str | None:
         return f"is a broken link ({p})"
     reason = not_a_file(p, "a mesh file")
     if reason is not None:
-        return f"is {reason.split(': ', 1)[1]} ({p})"
+        return f"is {reason[len(str(p)) + 2 :]} ({p})"
     suffix = p.suffix.lower()
     if suffix not in MESH_FORMATS:
         return f"is not a mesh file of a format the view draws ({', '.join(MESH_FORMATS)}): {p}"

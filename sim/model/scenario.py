@@ -56,7 +56,7 @@ from pathlib import Path
 from typing import Any
 
 from arc.gains import GAINS_PRESETS, gains_path
-from exodyn.config import check_value, from_mapping, param, read_toml, validate_instance
+from exodyn.config import check_value, from_mapping, not_a_file, param, read_toml, validate_instance
 from exodyn.errors import ParameterError
 from exodyn.hydraulics import CylinderMount, HydraulicParams
 from exodyn.leg import LEG_NAMES, leg_urdf_path
@@ -358,7 +358,8 @@ def scenario_path(name_or_file: str | Path) -> Path:
     if p.is_file():
         return p
     raise ParameterError(
-        f"unknown scenario '{s}': not a packaged scenario ({', '.join(PACKAGED_SCENARIOS)}) nor an existing file"
+        not_a_file(p, "a scenario TOML file")
+        or f"unknown scenario '{s}': not a packaged scenario ({', '.join(PACKAGED_SCENARIOS)}) nor an existing file"
     )
 
 
@@ -398,8 +399,11 @@ def _packaged_or_file(
     if not path.is_absolute():
         path = base / path
     if not path.is_file():
+        problem = not_a_file(path, "a file")
         raise ParameterError(
-            f"{where} = {value!r}: not {what} ({', '.join(names)}) nor an existing file "
+            f"{where} = {value!r}: {problem}"
+            if problem
+            else f"{where} = {value!r}: not {what} ({', '.join(names)}) nor an existing file "
             f"(looked for {path})"
         )
     return str(path)

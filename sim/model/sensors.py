@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from exodyn.config import from_mapping, param, read_toml, validate_instance
+from exodyn.config import from_mapping, not_a_file, param, read_toml, validate_instance
 from exodyn.errors import ParameterError
 
 __all__ = [
@@ -211,7 +211,8 @@ def load_sensors(name_or_file: str | Path | SensorSuite | None = None) -> Sensor
     p = Path(name_or_file)
     if not p.is_file():
         raise ParameterError(
-            f"sensor file not found: {p} (nor a sensor preset: {', '.join(SENSOR_PRESETS)})"
+            (not_a_file(p) or f"sensor file not found: {p}")
+            + f" (nor a sensor preset: {', '.join(SENSOR_PRESETS)})"
         )
     data = read_toml(p)
     extra = set(data) - {"sensors"}
