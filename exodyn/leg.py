@@ -172,7 +172,7 @@ class StanceLeg:
                     f"{self.urdf_path}: link '{m.link}': mesh '{m.filename}' {m.problem}; "
                     "the view draws the link without it (the dynamics do not use meshes)",
                     MeshWarning,
-                    stacklevel=3,
+                    stacklevel=1,  # one location: shown once per process and message
                 )
         try:
             model = pin.buildModelFromUrdf(str(self.urdf_path))
