@@ -36,6 +36,7 @@ __all__ = [
     "MeshWarning",
     "LegUrdf",
     "validate_leg_urdf",
+    "check_meshes",
     "usable_visual_urdf",
 ]
 
