@@ -58,7 +58,7 @@ from pathlib import Path
 from typing import Any
 
 from arc.gains import GAINS_PRESETS, gains_path
-from exodyn.config import check_value, from_mapping, param, read_toml, validate_instance
+from exodyn.config import check_value, from_mapping, not_a_file, param, read_toml, validate_instance
 from exodyn.errors import ParameterError
 from exodyn.hydraulics import CylinderMount, HydraulicParams
 from exodyn.leg import LEG_NAMES, leg_urdf_path
@@ -369,7 +369,8 @@ def scenario_path(name_or_file: str | Path) -> Path:
     if p.is_file():
         return p
     raise ParameterError(
-        f"unknown scenario '{s}': not a packaged scenario ({', '.join(PACKAGED_SCENARIOS)}) nor an existing file"
+        not_a_file(p, "a scenario TOML file")
+        or f"unknown scenario '{s}': not a packaged scenario ({', '.join(PACKAGED_SCENARIOS)}) nor an existing file"
         f" (packaged scenarios of other plant families: {', '.join(FAMILY_SCENARIOS)})"
     )
 
@@ -420,10 +421,13 @@ def resolve_file_key(
     if not path.is_absolute():
         path = base / path
     if not path.is_file():
-        if not names:
-            raise ParameterError(f"{where} = {value!r}: no such file (looked for {path})")
+        problem = not_a_file(path, "a file")
+        if not problem and not names:
+            problem = f"no such file (looked for {path})"
         raise ParameterError(
-            f"{where} = {value!r}: not {what} ({', '.join(names)}) nor an existing file "
+            f"{where} = {value!r}: {problem}"
+            if problem
+            else f"{where} = {value!r}: not {what} ({', '.join(names)}) nor an existing file "
             f"(looked for {path})"
         )
     return str(path)
