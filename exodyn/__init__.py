@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import pinocchio as _pinocchio  # noqa: F401  (loads libpinocchio before the native extension)
 
+from . import cylinder_mass  # noqa: E402,F401  (registers the cylinder_mass family)
 from .errors import (
     BackendUnavailableError,
     ExodynError,
@@ -19,6 +20,7 @@ from .errors import (
     ShapeError,
     SimulationError,
 )
+from .family import PlantFamily, Signal, family_names, get_family, register_family
 from .hydraulics import (
     HYDRAULIC_PRESETS,
     Cylinder,
@@ -62,6 +64,11 @@ except Exception:  # pragma: no cover - running from a checkout without install
     __version__ = "0.1.0"
 
 __all__ = [
+    "PlantFamily",
+    "Signal",
+    "family_names",
+    "get_family",
+    "register_family",
     "BackendUnavailableError",
     "CartesianDynamics",
     "ConstrainedDynamics",

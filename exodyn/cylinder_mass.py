@@ -321,12 +321,9 @@ def native_plant(setup: Any, integrator: str = "rk45") -> Any:
             this family.
     """
     from .errors import BackendUnavailableError
+    from .native_config import load_native
 
-    try:
-        from . import _native
-    except ImportError as exc:
-        raise BackendUnavailableError(f"the native extension is not built ({exc})") from None
-    cls = getattr(_native, "CylinderMassPlant", None)
+    cls = getattr(load_native(), "CylinderMassPlant", None)
     if cls is None:
         raise BackendUnavailableError(
             "this build of the native extension has no CylinderMassPlant (the cylinder_mass "

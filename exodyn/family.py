@@ -209,13 +209,11 @@ def register_family(family: PlantFamily) -> PlantFamily:
 
 def family_names() -> tuple[str, ...]:
     """Every registered family, in registration order."""
-    _load_builtin()
     return tuple(_REGISTRY)
 
 
 def get_family(name: str) -> PlantFamily:
     """The registered family ``name``; :class:`ParameterError` naming the known ones."""
-    _load_builtin()
     try:
         return _REGISTRY[name]
     except (KeyError, TypeError):
@@ -228,11 +226,6 @@ def result_family(scenario: Mapping[str, Any] | None) -> PlantFamily:
     """The family of a run from its scenario definition (key ``family``, default stance)."""
     name = scenario.get("family", STANCE.name) if isinstance(scenario, Mapping) else STANCE.name
     return get_family(name)
-
-
-def _load_builtin() -> None:
-    if "cylinder_mass" not in _REGISTRY:
-        from . import cylinder_mass  # noqa: F401  (registers itself)
 
 
 # --------------------------------------------------------------------------------------------

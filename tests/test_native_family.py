@@ -389,13 +389,13 @@ def test_family_controller_exception_keeps_the_partial_log_and_time():
 
 def test_a_stance_setup_keeps_the_stance_native_path(monkeypatch):
     # the family path is for setups other than the stance leg's: a stance Setup never reaches it
-    import sim.backends.native_family as nf
+    import sim.backends.native as native_backend
     from sim.backends.native import run_native
 
     def refuse(*args, **kwargs):
         raise AssertionError("the stance setup took the family path")
 
-    monkeypatch.setattr(nf, "run_native_family", refuse)
+    monkeypatch.setattr(native_backend, "run_native_family", refuse)
     sc = dataclasses.replace(load_scenario("set1").with_duration(0.002), substeps=2)
     r = run_python(build_setup(sc, "farc-c2-l1"))
     n = run_native(build_setup(sc, "farc-c2-l1"))

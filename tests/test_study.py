@@ -1,4 +1,4 @@
-"""The layer study (sim/batch/study/, sim/report/layers.py) and the linear L1 loop
+"""The layer study (sim/batch/study/, sim/batch/study/report.py) and the linear L1 loop
 (sim/analysis/l1_loop.py): the ladder's definition, the run records (saturated and diverged runs
 kept and marked; the saturated fraction against its closed form), the bisection against a known
 boundary, the linear L1 loop against the continuous closed form, an independent zero-order-hold
@@ -21,9 +21,9 @@ from exodyn.errors import ParameterError
 from exodyn.hydraulics import load_hydraulic_params
 from sim.analysis.l1_loop import L1Loop
 from sim.batch import study
+from sim.batch.study import report as layers
 from sim.batch.tasks import RunRecord
 from sim.model.sensors import load_sensors
-from sim.report import layers
 from sim.results.result import SimulationResult
 
 K4, BETA_RATIO, GAMMA3, DT = 100.0, 10.0, 2.5e5, 1e-3  # the rule's L1 gains (Section 4.1)

@@ -21,10 +21,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from arc.base import Controller, Measurement, check_command
+from arc.base import Controller, Measurement, check_command, initialise_controller
 from arc.native_controller import controller_config, controller_failure
 from exodyn.errors import (
-    ExodynError,
     KinematicsError,
     NonFiniteError,
     ParameterError,
@@ -39,11 +38,18 @@ from exodyn.native_config import (
     native_available,
 )
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
+from sim.backends.native_family import family_runner, run_native_family
+from sim.backends.native_steps import (
+    ControllerRaised,
+    controller_step,
+    divergence,
+    finish_result,
+    native_stats,
+)
 from sim.loop import (
     OPTIONAL_SIGNALS,
     PLANT_SIGNALS,
     controller_signals,
-    make_result,
     measure,
     sensor_rng,
     signal_names,
@@ -260,8 +266,6 @@ def run_native(
         )
     native = load_native()
     if not isinstance(setup, Setup):  # a plant family other than the stance leg
-        from sim.backends.native_family import family_runner, run_native_family
-
         return run_native_family(setup, family_runner(setup), progress, integrator=integrator)
     if not isinstance(setup.controller, str):
         return run_native_plant(setup, progress=progress, integrator=integrator)
@@ -318,40 +322,6 @@ def run_native(
     return finish_result(setup, logs, status, message, error, wall, integrator, final_leg, stats)
 
 
-def finish_result(
-    setup: Setup,
-    logs: dict,
-    status: str,
-    message: str,
-    error: SimulationError | None,
-    wall: float,
-    integrator: str,
-    final_leg: object,
-    stats: dict,
-) -> SimulationResult:
-    """The result of a run, or its error raised with the partial result attached
-    (``error.result``; None when the first period failed and there is no sample)."""
-    if not len(logs["t"]):
-        if error is None:  # interrupted before the first sample
-            raise KeyboardInterrupt
-        error.result = None  # type: ignore[attr-defined]
-        raise error
-    result = make_result(setup, logs, "native", status, message, wall, integrator, final_leg, stats)
-    if error is not None:
-        error.result = result  # type: ignore[attr-defined]
-        raise error
-    return result
-
-
-def native_stats(counters: dict, integrator: str) -> dict:
-    """``meta["integrator_stats"]`` from the native counters (as sim.loop.run_python)."""
-    if integrator == "rk45":
-        stats = {k: int(counters[k]) for k in ("evaluations", "accepted", "rejected", "forced")}
-        stats["tolerances"] = DEFAULT_TOLERANCES.as_dict()
-        return stats
-    return {"evaluations": int(counters["evaluations"])}
-
-
 def run_native_plant(
     setup: Setup,
     progress: Callable[[int, int], None] | None = None,
@@ -385,7 +355,7 @@ def run_native_plant(
     try:
         try:
             m = Measurement(*stepper.measure())
-            ctrl.initialise(m)
+            initialise_controller(ctrl, m, dt)
             running = True
             while running:
                 t = stepper.time
@@ -412,39 +382,3 @@ def run_native_plant(
     logs = {**logs, **ctrl_log.arrays(len(logs["t"]))}
     stats = native_stats(stepper.integrator_stats(), integrator)
     return finish_result(setup, logs, status, message, error, wall, integrator, final_leg, stats)
-
-
-class ControllerRaised(Exception):
-    """An exception a controller's ``step`` raised that is not one of exodyn's errors (a bug
-    in a user controller, ...): the loop turns it into a divergence at time ``t``."""
-
-    def __init__(self, name: str, t: float, cause: Exception) -> None:
-        super().__init__(f"controller {name} raised {type(cause).__name__}: {cause}")
-        self.t = t
-        self.cause = cause
-
-
-def controller_step(ctrl: Controller, m: object, name: str, t: float) -> object:
-    """``ctrl.step(m)``; an exception that is not an exodyn error (those keep their meaning:
-    a :class:`ParameterError` is a usage error, ...) is raised as :class:`ControllerRaised`."""
-    try:
-        return ctrl.step(m)
-    except ExodynError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - any failure of user code ends the run
-        raise ControllerRaised(name, t, exc) from exc
-
-
-def divergence(exc: Exception, t: float) -> tuple[str, SimulationError]:
-    """(message, error) of a run that stopped at t (s) on ``exc``: a SimulationError as it
-    is; a non-finite signal, a pose out of reach or an exception a controller raised is a
-    divergence too (as run_python), with the cause kept."""
-    if isinstance(exc, SimulationError):
-        return str(exc), exc
-    if isinstance(exc, ControllerRaised):
-        error = SimulationError(f"t = {exc.t:.6f} s: {exc}")
-        error.__cause__ = exc.cause
-    else:
-        error = SimulationError(f"t = {t:.6f} s: {type(exc).__name__}: {exc}")
-        error.__cause__ = exc
-    return str(error), error

@@ -1,7 +1,7 @@
 """The native backend for the plant families other than the stance leg
 (:mod:`exodyn.family`): the family's compiled plant (``exodyn._native.CylinderMassPlant``, ...)
 advanced one control period per call, with the controller stepped in Python once per period,
-as :func:`sim.backends.native.run_native_plant` does for the stance leg. The family supplies
+as the stance leg's native plant path (:mod:`sim.backends.native`) does for the stance leg. The family supplies
 its initial state, measurement, logged sample and state check (:class:`NativeFamily`); a family
 without a compiled plant raises :class:`~exodyn.errors.BackendUnavailableError` naming it.
 docs/native_backend.md."""
@@ -14,7 +14,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from arc.base import Controller
+from arc.base import Controller, initialise_controller
 from exodyn.errors import (
     BackendUnavailableError,
     KinematicsError,
@@ -24,7 +24,7 @@ from exodyn.errors import (
     SimulationError,
 )
 from exodyn.native_config import load_native
-from sim.backends.native import (
+from sim.backends.native_steps import (
     ControllerRaised,
     controller_step,
     divergence,
@@ -150,7 +150,7 @@ def native_family_loop(
     x = family.initial_state(setup)
     try:
         m = family.measure(setup, 0.0, x)
-        controller.initialise(m)
+        initialise_controller(controller, m, dt)
         for k in range(n_steps + 1):
             t = k * dt
             if k > 0:

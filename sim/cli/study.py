@@ -20,6 +20,7 @@ from pathlib import Path
 
 from exodyn.interface import INTERFACE_PRESETS
 from sim.batch import study
+from sim.batch.study import report as layers
 from sim.cli.errors import EXIT_FAILED, EXIT_OK, note
 from sim.cli.options import (
     BACKENDS,
@@ -31,7 +32,6 @@ from sim.cli.options import (
 )
 from sim.cli.output import RUN_MARKER, STUDY_LAYOUT, StagedFolder, check_output_folder, write_json
 from sim.cli.runs import add_scheduler_option
-from sim.report import layers
 from sim.results.result import software_versions
 from sim.runtime.shutdown import Terminated, deferred_signals
 

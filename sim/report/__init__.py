@@ -23,7 +23,6 @@ from sim.analysis.closed_forms import (
     high_level_gains,
 )
 from sim.report.figures import plot_set_figure
-from sim.report.layers import layers_report, layers_table, study_report, study_table
 from sim.report.paper_numbers import (
     AXES,
     EXPECTED_RANKING,
@@ -81,8 +80,4 @@ __all__ = [
     "closed_form_prediction",
     "paper_report",
     "plot_set_figure",
-    "layers_report",
-    "layers_table",
-    "study_report",
-    "study_table",
 ]

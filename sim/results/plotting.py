@@ -14,7 +14,7 @@ import math
 import os
 import sys
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING
+from typing import Any, Protocol
 
 import matplotlib
 import numpy as np
@@ -23,8 +23,26 @@ from matplotlib.figure import Figure
 
 from exodyn.errors import ParameterError
 
-if TYPE_CHECKING:
-    from sim.results.result import SimulationResult
+
+class SimulationResult(Protocol):
+    """What the plots read of a :class:`sim.results.result.SimulationResult` (the result module
+    imports this one, so the type is stated here by its attributes)."""
+
+    signals: Mapping[str, np.ndarray]
+    scenario: Mapping[str, Any]
+    controller: str
+    backend: str
+    meta: Mapping[str, Any]
+
+    @property
+    def time(self) -> np.ndarray: ...
+
+    @property
+    def status(self) -> str: ...
+
+    @property
+    def family(self) -> Any: ...
+
 
 __all__ = ["plot_result", "plot_comparison"]
 

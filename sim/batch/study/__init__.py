@@ -28,7 +28,7 @@ batch's status words (complete, diverged, interrupted, error) and its ``saturate
 that diverges is kept (its partial metrics), one that completes saturated is flagged (the tables
 mark it ``sat.``). Ctrl-C or SIGTERM keeps the runs that finished.
 
-**Which level sets the force** (:func:`sim.report.layers.layer_spreads`): per condition and
+**Which level sets the force** (:func:`sim.batch.study.report.layer_spreads`): per condition and
 axis, the spread of L2[F] (max / min) across the middle levels under one high level, against the spread across the
 high levels under one middle level. C1 runs with the paper's own high-level gains under FARC
 (docs/design.md §5), so the spread between C2 and C3 (same high-level gains) is reported too.
@@ -52,7 +52,7 @@ the omega_v at which L's phase margin vanishes.
 The modules: :mod:`~sim.batch.study.ladder` (the rungs, one run and its record),
 :mod:`~sim.batch.study.bandwidth` (the bisection over runs and the linear summary) and
 :mod:`~sim.batch.study.run` (the whole study); its report, tables and figure are
-:mod:`sim.report.layers`'s.
+:mod:`sim.batch.study.report`'s.
 """
 
 from __future__ import annotations

@@ -106,7 +106,7 @@ def ladder(
 def findings_minimum_duration(scenario: Any) -> float | None:
     """The shortest run the study's findings need, s: one period of the wearer's slowest
     motion, 2 pi / min(omega_h) over the terms of a sinusoidal ``[human]`` (4 s for the
-    packaged sets; :func:`sim.report.layers.too_short_for_findings` says why); None for a
+    packaged sets; :func:`sim.batch.study.report.too_short_for_findings` says why); None for a
     sampled motion or one without a period."""
     omegas = [float(w) for w in getattr(scenario.human, "omega", ()) if float(w) > 0.0]
     return 2.0 * math.pi / min(omegas) if omegas else None
