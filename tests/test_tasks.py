@@ -152,3 +152,19 @@ def test_a_progress_callback_that_raises_interrupts_the_run():
     rec = T.execute(T.RunTask("set1", "farc-c2-l1", duration=0.4, keep_result=True), stop_at_half)
     assert rec.status == "interrupted" and calls and rec.result is not None
     assert 0.0 < rec.duration < 0.4
+
+
+def _interrupt_extra(result) -> dict:
+    """A task's extra step that a Ctrl-C interrupts (after the run itself finished)."""
+    raise KeyboardInterrupt
+
+
+def test_an_interruption_while_the_record_is_made_keeps_the_run():
+    # the run completed; a Ctrl-C in its extra step (after the metrics) is an interrupted
+    # record that keeps the metrics and the result, never an exception out of execute
+    task = T.RunTask("set1", "farc-c2-l1", duration=0.02, extra=_interrupt_extra, keep_result=True)
+    record = T.execute(task)
+    assert record.status == "interrupted"
+    assert "after the run" in record.message
+    assert record.result is not None and record.result.status == "complete"
+    assert math.isfinite(record.metrics["l2_x"])

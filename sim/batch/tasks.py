@@ -381,19 +381,23 @@ def execute(task: RunTask, progress: Callable[[int, int], None] | None = None) -
             status, message = "interrupted", f"interrupted by {interrupted_by()} before the run"
         except Exception as exc:  # noqa: BLE001 - every failure is a record, never an exception
             status, message = "error", f"{type(exc).__name__}: {exc}"
-        if result is not None:
-            try:
-                start = task.metrics_from if status != "diverged" else 0.0
-                metrics, fraction = run_metrics(result, start)
-            except ExodynError:
-                pass
-            except Exception as exc:  # noqa: BLE001
-                message = _join(message, f"metrics: {type(exc).__name__}: {exc}")
-            if task.extra is not None:
+        try:  # an interruption while the record is being made keeps the run (as interrupted)
+            if result is not None:
                 try:
-                    extra = dict(task.extra(result))
+                    start = task.metrics_from if status != "diverged" else 0.0
+                    metrics, fraction = run_metrics(result, start)
+                except ExodynError:
+                    pass
                 except Exception as exc:  # noqa: BLE001
-                    message = _join(message, f"extra: {type(exc).__name__}: {exc}")
+                    message = _join(message, f"metrics: {type(exc).__name__}: {exc}")
+                if task.extra is not None:
+                    try:
+                        extra = dict(task.extra(result))
+                    except Exception as exc:  # noqa: BLE001
+                        message = _join(message, f"extra: {type(exc).__name__}: {exc}")
+        except KeyboardInterrupt:
+            status = "interrupted"
+            message = _join(message, f"interrupted by {interrupted_by()} after the run")
         noted = _warning_text(caught)
     if noted:
         message = _join(message, f"warnings: {noted}")
