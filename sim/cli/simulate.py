@@ -88,8 +88,8 @@ def simulate_command(args: argparse.Namespace) -> int:
     """``exodyn simulate``: check every output first, run, print the table, save and draw."""
     prog = "exodyn simulate"
     duration = check_duration(args.scenario, args.duration, args.backend)
+    family = load_scenario(args.scenario).family
     if args.controller is None:
-        family = load_scenario(args.scenario).family
         args.controller = (
             "farc-c2-l1" if family == "stance" else family_builder(family).controllers[0]
         )
@@ -124,8 +124,9 @@ def simulate_command(args: argparse.Namespace) -> int:
     if not args.quiet:
         note(
             prog,
-            f"{args.scenario}, {report.controller_label(args.controller)}, interface "
-            f"{args.interface}, T = {duration:g} s, backend {args.backend}"
+            f"{args.scenario}, {report.controller_label(args.controller)}, "
+            + (f"interface {args.interface}, " if family == "stance" else f"family {family}, ")
+            + f"T = {duration:g} s, backend {args.backend}"
             + (f", sensors {args.sensors}" if args.sensors else ""),
         )
     bar = progress_bar(
