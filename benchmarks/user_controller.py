@@ -3,7 +3,9 @@ the user's own (docs/extending.md), measured side by side in one process.
 
 1. **Native plant + Python controller against the all-Python reference**: Set 1 with the
    paper's FARC+C2+L1 given as an object (``controller=setup.controller_set()``, the Python
-   code the name runs), at the default 20 RK4 substeps: the plant in C++
+   code the name runs), with the default integrator (``rk45``, error-controlled
+   Dormand-Prince inside each control period; the scenario's ``substeps`` is recorded but only
+   ``rk4`` uses it): the plant in C++
    (``exodyn._native.PlantStepper``) with the Python controller called once per period,
    against the Python reference loop (``sim.loop.run_python``) on the same setup, and the
    all-native loop of the name for context. The native runs are repeated around the Python run
