@@ -5,8 +5,8 @@
    scenario's box of poses, 2 x 20001 trajectory samples) and the builds after it (both cached
    by value in :mod:`arc.gains`), minimum and median of ``--repeats``. Target: 10 ms or less
    after the first.
-2. **A frequency sweep's core use on 2 workers**: ``sim.batch.sweep.run_sweep`` with
-   ``workers=2`` (the engine starts and closes its own local cluster, its start-up included)
+2. **The frequency sweep's core use on 2 workers** (``sim/data/sweeps/frequency.toml``;
+   ``--quick``: 8 runs of 1 s): ``sim.batch.sweep.run_sweep`` with ``workers=2`` (the engine starts and closes its own local cluster, its start-up included)
    over a grid of the wearer's frequency (Set 1, FARC+C2+L1 and FSMC+C3+L1, native backend),
    core use = sum of the runs' wall times (the table's ``wall_time``) / (2 x the sweep's wall
    time). 1 would be both cores busy with runs from the call to the return.
@@ -54,20 +54,25 @@ def measure_setup(repeats: int = 20) -> dict:
     }
 
 
-def measure_sweep_core_use(n_freq: int = 8, duration: float = 2.0) -> dict:
-    """One sweep of ``2 n_freq`` runs with ``workers=2``; its core use (module docstring)."""
+def measure_sweep_core_use(quick: bool = False) -> dict:
+    """The packaged frequency sweep (``sim/data/sweeps/frequency.toml``: 25 frequencies x 2
+    controller sets, 11 s runs) with ``workers=2``, or with ``quick`` a sweep of 8 runs of 1 s
+    (4 frequencies); its core use (module docstring)."""
     from sim.batch import sweep
 
-    spec = sweep.load_spec(
-        {
-            "scenario": "set1",
-            "controllers": ["farc-c2-l1", "fsmc-c3-l1"],
-            "interface": "paper",
-            "duration": duration,
-            "backend": "native",
-            "grid": {"human.omega": {"geomspace": [2.0, 12.0, n_freq]}},
-        }
-    )
+    if quick:
+        spec = sweep.load_spec(
+            {
+                "scenario": "set1",
+                "controllers": ["farc-c2-l1", "fsmc-c3-l1"],
+                "interface": "paper",
+                "duration": 1.0,
+                "backend": "native",
+                "grid": {"human.omega": {"geomspace": [2.0, 12.0, 4]}},
+            }
+        )
+    else:
+        spec = sweep.load_spec(sweep.spec_path("frequency"))
     tmp = Path(tempfile.mkdtemp(prefix="exodyn-costs-"))
     try:
         t = time.perf_counter()
@@ -78,7 +83,7 @@ def measure_sweep_core_use(n_freq: int = 8, duration: float = 2.0) -> dict:
     runs = [float(w) for w in outcome.table["wall_time"]]
     return {
         "runs": len(runs),
-        "duration": duration,
+        "duration": spec.run_duration,
         "workers": 2,
         "sum_run_wall": sum(runs),
         "sweep_wall": wall,
@@ -123,8 +128,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
     results: dict = {"setup": measure_setup(args.repeats)}
-    n_freq, duration = (4, 1.0) if args.quick else (8, 2.0)
-    results["sweep"] = measure_sweep_core_use(n_freq, duration)
+    results["sweep"] = measure_sweep_core_use(args.quick)
     results["load_average"] = [load0, os.getloadavg()[0]]
     results["cpus"] = os.cpu_count()
     args.out.mkdir(parents=True, exist_ok=True)
