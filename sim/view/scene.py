@@ -19,7 +19,8 @@ import pinocchio as pin
 
 from exodyn.errors import ModelError
 from exodyn.hydraulics import Cylinder, CylinderMount, HydraulicParams, load_hydraulic_params
-from exodyn.leg import CONTACT_FRAME, JOINT_NAMES, default_urdf_path
+from exodyn.leg import CONTACT_FRAME, JOINT_NAMES, StanceLeg, default_urdf_path, load_leg
+from sim.view.leg_visuals import PRIMITIVE_COLOR, LinkPrimitive, leg_visuals
 
 __all__ = [
     "ASPECT",
@@ -190,35 +191,42 @@ class LegScene:
     """The exoskeleton drawn from a URDF and its cylinder mounts, for one run's signals.
 
     Args:
-        urdf: The leg's URDF (default: :func:`exodyn.default_urdf_path`).
+        urdf: The leg: a loaded :class:`exodyn.StanceLeg` or its URDF, loaded with
+            :func:`exodyn.load_leg` (default: :func:`exodyn.default_urdf_path`).
         hydraulics: Cylinder geometry (default: the packaged hydraulics.toml).
         force_peak: Peak |F_hm| of the run, N (sets the arrow scale; 0: no arrow).
         torque_peak: Peak |tau_ez| of the run, N m (sets the bar scale; 0: no bar).
 
-    Paths (under ``/meshcat/exodyn``): ``leg/<joint>/<visual>``, ``cylinders/<joint>/barrel``
+    The visuals are those of :meth:`StanceLeg.visual_urdf` (no mesh the leg's check refused);
+    a link left without one is drawn as a grey bar along it (:attr:`primitives`,
+    :mod:`sim.view.leg_visuals`).
+
+    Paths (under ``/meshcat/exodyn``): ``leg/<joint>/<visual>``, ``leg/<joint>/<link>_primitive``,
+    ``cylinders/<joint>/barrel``
     and ``.../rod``, ``human_target``, ``force``, ``force/shaft``, ``force/head``,
     ``torque``, ``torque/bar``, ``labels/...``.
     """
 
     def __init__(
         self,
-        urdf: str | os.PathLike[str] | None = None,
+        urdf: StanceLeg | str | os.PathLike[str] | None = None,
         hydraulics: HydraulicParams | None = None,
         *,
         force_peak: float = 0.0,
         torque_peak: float = 0.0,
     ) -> None:
-        self.urdf_path = Path(urdf) if urdf is not None else default_urdf_path()
-        if not self.urdf_path.is_file():
-            raise FileNotFoundError(f"the leg's URDF {self.urdf_path} does not exist")
+        if isinstance(urdf, StanceLeg):
+            leg = urdf
+        else:
+            path = Path(urdf) if urdf is not None else default_urdf_path()
+            if not path.is_file():
+                raise FileNotFoundError(f"the leg's URDF {path} does not exist")
+            leg = load_leg(path)  # checks the meshes, once: a MeshWarning per unusable one
+        self.urdf_path = leg.urdf_path
         self.hydraulics = hydraulics if hydraulics is not None else load_hydraulic_params()
-        try:
-            self.model = pin.buildModelFromUrdf(str(self.urdf_path))
-            self.visual = pin.buildGeomFromUrdf(
-                self.model, str(self.urdf_path), pin.GeometryType.VISUAL
-            )
-        except Exception as exc:
-            raise ModelError(f"{self.urdf_path}: Pinocchio could not load it: {exc}") from exc
+        self.model = leg.model  # read only: the view places frames in its own data
+        self.primitives: tuple[LinkPrimitive, ...]
+        self.visual, self.primitives = leg_visuals(leg, self.model)
         self.data = self.model.createData()
         names = list(self.model.names)
         if self.model.nq != len(JOINT_NAMES) or names[1:] != list(JOINT_NAMES):
@@ -244,6 +252,8 @@ class LegScene:
         for g, shape in zip(self.visual.geometryObjects, self._shapes, strict=True):
             if shape is not None:
                 front = max(front, abs(g.placement.translation[2]) + shape[1])
+        for p in self.primitives:
+            front = max(front, abs(p.placement[2, 3]) + p.half_depth)
         self.z_front = front + 0.02
         self.z_cylinder = 0.06
         self.cylinders = {name: self._cylinder(name) for name in CYLINDER_JOINTS}
@@ -466,6 +476,10 @@ class LegScene:
             node = root[f"leg/{self.joint_names[g.parentJoint]}/{g.name}"]
             node.set_object(geometry, mg.MeshPhongMaterial(color=color, opacity=opacity))
             node.set_transform(g.placement.homogeneous @ intrinsic)
+        for p in self.primitives:
+            node = root[f"leg/{self.joint_names[p.joint]}/{p.link}_primitive"]
+            node.set_object(mg.Box(list(p.size)), mg.MeshPhongMaterial(color=PRIMITIVE_COLOR))
+            node.set_transform(p.placement)
 
         pin_material = mg.MeshPhongMaterial(color=_PIN_COLOR)
         for name, c in self.cylinders.items():
@@ -528,6 +542,7 @@ class LegScene:
         for g, shape in zip(self.visual.geometryObjects, self._shapes, strict=True):
             if g.parentJoint == 0 and shape is not None and type(g.geometry).__name__ == "Box":
                 low.append(g.placement.translation[1] - float(g.geometry.halfSide[1]))
+        low.extend(float(p.corners()[:, 1].min()) for p in self.primitives if p.joint == 0)
         return min(low) if low else 0.0
 
     def legend(self) -> list[str]:
@@ -549,6 +564,9 @@ class LegScene:
         else:
             lines.append("purple bar: wearer torque tau_ez (zero or not logged: not drawn)")
         lines.append("cylinders: barrel on the link below the joint, rod on the bracket above")
+        if self.primitives:
+            names = ", ".join(p.link for p in self.primitives)
+            lines.append(f"grey bars: links drawn without their mesh ({names})")
         return lines
 
 
