@@ -10,6 +10,7 @@ same run, the same drawing except the replaced links).
 
 from __future__ import annotations
 
+import base64
 import os
 import re
 import struct
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+import umsgpack
 from view_helpers import P, animation_of
 
 from exodyn import LEG_NAMES, MeshWarning, leg_urdf_path, load_leg
@@ -271,3 +273,23 @@ def test_a_foot_without_its_mesh_is_a_cube_on_the_floor(tmp_path):
         scene = view.LegScene(path)
     assert [p.link for p in scene.primitives] == ["foot"]
     assert scene._floor_height() == pytest.approx(-PRIMITIVE_WIDTH / 2.0)
+
+
+def test_the_live_view_of_a_leg_with_bad_meshes(bad_leg, capsys):
+    """The live scene (a Meshcat server on 127.0.0.1) holds the same bars and mesh."""
+    path, _ = bad_leg
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", MeshWarning)
+        result = _run(str(path))
+    vis = view.start_server()
+    try:
+        view.view_live(result, speed=100.0, vis=vis, replay=False)
+        html = vis.static_html()
+    finally:
+        view.close_server(vis)
+    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
+    scene = [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+    objects = _objects(scene)
+    assert {P + "leg/knee/thigh_primitive", P + "leg/hip/back_primitive"} <= set(objects)
+    assert objects[P + "leg/ankle/shank_0"]["geometries"][0]["type"] == "_meshfile"
+    assert "grey bars: links drawn without their mesh (thigh, back)" in capsys.readouterr().out
