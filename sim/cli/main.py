@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 
 import exodyn
@@ -79,6 +80,8 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_USAGE
     args.argv = arguments
     prog = f"exodyn {args.command}"
+    formatwarning = warnings.formatwarning
+    warnings.formatwarning = _one_line_warning(prog)
     try:
         with sigterm_as_interrupt():  # SIGTERM ends a run as Ctrl-C does (exit 143)
             return args.handler(args)
@@ -91,3 +94,15 @@ def _main(argv: Sequence[str] | None) -> int:
     except (ExodynError, FileExistsError) as exc:
         error(prog, str(exc))
         return EXIT_USAGE
+    finally:
+        warnings.formatwarning = formatwarning
+
+
+def _one_line_warning(prog: str):
+    """A warning on the command line as one line, ``exodyn CMD: CATEGORY: MESSAGE`` (Python's
+    default adds the file, the line and the source line)."""
+
+    def format_warning(message, category, filename, lineno, line=None) -> str:
+        return f"{prog}: {category.__name__}: {message}\n"
+
+    return format_warning
