@@ -249,7 +249,9 @@ def test_sigterm_keeps_the_history_and_the_best_gains_so_far(tmp_path):
     argv = [sys.executable, "-m", "sim.cli", "optimise", "--scenario", "set1", "--controller"]
     argv += ["fsmc-c3-l1", "--budget", "400", "--popsize", "2", "--duration", "0.05"]
     argv += ["--workers", "1", "--backend", "native", "--quiet", "--out", str(out)]
-    proc = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True)
+    # started outside the checkout: its source tree (no compiled extension) must not shadow
+    # the installed package
+    proc = subprocess.Popen(argv, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:  # the reference and two generations are in

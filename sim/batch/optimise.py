@@ -293,6 +293,17 @@ def optimise(
     inputs0 = np.array([*rule["bandwidth"], *rule["damping"]], dtype=float)
     x0 = to_search(inputs0)
     lo, hi = search_box(inputs0)
+    width = float(np.max(hi - lo))
+    if sigma0 > width:
+        raise ParameterError(
+            f"sigma0 = {sigma0!r} is wider than the search box (its widest side is {width:.3g} "
+            f"in log space); allowed (0, {width:.3g}]"
+        )
+    if popsize is not None and popsize > budget:
+        raise ParameterError(
+            f"popsize = {popsize!r} candidates per generation is more than the budget "
+            f"({budget} candidates); allowed [2, {budget}]"
+        )
     pop = popsize if popsize is not None else 4 + int(3 * math.log(len(x0)))
     pop = max(2, min(int(pop), budget))
     es = cma.CMAEvolutionStrategy(

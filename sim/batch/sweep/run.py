@@ -170,8 +170,8 @@ def run_sweep(
         spec = load_spec(spec)
     folder = Path(out)
     storage.check_folder(folder, spec, resume)
+    points = expand_points(spec)  # every point's scenario checked before the engine starts
     engine = Engine(workers, scheduler, dashboard=dashboard)  # the address is checked here
-    points = expand_points(spec)
     backend = spec.backend or default_backend()
     notes: list[str] = []
     stream = file if file is not None else sys.stderr
