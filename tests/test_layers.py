@@ -44,10 +44,7 @@ MAX_LINES = 600
 #: Keep this empty unless a violation cannot be fixed (say why next to it).
 LAYER_ALLOWED: dict[tuple[str, str], str] = {}
 #: Files allowed to exceed MAX_LINES today (path: reason); the rule is for every module.
-LONG_ALLOWED: dict[str, str] = {
-    # the native engineer's test file (branch native): 667 lines; split it there
-    "tests/test_native.py": "owned by another branch, to be split there",
-}
+LONG_ALLOWED: dict[str, str] = {}
 
 
 def module_name(path: Path) -> str:

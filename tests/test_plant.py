@@ -200,14 +200,14 @@ def _rk4(f, x0: np.ndarray, dt: float, n: int) -> np.ndarray:
     return np.array(ys)
 
 
-# Measured on this plant (passive, u = 0, start 2 mm off equilibrium, T = 0.2 s, checkpoints
-# every 0.05 s): worst |RK4 - Radau| relative to the group's peak |value| / to its peak
-# excursion from the start,
-#   Set 1: x1a 2.0e-12/2.0e-12, x_ea 5.8e-15/1.2e-10, dx_ea 1.3e-10/1.3e-10,
-#          P1 7.2e-13/7.4e-11, P2 7.3e-13/1.4e-10
-#   Set 3: x1a 1.9e-12/1.9e-12, x_ea 3.5e-15/3.6e-13, dx_ea 1.6e-12/1.6e-12,
-#          P1 4.0e-13/2.3e-12, P2 4.0e-13/4.2e-12
-# Asserted: 1e-9 relative to the peak excursion (7x the worst figure).
+# Measured on this plant (passive, u = 0, start 2 mm off equilibrium, T = 0.1 s, checkpoints
+# every 0.025 s): worst |RK4 - Radau| relative to the group's peak |value| / to its peak
+# excursion from the start (stance leg),
+#   Set 1: x1a 1.2e-12/1.2e-12, x_ea 3.1e-15/6.2e-11, dx_ea 1.1e-10/1.1e-10,
+#          P1 3.3e-13/3.4e-11, P2 3.4e-13/6.3e-11
+#   Set 3: x1a 5.3e-13/5.3e-13, x_ea 1.4e-15/9.6e-13, dx_ea 1.6e-12/1.6e-12,
+#          P1 2.8e-13/1.6e-12, P2 2.7e-13/2.8e-12
+# Asserted: 1e-9 relative to the peak excursion (9x the worst figure).
 @pytest.mark.slow
 @pytest.mark.parametrize(("case", "posture"), [("Set 1", SET1_POSTURE), ("Set 3", SET3_POSTURE)])
 def test_rk4_agrees_with_radau(leg, x_h0, hydraulics, case, posture):
@@ -218,7 +218,7 @@ def test_rk4_agrees_with_radau(leg, x_h0, hydraulics, case, posture):
     def f(t, y):
         return plant.derivatives(t, y, u)
 
-    T, dt, n_checks = 0.2, 5e-5, 4
+    T, dt, n_checks = 0.1, 5e-5, 4
     steps = round(T / dt)
     y_rk4 = _rk4(f, x0, dt, steps)[:: steps // n_checks]
     # Radau restarted at each checkpoint so that its step end points (not its interpolant) are

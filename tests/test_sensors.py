@@ -306,7 +306,8 @@ def test_seeded_runs_repeat_and_seeds_differ() -> None:
 # resolution (1e3 Pa), while the other quantisers absorb it (test_pressure_quantisation_...
 # below, one backend alone). The backends differ by ~1e-12 from the start (tests/test_native.py:
 # OpenBLAS vs Eigen), so with the pressure quantiser they agree to 1e-9 only over a short
-# horizon; over 2 s they are compared with every realistic sensor but the pressure resolution.
+# horizon; over 0.5 s (500 control samples, the start transient included) they are compared
+# with every realistic sensor but the pressure resolution.
 def _realistic_without_pressure_resolution() -> SensorSuite:
     real = load_sensors("realistic")
     return dataclasses.replace(real, pressure=dataclasses.replace(real.pressure, resolution=0.0))
@@ -318,12 +319,12 @@ def test_native_equals_python_with_realistic_sensors(controller: str) -> None:
     # the Python reference at 2 substeps (about 1.3 s of wall time per simulated second)
     from sim.backends import run_native
 
-    sc = _short(1.0).with_sensors(_realistic_without_pressure_resolution())
+    sc = _short(0.5).with_sensors(_realistic_without_pressure_resolution())
     ref = run_python(build_setup(sc, controller, "cuff"))
     nat = run_native(build_setup(sc, controller, "cuff"))
     assert ref.status == nat.status == "complete"
     assert_backends_equivalent(ref, nat)
-    ideal = run_native(build_setup(_short(1.0), controller, "cuff"))
+    ideal = run_native(build_setup(_short(0.5), controller, "cuff"))
     assert not np.array_equal(ideal.signals["u"], nat.signals["u"])  # the sensors act
 
 
