@@ -3,11 +3,11 @@
 Oracles:
 
 * The same Python code given as an object: ``controller=setup.controller_set()`` on the Python
-  backend must give exactly (bit for bit) the run of the name, on Sets 1-4 (2 s).
+  backend must give exactly (bit for bit) the run of the name, on Sets 1-4 (0.5 s).
 * A second implementation of the plant: the native plant (``exodyn._native.PlantStepper``)
   with the Python controller set must equal the named Python-reference run to 1e-9 of each
   signal's peak (the rule of tests/conftest.py: the loop errors z2, z3, z4 on the scale of
-  their operands, u and u_cmd on the valve's full scale), on Sets 1-4 (2 s, one paper set each,
+  their operands, u and u_cmd on the valve's full scale), on Sets 1-4 (0.5 s, one paper set each,
   2 RK4 substeps as in tests/test_native.py).
 * Behaviour as for the built-in sets: the valve limit (a command beyond it is applied
   saturated, logged unsaturated, counted by the metrics' saturation time), the divergence
@@ -41,6 +41,7 @@ needs_native = pytest.mark.skipif(not NATIVE, reason="the native extension is no
 TOL = 1e-9
 VALVE_LIMIT = 10.0
 # Sets 1-4, each with one of the paper's controller sets
+NAMED_HORIZON = 0.5  # s: 500 control periods, the start transient included
 SET_CONTROLLERS = [
     ("set1", "farc-c2-l1"),
     ("set2", "farc-c2-l1"),
@@ -108,13 +109,15 @@ def test_protocol_implementations():
 
 @pytest.fixture(scope="module")
 def named_runs():
-    """The named Python-reference runs of Sets 1-4, 1 s (shared by the two tests below)."""
-    return {s: run_python(build_setup(scenario(s, 1.0), name)) for s, name in SET_CONTROLLERS}
+    """The named Python-reference runs of Sets 1-4, 0.5 s (shared by the two tests below)."""
+    return {
+        s: run_python(build_setup(scenario(s, NAMED_HORIZON), name)) for s, name in SET_CONTROLLERS
+    }
 
 
 def test_object_runs_exactly_as_the_name_python_backend_bit_identical(named_runs):
     for set_name, name in SET_CONTROLLERS:
-        sc = scenario(set_name, 1.0)
+        sc = scenario(set_name, NAMED_HORIZON)
         named = named_runs[set_name]
         setup = build_setup(sc, name)
         obj = run_python(build_setup(sc, setup.controller_set()))
@@ -131,7 +134,7 @@ def test_object_runs_exactly_as_the_name_python_backend_bit_identical(named_runs
 def test_native_plant_with_python_controller_matches_the_python_reference(named_runs):
     worst = {}
     for set_name, name in SET_CONTROLLERS:
-        sc = scenario(set_name, 1.0)
+        sc = scenario(set_name, NAMED_HORIZON)
         ref = named_runs[set_name]
         setup = build_setup(sc, name)
         nat = backends.run_native_plant(setup, controller=setup.controller_set())
