@@ -14,13 +14,12 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from arc.base import Controller, initialise_controller
+from arc.base import Controller, check_command, initialise_controller
 from exodyn.errors import (
     BackendUnavailableError,
     KinematicsError,
     NonFiniteError,
     ParameterError,
-    ShapeError,
     SimulationError,
 )
 from exodyn.native_config import load_native
@@ -103,27 +102,6 @@ def family_runner(setup: Any) -> FamilyRunner:
     return FamilyRunner(setup.family.name)
 
 
-def _family_command(u: object, name: str, t: float, size: int) -> np.ndarray:
-    """The command of a family's controller as a float array of shape (size,), finite."""
-    try:
-        arr = np.asarray(u, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ShapeError(
-            f"controller {name}.step returned {u!r} at t = {t} s; a valve command is an "
-            f"array of shape ({size},) in V"
-        ) from exc
-    if arr.shape != (size,):
-        raise ShapeError(
-            f"controller {name}.step returned an array of shape {arr.shape} at t = {t} s; the "
-            f"valve command has shape ({size},) in V"
-        )
-    if not np.all(np.isfinite(arr)):
-        raise NonFiniteError(
-            f"controller {name} produced a non-finite valve command {arr.tolist()} at t = {t} s"
-        )
-    return arr
-
-
 def native_family_loop(
     setup: Any,
     family: NativeFamily,
@@ -155,7 +133,7 @@ def native_family_loop(
             t = k * dt
             if k > 0:
                 m = family.measure(setup, t, x)
-            u_cmd = _family_command(
+            u_cmd = check_command(
                 controller_step(controller, m, name, t), name, t, family.command_size
             )
             u = np.clip(u_cmd, -limit, limit)  # the valve saturates
