@@ -14,12 +14,12 @@ from pathlib import Path
 from arc.controller_set import PAPER_CONTROLLERS
 from sim import report
 from sim.cli.options import (
+    add_jobs_options,
     add_model_options,
     add_run_options,
     add_scenario_option,
     check_duration,
     controller_list_arg,
-    jobs_arg,
 )
 from sim.cli.output import (
     COMPARE_LAYOUT,
@@ -31,7 +31,7 @@ from sim.cli.output import (
     save_runs,
     write_json,
 )
-from sim.cli.runs import RunOutcome, RunSpec, add_scheduler_option, exit_code, run_all
+from sim.cli.runs import RunOutcome, RunSpec, exit_code, run_all
 from sim.model.scenario import load_scenario
 from sim.results.result import SimulationResult
 from sim.runtime.shutdown import deferred_signals
@@ -59,15 +59,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     add_run_options(p)
     add_model_options(p)
     p.add_argument("--out", type=Path, metavar="DIR", help="write the comparison there")
-    p.add_argument(
-        "--jobs",
-        type=jobs_arg,
-        default=1,
-        metavar="N",
-        help="worker processes of a local Dask cluster; 1 runs in this process, in order "
-        "(default: 1)",
-    )
-    add_scheduler_option(p)
+    add_jobs_options(p)
     p.set_defaults(handler=compare_command)
 
 

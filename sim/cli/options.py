@@ -24,6 +24,7 @@ __all__ = [
     "BACKENDS",
     "INTEGRATORS",
     "add_engine_options",
+    "add_jobs_options",
     "budget_arg",
     "scheduler_arg",
     "add_interface_option",
@@ -201,6 +202,28 @@ def scheduler_arg(text: str) -> str:
         return check_scheduler_address(text)
     except ParameterError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_jobs_options(parser: argparse.ArgumentParser) -> None:
+    """``--jobs N`` and ``--scheduler ADDRESS`` (``paper``, ``compare``, ``study``: the runs on
+    :class:`sim.batch.engine.Engine`, in this process, on a local cluster or on a scheduler's
+    workers)."""
+    parser.add_argument(
+        "--jobs",
+        type=jobs_arg,
+        default=1,
+        metavar="N",
+        help="worker processes of a local Dask cluster; 1 runs in this process, in order "
+        "(default: 1)",
+    )
+    parser.add_argument(
+        "--scheduler",
+        type=scheduler_arg,
+        default=None,
+        metavar="ADDRESS",
+        help="run on the workers of an existing Dask scheduler, e.g. tcp://host:8786 (instead "
+        "of --jobs local worker processes)",
+    )
 
 
 def add_engine_options(parser: argparse.ArgumentParser) -> None:

@@ -16,7 +16,7 @@ from typing import Any
 import exodyn
 from exodyn.errors import ExodynError
 from sim import report
-from sim.cli.options import add_run_options, check_duration, jobs_arg, set_list_arg
+from sim.cli.options import add_jobs_options, add_run_options, check_duration, set_list_arg
 from sim.cli.output import (
     PAPER_LAYOUT,
     RUN_MARKER,
@@ -27,7 +27,7 @@ from sim.cli.output import (
     save_runs,
     write_json,
 )
-from sim.cli.runs import RunOutcome, RunSpec, add_scheduler_option, exit_code, run_all
+from sim.cli.runs import RunOutcome, RunSpec, exit_code, run_all
 from sim.runtime.shutdown import deferred_signals
 
 __all__ = ["add_parser", "paper_command"]
@@ -49,15 +49,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         metavar="A,B",
         help=f"the sets to run (default: {','.join(report.PAPER_SETS)})",
     )
-    p.add_argument(
-        "--jobs",
-        type=jobs_arg,
-        default=1,
-        metavar="N",
-        help="worker processes of a local Dask cluster; 1 runs in this process, in order "
-        "(default: 1)",
-    )
-    add_scheduler_option(p)
+    add_jobs_options(p)
     add_run_options(p)
     p.set_defaults(handler=paper_command)
 

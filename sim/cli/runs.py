@@ -23,14 +23,13 @@ from sim import report
 from sim.api import simulate
 from sim.batch.tasks import RunRecord, RunTask, execute
 from sim.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED, UsageError
-from sim.cli.options import check_duration, scheduler_arg
+from sim.cli.options import check_duration
 from sim.loop.integrator import DEFAULT_INTEGRATOR
 from sim.results.result import SimulationResult
 from sim.runtime.progress import DISPLAY_DELAY
 from sim.runtime.shutdown import last_signal
 
 __all__ = [
-    "add_scheduler_option",
     "RunOutcome",
     "RunSpec",
     "exit_code",
@@ -40,19 +39,6 @@ __all__ = [
     "run_one",
     "summary",
 ]
-
-
-def add_scheduler_option(parser: argparse.ArgumentParser) -> None:
-    """``--scheduler ADDRESS``: run on an existing Dask scheduler's workers instead of
-    ``--jobs`` local ones."""
-    parser.add_argument(
-        "--scheduler",
-        type=scheduler_arg,
-        default=None,
-        metavar="ADDRESS",
-        help="run on the workers of an existing Dask scheduler, e.g. tcp://host:8786 (instead "
-        "of --jobs local worker processes)",
-    )
 
 
 @dataclass(frozen=True)

@@ -24,14 +24,13 @@ from sim.batch.study import report as layers
 from sim.cli.errors import EXIT_FAILED, EXIT_OK, note
 from sim.cli.options import (
     BACKENDS,
+    add_jobs_options,
     add_scenario_option,
     check_duration,
     controller_list_arg,
     duration_arg,
-    jobs_arg,
 )
 from sim.cli.output import RUN_MARKER, STUDY_LAYOUT, StagedFolder, check_output_folder, write_json
-from sim.cli.runs import add_scheduler_option
 from sim.results.result import software_versions
 from sim.runtime.shutdown import Terminated, deferred_signals
 
@@ -83,14 +82,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="simulation backend (default: native when it is built, else python)",
     )
     lay.add_argument("--out", type=Path, required=True, metavar="DIR", help="write the study there")
-    lay.add_argument(
-        "--jobs",
-        type=jobs_arg,
-        default=1,
-        metavar="N",
-        help="worker processes of a local Dask cluster; 1 runs in this process (default: 1)",
-    )
-    add_scheduler_option(lay)
+    add_jobs_options(lay)
     lay.add_argument(
         "--steps",
         type=int,
