@@ -380,6 +380,7 @@ def test_locked_swing_leg_reduces_to_the_stance_leg_with_a_composite_back(model)
         stance.model.inertias[hip] = stance.model.inertias[hip] + root_M_hip.actInv(composite)
         stance.data = stance.model.createData()
         cart = stance.cartesian_dynamics(qs, dqs)
+        bare = StanceLeg().cartesian_dynamics(qs, dqs)  # without the swing leg: must differ
         # walking: left weld, back angle, right joints locked; reduced coordinates x_e
         t = model.terms(q, v)
         lock = np.zeros((3, 9))
@@ -391,6 +392,7 @@ def test_locked_swing_leg_reduces_to_the_stance_leg_with_a_composite_back(model)
         )
         g = model.gravity_torques(q)
         worst["M_x"] = max(worst["M_x"], rel(T.T @ t.M @ T, cart.M_x))
+        assert rel(T.T @ t.M @ T, bare.M_x) > 1e-2 and rel(T.T @ g, bare.G_x) > 1e-2
         worst["G_x"] = max(worst["G_x"], rel(T.T @ g, cart.G_x))
         worst["C_x dx"] = max(worst["C_x dx"], rel(T.T @ (t.M @ a0 + t.h - g), cart.C_x @ dx_e))
         worst["B_x"] = max(worst["B_x"], rel(T.T @ np.diag(model.damping) @ T, cart.B_x))

@@ -1,6 +1,7 @@
 """The walking exoskeleton (docs/design.md §10): one rigid-body model, phases as constraints."""
 
 from .constraints import (
+    DEFAULT_BAUMGARTE,
     DOUBLE,
     LEFT,
     RIGHT,
@@ -9,9 +10,11 @@ from .constraints import (
     HeldAngles,
     Impact,
     PhaseDynamics,
+    constraint_frames,
     constraint_set,
     friction_ratio,
     impact,
+    kkt_solve,
     phase_dynamics,
     phase_dynamics_elimination,
     swing_foot,
@@ -26,9 +29,11 @@ from .model import (
     WalkingModel,
     WalkingTerms,
     walking_urdf_path,
+    wrap_angle,
 )
 
 __all__ = [
+    "DEFAULT_BAUMGARTE",
     "DOUBLE",
     "LEFT",
     "RIGHT",
@@ -37,9 +42,11 @@ __all__ = [
     "HeldAngles",
     "Impact",
     "PhaseDynamics",
+    "constraint_frames",
     "constraint_set",
     "friction_ratio",
     "impact",
+    "kkt_solve",
     "phase_dynamics",
     "phase_dynamics_elimination",
     "swing_foot",
@@ -52,4 +59,5 @@ __all__ = [
     "WalkingModel",
     "WalkingTerms",
     "walking_urdf_path",
+    "wrap_angle",
 ]

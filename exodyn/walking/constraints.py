@@ -206,38 +206,38 @@ def constraint_set(
     the frames of :func:`constraint_frames`) or a pair (q, v)."""
     mode = _check_mode(mode)
     t = _terms(model, state, mode)
-    v = t.v
-    J_rows, drift, pos, vref, aref, names = [], [], [], [], [], []
-    for foot in welded_feet(mode):
+    feet = welded_feet(mode)
+    swing = swing_foot(mode)
+    n_weld = 3 * len(feet)
+    m = n_weld + (1 if swing is None else 2)
+    J = np.empty((m, t.v.shape[0]))
+    drift, pos = np.empty(m), np.empty(m)
+    v_ref, a_ref = np.zeros(m), np.zeros(m)
+    names: list[str] = []
+    for k, foot in enumerate(feet):
         frame = f"{foot}_sole"
-        J_rows.append(t.J[frame])
-        drift.append(t.drift[frame])
-        err = t.poses[frame] - anchors.of(foot)
-        err[2] = wrap_angle(err[2])
-        pos.append(err)
-        vref.append(np.zeros(3))
-        aref.append(np.zeros(3))
+        rows = slice(3 * k, 3 * k + 3)
+        J[rows] = t.J[frame]
+        drift[rows] = t.drift[frame]
+        pos[rows] = t.poses[frame] - anchors.of(foot)
+        pos[3 * k + 2] = wrap_angle(pos[3 * k + 2])
         names.extend(f"{foot}_{row}" for row in _WELD_ROWS)
     held_rows = [("back_contact", held.back, "back_angle")]
-    swing = swing_foot(mode)
     if swing is not None:
         held_rows.append((f"{swing}_sole", held.foot, "foot_angle"))
-    for frame, target, name in held_rows:
-        J_rows.append(t.J[frame][2:3])
-        drift.append(t.drift[frame][2:3])
-        pos.append(np.array([wrap_angle(t.poses[frame][2] - target[0])]))
-        vref.append(target[1:2])
-        aref.append(target[2:3])
+    for k, (frame, target, name) in enumerate(held_rows, start=n_weld):
+        J[k] = t.J[frame][2]
+        drift[k] = t.drift[frame][2]
+        pos[k] = wrap_angle(t.poses[frame][2] - target[0])
+        v_ref[k], a_ref[k] = target[1], target[2]
         names.append(name)
-    J = np.vstack(J_rows)
-    v_ref = np.concatenate(vref)
     return ConstraintSet(
         J=J,
-        drift=np.concatenate(drift),
-        position_residual=np.concatenate(pos),
-        velocity_residual=J @ v - v_ref,
+        drift=drift,
+        position_residual=pos,
+        velocity_residual=J @ t.v - v_ref,
         velocity_reference=v_ref,
-        acceleration_reference=np.concatenate(aref),
+        acceleration_reference=a_ref,
         names=tuple(names),
         mode=mode,
     )

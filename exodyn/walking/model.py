@@ -53,7 +53,11 @@ JOINTS = ("left_hip", "left_knee", "left_ankle", "right_hip", "right_knee", "rig
 #: The hydraulic joints (docs/design.md §10.1); the ankles are passive.
 ACTUATED_JOINTS = ("left_hip", "left_knee", "right_hip", "right_knee")
 _PKG = Path(__file__).resolve().parents[1]
-_ROWS = [0, 1, 5]  # world x, world y, rotation about z of a 6-D LOCAL_WORLD_ALIGNED quantity
+_ROWS = np.array(
+    [0, 1, 5]
+)  # world x, world y, rotation about z of a 6-D LOCAL_WORLD_ALIGNED vector
+_LOWER = np.tril_indices(9, -1)
+_UPPER = (_LOWER[1], _LOWER[0])
 _BACK_FRAMES = ("back_contact", "hip")
 _PAYLOAD_FRAME = "payload_mount"
 
@@ -308,7 +312,9 @@ class WalkingModel:
         fid = self._frame_id(frame)
         pin.computeJointJacobians(self.model, self.data, q)
         pin.updateFramePlacements(self.model, self.data)
-        return pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)[_ROWS]
+        return pin.getFrameJacobian(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED).take(
+            _ROWS, axis=0
+        )
 
     def frame_velocity(self, q: np.ndarray, v: np.ndarray, frame: str) -> np.ndarray:
         """J v (3,): the frame origin's world velocity and its angular rate (m/s, rad/s)."""
@@ -323,14 +329,13 @@ class WalkingModel:
         pin.forwardKinematics(self.model, self.data, q, v, np.zeros(self.nv))
         pin.updateFramePlacement(self.model, self.data, fid)
         acc = pin.getFrameClassicalAcceleration(self.model, self.data, fid, pin.LOCAL_WORLD_ALIGNED)
-        return acc.vector[_ROWS]
+        return acc.vector.take(_ROWS)
 
     # ------------------------------------------------------------------ dynamics
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) (9, 9), symmetric positive definite (CRBA)."""
         q = as_vector(q, self.nq, "q")
-        M = pin.crba(self.model, self.data, q)
-        return np.triu(M) + np.triu(M, 1).T
+        return _symmetric(pin.crba(self.model, self.data, q))
 
     def nonlinear_effects(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """h(q, v) = C(q, v) v + g(q) (9,) (RNEA at a = 0; no damping)."""
@@ -371,18 +376,31 @@ class WalkingModel:
         """
         q = as_vector(q, self.nq, "q")
         v = as_vector(v, self.nv, "v")
+        frames = tuple(frames)
+        for frame in frames:
+            self._frame_id(frame)
+        return self.terms_unchecked(q, v, frames)
+
+    def terms_unchecked(
+        self, q: np.ndarray, v: np.ndarray, frames: Iterable[str] = FRAMES
+    ) -> WalkingTerms:
+        """:meth:`terms` without the argument checks (q (10,), v (9,) finite float arrays,
+        frames known): the plant's hot path."""
         model, data = self.model, self.data
         pin.computeAllTerms(model, data, q, v)
         pin.updateFramePlacements(model, data)
-        M = np.triu(data.M) + np.triu(data.M, 1).T
         poses, jac, drift = {}, {}, {}
         lwa = pin.LOCAL_WORLD_ALIGNED
+        fids = self._fid
         for frame in frames:
-            fid = self._frame_id(frame)
+            fid = fids[frame]
             poses[frame] = self._pose_of(frame, fid)
-            jac[frame] = pin.getFrameJacobian(model, data, fid, lwa)[_ROWS]
-            drift[frame] = pin.getFrameClassicalAcceleration(model, data, fid, lwa).vector[_ROWS]
-        return WalkingTerms(q.copy(), v.copy(), M, data.nle.copy(), poses, jac, drift)
+            jac[frame] = pin.getFrameJacobian(model, data, fid, lwa).take(_ROWS, axis=0)
+            acc = pin.getFrameClassicalAcceleration(model, data, fid, lwa)
+            drift[frame] = acc.vector.take(_ROWS)
+        return WalkingTerms(
+            q.copy(), v.copy(), _symmetric(data.M), data.nle.copy(), poses, jac, drift
+        )
 
     # ------------------------------------------------------------------ inverse kinematics
     def leg_inverse_kinematics(
@@ -432,6 +450,13 @@ class WalkingModel:
             )
         )
         return self.configuration(back_pose, joints)
+
+
+def _symmetric(upper: np.ndarray) -> np.ndarray:
+    """The symmetric matrix whose upper triangle Pinocchio's CRBA filled."""
+    M = upper.copy()
+    M[_LOWER] = M[_UPPER]
+    return M
 
 
 def _leg_index(leg: str) -> int:
