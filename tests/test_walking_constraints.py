@@ -307,6 +307,87 @@ def test_ground_forces_balance_the_centre_of_mass_acceleration(model):
     assert worst < 1e-9
 
 
+# ------------------------------------------------------------------ motion in a phase
+def rk4_step(model, q, v, dt, accel, world=True):
+    """One RK4 step of (dq/dt, dv/dt) = (v, a(q, v)): on the world coordinates p of
+    WalkingModel.coordinates (world=True), or with q moved by pin.integrate (world=False)."""
+    if not world:
+        a1 = accel(q, v)
+        v2 = v + 0.5 * dt * a1
+        a2 = accel(model.integrate(q, v, 0.5 * dt), v2)
+        v3 = v + 0.5 * dt * a2
+        a3 = accel(model.integrate(q, v2, 0.5 * dt), v3)
+        v4 = v + dt * a3
+        a4 = accel(model.integrate(q, v3, dt), v4)
+        q_next = model.integrate(q, (v + 2.0 * v2 + 2.0 * v3 + v4) / 6.0, dt)
+        return q_next, v + dt * (a1 + 2.0 * a2 + 2.0 * a3 + a4) / 6.0
+
+    def f(p, u):
+        qs = model.configuration(p[:3], p[3:])
+        vs = model.velocity(qs, u[:3], u[3:])
+        return model.coordinate_acceleration(qs, vs, accel(qs, vs))
+
+    p, u = model.coordinates(q), model.coordinate_rates(q, v)
+    k1 = f(p, u)
+    u2 = u + 0.5 * dt * k1
+    k2 = f(p + 0.5 * dt * u, u2)
+    u3 = u + 0.5 * dt * k2
+    k3 = f(p + 0.5 * dt * u2, u3)
+    u4 = u + dt * k3
+    k4 = f(p + dt * u3, u4)
+    p = p + dt * (u + 2.0 * u2 + 2.0 * u3 + u4) / 6.0
+    u = u + dt * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+    q_next = model.configuration(p[:3], p[3:])
+    return q_next, model.velocity(q_next, u[:3], u[3:])
+
+
+@pytest.mark.parametrize("mode", (DOUBLE, LEFT))
+def test_energy_is_conserved_and_the_drift_correction_decays_as_designed(model, mode):
+    """No damping, held angles constant: the welds and holds do no work, KE + V is constant.
+    Off the manifold, every row's error obeys e'' + 2 w e' + w^2 e = 0: from e(0) = e0,
+    e'(0) = 0 it is e0 (1 + w t) exp(-w t)."""
+    rng = np.random.default_rng(12 + mode)
+    q, anchors, held = pose_state(model, mode, rng)
+    held = HeldAngles([held.back[0], 0.0, 0.0], [held.foot[0], 0.0, 0.0])
+    cs = constraint_set(model, (q, np.zeros(9)), mode, anchors, held)
+    v = np.linalg.svd(cs.J)[2][cs.size :].T @ rng.normal(0, 0.5, 9 - cs.size)
+    dt, zero = 1e-3, np.zeros(9)
+
+    def free(q, v):
+        return phase_dynamics(model, q, v, zero, mode, anchors, held).a
+
+    energy0 = model.kinetic_energy(q, v) + model.potential_energy(q)
+    qq, vv = q, v
+    for _ in range(200):
+        qq, vv = rk4_step(model, qq, vv, dt, free)
+    drift = model.kinetic_energy(qq, vv) + model.potential_energy(qq) - energy0
+    # the error dynamics: anchors and held angles off the current pose, J v = 0 still
+    off = Anchors(anchors.left + [0.002, -0.001, 0.01], anchors.right + [0.001, 0.002, -0.01])
+    held_off = HeldAngles(held.back + [0.02, 0.0, 0.0], held.foot + [-0.02, 0.0, 0.0])
+    e0 = constraint_set(model, (q, v), mode, off, held_off).position_residual
+
+    def damped(q, v):
+        return phase_dynamics(model, q, v, -model.damping * v, mode, off, held_off).a
+
+    e_t = e0 * (1.0 + DEFAULT_BAUMGARTE * 0.1) * math.exp(-DEFAULT_BAUMGARTE * 0.1)
+    gaps = []
+    for world, step in ((True, 1e-3), (True, 5e-4), (False, 1e-3), (False, 5e-4)):
+        qq, vv = q, v
+        for _ in range(round(0.1 / step)):
+            qq, vv = rk4_step(model, qq, vv, step, damped, world)
+        e1 = constraint_set(model, (qq, vv), mode, off, held_off).position_residual
+        gaps.append(np.abs(e1 - e_t).max() / np.abs(e0).max())
+    ke = model.kinetic_energy(q, v)
+    print(
+        f"\n[mode {mode}] energy drift {abs(drift) / ke:.1e} of KE over 0.2 s; Baumgarte law "
+        f"at t = 0.1 s, dt = 1e-3, 5e-4: world RK4 {gaps[0]:.1e}, {gaps[1]:.1e}; "
+        f"pin.integrate RK4 {gaps[2]:.1e}, {gaps[3]:.1e}"
+    )
+    assert gaps[0] < 5e-9 and gaps[0] / gaps[1] > 10.0  # 4th order
+    assert 2.5 < gaps[2] / gaps[3] < 6.0  # 2nd order: stages combined on SE(2) by pin.integrate
+    assert abs(drift) < 1e-7 * ke
+
+
 # ------------------------------------------------------------------ impact
 @pytest.mark.parametrize("before", (LEFT, RIGHT))
 def test_touch_down_is_a_plastic_impact(model, before):

@@ -148,6 +148,24 @@ def test_planar_velocity_is_local_and_back_rate_converts_it(model):
     assert worst < 1e-8
 
 
+def test_world_coordinates_and_their_derivatives(model):
+    """p = [x, y, th, joints]: dp/dt is the back contact's J v, d^2p/dt^2 its J a + dJ/dt v."""
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(10):
+        q, v, a = random_q(model, rng), rng.standard_normal(9), rng.standard_normal(9)
+        p = model.coordinates(q)
+        assert np.allclose(model.configuration(p[:3], p[3:]), q, rtol=0, atol=1e-15)
+        J = model.frame_jacobian(q, "back_contact")
+        rates = model.coordinate_rates(q, v)
+        acc = model.coordinate_acceleration(q, v, a)
+        worst = max(worst, np.abs(rates[:3] - J @ v).max())
+        worst = max(worst, np.abs(acc[:3] - J @ a - model.frame_drift(q, v, "back_contact")).max())
+        assert np.array_equal(rates[3:], v[3:]) and np.array_equal(acc[3:], a[3:])
+    print(f"\n[world coordinates] worst {worst:.1e}")
+    assert worst < 1e-13
+
+
 def test_frame_jacobian_equals_finite_differences(model):
     rng = np.random.default_rng(4)
     eps, worst = 1e-6, 0.0

@@ -256,6 +256,37 @@ class WalkingModel:
         c, s = q[2], q[3]
         return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1], v[2]])
 
+    def coordinates(self, q: np.ndarray) -> np.ndarray:
+        """World minimal coordinates p = [x, y, th, joints] (9,) of q (th as :meth:`back_pose`).
+
+        A Euclidean state for an explicit integrator: R^2 x R^7 is a vector space, so RK4 on
+        (p, dp/dt) keeps its 4th order, whereas RK4 stages combined by pin.integrate on the
+        planar root (local velocities taken at different poses) fall to 2nd order once the
+        back turns (tests/test_walking_constraints.py measures both)."""
+        q = as_vector(q, self.nq, "q")
+        return np.concatenate(([q[0], q[1], _back_angle(q[2], q[3])], q[4:]))
+
+    def coordinate_rates(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """dp/dt = [back_rate(q, v), joint rates] (9,), world frame."""
+        return np.concatenate((self.back_rate(q, v), as_vector(v, self.nv, "v")[3:]))
+
+    def coordinate_acceleration(self, q: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """d^2p/dt^2 (9,) from Pinocchio's (v, a = dv/dt):
+        d/dt (R v_lin) = R a_lin + omega R S v_lin with S = [[0, -1], [1, 0]], then a[2:]."""
+        q = as_vector(q, self.nq, "q")
+        v = as_vector(v, self.nv, "v")
+        a = as_vector(a, self.nv, "a")
+        c, s, w = q[2], q[3], v[2]
+        return np.concatenate(
+            (
+                [
+                    c * a[0] - s * a[1] - w * (s * v[0] + c * v[1]),
+                    s * a[0] + c * a[1] + w * (c * v[0] - s * v[1]),
+                ],
+                a[2:],
+            )
+        )
+
     def integrate(self, q: np.ndarray, v: np.ndarray, dt: float = 1.0) -> np.ndarray:
         """q (+) v dt on the configuration manifold (pin.integrate; the root moves on SE(2))."""
         q = as_vector(q, self.nq, "q")
