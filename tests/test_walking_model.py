@@ -315,3 +315,15 @@ def test_bad_arguments_are_named(model):
         WalkingModel("/nonexistent/walking.urdf")
     with pytest.raises(ModelError, match="expected a planar root and joints"):
         WalkingModel(StanceLeg().urdf_path)
+
+
+def test_a_file_that_breaks_the_joint_conventions_is_refused(tmp_path: Path):
+    text = walking_urdf_path().read_text()
+    for name, edited in (
+        ("axis", text.replace('<axis xyz="0 0 -1"/>', '<axis xyz="0 0 1"/>', 1)),
+        ("ankle", text.replace('rpy="0 0 3.141592653589793"', 'rpy="0 0 0"', 1)),
+    ):
+        path = tmp_path / f"{name}.urdf"
+        path.write_text(edited)
+        with pytest.raises(ModelError, match="left leg does not follow the walking model's joint"):
+            WalkingModel(path)

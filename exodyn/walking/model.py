@@ -170,6 +170,7 @@ class WalkingModel:
         self.damping[:3] = 0.0
         self._fid = {f.name: i for i, f in enumerate(model.frames)}
         self.geometry = self._read_geometry()
+        self._check_conventions()
 
     # ------------------------------------------------------------------ construction
     def _set_payload(self, model: pin.Model, mass: float) -> None:
@@ -187,6 +188,27 @@ class WalkingModel:
         model.inertias[frame.parentJoint] = pin.Inertia.FromDynamicParameters(params)
         frame.inertia = pin.Inertia(mass, old.lever, np.zeros((3, 3)))
         model.frames[model.getFrameId(_PAYLOAD_FRAME)] = frame
+
+    def _check_conventions(self) -> None:
+        """The analytic inverse kinematics assumes the joint conventions of the module
+        docstring (axes -z, ankle frame turned by pi); a file that breaks them fails here."""
+        g = self.geometry
+        back = np.array([0.0, g.ankle_height + 0.9 * (g.thigh_length + g.shank_length), -1.67])
+        back[1] += g.back_length * 0.995
+        soles = {"left": np.array([-0.05, 0.0, 0.0]), "right": np.array([0.05, 0.03, 0.2])}
+        try:
+            q = self.inverse_kinematics(back, soles["left"], soles["right"])
+        except KinematicsError as exc:
+            raise ModelError(f"{self.urdf_path}: reference pose unreachable: {exc}") from None
+        for leg, pose in soles.items():
+            got = self.frame_pose(q, f"{leg}_sole")
+            err = max(np.abs(got[:2] - pose[:2]).max(), abs(wrap_angle(got[2] - pose[2])))
+            if err > 1e-9:
+                raise ModelError(
+                    f"{self.urdf_path}: the {leg} leg does not follow the walking model's joint "
+                    f"conventions (docs/design.md §10.1: axes -z, ankle frame turned by pi): "
+                    f"inverse then forward kinematics misses the sole by {err:.3e}"
+                )
 
     def _read_geometry(self) -> WalkingGeometry:
         m = self.model
