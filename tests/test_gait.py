@@ -23,7 +23,7 @@ from exodyn.gait import (
 )
 
 LEANING = GaitParams(back_angle_amplitude=0.05, back_oscillation=0.02)
-#: within reach (d <= 0.8584 m < 0.86 m) but the knee below 10 deg at mid-stance (7.8 deg)
+#: within reach (d <= 0.8584 m < 0.86 m) but the knee below 10 deg (7.35 deg at t = 0)
 STRAIGHT = GaitParams(hip_height=0.858, step_length=0.05, back_oscillation=0.0)
 
 
