@@ -1,7 +1,7 @@
 """The wearer's gait (docs/design.md §10.2, docs/gait.md): a parametric gait consistent with the
-flat-foot walking model by construction (:class:`Gait`) and a normative gait built from
-published joint angles mapped to the model's joints (:class:`NormativeAngles`); the gait gives the back pose, the feet and the
-joint angles over time, the contact schedule and its events."""
+flat-foot walking model by construction (:class:`Gait`: the back pose, the feet and the joint
+angles over time, the contact schedule and its events, the reach and straight-knee refusals),
+and published normative joint angles mapped to the model's joints (:class:`NormativeAngles`)."""
 
 from __future__ import annotations
 
