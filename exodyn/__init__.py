@@ -55,6 +55,7 @@ from .plant import (
     PlantOutputs,
 )
 from .trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
+from .walking import family as _walking_family  # noqa: E402,F401  (registers the walking family)
 
 try:
     from importlib.metadata import version as _version

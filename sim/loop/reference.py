@@ -128,6 +128,9 @@ class _StanceLoop:
         }  # type: ignore[attr-defined]
         return {k: values[k] for k in self.names}
 
+    def stepper(self, dt: float, substeps: int) -> None:
+        return None
+
     def radau_scale(self) -> np.ndarray:
         return np.array(
             [1e-6] * 6 + [1.0] * 4 + [1e-3, 1e-3, 1.0, 1.0][: self.plant.state_size - 10]
@@ -143,7 +146,8 @@ class _FamilyLoop:
     measurement, the samples it logs by schema name; exact sensors, no schedule."""
 
     def __init__(self, setup: object, names: tuple[str, ...]) -> None:
-        self.plant = setup.plant  # type: ignore[attr-defined]
+        self.base = setup.plant  # type: ignore[attr-defined]
+        self.plant = self.base
         self.names = names
 
     def initial(self) -> tuple[np.ndarray, object, np.ndarray]:
@@ -151,7 +155,10 @@ class _FamilyLoop:
         return x, self.plant.measure(0.0, x), x
 
     def begin(self, t: float) -> None:
-        pass
+        # a plant with a schedule (e.g. a payload change) gives the plant of each period
+        at = getattr(self.base, "plant_at", None)
+        if at is not None:
+            self.plant = at(t)
 
     def measure(self, t: float, x: np.ndarray) -> tuple[object, np.ndarray]:
         return self.plant.measure(t, x), x
@@ -162,6 +169,12 @@ class _FamilyLoop:
     def sample(self, t: float, out: np.ndarray, u: np.ndarray) -> dict[str, object]:
         values = self.plant.log_sample(t, out, u)
         return {k: values[k] for k in self.names}
+
+    def stepper(self, dt: float, substeps: int) -> object | None:
+        """The run's own integrator of a hybrid plant (``plant.stepper(dt, substeps)``:
+        ``period(t, x, u)`` and ``events``), None for a plant integrated by the loop."""
+        make = getattr(self.plant, "stepper", None)
+        return None if make is None else make(dt, substeps)
 
     def radau_scale(self) -> np.ndarray:
         return np.ones(self.plant.state_size)
@@ -217,6 +230,11 @@ def run_loop(
     wall0 = _time.perf_counter()
     h = dt / sub
     rk45 = Rk45(DEFAULT_TOLERANCES, loop.plant.error_scale_floor)  # docs/design.md §6
+    stepper = loop.stepper(dt, sub)
+    if stepper is not None and period is None:
+        # a hybrid plant (contacts and events, docs/architecture.md) integrates its own
+        # periods: RK4 with the scenario's substeps and the events located inside each step
+        period, integrator = stepper.period, "rk4"
     n_eval = 0
     t = 0.0
     try:
@@ -268,7 +286,8 @@ def run_loop(
             if progress is not None:
                 progress(k + 1, n_steps)
     except SimulationError as exc:
-        status, message, error = "diverged", str(exc), exc
+        # a plant may name another status for its stop (e.g. a contact's "pull" or "slip")
+        status, message, error = getattr(exc, "status", "diverged"), str(exc), exc
     except (NonFiniteError, KinematicsError) as exc:
         # a non-finite signal or a pose out of reach inside the loop is a divergence too: keep
         # what was computed (the exception's class and message are kept as the cause)
@@ -281,8 +300,13 @@ def run_loop(
             f"interrupted by {interrupted_by()} at t = {len(logs['t']) * dt:.3f} s",
         )
     wall = _time.perf_counter() - wall0
+    flag = getattr(stepper, "flag", None)
+    if status == "complete" and flag is not None:
+        status, message = flag  # a hybrid plant's flagged event (e.g. a contact's "pull")
     logs = {**logs, **ctrl_log.arrays(len(logs["t"]))}
-    if period is not None:
+    if stepper is not None:
+        stats = {"substeps": sub}
+    elif period is not None:
         stats = {}
     elif integrator == "rk45":
         stats = {**rk45.stats.as_dict(), "tolerances": DEFAULT_TOLERANCES.as_dict()}
@@ -294,7 +318,10 @@ def run_loop(
             error.result = None  # type: ignore[attr-defined]
             raise error
         raise KeyboardInterrupt  # pragma: no cover - interrupted before the first sample
-    result = make_result(setup, logs, backend, status, message, wall, integrator, loop.leg, stats)
+    extra = {} if stepper is None else {"events": [e.as_dict() for e in stepper.events]}
+    result = make_result(
+        setup, logs, backend, status, message, wall, integrator, loop.leg, stats, extra
+    )
     if error is not None:
         error.result = result  # type: ignore[attr-defined]
         raise error
@@ -335,10 +362,12 @@ def make_result(
     integrator: str,
     plant_leg: StanceLeg | None = None,
     stats: dict | None = None,
+    extra_meta: Mapping[str, Any] | None = None,
 ) -> SimulationResult:
     """The result of a run from its logs (one list per signal name, one entry per sample),
     for every backend; ``plant_leg`` is the plant leg the run ended with (its parameters are
-    recorded, see :meth:`Setup.parameters`)."""
+    recorded, see :meth:`Setup.parameters`); ``extra_meta``: further entries of the result's
+    ``meta`` (a hybrid plant's ``events``)."""
     # every signal cut to the samples all of them hold (Ctrl-C may stop the loop mid-log);
     # the schema's signals logged in every run first, in its order, then the others
     # (conditional and the controller's own) in the order logged; a schema signal with
@@ -366,6 +395,7 @@ def make_result(
         "integrator": integrator,
         "integrator_stats": {} if stats is None else stats,
         "valve_limit": setup.nominal_hydraulics.valve_limit,
+        **(extra_meta or {}),
     }
     return SimulationResult(
         signals=signals,

@@ -7,6 +7,9 @@ from sim.model.scenario import SCENARIO_NAMES, NoiseSpec, PayloadChange, Scenari
 from sim.model.sensors import SENSOR_PRESETS, SensorSpec, SensorSuite, load_sensors
 from sim.model.setup import Setup, build_setup, check_run_size
 
+# the walking family's scenario builder registers itself (docs/design.md §10)
+import sim.model.walking  # noqa: E402, F401  isort: skip
+
 __all__ = [
     "NoiseSpec",
     "PayloadChange",

@@ -55,7 +55,7 @@ class FamilySetup:
     plant: Any
     nominal_hydraulics: HydraulicParams
     family: PlantFamily
-    make_named: Callable[[str, Any], Controller]
+    make_named: Callable[[str, Any, Any], Controller]
     pressure_margin: float = 1.0e6
     payload_legs: tuple = ()
 
@@ -69,7 +69,7 @@ class FamilySetup:
     def make_controller(self) -> Controller:
         """The controller of one run: a fresh one for a name, else the object."""
         if isinstance(self.controller, str):
-            return self.make_named(self.controller, self.scenario.family_options)
+            return self.make_named(self.controller, self.scenario.family_options, self)
         return self.controller
 
     def parameters(self, plant_leg: object = None) -> dict:
@@ -88,15 +88,19 @@ class FamilyBuilder:
     """How a family's scenarios and setups are made.
 
     ``parse_options(top, data, source)``: the family's options from the scenario file's
-    checked top level (:class:`sim.model.scenario.ScenarioFile`) and its raw content; ``make_plant(hydraulics)``: the plant;
-    ``controllers``: the controller names it builds, the first the default;
-    ``make_controller(name, options)``: a fresh controller."""
+    checked top level (:class:`sim.model.scenario.ScenarioFile`) and its raw content;
+    ``make_plant(hydraulics, options)``: the plant; ``controllers``: the controller names it
+    builds, the first the default; ``make_controller(name, options, setup)``: a fresh
+    controller for the run of ``setup`` (:class:`FamilySetup`)."""
 
     family: str
     parse_options: Callable[[Any, dict, str], Any]
-    make_plant: Callable[[HydraulicParams], Any]
+    make_plant: Callable[[HydraulicParams, Any], Any]
     controllers: tuple[str, ...]
-    make_controller: Callable[[str, Any], Controller]
+    make_controller: Callable[[str, Any, FamilySetup], Controller]
+    #: ``hydraulics_for(hydraulics, options)``: the family's hydraulics from a preset (e.g.
+    #: its own valve size), the plant's and the controllers' nominal; None: the preset's.
+    hydraulics_for: Callable[[HydraulicParams, Any], HydraulicParams] | None = None
 
     def build(
         self,
@@ -109,6 +113,8 @@ class FamilyBuilder:
             true_h = load_hydraulic_params(hydraulics)
         else:
             true_h = hydraulics
+        if self.hydraulics_for is not None:
+            true_h = self.hydraulics_for(true_h, sc.family_options)
         if controller is None:
             controller = self.controllers[0]
         if isinstance(controller, str):
@@ -123,7 +129,7 @@ class FamilyBuilder:
         return FamilySetup(
             scenario=sc,
             controller=controller,
-            plant=self.make_plant(true_h),
+            plant=self.make_plant(true_h, sc.family_options),
             nominal_hydraulics=true_h,
             family=get_family(self.family),
             make_named=self.make_controller,
@@ -177,11 +183,11 @@ def _cylinder_mass_options(top: Any, data: dict, src: str) -> SineReference:
     return from_mapping(SineReference, top.reference or {}, src, "reference")
 
 
-def _cylinder_mass_plant(hydraulics: HydraulicParams) -> CylinderMassPlant:
+def _cylinder_mass_plant(hydraulics: HydraulicParams, options: object) -> CylinderMassPlant:
     return CylinderMassPlant(load_cylinder_mass_params(), hydraulics)
 
 
-def _cylinder_mass_controller(name: str, options: SineReference) -> Controller:
+def _cylinder_mass_controller(name: str, options: SineReference, setup: object) -> Controller:
     return CylinderPD(reference=options)  # the only name: CYLINDER_PD
 
 

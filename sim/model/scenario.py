@@ -101,7 +101,7 @@ SCENARIO_NAMES = ("set1", "set2", "set3", "set4")
 #: packaged tall leg, ``urdf/tall_leg.urdf``).
 PACKAGED_SCENARIOS = (*SCENARIO_NAMES, "tall_set1")
 #: Packaged scenarios of the other plant families (docs/design.md §11).
-FAMILY_SCENARIOS = ("cylinder_mass",)
+FAMILY_SCENARIOS = ("cylinder_mass", "walk", "walk_slow", "walk_loaded")
 #: Longest simulated duration, s (a scenario file's ``duration``, ``--duration``, ``simulate``).
 MAX_DURATION: float = 1e5
 #: Largest payload added to the plant, kg ([plant] and [[payload_change]]).
@@ -249,6 +249,8 @@ class ScenarioFile:
     human: dict | None = param(None, kind="table")
     posture: dict | None = param(None, kind="table")
     reference: dict | None = param(None, kind="table")
+    gait: dict | None = param(None, kind="table")
+    walking: dict | None = param(None, kind="table")
     interface: InterfaceTable = param(InterfaceTable(), kind="table", of=InterfaceTable)
     plant: dict | None = param(None, kind="table")
     payload_change: tuple[PayloadChange, ...] = param((), kind="tables", of=PayloadChange)
@@ -464,10 +466,11 @@ def load_scenario(
     for key in ("human", "posture"):
         if getattr(top, key) is None:
             raise ParameterError(f"{src}: missing key(s) {key}")
-    if top.reference is not None:
-        raise ParameterError(
-            f"{src}: [reference] is not read by the stance leg (it is another family's table)"
-        )
+    for key in ("reference", "gait", "walking"):
+        if getattr(top, key) is not None:
+            raise ParameterError(
+                f"{src}: [{key}] is not read by the stance leg (it is another family's table)"
+            )
     leg = resolve_file_key(top.leg, f"{src}: key 'leg'", base, "leg")
     gains = resolve_file_key(top.gains, f"{src}: key 'gains'", base, "gains")
     human = _trajectory(top.human, 2, src, "human", base)

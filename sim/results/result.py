@@ -70,7 +70,7 @@ __all__ = [
 ]
 
 #: Values allowed for ``meta["status"]``.
-STATUSES: tuple[str, ...] = ("complete", "diverged", "interrupted")
+STATUSES: tuple[str, ...] = ("complete", "diverged", "interrupted", "pull", "slip")
 
 #: Files written by :meth:`SimulationResult.save`.
 RESULT_FILES: tuple[str, ...] = (
@@ -81,6 +81,10 @@ RESULT_FILES: tuple[str, ...] = (
     "parameters.json",
     "meta.json",
 )
+
+#: The contact events of a hybrid plant's run (a list of {time, kind, foot, impact_loss}),
+#: written when the run has them (``meta["events"]``).
+EVENTS_FILE = "events.json"
 
 #: The file a plot of the run gets inside its folder (``exodyn simulate --out DIR --plot``).
 PLOT_FILE = "result.png"
@@ -98,7 +102,7 @@ _RESERVED_NAMES = frozenset({"file", "allow_pickle"})
 RESULT_LAYOUT = FolderLayout(
     marker="meta.json",
     format=_FORMAT,
-    files=frozenset(RESULT_FILES) | {PLOT_FILE},
+    files=frozenset(RESULT_FILES) | {PLOT_FILE, EVENTS_FILE},
 )
 
 
@@ -304,11 +308,13 @@ class SimulationResult:
                 valve_limit = float(recorded)
         family = self.family
         if family.metrics is not None:
+            extra = {"events": self.meta["events"]} if "events" in self.meta else {}
             return family.metrics(
                 self.signals,
                 valve_limit=valve_limit,
                 parameters=self.parameters,
                 status=self.status,
+                **extra,
             )
         hyd = self.parameters.get("plant", {}).get("hydraulics", {})
         tank = hyd.get("tank_pressure") if isinstance(hyd, dict) else None
@@ -372,6 +378,8 @@ class SimulationResult:
         _write_json(folder / "metrics.json", metrics)
         _write_json(folder / "scenario.json", self.scenario)
         _write_json(folder / "parameters.json", self.parameters)
+        if "events" in self.meta:
+            _write_json(folder / "events.json", self.meta["events"])
         _write_json(
             folder / "meta.json",
             {
