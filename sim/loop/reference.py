@@ -200,11 +200,15 @@ def run_loop(
     *,
     period: Callable[[float, np.ndarray, np.ndarray], np.ndarray] | None = None,
     backend: str = "python",
+    stepper: Any = None,
 ) -> SimulationResult:
     """The step loop of :func:`run_python`; with ``period(t, x, u) -> x(t + dt)`` (e.g. a
     compiled plant's one control period with ``integrator``, docs/architecture.md) the plant
     is advanced by it instead of the Python integrators, and the result is ``backend``'s;
-    the measurement, logging, state checks and errors are the reference loop's."""
+    the measurement, logging, state checks and errors are the reference loop's. A hybrid
+    plant (``plant.stepper(dt, substeps)``, docs/architecture.md) is advanced by its stepper
+    (``period(t, x, u)``, ``events``, ``flag``): the plant's own, or ``stepper`` (e.g. its
+    compiled twin)."""
     if integrator not in INTEGRATORS:
         raise ParameterError(
             f"integrator must be one of {', '.join(map(repr, INTEGRATORS))}, got {integrator!r}"
@@ -230,7 +234,8 @@ def run_loop(
     wall0 = _time.perf_counter()
     h = dt / sub
     rk45 = Rk45(DEFAULT_TOLERANCES, loop.plant.error_scale_floor)  # docs/design.md §6
-    stepper = loop.stepper(dt, sub)
+    if stepper is None:
+        stepper = loop.stepper(dt, sub)
     if stepper is not None and period is None:
         # a hybrid plant (contacts and events, docs/architecture.md) integrates its own
         # periods: RK4 with the scenario's substeps and the events located inside each step
@@ -318,7 +323,11 @@ def run_loop(
             error.result = None  # type: ignore[attr-defined]
             raise error
         raise KeyboardInterrupt  # pragma: no cover - interrupted before the first sample
-    extra = {} if stepper is None else {"events": [e.as_dict() for e in stepper.events]}
+    extra = {}
+    if stepper is not None:
+        extra["events"] = [
+            e.as_dict() if hasattr(e, "as_dict") else dict(e) for e in stepper.events
+        ]
     result = make_result(
         setup, logs, backend, status, message, wall, integrator, loop.leg, stats, extra
     )
