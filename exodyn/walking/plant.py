@@ -442,6 +442,7 @@ class WalkingPlant:
             "baumgarte": self.baumgarte,
             "friction_limit": self.friction_limit,
             "total_mass": self.model.total_mass(),
+            "urdf": str(self.model.urdf_path),
         }
 
     def lift_allowed(self, t: float, x: np.ndarray, foot: str) -> bool:
