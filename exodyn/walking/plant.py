@@ -126,6 +126,8 @@ class WalkingPlant:
             the ``cuff`` preset by default in the packaged scenarios).
         baumgarte: Drift-correction rate omega of the constraints (1/s).
         friction_limit: mu: a welded foot whose |lambda_t| / lambda_n exceeds it stops the run.
+        joint_damping: The joints' viscous damping B (9, N m s/rad, 0 on the root); None: the
+            model's (its URDF).
     """
 
     error_scale_floor = None
@@ -139,6 +141,7 @@ class WalkingPlant:
         foot_interface: InterfaceParams,
         baumgarte: float = 50.0,
         friction_limit: float = 0.8,
+        joint_damping: np.ndarray | None = None,
     ) -> None:
         if not (math.isfinite(baumgarte) and baumgarte >= 0.0):
             raise ParameterError(f"baumgarte must be a rate >= 0 (1/s), got {baumgarte!r}")
@@ -165,7 +168,10 @@ class WalkingPlant:
         self._Bb = np.asarray(back_interface.damping, dtype=float)
         self._Kf = np.asarray(foot_interface.stiffness, dtype=float)
         self._Bf = np.asarray(foot_interface.damping, dtype=float)
-        self._damping = np.asarray(model.damping, dtype=float)
+        damping = model.damping if joint_damping is None else joint_damping
+        self._damping = np.array(damping, dtype=float).reshape(model.nv)
+        if not np.all(np.isfinite(self._damping)) or np.any(self._damping < 0.0):
+            raise ParameterError(f"joint_damping must be 9 finite values >= 0, got {damping!r}")
 
     # ------------------------------------------------------------------ state helpers
     def mode(self, x: np.ndarray) -> int:

@@ -7,6 +7,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from types import MappingProxyType
 
+from arc.controller_set import HIGH_LEVELS
 from sim.analysis.closed_forms import AXES
 
 __all__ = [
@@ -147,5 +148,9 @@ PAPER_TABLES: Mapping[str, Mapping[str, Mapping[str, Mapping[str, float]]]] = Ma
 
 
 def controller_label(name: str) -> str:
-    """The paper's spelling of a controller set: ``"farc-c2-l1"`` -> ``"FARC + C2 + L1"``."""
-    return " + ".join(part.upper() for part in str(name).split("-"))
+    """The paper's spelling of a controller set: ``"farc-c2-l1"`` -> ``"FARC + C2 + L1"``;
+    a name that is not a stance-leg set (e.g. ``"walk-pd"``, ``"cylinder-pd"``) as it is."""
+    parts = str(name).split("-")
+    if parts[0] not in HIGH_LEVELS:
+        return str(name)
+    return " + ".join(part.upper() for part in parts)
