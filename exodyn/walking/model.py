@@ -151,6 +151,7 @@ class WalkingModel:
             raise ModelError(
                 f"{self.urdf_path}: Pinocchio could not build the model: {exc}"
             ) from exc
+        self._check_feet(model)
         names = list(model.names)[2:]
         if model.nq != 10 or model.nv != 9 or names != list(JOINTS):
             raise ModelError(
@@ -173,6 +174,34 @@ class WalkingModel:
         self._check_conventions()
 
     # ------------------------------------------------------------------ construction
+    def _check_feet(self, model: pin.Model) -> None:
+        """Two feet, each a leaf: frames ``left_sole`` and ``right_sole`` on the ankle joints
+        ``left_ankle`` and ``right_ankle``, and no joint below an ankle (ModelError naming
+        the file and what is missing)."""
+        src = self.urdf_path
+        missing = [f for f in ("left_sole", "right_sole") if not model.existFrame(f)]
+        if missing:
+            raise ModelError(
+                f"{src}: a walking model needs two feet: frame(s) {', '.join(missing)} missing "
+                f"(the sole point of each foot, docs/design.md §10.1)"
+            )
+        for foot in ("left", "right"):
+            name = f"{foot}_ankle"
+            if not model.existJointName(name):
+                raise ModelError(f"{src}: the {foot} foot hangs on no joint {name!r}")
+            ankle = model.getJointId(name)
+            sole = model.frames[model.getFrameId(f"{foot}_sole")]
+            if sole.parentJoint != ankle:
+                raise ModelError(
+                    f"{src}: frame '{foot}_sole' is not on the joint {name!r} (its foot)"
+                )
+            below = [model.names[j] for j in range(1, model.njoints) if model.parents[j] == ankle]
+            if below:
+                raise ModelError(
+                    f"{src}: the {foot} foot is not a leaf: joint(s) {', '.join(below)} below "
+                    f"its ankle"
+                )
+
     def _set_payload(self, model: pin.Model, mass: float) -> None:
         if not (math.isfinite(mass) and 0.0 <= mass <= 1e3):
             raise ParameterError(f"payload_mass = {mass!r} kg; allowed range [0, 1000] kg")
@@ -415,6 +444,17 @@ class WalkingModel:
     def total_mass(self) -> float:
         """Sum of every body's mass (kg)."""
         return float(sum(inertia.mass for inertia in self.model.inertias))
+
+    def frame_heights(self, q: np.ndarray) -> dict[str, float]:
+        """The height y (m) of every frame of the model at q (joints, links, soles, heels,
+        toes), by name."""
+        q = as_vector(q, self.nq, "q")
+        pin.framesForwardKinematics(self.model, self.data, q)
+        return {
+            f.name: float(self.data.oMf[i].translation[1])
+            for i, f in enumerate(self.model.frames)
+            if f.name != "universe"
+        }
 
     def center_of_mass(self, q: np.ndarray) -> np.ndarray:
         """World (x, y) of the centre of mass (m)."""

@@ -78,6 +78,16 @@ STATE_NAMES: tuple[str, ...] = _BASE_NAMES + _DISCRETE_NAMES
 _MODE_NAMES = {DOUBLE: "double", LEFT: "left", RIGHT: "right"}
 
 
+def _stroke_range(cyl: Any, stroke: float) -> tuple[float, float]:
+    """The joint angles (rad) at x_L = 0 and x_L = stroke of a cylinder (a scan near its
+    mid-stroke angle: l(q) is monotonic within the mount's half-turn)."""
+    qm = cyl.mount.q_mid
+    qs = np.linspace(qm - 1.5, qm + 1.5, 3001)
+    xl = np.array([cyl.length(a) - cyl.l_retracted for a in qs])
+    inside = qs[(xl >= 0.0) & (xl <= stroke)]
+    return float(inside.min()), float(inside.max())
+
+
 def mode_name(mode: int) -> str:
     """``"double"``, ``"left"`` or ``"right"`` (support) for a contact mode 0, 1, 2."""
     return _MODE_NAMES[int(mode)]
@@ -298,6 +308,36 @@ class WalkingPlant:
         return x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
     # ------------------------------------------------------------------ start
+    def check_gait(self, where: str = "gait") -> None:
+        """Refuse, before any run, a gait whose joint angles take a piston past its stroke
+        (each cylinder's x_L over the gait's joint range must stay in [0, stroke],
+        docs/design.md §3): a :class:`ParameterError` naming the joint, the angle range and
+        the angles the stroke allows."""
+        ranges = self.gait.joint_range()
+        stroke = self.hydraulics.stroke
+        for cyl, name in zip(self.actuators.cylinders, CYLINDERS, strict=True):
+            foot, joint = name.split("_")
+            lo, hi = ranges[f"{foot}.{joint}"]
+            xl = [cyl.length(a) - cyl.l_retracted for a in (lo, hi)]
+            if min(xl) < 0.0 or max(xl) > stroke:
+                allowed = _stroke_range(cyl, stroke)
+                raise ParameterError(
+                    f"{where}: the {foot} {joint} moves over [{lo:.3f}, {hi:.3f}] rad, past its "
+                    f"cylinder's stroke (x_L from {min(xl):.4f} to {max(xl):.4f} m, allowed "
+                    f"[0, {stroke:g}] m: about [{allowed[0]:.3f}, {allowed[1]:.3f}] rad)"
+                )
+
+    def check_start(self, t0: float, x: np.ndarray) -> None:
+        """Refuse a start with any point of the exoskeleton below the ground (y < 0 beyond
+        1e-9 m): a :class:`ParameterError` naming the frame, its height and the time."""
+        q, _ = self.pinocchio_state(x)
+        for name, height in self.model.frame_heights(q).items():
+            if height < -1e-9:
+                raise ParameterError(
+                    f"the start at t = {t0:.4f} s is below the ground: frame {name!r} at "
+                    f"y = {height:.4f} m (the gait's pose with this model)"
+                )
+
     def initial_state(self, t0: float = 0.0) -> np.ndarray:
         """The exoskeleton on the human's pose and velocity at t0 in the gait's contact mode
         (docs/design.md §10.2), the soles welded where the human's are; chamber pressures
@@ -316,9 +356,18 @@ class WalkingPlant:
         x[a + 3 : a + 6] = g.sole["right"][0]
         # both welds began before the start (the gait's lift-offs after t0 release them)
         x[self.i_weld_time : self.i_weld_time + 2] = t0 - 1.0
+        self.check_start(t0, x)
         x[9:18] = self._consistent_rates(t0, x, g)
         torques = self._initial_torques(t0, x, g)
         p1, p2 = self.actuators.holding_pressures(x[3:9], torques)
+        hp = self.hydraulics
+        for i, c in enumerate(CYLINDERS):
+            if not hp.tank_pressure <= p1[i] <= hp.supply_pressure:
+                raise ParameterError(
+                    f"the start at t = {t0:.4f} s needs {torques[i]:.1f} N m at the "
+                    f"{c.replace('_', ' ')}: a cap-side pressure of {p1[i]:.4g} Pa, outside "
+                    f"[{hp.tank_pressure:g}, {hp.supply_pressure:g}] Pa"
+                )
         x[18:22], x[22:26] = p1, p2
         self.check_state(t0, x)
         return x

@@ -12,12 +12,13 @@ one line naming the value, the time and the pose.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from pathlib import Path
 from typing import Any
 
 from arc.base import Controller
 from arc.walk_pd import WALK_PD, WalkPD, WalkPDGains
-from exodyn.config import from_mapping, param, validate_instance
-from exodyn.errors import ParameterError
+from exodyn.config import from_mapping, not_a_file, param
+from exodyn.errors import ExodynError, ParameterError
 from exodyn.gait import load_gait
 from exodyn.hydraulics import HydraulicParams
 from exodyn.interface import INTERFACE_PRESETS, InterfaceParams, load_interface_params
@@ -47,9 +48,9 @@ class WalkingTable:
     foot_interface: str = param("cuff", kind="text", empty=False, doc=", ".join(INTERFACE_PRESETS))
     baumgarte: float = param(50.0, lo=0.0, hi=1e4, unit="1/s")
     friction_limit: float = param(0.8, lo=0.0, hi=10.0, lo_open=True)
-
-    def __post_init__(self) -> None:
-        validate_instance(self, "WalkingTable")
+    urdf: str | None = param(
+        None, kind="text", empty=False, doc="the model's URDF (default urdf/walking_exo.urdf)"
+    )
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,8 @@ class WalkingOptions:
     friction_limit: float
     gains: WalkPDGains
     hydraulics: dict = field(default_factory=dict)
+    urdf: str | None = None
+    source: str = "<scenario>"
 
 
 def _options(top: Any, data: dict, src: str) -> WalkingOptions:
@@ -124,7 +127,25 @@ def _options(top: Any, data: dict, src: str) -> WalkingOptions:
         friction_limit=table.friction_limit,
         gains=gains,
         hydraulics=dict(hydraulics_table),
+        urdf=_urdf(table.urdf, src),
+        source=src,
     )
+
+
+def _urdf(value: str | None, src: str) -> str | None:
+    """``[walking] urdf``: a path, relative to the scenario file's folder; checked now."""
+    if value is None:
+        return None
+    base = Path(src).parent if Path(src).exists() else Path.cwd()
+    path = Path(value) if Path(value).is_absolute() else base / value
+    problem = not_a_file(path, "a URDF file")
+    if problem or not path.is_file():
+        raise ParameterError(f"{src}: [walking] urdf = {value!r}: {problem or 'no such file'}")
+    try:
+        WalkingModel(path)
+    except ExodynError as exc:
+        raise ParameterError(f"{src}: [walking] urdf: {exc}") from exc
+    return str(path)
 
 
 def _hydraulics(hydraulics: HydraulicParams, options: WalkingOptions) -> HydraulicParams:
@@ -144,7 +165,7 @@ def _plant(hydraulics: HydraulicParams, options: WalkingOptions) -> WalkingPlant
             hydraulics = replace(hydraulics, **options.hydraulic_overrides)
         except ParameterError as exc:
             raise ParameterError(f"[plant]: {exc}") from exc
-    model = WalkingModel(payload_mass=options.payload_mass)
+    model = WalkingModel(options.urdf, payload_mass=options.payload_mass)
     plant = WalkingPlant(
         model,
         options.gait,
@@ -154,6 +175,7 @@ def _plant(hydraulics: HydraulicParams, options: WalkingOptions) -> WalkingPlant
         baumgarte=options.baumgarte,
         friction_limit=options.friction_limit,
     )
+    plant.check_gait(f"{options.source}: [gait]")
     if not options.payload_changes:
         return plant
     pin_model = model.model
@@ -164,7 +186,7 @@ def _plant(hydraulics: HydraulicParams, options: WalkingOptions) -> WalkingPlant
 
 def _controller(name: str, options: WalkingOptions, setup: Any) -> Controller:
     # the controller's own model (its Pinocchio data is not the plant's), nominal payload
-    model = WalkingModel(payload_mass=options.payload_mass)
+    model = WalkingModel(options.urdf, payload_mass=options.payload_mass)
     return WalkPD(model, options.gait, setup.nominal_hydraulics, options.gains)
 
 
