@@ -60,7 +60,8 @@ class ContactError(SimulationError):
 class Event:
     """One contact event of a run (events.json): time (s), kind (``"touch-down"``,
     ``"lift-off"``), foot, impact_loss (J, 0 at a lift-off), and for a touch-down the landing
-    error (m, the sole's x less the human's sole x then); ``flag`` ``"pull"`` on a lift-off of
+    error (m, the sole's x less the human's sole x then) and delay (s, its time less the human's
+    nearest touch-down of that foot); ``flag`` ``"pull"`` on a lift-off of
     a foot the human still had down (the contact opened as its normal force would pull)."""
 
     time: float
@@ -68,6 +69,7 @@ class Event:
     foot: str
     impact_loss: float
     landing_error: float | None = None
+    landing_delay: float | None = None
     flag: str | None = None
 
     def as_dict(self) -> dict[str, Any]:
@@ -79,6 +81,8 @@ class Event:
         }
         if self.landing_error is not None:
             d["landing_error"] = self.landing_error
+        if self.landing_delay is not None:
+            d["landing_delay"] = self.landing_delay
         if self.flag is not None:
             d["flag"] = self.flag
         return d
@@ -234,7 +238,13 @@ class HybridStepper:
         x[9:12] = model.back_rate(q, imp.v_plus)
         x[12:18] = imp.v_plus[3:9]
         human = plant.gait.sample(t).sole[foot][0]
+        landings = [
+            time
+            for time, kind, f in plant.gait.events(t + plant.gait.period)
+            if kind == "touch-down" and f == foot
+        ]
+        delay = min((t - time for time in landings), key=abs) if landings else None
         self.events.append(
-            Event(t, "touch-down", foot, float(imp.energy_loss), float(pose[0] - human[0]))
+            Event(t, "touch-down", foot, float(imp.energy_loss), float(pose[0] - human[0]), delay)
         )
         return x

@@ -53,6 +53,7 @@ class WalkingMetrics:
             double support), "time": s spent in it}.
         touch_downs: number of touch-downs; lift_offs: number of lift-offs.
         landing_error_max: max |x_sole - x_human sole| at the touch-downs, m (None: none).
+        landing_delay_max: max |t - t_human| of the touch-downs against the human's, s.
         impact_loss: total energy lost in the impacts, J.
         normal_force_min: smallest ground normal force of a welded foot, N.
         friction_ratio_max: largest |lambda_t| / lambda_n of a welded foot.
@@ -66,6 +67,7 @@ class WalkingMetrics:
     touch_downs: int
     lift_offs: int
     landing_error_max: float | None
+    landing_delay_max: float | None
     impact_loss: float
     normal_force_min: float | None
     friction_ratio_max: float | None
@@ -100,7 +102,8 @@ class WalkingMetrics:
             )
         rows.append(
             f"touch-downs {self.touch_downs}, lift-offs {self.lift_offs}, landing error max "
-            f"{'-' if self.landing_error_max is None else f'{self.landing_error_max:.4f} m'}, "
+            f"{'-' if self.landing_error_max is None else f'{self.landing_error_max:.4f} m'} "
+            f"and {'-' if self.landing_delay_max is None else f'{self.landing_delay_max:.3f} s'}, "
             f"impact loss {self.impact_loss:.3f} J"
         )
         rows.append(
@@ -160,6 +163,7 @@ def walking_metrics(
                 ratio.append(float(np.max(r)))
     ev = list(events or ())
     landing = [abs(float(e["landing_error"])) for e in ev if e.get("landing_error") is not None]
+    delays = [abs(float(e["landing_delay"])) for e in ev if e.get("landing_delay") is not None]
     u = _array(signals, "u", n)
     saturated = None
     if valve_limit is not None and "u_cmd" in signals:
@@ -171,6 +175,7 @@ def walking_metrics(
         touch_downs=sum(1 for e in ev if e["kind"] == "touch-down"),
         lift_offs=sum(1 for e in ev if e["kind"] == "lift-off"),
         landing_error_max=max(landing) if landing else None,
+        landing_delay_max=max(delays) if delays else None,
         impact_loss=float(sum(float(e["impact_loss"]) for e in ev)),
         normal_force_min=min(normal) if normal else None,
         friction_ratio_max=max(ratio) if ratio else None,
