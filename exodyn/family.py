@@ -3,7 +3,8 @@
 A :class:`PlantFamily` names a plant, declares its signal schema (a tuple of :class:`Signal`:
 name, shape per sample, unit, description, who logs it and the condition under which it is
 logged), the signals its metrics need, its metrics, the panels of its plot and the primitive
-scene the 3-D view draws of it. The step loops, results, metrics, plots and the view read the
+scene the 3-D view draws of it (primitive bodies, or its URDF with markers, force arrows and the
+ground: :class:`UrdfScene`). The step loops, results, metrics, plots and the view read the
 family of a run (``scenario["family"]``, default ``"stance"``) from :func:`get_family` instead
 of naming signals. Two families ship: ``stance`` (the exoskeleton's stance leg, the paper's
 plant) and ``cylinder_mass`` (one cylinder pushing a mass on a spring,
@@ -24,10 +25,14 @@ __all__ = [
     "ALWAYS",
     "STANCE",
     "SOURCES",
+    "Arrow",
+    "LinkStyle",
+    "Marker",
     "Panel",
     "PlantFamily",
     "SceneBody",
     "Signal",
+    "UrdfScene",
     "family_names",
     "get_family",
     "register_family",
@@ -120,6 +125,137 @@ class SceneBody:
     stretches_to: str | None = None
 
 
+#: Root joints of a :class:`UrdfScene`: Pinocchio's JointModelPlanar (x, y, angle in the x-y
+#: plane; q holds x, y, cos, sin) or the URDF's root link fixed to the world.
+URDF_ROOTS: tuple[str, ...] = ("planar", "fixed")
+
+SignalMap = Mapping[str, np.ndarray]
+
+
+def _columns(value: Any, n: int, what: str) -> np.ndarray:
+    v = np.asarray(value, dtype=float)
+    if v.ndim != 2 or v.shape != (n, 2):
+        raise ParameterError(f"{what}: expected shape ({n}, 2), got {v.shape}")
+    return v
+
+
+@dataclass(frozen=True)
+class Marker:
+    """A point of the view's x-y plane drawn as a sphere: the logged signal ``signal`` (N, 2)
+    (m, world x and y). ``radius`` m, ``color`` 0xRRGGBB; ``label`` what the legend calls it
+    (markers with the same label and colour share a line)."""
+
+    name: str
+    signal: str
+    label: str = ""
+    color: int = 0x2CA02C
+    radius: float = 0.02
+
+    def positions(self, signals: SignalMap) -> np.ndarray:
+        """(N, 2) world positions (m) of every sample."""
+        n = len(np.asarray(signals["t"]))
+        return _columns(signals[self.signal], n, f"marker {self.name!r} ({self.signal})")
+
+
+@dataclass(frozen=True)
+class Arrow:
+    """A force drawn as an arrow from the URDF frame ``frame`` (its origin, at every sample)
+    to ``anchor + scale * F`` (m), with ``F`` (N, 2) the world force (N): the logged signal
+    ``force`` (a name), or ``force(signals) -> (N, 2)`` of the signals ``needs``. Drawn only
+    where ``F`` is non-zero, and not at all when the result lacks a needed signal or ``F`` is
+    zero throughout. ``scale`` m/N; ``color`` 0xRRGGBB; ``label`` its legend entry (arrows
+    with the same label and colour share a line)."""
+
+    name: str
+    frame: str
+    force: str | Callable[[SignalMap], np.ndarray]
+    scale: float
+    needs: tuple[str, ...] = ()
+    label: str = ""
+    color: int = 0xD62728
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.scale) and self.scale > 0.0):
+            raise ParameterError(f"arrow {self.name!r}: scale must be > 0 m/N, got {self.scale}")
+        if not isinstance(self.force, str) and not self.needs:
+            raise ParameterError(
+                f"arrow {self.name!r}: a force given as a function must name the signals it needs"
+            )
+
+    @property
+    def signals(self) -> tuple[str, ...]:
+        """The signals the arrow reads."""
+        return (self.force,) if isinstance(self.force, str) else self.needs
+
+    def vectors(self, signals: SignalMap) -> np.ndarray:
+        """(N, 2) world force (N) of every sample."""
+        n = len(np.asarray(signals["t"]))
+        value = signals[self.force] if isinstance(self.force, str) else self.force(signals)
+        return _columns(value, n, f"arrow {self.name!r}")
+
+
+@dataclass(frozen=True)
+class LinkStyle:
+    """How the visuals of the links whose name starts with ``prefix`` are drawn: moved by
+    ``depth`` (m) along their joint frame's +z (for a planar model the world's, towards the
+    camera: e.g. one leg in front of the other) and their URDF colour's red, green and blue
+    multiplied by ``shade`` in [0, 1] (e.g. the leg behind darker). Drawing only: the
+    kinematics is unchanged."""
+
+    prefix: str
+    depth: float = 0.0
+    shade: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.shade <= 1.0):
+            raise ParameterError(
+                f"link style {self.prefix!r}: shade must be in [0, 1], got {self.shade}"
+            )
+
+
+@dataclass(frozen=True)
+class UrdfScene:
+    """The view's scene of a family drawn from a URDF (``sim/view/urdf_scene.py``).
+
+    Attributes:
+        urdf: ``urdf(parameters) -> str``: the model file of a run from its recorded
+            parameters (``result.parameters``: ``{"family", "plant": plant.parameters(),
+            ...}``).
+        configuration: ``configuration(signals) -> (N, nq)``: the Pinocchio configuration of
+            every sample.
+        needs: The signals ``configuration`` reads (the view cuts a run at the first sample
+            where one of them is not finite).
+        root: ``"planar"`` (Pinocchio's JointModelPlanar root: q starts x, y, cos, sin) or
+            ``"fixed"``.
+        markers: Points drawn as spheres (:class:`Marker`).
+        arrows: Forces drawn as arrows at URDF frames (:class:`Arrow`).
+        ground: Draw the ground line y = 0 (m) under the whole run.
+        follow: With a planar root, the view follows the root's x (the model stays in the
+            middle, the ground slides by); else it shows the whole run.
+        link_styles: Per-link drawing offsets and colours (:class:`LinkStyle`).
+        description: One line for the legend (what is drawn).
+    """
+
+    urdf: Callable[[Mapping[str, Any]], str]
+    configuration: Callable[[SignalMap], np.ndarray]
+    needs: tuple[str, ...]
+    root: str = "fixed"
+    markers: tuple[Marker, ...] = ()
+    arrows: tuple[Arrow, ...] = ()
+    ground: bool = False
+    follow: bool = True
+    link_styles: tuple[LinkStyle, ...] = ()
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if self.root not in URDF_ROOTS:
+            raise ParameterError(f"urdf scene root must be one of {URDF_ROOTS}, got {self.root!r}")
+        names = [m.name for m in self.markers] + [a.name for a in self.arrows]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ParameterError(f"urdf scene: marker/arrow names {dup} used twice")
+
+
 MetricsFunction = Callable[..., Any]
 
 
@@ -140,7 +276,10 @@ class PlantFamily:
         panels: The panels of ``result.plot()`` (each drawn when its signals are logged);
             the controller's own signals outside the schema get a panel each.
         scene: The bodies of the view's primitive scene; None: the leg drawn from the run's
-            URDF (the stance leg's scene, :mod:`sim.view.scene`).
+            URDF (the stance leg's scene, :mod:`sim.view.scene`) unless ``urdf_scene`` is set.
+        urdf_scene: The view's scene of a family drawn from its own URDF
+            (:class:`UrdfScene`: the model at every sample, markers, force arrows, the
+            ground); it takes precedence over ``scene``.
         command_size: Entries of the command u (V).
         state_names: Names of the plant's state entries (the native loop's state vector).
         native_plant: ``native_plant(setup, integrator="rk45")`` -> the compiled plant of a
@@ -160,6 +299,7 @@ class PlantFamily:
     command_size: int = 2
     state_names: tuple[str, ...] = ()
     native_plant: Callable[..., Any] | None = None
+    urdf_scene: UrdfScene | None = None
 
     def __post_init__(self) -> None:
         names = [s.name for s in self.schema]

@@ -20,6 +20,7 @@ import numpy as np
 from ..family import Panel, PlantFamily, Signal, register_family
 from .metrics import walking_metrics
 from .plant import STATE_NAMES
+from .scene import WALKING_SCENE
 
 __all__ = ["WALKING"]
 
@@ -109,6 +110,7 @@ WALKING = register_family(
             Panel("Constraint drift", "m or rad", ("drift",), ("drift",)),
         ),
         scene=None,
+        urdf_scene=WALKING_SCENE,
         command_size=4,
         state_names=STATE_NAMES,
     )

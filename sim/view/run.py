@@ -22,6 +22,7 @@ from exodyn.leg import JOINT_NAMES, default_urdf_path
 from sim.results.result import SimulationResult
 from sim.view.primitives import PrimitiveScene
 from sim.view.scene import ASPECT, FOV, ROOT, LegScene, SceneFrame
+from sim.view.urdf_scene import UrdfRun
 
 __all__ = [
     "Run",
@@ -49,7 +50,9 @@ def _hydraulics_from(params: Mapping[str, Any] | None) -> HydraulicParams:
 
 class Run:
     """The signals of a result that the view uses, cut at the first non-finite sample of the
-    signals that place the scene: for a family with a primitive scene
+    signals that place the scene: for a family drawn from its own URDF
+    (:attr:`exodyn.family.PlantFamily.urdf_scene`, :mod:`sim.view.urdf_scene`) those its
+    configuration reads, for a family with a primitive scene
     (:attr:`exodyn.family.PlantFamily.scene`) the signals its bodies follow, else (the stance
     leg, drawn from its URDF) the joint angles q."""
 
@@ -61,6 +64,10 @@ class Run:
             )
         self.title = _title(result)
         family = result.family
+        self.urdf_run: UrdfRun | None = None
+        if family.urdf_scene is not None:
+            self._init_urdf(result, family.urdf_scene, family.name)
+            return
         if family.scene is not None:
             self._init_primitive(result, family.scene, family.name)
             return
@@ -112,6 +119,12 @@ class Run:
         )
         self.center, self.half_height, self.half_width = self._extent()
 
+    def _init_urdf(self, result: SimulationResult, spec: Any, family: str) -> None:
+        run = UrdfRun(result, spec, family)
+        self.urdf_run, self.primitive, self.scene = run, None, run.scene
+        self.t, self.truncated, self.cut_signal = run.t, run.truncated, run.cut_signal
+        self.center, self.half_height, self.half_width = run.center, run.half_height, run.half_width
+
     def _init_primitive(self, result: SimulationResult, bodies: tuple, family: str) -> None:
         scene = PrimitiveScene(bodies, family)
         t = np.asarray(result["t"], dtype=float)
@@ -146,6 +159,8 @@ class Run:
     def sample(self, tau: float) -> SceneFrame:
         """The scene at time ``tau`` (linear interpolation between the logged samples)."""
         t = self.t
+        if self.urdf_run is not None:
+            return self.urdf_run.sample(tau)
         if self.primitive is not None:
             return self.scene.frame(
                 {k: float(np.interp(tau, t, v)) for k, v in self.primitive.items()}

@@ -32,6 +32,7 @@ __all__ = [
     "send_frame",
     "text_object",
     "translation",
+    "visual_shape",
 ]
 
 #: Joints driven by a cylinder, and for each the link that carries the ``b`` mount
@@ -140,6 +141,34 @@ def text_object(text: str, width: float, font_size: int = 40) -> mg.Mesh:
     )
     material = mg.MeshBasicMaterial(map=texture, transparent=True, color=0xFFFFFF)
     return mg.Mesh(_Plane(width, width), material)
+
+
+def visual_shape(g: Any) -> tuple[mg.Geometry, float, np.ndarray] | None:
+    """(meshcat geometry, half depth along z, intrinsic transform) of a Pinocchio visual
+    (box, sphere, cylinder, capsule, STL/OBJ/DAE mesh), or None."""
+    geom = g.geometry
+    kind = type(geom).__name__
+    if kind == "Box":
+        half = np.asarray(geom.halfSide, dtype=float)
+        return mg.Box(list(2.0 * half)), float(half[2]), np.eye(4)
+    if kind == "Sphere":
+        return mg.Sphere(float(geom.radius)), float(geom.radius), np.eye(4)
+    if kind in ("Cylinder", "Capsule"):
+        # coal's cylinder is along z, three.js's along y
+        r, h = float(geom.radius), 2.0 * float(geom.halfLength)
+        return mg.Cylinder(h, r), h / 2.0, _rot_x(math.pi / 2)
+    path = str(getattr(g, "meshPath", "") or "")
+    suffix = Path(path).suffix.lower()
+    loaders = {
+        ".stl": mg.StlMeshGeometry,
+        ".obj": mg.ObjMeshGeometry,
+        ".dae": mg.DaeMeshGeometry,
+    }
+    if suffix in loaders and Path(path).is_file():
+        scale = np.asarray(getattr(g, "meshScale", np.ones(3)), dtype=float)
+        S = np.diag([*scale, 1.0])
+        return loaders[suffix].from_file(path), 0.0, S
+    return None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -277,29 +306,7 @@ class LegScene:
     @staticmethod
     def _shape(g: Any) -> tuple[mg.Geometry, float, np.ndarray] | None:
         """(meshcat geometry, half depth along z, intrinsic transform) of a visual, or None."""
-        geom = g.geometry
-        kind = type(geom).__name__
-        if kind == "Box":
-            half = np.asarray(geom.halfSide, dtype=float)
-            return mg.Box(list(2.0 * half)), float(half[2]), np.eye(4)
-        if kind == "Sphere":
-            return mg.Sphere(float(geom.radius)), float(geom.radius), np.eye(4)
-        if kind in ("Cylinder", "Capsule"):
-            # coal's cylinder is along z, three.js's along y
-            r, h = float(geom.radius), 2.0 * float(geom.halfLength)
-            return mg.Cylinder(h, r), h / 2.0, _rot_x(math.pi / 2)
-        path = str(getattr(g, "meshPath", "") or "")
-        suffix = Path(path).suffix.lower()
-        loaders = {
-            ".stl": mg.StlMeshGeometry,
-            ".obj": mg.ObjMeshGeometry,
-            ".dae": mg.DaeMeshGeometry,
-        }
-        if suffix in loaders and Path(path).is_file():
-            scale = np.asarray(getattr(g, "meshScale", np.ones(3)), dtype=float)
-            S = np.diag([*scale, 1.0])
-            return loaders[suffix].from_file(path), 0.0, S
-        return None
+        return visual_shape(g)
 
     def _joint_axis_angles(self, j: int) -> tuple[float, float]:
         """Angles (rad, in joint j's frame at q = 0) of the parent link's axis (from the joint
