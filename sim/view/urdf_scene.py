@@ -236,7 +236,7 @@ class UrdfModelScene:
         to the followed x (for the camera's framing)."""
         self.forward_kinematics(q)
         # the frames that move (with a followed root, the world's own would spread the extent
-        # over the whole walk)
+        # over the whole run)
         pts = [
             self.data.oMf[i].translation[:2]
             for i, f in enumerate(self.model.frames)
