@@ -282,3 +282,29 @@ def test_sim_view_names_no_family():
         for word in words:
             pattern = rf"\b{re.escape(word.lower())}"
             assert not re.search(pattern, text), f"{path.name} names {word!r}"
+
+
+def test_a_fixed_root_scene_on_the_stance_leg():
+    """The renderer is generic: a fixed-root UrdfScene on the stance leg's URDF places the back
+    contact where exodyn.StanceLeg.back_pose puts it, does not follow, and has no ground."""
+    from exodyn.leg import CONTACT_FRAME, default_urdf_path, load_leg
+
+    leg = load_leg()
+    spec = UrdfScene(
+        urdf=lambda parameters: str(default_urdf_path()),
+        configuration=lambda s: np.asarray(s["q"]),
+        needs=("q",),
+        root="fixed",
+        arrows=(Arrow("F_hm", CONTACT_FRAME, "F_hm", 1e-2),),
+    )
+    scene = UrdfModelScene(spec, default_urdf_path(), "test")
+    rng = np.random.default_rng(3)
+    for q in rng.uniform([0.2, 0.02, -2.6], [2.9, 2.6, 1.2], size=(20, 3)):
+        frame = scene.frame(q, forces={"F_hm": np.array([3.0, -4.0])})
+        np.testing.assert_allclose(frame.poses["world"], np.eye(4), atol=0)
+        x_e = leg.back_pose(q)
+        contact = pose_2d(scene.frame_placement(CONTACT_FRAME))
+        assert np.abs(contact[:2] - x_e[:2]).max() < 1e-12
+        tip = arrow_tip(frame, "F_hm", scene.arrow_head)
+        np.testing.assert_allclose(tip, x_e[:2] + 1e-2 * np.array([3.0, -4.0]), atol=1e-12)
+    assert not scene.following and "ground" not in " ".join(scene.legend())

@@ -72,7 +72,7 @@ WALKING_SCENE = UrdfScene(
     needs=("q",),
     root="planar",
     markers=tuple(
-        Marker(name, name, "green: the wearer's back and ankle points", _REFERENCE_COLOR)
+        Marker(name, name, "green spheres: the wearer's reference", _REFERENCE_COLOR)
         for name in ("x_h_back", "x_h_foot_left", "x_h_foot_right")
     ),
     arrows=(
@@ -83,7 +83,7 @@ WALKING_SCENE = UrdfScene(
                 _ground_force(foot),
                 GROUND_FORCE_SCALE,
                 needs=(f"grf_{foot}",),
-                label="ground forces on the soles",
+                label="brown arrows: ground forces on the soles",
                 color=_GROUND_COLOR,
             )
             for foot in ("left", "right")
@@ -93,7 +93,7 @@ WALKING_SCENE = UrdfScene(
             "back_contact",
             "F_back",
             STRAP_FORCE_SCALE,
-            label="back and strap forces F_back, F_foot",
+            label="red arrows: back and strap forces",
             color=_STRAP_COLOR,
         ),
         *(
@@ -102,7 +102,7 @@ WALKING_SCENE = UrdfScene(
                 f"{foot}_ankle",
                 f"F_foot_{foot}",
                 STRAP_FORCE_SCALE,
-                label="back and strap forces F_back, F_foot",
+                label="red arrows: back and strap forces",
                 color=_STRAP_COLOR,
             )
             for foot in ("left", "right")

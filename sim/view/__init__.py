@@ -24,7 +24,11 @@ What is drawn (URDF frame: x forward, y up, joints about +z, ankle at the origin
 
 A plant family without a URDF (:attr:`exodyn.family.PlantFamily.scene`) is drawn as the
 primitive bodies it declares instead (:class:`~sim.view.primitives.PrimitiveScene`): boxes and
-spheres fixed, moved along x by a logged signal, or stretched to it.
+spheres fixed, moved along x by a logged signal, or stretched to it. A family with a URDF of
+its own (:attr:`exodyn.family.PlantFamily.urdf_scene`) is drawn from it by
+:class:`~sim.view.urdf_scene.UrdfModelScene`: the URDF's visuals placed by Pinocchio forward
+kinematics of each sample's configuration, the markers, force arrows at URDF frames and the
+ground, the view following a planar root.
 
 Entry points: :func:`view_live` (a Meshcat server on 127.0.0.1, played in real time or at a
 chosen speed), :func:`write_html` (one HTML file that replays the run offline: no server, no
@@ -38,12 +42,14 @@ from sim.view.live import view_live
 from sim.view.scene import CYLINDER_JOINTS, LegScene, SceneFrame
 from sim.view.scene import ROOT as ROOT  # every object of the scene lives under /meshcat/ROOT
 from sim.view.server import close_live, close_server, live_visualizer, start_server
+from sim.view.urdf_scene import UrdfModelScene
 
 __all__ = [
     "CYLINDER_JOINTS",
     "HTML_FPS",
     "LegScene",
     "SceneFrame",
+    "UrdfModelScene",
     "close_live",
     "close_server",
     "decode_html_commands",
