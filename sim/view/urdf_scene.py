@@ -232,8 +232,8 @@ class UrdfModelScene:
     def points(
         self, q: np.ndarray, markers: Mapping[str, np.ndarray], forces: Mapping[str, np.ndarray]
     ) -> np.ndarray:
-        """(k, 2) x-y points of one sample (joints, frames, markers, arrow tips), m, relative
-        to the followed x (for the camera's framing)."""
+        """(k, 2) x-y points of one sample (frames, the visual boxes' corners, markers, arrow
+        tips), m, relative to the followed x (for the camera's framing)."""
         self.forward_kinematics(q)
         # the frames that move (with a followed root, the world's own would spread the extent
         # over the whole run)
@@ -242,6 +242,11 @@ class UrdfModelScene:
             for i, f in enumerate(self.model.frames)
             if f.parentJoint > 0 or not self.following
         ]
+        for g in self.visual.geometryObjects:  # the visuals' boxes (their corners)
+            M = self.data.oMi[g.parentJoint] * g.placement
+            half = np.asarray(getattr(g.geometry, "halfSide", np.zeros(3)), dtype=float)
+            corners = np.array([[sx, sy, 0.0] for sx in (-1, 1) for sy in (-1, 1)]) * half
+            pts.extend((corners @ M.rotation.T + M.translation)[:, :2])
         pts.extend(np.asarray(v, dtype=float)[:2] for v in markers.values())
         for a in self.arrows:
             if a.name in forces:
