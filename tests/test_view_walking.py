@@ -308,3 +308,28 @@ def test_a_fixed_root_scene_on_the_stance_leg():
         tip = arrow_tip(frame, "F_hm", scene.arrow_head)
         np.testing.assert_allclose(tip, x_e[:2] + 1e-2 * np.array([3.0, -4.0]), atol=1e-12)
     assert not scene.following and "ground" not in " ".join(scene.legend())
+
+
+def test_live_view_of_a_walking_run(result, capsys):
+    """The live player draws the same scene into a loopback Meshcat server: the model's
+    visuals, the ground, and the last frame's pose of the sliding world (-x_b at t_end)."""
+    import base64
+
+    import umsgpack
+
+    vis = view.start_server()
+    try:
+        view.view_live(result, speed=1.0, vis=vis, replay=False)
+        html = vis.static_html()
+    finally:
+        view.close_server(vis)
+    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
+    commands = [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    assert len({p for p in objects if p.startswith(P + "world/model/")}) == 8
+    assert P + "world/ground" in objects
+    world = [
+        c["matrix"] for c in commands if c["type"] == "set_transform" and c["path"] == P + "world"
+    ]
+    assert world and world[-1][12] == pytest.approx(-result["q"][-1, 0], abs=1e-6)
+    assert "10 cm = 200 N" in capsys.readouterr().out
