@@ -442,7 +442,7 @@ class UrdfRun:
         lo, hi = p.min(axis=0) - 0.2, p.max(axis=0) + np.array([0.2, 0.45])
         center = (lo + hi) / 2.0
         half_height, half_width = float(hi[1] - lo[1]) / 2.0, float(hi[0] - lo[0]) / 2.0
-        follow = np.array([self.scene.follow_x(q) for q in self.Q[idx]])
+        follow = np.array([self.scene.follow_x(q) for q in self.Q])
         reach = 2.0 * max(half_width, half_height) + 1.0
         self.scene.ground_span = (
             float(follow.min() + center[0] - reach),
