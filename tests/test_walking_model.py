@@ -313,7 +313,7 @@ def test_bad_arguments_are_named(model):
         model.mass_matrix(q[:9])
     with pytest.raises(ModelError, match="not found"):
         WalkingModel("/nonexistent/walking.urdf")
-    with pytest.raises(ModelError, match="expected a planar root and joints"):
+    with pytest.raises(ModelError, match="needs two feet"):
         WalkingModel(StanceLeg().urdf_path)
 
 

@@ -6,6 +6,7 @@ and published normative joint angles mapped to the model's joints (:class:`Norma
 from __future__ import annotations
 
 from .normative import DEFAULT_NORMATIVE_FILE, NormativeAngles, load_normative_angles
+from .normative_gait import NormativeGait
 from .parametric import (
     DEFAULT_GAIT_FILE,
     FEET,
@@ -22,6 +23,7 @@ from .parametric import (
 )
 
 __all__ = [
+    "NormativeGait",
     "Gait",
     "GaitBase",
     "GaitError",

@@ -32,9 +32,13 @@ import numpy as np
 
 from ..errors import SimulationError
 from .constraints import DOUBLE, LEFT, RIGHT, impact
-from .plant import FEET, TOUCHDOWN_CLEARANCE
+from .model import LEGS as FEET
 
-__all__ = ["ContactError", "Event", "HybridStepper"]
+#: Height (m) a sole must rise to after its lift-off before a touch-down can be detected
+#: (docs/walking.md): a foot let go at the edge of its friction cone may dip by rounding.
+TOUCHDOWN_CLEARANCE = 1e-3
+
+__all__ = ["TOUCHDOWN_CLEARANCE", "ContactError", "Event", "HybridStepper"]
 
 _TIME_TOLERANCE = 1e-13
 _SUPPORT_AFTER_LIFT = {"left": RIGHT, "right": LEFT}

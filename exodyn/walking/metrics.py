@@ -61,6 +61,7 @@ class WalkingMetrics:
         tau_wearer_max: peak |tau| of the wearer's (back, swing foot) torques, N m.
         u_max: max |u|, V; saturated: whether the command exceeded the valve limit.
         status: the run's status; duration (s); samples.
+        gait: the gait's source and, for the normative one, its adjustment (rad per joint).
     """
 
     phases: dict[str, dict[str, Any]]
@@ -78,6 +79,7 @@ class WalkingMetrics:
     status: str
     duration: float
     samples: int
+    gait: dict | None = None
 
     def as_dict(self) -> dict[str, Any]:
         """The metrics as a plain dict (metrics.json)."""
@@ -111,6 +113,9 @@ class WalkingMetrics:
             f"{f(self.friction_ratio_max, '.3f').strip()}, drift max {self.drift_max:.2e}, "
             f"u max {self.u_max:.3f} V, status {self.status}"
         )
+        if self.gait and self.gait.get("adjustment"):
+            adj = ", ".join(f"{k} {v:.3f}" for k, v in self.gait["adjustment"].items())
+            rows.append(f"gait: {self.gait['source']}, adjusted by at most {adj} rad")
         return "\n".join(rows)
 
 
@@ -186,4 +191,13 @@ def walking_metrics(
         status=status,
         duration=float(t[-1] - t[0]),
         samples=int(n),
+        gait=_gait_info(parameters),
     )
+
+
+def _gait_info(parameters: Mapping[str, Any] | None) -> dict | None:
+    """The gait's source and adjustment (rad per joint) from a run's parameters."""
+    plant = (parameters or {}).get("plant", {})
+    if not isinstance(plant, Mapping) or "gait_source" not in plant:
+        return None
+    return {"source": plant["gait_source"], "adjustment": plant.get("gait_adjustment", {})}

@@ -8,7 +8,8 @@ frame), the chamber pressures P1, P2 of the four cylinders (Pa, order left knee,
 right knee, right hip), the spool positions and rates with the spool modelled (docs/design.md
 §7), then the discrete part: the contact mode (0 double support, 1 left support, 2 right
 support), each sole's weld pose (x, y, angle) (m, m, rad) and, per foot, whether its
-touch-down is armed (1 once its sole has risen :data:`TOUCHDOWN_CLEARANCE` above the ground
+touch-down is armed (1 once its sole has risen
+:data:`exodyn.walking.events.TOUCHDOWN_CLEARANCE` above the ground
 after a lift-off) and the time its weld began (s). The discrete entries have zero rate; the events of
 :mod:`exodyn.walking.events` change them.
 
@@ -47,7 +48,6 @@ from .model import JOINTS, WalkingModel
 
 __all__ = [
     "FEET",
-    "TOUCHDOWN_CLEARANCE",
     "STATE_NAMES",
     "WalkingMeasurement",
     "WalkingOutputs",
@@ -56,9 +56,6 @@ __all__ = [
 ]
 
 FEET: tuple[str, ...] = ("left", "right")
-#: Height (m) a sole must rise to after its lift-off before a touch-down can be detected
-#: (docs/walking.md): a foot let go at the edge of its friction cone may dip by rounding.
-TOUCHDOWN_CLEARANCE = 1e-3
 _COORDS = ("x_b", "y_b", "theta_b") + JOINTS
 _BASE_NAMES = (
     _COORDS
@@ -494,6 +491,8 @@ class WalkingPlant:
             "back_interface": as_plain_dict(self.back_interface),
             "foot_interface": as_plain_dict(self.foot_interface),
             "gait": as_plain_dict(self.gait.params),
+            "gait_source": getattr(self.gait, "source", "parametric"),
+            "gait_adjustment": dict(getattr(self.gait, "adjustment", {})),
             "baumgarte": self.baumgarte,
             "friction_limit": self.friction_limit,
             "total_mass": self.model.total_mass(),

@@ -19,7 +19,7 @@ from arc.base import Controller
 from arc.walk_pd import WALK_PD, WalkPD, WalkPDGains
 from exodyn.config import from_mapping, not_a_file, param
 from exodyn.errors import ExodynError, ParameterError
-from exodyn.gait import load_gait
+from exodyn.gait import NormativeGait, load_gait
 from exodyn.hydraulics import HydraulicParams
 from exodyn.interface import INTERFACE_PRESETS, InterfaceParams, load_interface_params
 from exodyn.walking.model import WalkingModel
@@ -31,6 +31,8 @@ __all__ = ["WalkingOptions", "WalkingTable"]
 
 #: Keys of a scenario file only the stance leg reads (a walking scenario refuses them).
 _STANCE_ONLY = ("leg", "gains", "human", "posture", "noise", "sensors", "reference")
+#: ``[gait] source``: the parametric gait or the normative data's swing (docs/gait.md).
+GAIT_SOURCES = ("parametric", "normative")
 #: [plant] keys of the walking family besides the hydraulic ones.
 _PLANT_KEYS = ("payload_mass",)
 
@@ -96,8 +98,16 @@ def _options(top: Any, data: dict, src: str) -> WalkingOptions:
                 f"{src}: [walking] {key} = {getattr(table, key)!r}: not an interface preset "
                 f"({', '.join(INTERFACE_PRESETS)})"
             )
+    gait_table = dict(top.gait or {})
+    source = gait_table.pop("source", "parametric")
+    if source not in GAIT_SOURCES:
+        raise ParameterError(
+            f"{src}: [gait] source = {source!r}: expected one of {', '.join(GAIT_SOURCES)}"
+        )
     try:
-        gait = load_gait(overrides=top.gait or {})
+        gait = load_gait(overrides=gait_table, check=source == "parametric")
+        if source == "normative":
+            gait = NormativeGait(gait.params)
         gait.check(top.duration)
     except ParameterError as exc:
         raise ParameterError(f"{src}: [gait]: {exc}") from exc
