@@ -38,15 +38,20 @@ from sim.runtime.shutdown import forget_last_signal, interrupted_by
 
 __all__ = [
     "COMPILED_FAMILIES",
+    "HYBRID_FAMILIES",
     "FamilyRunner",
     "NativeFamily",
     "family_runner",
     "native_family_loop",
     "run_native_family",
+    "run_native_hybrid",
 ]
 
 #: The plant families with a compiled plant: family name -> class of ``exodyn._native``.
 COMPILED_FAMILIES: Mapping[str, str] = {"cylinder_mass": "CylinderMassPlant"}
+#: The hybrid plant families (contacts and events, their own stepper) with a compiled stepper:
+#: family name -> class of ``exodyn._native``; run by :func:`run_native_hybrid`.
+HYBRID_FAMILIES: Mapping[str, str] = {"walking": "WalkingPlant"}
 
 
 class NativeFamily(Protocol):
@@ -177,11 +182,14 @@ def run_native_family(
             f"the native plant integrates with 'rk45' or 'rk4', got integrator={integrator!r}; "
             "use backend='python' for integrator='radau'"
         )
+    if family.name in HYBRID_FAMILIES and controller is None:
+        return run_native_hybrid(setup, progress, integrator)
     plant = family.native_plant(setup, integrator)
     if plant is None:
         raise BackendUnavailableError(
             f"the native backend has no compiled plant for the plant family {family.name!r} "
-            f"(compiled: {', '.join(COMPILED_FAMILIES)}); use backend='python'"
+            f"(compiled: {', '.join((*COMPILED_FAMILIES, *HYBRID_FAMILIES))}); use "
+            "backend='python'"
         )
     ctrl = setup.make_controller() if controller is None else controller
     wall0 = _time.perf_counter()
@@ -189,3 +197,22 @@ def run_native_family(
     wall = _time.perf_counter() - wall0
     stats = native_stats(plant.integrator_stats(), integrator)
     return finish_result(setup, logs, status, message, error, wall, integrator, None, stats)
+
+
+def run_native_hybrid(
+    setup: Any,
+    progress: Callable[[int, int], None] | None = None,
+    integrator: str = DEFAULT_INTEGRATOR,
+) -> SimulationResult:
+    """Run a setup of a hybrid family (:data:`HYBRID_FAMILIES`, e.g. walking) on the native
+    backend: the reference loop (:func:`sim.loop.run_loop`: measurement, controller, logging,
+    state checks, events) with the plant advanced by its compiled stepper
+    (:class:`exodyn.walking.native.NativeStepper`: RK4 with the scenario's substeps and the
+    contact events inside each step), ``backend="native"``. The integrator is the stepper's
+    RK4 whatever ``integrator`` says (as on the Python backend)."""
+    from exodyn.walking.native import NativeStepper
+    from sim.loop import run_loop
+
+    sc = setup.scenario
+    stepper = NativeStepper(setup.plant, float(sc.dt), int(sc.substeps))
+    return run_loop(setup, integrator, progress, stepper=stepper, backend="native")

@@ -1,0 +1,158 @@
+"""The walking plant's compiled twin: ``exodyn._native.WalkingPlant`` (native/walking_plant.hpp)
+described from a Python :class:`~exodyn.walking.plant.WalkingPlant`, and a stepper with the
+interface of :class:`~exodyn.walking.events.HybridStepper` that advances it
+(docs/design.md §10.1, docs/architecture.md "The native contract of a family").
+
+The compiled plant repeats the reference's operations in the same order: the state rate of
+:meth:`WalkingPlant.evaluate` (M a + h = tau + J_c^T lambda solved as one KKT system with the
+mode's rows J_c a = gamma, the straps, the four cylinders) and the hybrid stepper (``substeps``
+RK4 steps per period, touch-downs, lift-offs, pulls and slips located by bisection to 1e-13 s,
+plastic impacts). Only the parametric gait (:class:`exodyn.gait.parametric.Gait`) is compiled.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..errors import BackendUnavailableError, SimulationError
+from ..gait.parametric import Gait
+from ..native_config import cylinder_config, float_array, hydraulics_config, load_native
+from .events import ContactError
+from .plant import TOUCHDOWN_CLEARANCE, WalkingPlant
+
+__all__ = ["GAIT_KEYS", "NativeStepper", "native_config", "native_plant"]
+
+#: The gait parameters the compiled gait reads (:class:`exodyn.gait.parametric.GaitParams`).
+GAIT_KEYS = (
+    "stride_period",
+    "duty_factor",
+    "step_length",
+    "clearance",
+    "hip_height",
+    "back_oscillation",
+    "back_angle",
+    "back_angle_amplitude",
+    "back_length",
+    "ankle_height",
+)
+_PAYLOAD_FRAME = "payload_mount"
+
+
+def native_config(plant: WalkingPlant, dt: float, substeps: int) -> dict:
+    """The config dict of ``exodyn._native.WalkingPlant`` for ``plant`` with control period
+    ``dt`` (s) and ``substeps`` RK4 steps per period: the URDF path, the payload point mass
+    (kg, the mass the model's ``payload_mount`` frame carries), gravity (m/s^2), joint damping
+    (N m s/rad), hydraulics and the four cylinders (:func:`exodyn.native_config.
+    hydraulics_config`, :func:`~exodyn.native_config.cylinder_config`), the straps' stiffness K
+    (N/m) and damping D (N s/m), the gait's parameters, the Baumgarte rate (1/s), mu and the
+    touch-down clearance (m). A gait other than the parametric one raises
+    :class:`BackendUnavailableError`."""
+    if type(plant.gait) is not Gait:
+        raise BackendUnavailableError(
+            f"the native walking plant compiles only the parametric gait "
+            f"(exodyn.gait.parametric.Gait), got {type(plant.gait).__name__}; use "
+            "backend='python'"
+        )
+    model = plant.model
+    pmodel = model.model
+    payload = None
+    if pmodel.existFrame(_PAYLOAD_FRAME):
+        payload = float(pmodel.frames[pmodel.getFrameId(_PAYLOAD_FRAME)].inertia.mass)
+    gp = plant.gait.params
+    return {
+        "urdf": str(model.urdf_path),
+        "payload_mass": payload,
+        "gravity": float(-pmodel.gravity.linear[1]),
+        "damping": float_array(model.damping),
+        "hydraulics": hydraulics_config(plant.hydraulics),
+        "cylinders": [cylinder_config(c) for c in plant.actuators.cylinders],
+        "back_stiffness": float_array(plant.back_interface.stiffness),
+        "back_damping": float_array(plant.back_interface.damping),
+        "foot_stiffness": float_array(plant.foot_interface.stiffness),
+        "foot_damping": float_array(plant.foot_interface.damping),
+        "gait": {k: float(getattr(gp, k)) for k in GAIT_KEYS},
+        "baumgarte": float(plant.baumgarte),
+        "friction_limit": float(plant.friction_limit),
+        "clearance": float(TOUCHDOWN_CLEARANCE),
+        "dt": float(dt),
+        "substeps": int(substeps),
+    }
+
+
+def native_plant(plant: WalkingPlant, dt: float, substeps: int) -> Any:
+    """The compiled ``exodyn._native.WalkingPlant`` of ``plant`` (:func:`native_config`)."""
+    native = load_native()
+    if not hasattr(native, "WalkingPlant"):
+        raise BackendUnavailableError(
+            "exodyn._native was built from older sources without WalkingPlant; rebuild it "
+            "(docs/native_build.md)"
+        )
+    return native.WalkingPlant(native_config(plant, dt, substeps))
+
+
+def _translated(exc: RuntimeError) -> Exception:
+    """The exodyn error of a compiled plant's RuntimeError ("contact:<status>:<message>" or
+    "simulation:<message>"), else the error itself."""
+    text = str(exc)
+    if text.startswith("contact:"):
+        _, status, message = text.split(":", 2)
+        return ContactError(message, status)
+    if text.startswith("simulation:"):
+        return SimulationError(text[len("simulation:") :])
+    return exc
+
+
+class NativeStepper:
+    """:class:`~exodyn.walking.events.HybridStepper`'s interface on the compiled plant:
+    ``period(t, x, u)`` advances one control period of ``dt`` (s) with ``substeps`` RK4 steps,
+    :attr:`events` (dicts time, kind, foot, impact_loss, landing_error?, flag?) and
+    :attr:`flag` ((status, message) of the first pull, or None). A plant with a payload
+    schedule (``plant_at(t)``) gets one compiled plant per distinct plant; the events of all
+    are concatenated in time order."""
+
+    def __init__(self, plant: WalkingPlant, dt: float, substeps: int) -> None:
+        self.base = plant
+        self.plant = plant
+        self.dt = float(dt)
+        self.substeps = int(substeps)
+        self.events: list[dict[str, Any]] = []
+        self.flag: tuple[str, str] | None = None
+        self._compiled: dict[int, tuple[WalkingPlant, Any]] = {}
+        self.compiled(plant)  # fail early when the extension lacks the walking plant
+
+    def compiled(self, plant: WalkingPlant) -> Any:
+        """The compiled twin of ``plant`` (built once per distinct plant)."""
+        entry = self._compiled.get(id(plant))
+        if entry is None:
+            entry = (plant, native_plant(plant, self.dt, self.substeps))
+            self._compiled[id(plant)] = entry
+        return entry[1]
+
+    @property
+    def evaluations(self) -> int:
+        """Derivative evaluations of every compiled plant so far."""
+        return sum(int(c.evaluations) for _, c in self._compiled.values())
+
+    def period(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """The state one control period after (t, x) with u held (zero-order hold)."""
+        at = getattr(self.base, "plant_at", None)
+        self.plant = self.base if at is None else at(t)
+        c = self.compiled(self.plant)
+        try:
+            out = c.period(float(t), float_array(x), float_array(u))
+        except RuntimeError as exc:
+            self._collect(c)
+            raise _translated(exc) from None
+        self._collect(c)
+        return out
+
+    def _collect(self, c: Any) -> None:
+        events = c.events()
+        if events:
+            self.events.extend(events)
+            flag = c.flag()
+            if flag is not None and self.flag is None:
+                self.flag = (str(flag[0]), str(flag[1]))
+            c.reset()

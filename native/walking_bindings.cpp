@@ -1,0 +1,257 @@
+// exodyn._native.WalkingPlant: the walking plant family's compiled plant and hybrid stepper
+// (walking_plant.hpp), a translation unit of its own (compiled in parallel with
+// exodyn_native.cpp). Built from the config dict of exodyn.walking.native.native_config.
+
+#include "walking_plant.hpp"
+
+#include <nanobind/eigen/dense.h>
+#include <nanobind/nanobind.h>
+#include <nanobind/stl/pair.h>
+#include <nanobind/stl/string.h>
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace exodyn {
+namespace {
+
+const std::string kWho = "exodyn._native.WalkingPlant: ";
+
+nb::object witem(const nb::dict &d, const char *key, const std::string &where) {
+  if (!d.contains(key))
+    throw std::invalid_argument(kWho + "config " + where + " has no key '" + key + "'");
+  return d[key];
+}
+double wget_f(const nb::dict &d, const char *key, const std::string &where) {
+  return nb::cast<double>(witem(d, key, where));
+}
+VecX wget_v(const nb::dict &d, const char *key, const std::string &where, long n) {
+  VecX v = nb::cast<VecX>(witem(d, key, where));
+  if (v.size() != n)
+    throw std::invalid_argument(kWho + "config " + where + "['" + key + "'] has size " +
+                                std::to_string(v.size()) + ", expected " + std::to_string(n));
+  return v;
+}
+
+HydParams parse_hydraulics(const nb::dict &d) {
+  const std::string w = "['hydraulics']";
+  HydParams p;
+  p.ps = wget_f(d, "supply_pressure", w);
+  p.pr = wget_f(d, "tank_pressure", w);
+  p.be = wget_f(d, "bulk_modulus", w);
+  p.stroke = wget_f(d, "stroke", w);
+  p.vdead = wget_f(d, "dead_volume", w);
+  p.kq = wget_f(d, "flow_gain", w);
+  p.dp0 = wget_f(d, "laminar_pressure_drop", w);
+  p.valve_limit = wget_f(d, "valve_limit", w);
+  p.wv = wget_f(d, "valve_bandwidth", w);
+  p.zv = wget_f(d, "valve_damping", w);
+  p.Fc = wget_f(d, "coulomb_friction", w);
+  p.Fs = wget_f(d, "static_friction", w);
+  p.vs = wget_f(d, "stribeck_velocity", w);
+  p.vt = wget_f(d, "friction_smoothing_velocity", w);
+  p.bv = wget_f(d, "viscous_friction", w);
+  p.cli = wget_f(d, "internal_leakage", w);
+  p.eps = wget_f(d, "air_fraction", w);
+  return p;
+}
+
+WalkingConfig parse_config(const nb::dict &cfg) {
+  WalkingConfig c;
+  const std::string w = "";
+  c.urdf = nb::cast<std::string>(witem(cfg, "urdf", w));
+  const nb::object pm = witem(cfg, "payload_mass", w);
+  c.payload_mass = pm.is_none() ? -1.0 : nb::cast<double>(pm);
+  c.gravity = wget_f(cfg, "gravity", w);
+  c.damping = wget_v(cfg, "damping", w, 9);
+  c.hp = parse_hydraulics(nb::cast<nb::dict>(witem(cfg, "hydraulics", w)));
+  const nb::list cyls = nb::cast<nb::list>(witem(cfg, "cylinders", w));
+  if (cyls.size() != 4)
+    throw std::invalid_argument(kWho + "config['cylinders'] needs 4 cylinders (left knee, "
+                                       "left hip, right knee, right hip)");
+  for (size_t i = 0; i < 4; ++i) {
+    const nb::dict d = nb::cast<nb::dict>(cyls[i]);
+    const std::string wi = "['cylinders'][" + std::to_string(i) + "]";
+    Cylinder &cy = c.cyl[i];
+    cy.name = nb::cast<std::string>(witem(d, "name", wi));
+    cy.A1 = wget_f(d, "A1", wi);
+    cy.A2 = wget_f(d, "A2", wi);
+    cy.A1sq = wget_f(d, "A1sq", wi);
+    cy.A2sq = wget_f(d, "A2sq", wi);
+    cy.ab = wget_f(d, "ab", wi);
+    cy.a2b2 = wget_f(d, "a2b2", wi);
+    cy.phi0 = wget_f(d, "phi0", wi);
+    cy.l_ret = wget_f(d, "l_retracted", wi);
+    cy.hp = c.hp;
+    cy.ideal_chambers = c.hp.cli == 0.0 && c.hp.eps == 0.0;
+  }
+  c.Kb = wget_v(cfg, "back_stiffness", w, 2);
+  c.Bb = wget_v(cfg, "back_damping", w, 2);
+  c.Kf = wget_v(cfg, "foot_stiffness", w, 2);
+  c.Bf = wget_v(cfg, "foot_damping", w, 2);
+  const nb::dict g = nb::cast<nb::dict>(witem(cfg, "gait", w));
+  const std::string wg = "['gait']";
+  WalkingGaitParams &p = c.gait;
+  p.stride_period = wget_f(g, "stride_period", wg);
+  p.duty_factor = wget_f(g, "duty_factor", wg);
+  p.step_length = wget_f(g, "step_length", wg);
+  p.clearance = wget_f(g, "clearance", wg);
+  p.hip_height = wget_f(g, "hip_height", wg);
+  p.back_oscillation = wget_f(g, "back_oscillation", wg);
+  p.back_angle = wget_f(g, "back_angle", wg);
+  p.back_angle_amplitude = wget_f(g, "back_angle_amplitude", wg);
+  p.back_length = wget_f(g, "back_length", wg);
+  p.ankle_height = wget_f(g, "ankle_height", wg);
+  if (!(p.stride_period > 0.0))
+    throw std::invalid_argument(kWho + "gait stride_period must be > 0, got " +
+                                fmt("%g", p.stride_period));
+  c.baumgarte = wget_f(cfg, "baumgarte", w);
+  c.mu = wget_f(cfg, "friction_limit", w);
+  c.clearance = wget_f(cfg, "clearance", w);
+  c.dt = wget_f(cfg, "dt", w);
+  c.substeps = nb::cast<long>(witem(cfg, "substeps", w));
+  if (!(c.dt > 0.0) || c.substeps < 1)
+    throw std::invalid_argument(kWho + "need dt > 0 and substeps >= 1, got dt = " +
+                                fmt("%g", c.dt) + " s, substeps = " +
+                                std::to_string(c.substeps));
+  return c;
+}
+
+// The Python-facing plant: argument checks, numpy conversions, the GIL released while
+// integrating.
+class PyWalkingPlant {
+ public:
+  explicit PyWalkingPlant(const nb::dict &cfg) : plant_(parse_config(cfg)) {}
+
+  VecX derivatives(double t, const VecX &x, const VecX &u) {
+    return VecX(plant_.rate(t, state_arg(x, "derivatives"), command_arg(u, "derivatives")));
+  }
+
+  VecX period(double t, const VecX &x, const VecX &u) {
+    const WState xs = state_arg(x, "period");
+    const Vec4 uu = command_arg(u, "period");
+    WState out;
+    {
+      nb::gil_scoped_release release;
+      out = plant_.period(t, xs, uu);
+    }
+    return VecX(out);
+  }
+
+  // The plant's outputs at (t, x, u) (plant.WalkingPlant.evaluate): weld forces of the welded
+  // feet, strap forces, wearer torques, cylinder quantities, drift.
+  nb::dict outputs(double t, const VecX &x, const VecX &u) {
+    WOutputs o;
+    plant_.evaluate(t, state_arg(x, "outputs"), command_arg(u, "outputs"), o);
+    nb::dict d, weld, strap;
+    for (int f = 0; f < 2; ++f) {
+      if (o.welded[f]) weld[kFeet[f]] = VecX(o.weld[f]);
+      strap[kFeet[f]] = VecX(o.Ff[f]);
+    }
+    d["rate"] = VecX(o.rate);
+    d["mode"] = o.mode;
+    d["weld_force"] = weld;
+    d["force_back"] = VecX(o.Fb);
+    d["force_foot"] = strap;
+    d["tau_wearer"] = VecX(o.tau_wearer);
+    d["x_l"] = VecX(o.x_l);
+    d["force"] = VecX(o.force);
+    d["friction"] = VecX(o.friction);
+    d["torque"] = VecX(o.torque);
+    d["drift"] = o.drift;
+    return d;
+  }
+
+  nb::dict weld_forces(double t, const VecX &x, const VecX &u) {
+    return nb::cast<nb::dict>(outputs(t, x, u)["weld_force"]);
+  }
+
+  bool lift_allowed(double t, const VecX &x, const std::string &foot) {
+    return plant_.lift_allowed(t, state_arg(x, "lift_allowed"), foot_arg(foot));
+  }
+
+  nb::list events() const {
+    static const char *kinds[3] = {"lift-off", "lift-off", "touch-down"};
+    nb::list out;
+    for (const WEvent &e : plant_.events) {
+      nb::dict d;
+      d["time"] = e.time;
+      d["kind"] = kinds[e.kind];
+      d["foot"] = kFeet[e.foot];
+      d["impact_loss"] = e.impact_loss;
+      if (e.has_landing) d["landing_error"] = e.landing_error;
+      if (e.kind == 1) d["flag"] = "pull";
+      out.append(d);
+    }
+    return out;
+  }
+
+  nb::object flag() const {
+    if (!plant_.flag) return nb::none();
+    return nb::make_tuple(plant_.flag->first, plant_.flag->second);
+  }
+
+  void reset() {
+    plant_.events.clear();
+    plant_.flag.reset();
+  }
+
+  long evaluations() const { return plant_.evaluations; }
+  int state_size() const { return plant_.state_size; }
+  double total_mass() const { return plant_.model().total_mass(); }
+
+ private:
+  WalkingPlantN plant_;
+
+  WState state_arg(const VecX &x, const char *what) const {
+    if (x.size() != plant_.state_size)
+      throw std::invalid_argument(kWho + what + ": state has " + std::to_string(x.size()) +
+                                  " entries, expected " + std::to_string(plant_.state_size));
+    return WState(x);
+  }
+  static Vec4 command_arg(const VecX &u, const char *what) {
+    if (u.size() != 4)
+      throw std::invalid_argument(kWho + what + ": u has " + std::to_string(u.size()) +
+                                  " entries, expected 4 (V)");
+    return Vec4(u);
+  }
+  static int foot_arg(const std::string &foot) {
+    if (foot == "left") return 0;
+    if (foot == "right") return 1;
+    throw std::invalid_argument(kWho + "foot = '" + foot + "'; allowed: left, right");
+  }
+};
+
+}  // namespace
+
+void bind_walking(nb::module_ &m) {
+  nb::class_<PyWalkingPlant>(
+      m, "WalkingPlant",
+      "The walking plant family (exodyn.walking.plant.WalkingPlant) and its hybrid stepper\n"
+      "(exodyn.walking.events.HybridStepper) in C++. Built from the dict of\n"
+      "exodyn.walking.native.native_config. Contact failures raise RuntimeError('contact:<status>:"
+      "<message>').")
+      .def(nb::init<const nb::dict &>(), "config"_a)
+      .def("derivatives", &PyWalkingPlant::derivatives, "t"_a, "state"_a, "u"_a,
+           "d(state)/dt at (t, state, u) within the state's contact mode.")
+      .def("period", &PyWalkingPlant::period, "t"_a, "state"_a, "u"_a,
+           "The state one control period after (t, state) with u held: substeps RK4 steps,\n"
+           "the contact events located inside them.")
+      .def("outputs", &PyWalkingPlant::outputs, "t"_a, "state"_a, "u"_a,
+           "The plant's outputs at (t, state, u) (WalkingPlant.evaluate).")
+      .def("weld_forces", &PyWalkingPlant::weld_forces, "t"_a, "state"_a, "u"_a,
+           "{foot: (tangential, normal, moment)} of the welded feet (N, N, N m).")
+      .def("lift_allowed", &PyWalkingPlant::lift_allowed, "t"_a, "state"_a, "foot"_a,
+           "WalkingPlant.lift_allowed.")
+      .def("events", &PyWalkingPlant::events,
+           "The contact events so far: dicts time, kind, foot, impact_loss, landing_error?, "
+           "flag?.")
+      .def("flag", &PyWalkingPlant::flag, "(status, message) of the first flagged event, or None.")
+      .def("reset", &PyWalkingPlant::reset, "Clear the events and the flag.")
+      .def_prop_ro("evaluations", &PyWalkingPlant::evaluations,
+                   "Derivative evaluations made so far.")
+      .def_prop_ro("state_size", &PyWalkingPlant::state_size)
+      .def_prop_ro("total_mass", &PyWalkingPlant::total_mass, "Sum of every body's mass (kg).");
+}
+
+}  // namespace exodyn
