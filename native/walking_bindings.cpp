@@ -9,6 +9,8 @@
 #include <nanobind/stl/pair.h>
 #include <nanobind/stl/string.h>
 
+#include <chrono>
+
 namespace nb = nanobind;
 using namespace nb::literals;
 
@@ -196,6 +198,54 @@ class PyWalkingPlant {
     plant_.flag.reset();
   }
 
+  // Seconds per call (std::chrono, n calls at (t, x, u)) of: floor (pinocchio::computeAllTerms
+  // + updateFramePlacements, the Pinocchio calls every derivative makes), terms (the floor and
+  // the five frames' Jacobians and classical accelerations, WalkingModel.terms) and derivative
+  // (the whole state rate). For benchmarks/.
+  nb::dict time_pieces(double t, const VecX &x, const VecX &u, long n) {
+    if (n < 1) throw std::invalid_argument(kWho + "time_pieces: need n >= 1");
+    const WState xs = state_arg(x, "time_pieces");
+    const Vec4 uu = command_arg(u, "time_pieces");
+    Eigen::Matrix<double, 10, 1> q;
+    Vec9 v;
+    WalkingModelN::pinocchio_state(xs, q, v);
+    const WalkingModelN &m = plant_.model();
+    WTerms terms;
+    WOutputs o;
+    double sink = 0.0;
+    auto timed = [&](auto &&fn) {
+      const auto t0 = std::chrono::steady_clock::now();
+      for (long i = 0; i < n; ++i) fn();
+      const auto t1 = std::chrono::steady_clock::now();
+      return std::chrono::duration<double>(t1 - t0).count() / static_cast<double>(n);
+    };
+    double floor = 0.0, tterms = 0.0, deriv = 0.0;
+    {
+      nb::gil_scoped_release release;
+      const long before = plant_.evaluations;
+      floor = timed([&] {
+        pinocchio::computeAllTerms(m.model, m.data, q, v);
+        pinocchio::updateFramePlacements(m.model, m.data);
+        sink += m.data.M(0, 0);
+      });
+      tterms = timed([&] {
+        m.terms(q, v, terms);
+        sink += terms.M(0, 0);
+      });
+      deriv = timed([&] {
+        plant_.evaluate(t, xs, uu, o);
+        sink += o.rate[9];
+      });
+      plant_.evaluations = before;
+    }
+    nb::dict d;
+    d["floor"] = floor;
+    d["terms"] = tterms;
+    d["derivative"] = deriv;
+    d["checksum"] = sink;
+    return d;
+  }
+
   long evaluations() const { return plant_.evaluations; }
   int state_size() const { return plant_.state_size; }
   double total_mass() const { return plant_.model().total_mass(); }
@@ -248,6 +298,10 @@ void bind_walking(nb::module_ &m) {
            "flag?.")
       .def("flag", &PyWalkingPlant::flag, "(status, message) of the first flagged event, or None.")
       .def("reset", &PyWalkingPlant::reset, "Clear the events and the flag.")
+      .def("time_pieces", &PyWalkingPlant::time_pieces, "t"_a, "state"_a, "u"_a, "n"_a,
+           "Seconds per call (C++ timing) of floor (computeAllTerms + updateFramePlacements),\n"
+           "terms (with the frames' Jacobians and accelerations) and derivative. For "
+           "benchmarks/.")
       .def_prop_ro("evaluations", &PyWalkingPlant::evaluations,
                    "Derivative evaluations made so far.")
       .def_prop_ro("state_size", &PyWalkingPlant::state_size)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import assert_backends_equivalent
+from conftest import EQUIVALENCE_TOL, LOOP_OPERANDS, signal_differences
 
 from exodyn.native_config import load_native, native_available
 
@@ -30,8 +30,7 @@ if ok:
     from exodyn.walking.events import ContactError, HybridStepper
     from exodyn.walking.native import NativeStepper, native_config, native_plant
     from sim.api import run
-    from sim.model.scenario import as_scenario
-    from sim.model.setup import build_setup
+    from sim.model.setup import as_scenario, build_setup
 
 #: (time, contact mode) of the sampled states: double support, right support, left support
 TIMES = ((0.05, 0), (0.3, 2), (0.55, 0), (0.8, 1))
@@ -137,34 +136,51 @@ def test_payload_mass_and_lift_schedule(setup, plant, compiled):
                 )
 
 
-def _periods(stepper, x, u, dt, n):
+def _state_scale(ref: np.ndarray) -> np.ndarray:
+    """Each state entry's scale: its peak over the rows of ``ref``, at least the peak of its
+    kind (coordinates, rates, pressures: the back's held angle rate is ~1e-18 otherwise), at
+    least 1 for the discrete entries (mode, anchors, armed flags, weld times)."""
+    peak = np.max(np.abs(ref), axis=0)
+    out = np.maximum(peak, 1.0)
+    for block in (slice(0, 9), slice(9, 18), slice(18, 26)):
+        out[block] = np.maximum(peak[block], peak[block].max())
+    return out
+
+
+def _periods(stepper, x, commands, dt, n):
     states = []
-    t = 0.0
     for k in range(n):
-        t = k * dt
-        x = stepper.period(t, x, u)
+        x = stepper.period(k * dt, x, commands[k])
         states.append(np.array(x))
     return np.array(states)
 
 
-def test_periods_with_fixed_commands_equal_reference(setup, plant):
+def test_periods_with_fixed_commands_equal_reference(setup, plant, runs):
     sc = setup.scenario
     dt, sub = sc.dt, sc.substeps
     x0 = plant.initial_state(0.0)
+    # one period with a fixed command
     u = np.array([0.3, -0.2, 0.1, 0.25])
-    py = HybridStepper(plant, dt, sub)
-    nat = NativeStepper(plant, dt, sub)
-    one_py, one_nat = py.period(0.0, x0, u), nat.period(0.0, x0, u)
-    scale = np.maximum(np.abs(one_py), 1.0)
-    assert np.max(np.abs(one_nat - one_py) / scale) <= 1e-12
-    n = 300
-    ref = _periods(HybridStepper(plant, dt, sub), x0, u, dt, n)
-    nat = NativeStepper(plant, dt, sub)
-    got = _periods(nat, x0, u, dt, n)
-    scale = np.max(np.abs(ref), axis=0)
-    err = np.max(np.abs(got - ref), axis=0) / np.where(scale > 0, scale, 1.0)
-    print(f"{n} periods, fixed u: worst |native - python| / scale = {err.max():.2e}")
+    one_py = HybridStepper(plant, dt, sub).period(0.0, x0, u)
+    one_nat = NativeStepper(plant, dt, sub).period(0.0, x0, u)
+    assert np.max(np.abs(one_nat - one_py) / np.maximum(np.abs(one_py), 1.0)) <= 1e-12
+    # open loop the exoskeleton slips within 10 ms: a few hundred periods replay the closed
+    # loop's commands (each held over its period), across the left foot's lift-off
+    commands = runs[0].signals["u"]
+    n = 200
+    py, nat = HybridStepper(plant, dt, sub), NativeStepper(plant, dt, sub)
+    ref = _periods(py, x0, commands, dt, n)
+    got = _periods(nat, x0, commands, dt, n)
+    err = np.max(np.abs(got - ref), axis=0) / _state_scale(ref)
+    print(f"{n} periods, replayed u: worst |native - python| / scale = {err.max():.2e}")
     assert err.max() <= 1e-9
+    assert (
+        [(e["kind"], e["foot"]) for e in nat.events]
+        == [(e.kind, e.foot) for e in py.events]
+        == [("lift-off", "left")]
+    )
+    assert abs(nat.events[0]["time"] - py.events[0].time) <= 1e-12
+    assert nat.evaluations > 4 * sub * n
 
 
 def test_contact_error_is_translated(setup, plant):
@@ -196,5 +212,14 @@ def test_closed_loop_walk_equal_on_both_backends(runs):
     for a, b in zip(ev_ref, ev_nat, strict=True):
         assert abs(a["time"] - b["time"]) <= 1e-9
         assert b["impact_loss"] == pytest.approx(a["impact_loss"], rel=1e-7, abs=1e-12)
-    diff = assert_backends_equivalent(ref, nat)
-    print(f"walk {RUN_DURATION} s: worst signal difference / peak = {max(diff.values()):.2e}")
+    # tests/conftest.py's rule; the constraint drift max|phi - phi_ref| (~1e-12 m) is a
+    # difference of poses (~1 m, rad) set by their rounding: its scale is at least theirs
+    assert nat.status == ref.status
+    np.testing.assert_array_equal(nat.signals["t"], ref.signals["t"])
+    operands = {**LOOP_OPERANDS, "drift": lambda s: s["q"]}
+    limit = float(ref.meta["valve_limit"])
+    diff = signal_differences(ref.signals, nat.signals, limit, operands)
+    bad = {k: v for k, v in diff.items() if not v <= EQUIVALENCE_TOL}
+    assert not bad, bad
+    worst = max(diff, key=diff.get)
+    print(f"walk {RUN_DURATION} s: worst signal difference / scale = {diff[worst]:.2e} ({worst})")
