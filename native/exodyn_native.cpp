@@ -1,7 +1,8 @@
 // exodyn._native: the native (C++) backend of exodyn, linked against Pinocchio's C++ library
 // from the `pin` wheel.
 //
-// Keep all Pinocchio-heavy code in THIS translation unit: one TU including Pinocchio's
+// Keep Pinocchio-heavy code in as few translation units as sensible (this one and
+// walking_bindings.cpp, the walking plant): one TU including Pinocchio's
 // algorithms costs ~1 min and ~2 GB of memory to compile (see docs/native_build.md). The code
 // lives in one header per mirrored Python module (types, failure, trajectory, hydraulics,
 // projection, observer, linalg, leg, plant, base, high_level, regressor, middle_level,
