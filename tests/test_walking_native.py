@@ -223,3 +223,20 @@ def test_closed_loop_walk_equal_on_both_backends(runs):
     assert not bad, bad
     worst = max(diff, key=diff.get)
     print(f"walk {RUN_DURATION} s: worst signal difference / scale = {diff[worst]:.2e} ({worst})")
+
+
+def test_payload_schedule_gets_one_compiled_plant_per_payload():
+    # walk_loaded: 10 kg more from t = 3.3 s on (in right support)
+    base = build_setup("walk_loaded", "walk-pd").plant
+    sc = build_setup("walk_loaded", "walk-pd").scenario
+    u = np.array([0.1, -0.1, 0.05, 0.0])
+    nat = NativeStepper(base, sc.dt, sc.substeps)
+    for t in (0.05, 3.35):
+        x = base.initial_state(t)
+        ref = HybridStepper(base, sc.dt, sc.substeps).period(t, x, u)
+        got = nat.period(t, x, u)
+        assert nat.plant is base.plant_at(t)
+        np.testing.assert_array_less(np.abs(got - ref), 1e-9 * np.maximum(np.abs(ref), 1.0))
+    assert len(nat._compiled) == 2
+    masses = sorted(c.total_mass for _, c in nat._compiled.values())
+    assert masses[1] - masses[0] == pytest.approx(10.0, rel=1e-12)
