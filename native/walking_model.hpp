@@ -241,6 +241,13 @@ inline void kkt_solve(const Mat9 &M, const Vec9 &force, const Rows &J,
   rhs.head(9) = force;
   rhs.tail(m) = gamma;
   const VecX sol = Eigen::PartialPivLU<MatX>(K).solve(rhs);
+  if (!sol.allFinite()) {
+    // numpy.linalg.solve raises on a singular K (kkt_solve's ModelError); the wrapper
+    // re-raises "model:" as exodyn.errors.ModelError
+    const long rank = Eigen::FullPivLU<MatX>(MatX(J)).rank();
+    throw std::runtime_error("model:the constraint rows are singular: rank " +
+                             std::to_string(rank) + " of " + std::to_string(m) + " rows");
+  }
   a = sol.head(9);
   lam = -sol.tail(m);
 }

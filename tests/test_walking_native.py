@@ -240,3 +240,18 @@ def test_payload_schedule_gets_one_compiled_plant_per_payload():
     assert len(nat._compiled) == 2
     masses = sorted(c.total_mass for _, c in nat._compiled.values())
     assert masses[1] - masses[0] == pytest.approx(10.0, rel=1e-12)
+
+
+def test_compiled_errors_are_translated_to_exodyn_errors():
+    from exodyn.errors import ModelError, SimulationError
+    from exodyn.walking.native import _translated
+
+    e = _translated(RuntimeError("contact:slip:t = 0.1 s: the left foot slips: a:b"))
+    assert isinstance(e, ContactError) and e.status == "slip"
+    assert str(e) == "t = 0.1 s: the left foot slips: a:b"
+    e = _translated(RuntimeError("model:the constraint rows are singular: rank 6 of 7 rows"))
+    assert type(e) is ModelError and str(e).startswith("the constraint rows")
+    e = _translated(RuntimeError("simulation:t = 0.2 s: more than 8 contact events"))
+    assert type(e) is SimulationError and str(e).startswith("t = 0.2 s")
+    other = RuntimeError("something else")
+    assert _translated(other) is other

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import BackendUnavailableError, SimulationError
+from ..errors import BackendUnavailableError, ModelError, SimulationError
 from ..gait.parametric import Gait
 from ..native_config import cylinder_config, float_array, hydraulics_config, load_native
 from .events import ContactError
@@ -93,14 +93,16 @@ def native_plant(plant: WalkingPlant, dt: float, substeps: int) -> Any:
 
 
 def _translated(exc: RuntimeError) -> Exception:
-    """The exodyn error of a compiled plant's RuntimeError ("contact:<status>:<message>" or
-    "simulation:<message>"), else the error itself."""
+    """The exodyn error of a compiled plant's RuntimeError ("contact:<status>:<message>",
+    "simulation:<message>" or "model:<message>"), else the error itself."""
     text = str(exc)
     if text.startswith("contact:"):
         _, status, message = text.split(":", 2)
         return ContactError(message, status)
     if text.startswith("simulation:"):
         return SimulationError(text[len("simulation:") :])
+    if text.startswith("model:"):
+        return ModelError(text[len("model:") :])
     return exc
 
 
