@@ -255,3 +255,20 @@ def test_compiled_errors_are_translated_to_exodyn_errors():
     assert type(e) is SimulationError and str(e).startswith("t = 0.2 s")
     other = RuntimeError("something else")
     assert _translated(other) is other
+
+
+def test_derivatives_with_realistic_hydraulics():
+    # the spool (eight more states), friction, leakage and entrained air (docs/design.md §7)
+    real = build_setup("walk", "walk-pd", hydraulics="realistic")
+    plant = real.plant
+    assert plant.state_size == 45 and plant.hydraulics.has_spool
+    compiled = native_plant(plant, real.scenario.dt, real.scenario.substeps)
+    rng = np.random.default_rng(11)
+    samples = _random_states(plant, rng, 2)
+    for _, x, _ in samples:
+        x[26:34] = rng.normal(0.0, 0.3, 8)  # spool positions (V) and rates
+    ref = np.array([plant.derivatives_unchecked(t, x, u) for t, x, u in samples])
+    got = np.array([compiled.derivatives(t, x, u) for t, x, u in samples])
+    err = np.max(np.abs(got - ref), axis=0) / _state_scale(ref)
+    print(f"realistic hydraulics: worst |native - python| / scale = {err.max():.2e}")
+    assert err.max() <= 1e-9
