@@ -272,3 +272,39 @@ def test_derivatives_with_realistic_hydraulics():
     err = np.max(np.abs(got - ref), axis=0) / _state_scale(ref)
     print(f"realistic hydraulics: worst |native - python| / scale = {err.max():.2e}")
     assert err.max() <= 1e-9
+
+
+def test_fixed_commands_pull_flag_and_stop_equal_reference(plant):
+    # with mu = 10 and the valves closed the left foot is pulled off (a lift-off flagged
+    # "pull", the run's flag) and then the right foot, the only support, would pull: both
+    # steppers record the same event and flag and stop at the same time with "pull"
+    from exodyn.walking.plant import WalkingPlant
+
+    sticky = WalkingPlant(
+        plant.model,
+        plant.gait,
+        plant.hydraulics,
+        plant.back_interface,
+        plant.foot_interface,
+        plant.baumgarte,
+        friction_limit=10.0,
+    )
+    x0, u = sticky.initial_state(0.0), np.zeros(4)
+    outcomes = []
+    for stepper in (HybridStepper(sticky, 1e-3, 5), NativeStepper(sticky, 1e-3, 5)):
+        x = x0
+        with pytest.raises(ContactError) as info:
+            for k in range(50):
+                x = stepper.period(k * 1e-3, x, u)
+        events = [e.as_dict() if hasattr(e, "as_dict") else e for e in stepper.events]
+        outcomes.append((info.value, events, stepper.flag))
+    (e_py, ev_py, flag_py), (e_nat, ev_nat, flag_nat) = outcomes
+    assert e_nat.status == e_py.status == "pull"
+    assert str(e_nat).split(" s:")[0] == str(e_py).split(" s:")[0]
+    assert (
+        [(e["kind"], e["foot"], e.get("flag")) for e in ev_nat]
+        == [(e["kind"], e["foot"], e.get("flag")) for e in ev_py]
+        == [("lift-off", "left", "pull")]
+    )
+    assert abs(ev_nat[0]["time"] - ev_py[0]["time"]) <= 1e-12
+    assert flag_nat == flag_py and flag_py[0] == "pull"
