@@ -308,3 +308,22 @@ def test_fixed_commands_pull_flag_and_stop_equal_reference(plant):
     )
     assert abs(ev_nat[0]["time"] - ev_py[0]["time"]) <= 1e-12
     assert flag_nat == flag_py and flag_py[0] == "pull"
+
+
+def test_a_gait_other_than_the_parametric_one_is_refused(plant):
+    from exodyn.errors import BackendUnavailableError
+    from exodyn.gait.parametric import Gait
+    from exodyn.walking.plant import WalkingPlant
+
+    class OwnGait(Gait):  # a gait of the user's own: its sample() is not compiled
+        pass
+
+    other = WalkingPlant(
+        plant.model,
+        OwnGait(plant.gait.params),
+        plant.hydraulics,
+        plant.back_interface,
+        plant.foot_interface,
+    )
+    with pytest.raises(BackendUnavailableError, match="only the parametric gait.*OwnGait"):
+        NativeStepper(other, 1e-3, 5)
