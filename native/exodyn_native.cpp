@@ -1,7 +1,8 @@
 // exodyn._native: the native (C++) backend of exodyn, linked against Pinocchio's C++ library
 // from the `pin` wheel.
 //
-// Keep all Pinocchio-heavy code in THIS translation unit: one TU including Pinocchio's
+// Keep Pinocchio-heavy code in as few translation units as sensible (this one and
+// walking_bindings.cpp, the walking plant): one TU including Pinocchio's
 // algorithms costs ~1 min and ~2 GB of memory to compile (see docs/native_build.md). The code
 // lives in one header per mirrored Python module (types, failure, trajectory, hydraulics,
 // projection, observer, linalg, leg, plant, base, high_level, regressor, middle_level,
@@ -37,6 +38,9 @@
 using namespace nb::literals;
 
 namespace exodyn {
+
+// The walking family's WalkingPlant (native/walking_bindings.cpp, its own translation unit).
+void bind_walking(nb::module_ &m);
 
 // Projection.step as a free function (arc/projection.py), for the equivalence tests.
 VecX projection_step_py(const VecX &theta, const VecX &tau, double dt, const VecX &lower,
@@ -119,6 +123,7 @@ NB_MODULE(_native, m) {
   using exodyn::Simulator;
   m.doc() = "exodyn native backend (C++/Pinocchio, built with nanobind)";
   exodyn::register_step_failure(m);
+  exodyn::bind_walking(m);
 
   m.def("joint_space_dynamics", &exodyn::joint_space_dynamics, "urdf_path"_a, "q"_a, "v"_a,
         nb::call_guard<nb::gil_scoped_release>(),
