@@ -182,6 +182,7 @@ class PyWalkingPlant {
       d["foot"] = kFeet[e.foot];
       d["impact_loss"] = e.impact_loss;
       if (e.has_landing) d["landing_error"] = e.landing_error;
+      if (e.has_landing) d["landing_delay"] = e.landing_delay;
       if (e.kind == 1) d["flag"] = "pull";
       out.append(d);
     }

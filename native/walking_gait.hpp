@@ -171,6 +171,26 @@ class WalkingGait {
     return py_mod(t - a, period_) < b - a;
   }
 
+  // t less the human's nearest touch-down of foot among GaitBase.events(t + T) (the Python
+  // events.py landing_delay: min over the touch-downs of |t - time|, the earliest on a tie).
+  double landing_delay(int foot, double t) const {
+    const double T = period_;
+    const double t_end = t + T;
+    double a, b;
+    stance_window(foot, a, b);
+    bool found = false;
+    double best = 0.0;
+    for (long k = -1; k * T <= t_end + 1e-12; ++k) {
+      const double time = k * T + a;
+      if (-1e-12 <= time && time <= t_end + 1e-12) {
+        const double d = t - std::max(time, 0.0);
+        if (!found || std::abs(d) < std::abs(best)) best = d;
+        found = true;
+      }
+    }
+    return best;
+  }
+
   // Whether GaitBase.events(t_end) holds a lift-off of foot at a time in (since, until]
   // (times clipped at 0 as events() does).
   bool lift_off_between(int foot, double since, double until, double t_end) const {

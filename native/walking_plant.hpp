@@ -48,6 +48,7 @@ struct WEvent {
   double impact_loss = 0.0;
   bool has_landing = false;
   double landing_error = 0.0;
+  double landing_delay = 0.0;
 };
 
 // A contact the model cannot hold: what() = "contact:<status>:<message>" (the Python wrapper
@@ -387,6 +388,7 @@ class WalkingPlantN {
     e.impact_loss = loss;
     e.has_landing = true;
     e.landing_error = pose[0] - g_.sole[foot](0, 0);
+    e.landing_delay = gait_.landing_delay(foot, t);
     events.push_back(e);
     return x;
   }
