@@ -4,7 +4,8 @@ reference (``sim.loop.run_python``), and the backend registry (``sim.backends``)
 What is compared, and the bounds asserted (measured values in docs/native_backend.md):
 
 * Closed loop, the 12 combinations of the paper's controller sets (farc-c2-l1, farc-c1-l1,
-  fsmc-c3-l1) and Sets 1-4, 2 s with 2 RK4 substeps per period (the same algorithm on both
+  fsmc-c3-l1) and Sets 1-4, 0.5 s (Set 1 with farc-c1-l1, the worst, 2 s) with 2 RK4
+  substeps per period (the same algorithm on both
   sides; the Python reference costs ~1.3 s per simulated second at 2 substeps, ~10 s at 20),
   plus one run at the default 20 substeps, a run with sensor noise, one with a payload change,
   one with a sampled (spline) human trajectory. Every logged signal s must satisfy
@@ -80,22 +81,30 @@ _native = backends.load_native()
 
 
 # ------------------------------------------------------------------------------ closed loop
+# 0.5 s (500 periods, the start transient and the adaptation's first half second) for 11 of the
+# 12 combinations; the worst one (C1's valve command, Set 1) over 2 s, where the differences
+# stay at the floor they reach in the first period (they do not grow with time).
+LONG_CLOSED_LOOP = ("set1", "farc-c1-l1")
+
+
 @pytest.mark.parametrize("controller", PAPER_CONTROLLERS)
 @pytest.mark.parametrize("set_name", SETS)
 def test_closed_loop_matches_python(set_name, controller):
-    ref, nat = both(scenario(set_name, 2.0), controller)
+    duration = 2.0 if (set_name, controller) == LONG_CLOSED_LOOP else 0.5
+    n = round(duration / 1e-3) + 1
+    ref, nat = both(scenario(set_name, duration), controller)
     assert ref.status == "complete"
-    assert ref.signals["t"].shape == (2001,)
-    assert nat.signals["theta_q"].shape == ((2001, 0) if "c1" in controller else (2001, 9))
+    assert ref.signals["t"].shape == (n,)
+    assert nat.signals["theta_q"].shape == ((n, 0) if "c1" in controller else (n, 9))
     assert_equivalent(ref, nat)
 
 
 @pytest.mark.parametrize(
     ("set_name", "controller", "interface", "duration"),
     [
-        ("set1", "farc-c2-l1", "paper", 1.0),
-        ("set1", "farc-c1-l1", "paper", 1.0),
-        ("set1", "fsmc-c3-l1", "paper", 1.0),
+        ("set1", "farc-c2-l1", "paper", 0.5),
+        ("set1", "farc-c1-l1", "paper", 0.5),
+        ("set1", "fsmc-c3-l1", "paper", 0.5),
         ("set2", "farc-c2-l1", "paper", 0.5),
         ("set3", "fsmc-c3-l1", "paper", 0.5),
         ("set4", "farc-c1-l1", "paper", 0.5),

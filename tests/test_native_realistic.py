@@ -36,24 +36,30 @@ _native = backends.load_native()
 
 # ------------------------------------------------------------------------------ docs/design.md §7
 # The realistic plant (spool, friction, leakage, air: the state has 14 entries, F_f and x_v are
-# logged) on both backends, 2 s at 2 substeps: the paper's three controller sets on Set 1 with
+# logged) on both backends at 2 substeps: the paper's three controller sets on Set 1 with
 # both interface presets, and Sets 2-4 once each with the cuff, one controller set each (the
-# ideal preset is the "paper" runs above). x_v is compared on the command's full scale, as u.
-# Measured worst over every set x controller x interface: 1.9e-10 (tau_ez, F_f).
+# ideal preset is the "paper" runs above), 0.5 s each (500 periods: the start transient, the
+# spool and the friction's stick-slip as the motion starts), Set 1 with farc-c1-l1 and the
+# ideal interface over 2 s (the differences do not grow with time). x_v is compared on the
+# command's full scale, as u. Measured worst over every set x controller x interface (2 s
+# each): 1.9e-10 (tau_ez, F_f).
 REALISTIC_CASES = [
     *[("set1", c, i) for c in PAPER_CONTROLLERS for i in ("paper", "cuff")],
     *[(s, PAPER_CONTROLLERS[k % len(PAPER_CONTROLLERS)], "cuff") for k, s in enumerate(SETS[1:])],
 ]
+LONG_REALISTIC = ("set1", "farc-c1-l1", "paper")
 
 
 @pytest.mark.parametrize(("set_name", "controller", "interface"), REALISTIC_CASES)
 def test_realistic_plant_closed_loop_matches_python(set_name, controller, interface):
+    duration = 2.0 if (set_name, controller, interface) == LONG_REALISTIC else 0.5
     ref, nat = both(
-        scenario(set_name, 2.0), controller, interface=interface, hydraulics="realistic"
+        scenario(set_name, duration), controller, interface=interface, hydraulics="realistic"
     )
     assert ref.status == "complete"
     assert tuple(ref.signals) == (*SIGNAL_NAMES, "F_f", "x_v")
-    assert nat.signals["x_v"].shape == nat.signals["F_f"].shape == (2001, 2)
+    n = round(duration / 1e-3) + 1
+    assert nat.signals["x_v"].shape == nat.signals["F_f"].shape == (n, 2)
     assert_equivalent(ref, nat)
     spool = float(np.max(np.abs(ref.signals["x_v"] - nat.signals["x_v"])))
     assert spool <= 1e-8 * float(np.max(np.abs(ref.signals["x_v"])))
@@ -64,7 +70,7 @@ def test_realistic_plant_closed_loop_matches_python(set_name, controller, interf
 
 
 def test_ideal_cuff_closed_loop_matches_python():
-    ref, nat = both(scenario("set1", 2.0), "farc-c1-l1", interface="cuff")
+    ref, nat = both(scenario("set1", 0.5), "farc-c1-l1", interface="cuff")
     assert tuple(ref.signals) == SIGNAL_NAMES  # no optional signal in the ideal plant
     assert_equivalent(ref, nat)
 

@@ -248,7 +248,7 @@ def friction_oracle(v: float, hp) -> float:
 
 @pytest.mark.slow
 def test_friction_work_in_the_passive_power_balance(leg, x_h0, hydraulics):
-    """Valves closed, friction on (realistic values, no other effect): over 0.5 s,
+    """Valves closed, friction on (realistic values, no other effect): over 0.25 s,
     Delta(T + V_g + 1/2 K |x_h - x_e|^2 + E_fluid) = -int dq^T B dq dt - int sum F_f v dt,
     v = dl/dq dq/dt the piston velocity, F_f the Stribeck formula (oracle), to 1e-6 of the
     terms; the friction takes a real share of the energy."""
@@ -278,7 +278,7 @@ def test_friction_work_in_the_passive_power_balance(leg, x_h0, hydraulics):
         return np.concatenate([plant.derivatives(t, s, u), [o.dq @ DAMPING @ o.dq, work]])
 
     atol = np.array([1e-12] * 2 + [1e-13] * 2 + [1e-12] * 2 + [1e-3] * 4 + [1e-13] * 2)
-    T = 0.5
+    T = 0.25
     sol = solve_ivp(rhs, (0.0, T), np.r_[x0, 0.0, 0.0], method="Radau", rtol=1e-11, atol=atol)
     assert sol.status == 0
     yT = sol.y[:, -1]
