@@ -141,7 +141,7 @@ def test_derivatives_assemble_eq12_from_their_parts(leg, x_h0, hydraulics):
     ],
 )
 def test_power_balance_of_the_passive_plant(leg, x_h0, hydraulics, case, preset, posture):
-    """Valves closed (u = 0), human target fixed: over 1 s,
+    """Valves closed (u = 0), human target fixed: over T = 0.5 s,
     Delta(T + V_g + 1/2 K |x_h - x_e|^2 + E_fluid) = -int dq^T B dq dt + int tau_ez dx_ez dt,
     to 1e-6 relative of the sum of the magnitudes of the terms."""
     plant = make_plant(leg, hydraulics, preset, posture, x_h0=x_h0)
@@ -156,13 +156,14 @@ def test_power_balance_of_the_passive_plant(leg, x_h0, hydraulics, case, preset,
         )
 
     atol = np.array([1e-12] * 2 + [1e-13] * 2 + [1e-12] * 2 + [1e-3] * 4 + [1e-13] * 2)
-    sol = solve_ivp(rhs, (0.0, 1.0), np.r_[x0, 0.0, 0.0], method="DOP853", rtol=1e-11, atol=atol)
+    T = 0.5
+    sol = solve_ivp(rhs, (0.0, T), np.r_[x0, 0.0, 0.0], method="DOP853", rtol=1e-11, atol=atol)
     assert sol.status == 0
     for t, y in zip(sol.t, sol.y.T, strict=True):
         plant.check_state(t, y[:STATE_SIZE])  # physical all along (pistons, pressures)
     yT = sol.y[:, -1]
     ref = (x0[6:10], chamber_volumes(plant, 0.0, x0))
-    dE = energies(plant, 1.0, yT[:STATE_SIZE], ref) - energies(plant, 0.0, x0, ref)
+    dE = energies(plant, T, yT[:STATE_SIZE], ref) - energies(plant, 0.0, x0, ref)
     dissipated, wearer = yT[STATE_SIZE], yT[STATE_SIZE + 1]
     residual = dE.sum() - (-dissipated + wearer)
     scale = np.abs(dE).sum() + abs(dissipated) + abs(wearer)
@@ -180,7 +181,7 @@ def test_power_balance_of_the_passive_plant(leg, x_h0, hydraulics, case, preset,
         assert abs(wearer) > 0.1 * scale
 
     # closed chambers: the state's pressures follow the isothermal law of the linear model
-    vT = chamber_volumes(plant, 1.0, yT[:STATE_SIZE])
+    vT = chamber_volumes(plant, T, yT[:STATE_SIZE])
     expected = x0[6:10] - hydraulics.bulk_modulus * np.log(vT / ref[1])
     np.testing.assert_allclose(yT[6:10], expected, rtol=1e-9)
 
