@@ -160,7 +160,11 @@ def test_entrained_air_keeps_the_pressure_positive_on_both_backends(tmp_path):
     e_py = ref_info.value
     assert "pressure P1_hip = -" in str(e_py) and str(info.value) == str(e_py)
     air = dataclasses.replace(load_hydraulic_params(), air_fraction=1e-3)
-    ref, nat = both(sc, "farc-c1-l1", interface="cuff", hydraulics=air)
+    # with air, 2 RK4 substeps per period (the equivalence runs' setting; the file's 20 cost the
+    # Python reference 10x more and cross the same near-gas interval)
+    ref, nat = both(
+        dataclasses.replace(sc, substeps=2), "farc-c1-l1", interface="cuff", hydraulics=air
+    )
     assert ref.status == nat.status == "complete"
     assert ref.signals["P1"].min() > 0.0 and nat.signals["P1"].min() > 0.0
     # While the hip cap chamber sits at a few kPa (0.25-0.3 s; oil and air nearly a gas) the C1
@@ -168,7 +172,8 @@ def test_entrained_air_keeps_the_pressure_positive_on_both_backends(tmp_path):
     # from 3e-15 to 2.6e-10 of the peak. Before that interval the backends meet the 1e-9 of
     # the packaged sets; over the whole run their u differ by what the floating-point platform
     # rounds differently (measured: 1.2e-9 of the peak on one machine, 1.4e-8 on another, from
-    # the same code), so the whole run is held to 1e-7 and the first 0.25 s to 1e-9.
+    # the same code; 3.6e-9 at 2 substeps), so the whole run is held to 1e-7 and the first
+    # 0.25 s to 1e-9.
     early = ref.signals["t"] < 0.25
     head = differences(
         {k: v[early] for k, v in ref.signals.items()}, {k: v[early] for k, v in nat.signals.items()}

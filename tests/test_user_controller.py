@@ -222,11 +222,14 @@ def test_state_divergence_on_both_backends_same_time_and_signal():
     errors = {}
     for backend in ("python", "native"):
         # a hip valve held open drives the piston to its end stop
+        # (fixed-step RK4, 2 substeps, on both: the backends' step decisions are the same by
+        # construction; rk45 near the failure costs the Python side 6x more)
         with pytest.raises(SimulationError, match="end stop|pressure") as info:
             simulate(
                 scenario("set1", 2.0),
                 controller=HoldPD(gain=0.0, bias=(0.0, 10.0)),
                 backend=backend,
+                integrator="rk4",
             )
         errors[backend] = info.value
     assert str(errors["python"]) == str(errors["native"])
