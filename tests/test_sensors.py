@@ -316,12 +316,14 @@ def _realistic_without_pressure_resolution() -> SensorSuite:
 @pytest.mark.slow
 @pytest.mark.parametrize("controller", ["farc-c2-l1", "fsmc-c3-l1"])
 def test_native_equals_python_with_realistic_sensors(controller: str) -> None:
-    # the Python reference at 2 substeps (about 1.3 s of wall time per simulated second)
+    # the Python reference on fixed-step RK4 at 2 substeps on both backends (about 1.3 s of wall
+    # time per simulated second; rk45's step control on the noisy command costs several times
+    # more and is compared in tests/test_native.py)
     from sim.backends import run_native
 
     sc = _short(0.5).with_sensors(_realistic_without_pressure_resolution())
-    ref = run_python(build_setup(sc, controller, "cuff"))
-    nat = run_native(build_setup(sc, controller, "cuff"))
+    ref = run_python(build_setup(sc, controller, "cuff"), integrator="rk4")
+    nat = run_native(build_setup(sc, controller, "cuff"), integrator="rk4")
     assert ref.status == nat.status == "complete"
     assert_backends_equivalent(ref, nat)
     ideal = run_native(build_setup(_short(0.5), controller, "cuff"))
@@ -394,8 +396,8 @@ def test_native_equals_python_with_every_effect_on_every_quantity() -> None:
     # 0.1 s: with errors this large the loop is unstable (the hip cap chamber drains below
     # 0 Pa at 0.132 s with any integrator); what is compared here is the sensors' arithmetic
     sc = _short(0.1).with_sensors(suite)
-    ref = run_python(build_setup(sc, "farc-c2-l1", "cuff"))
-    nat = run_native(build_setup(sc, "farc-c2-l1", "cuff"))
+    ref = run_python(build_setup(sc, "farc-c2-l1", "cuff"), integrator="rk4")
+    nat = run_native(build_setup(sc, "farc-c2-l1", "cuff"), integrator="rk4")
     assert ref.status == nat.status == "complete"
     assert_backends_equivalent(ref, nat)
 
