@@ -109,9 +109,12 @@ def test_protocol_implementations():
 
 @pytest.fixture(scope="module")
 def named_runs():
-    """The named Python-reference runs of Sets 1-4, 0.5 s (shared by the two tests below)."""
+    """The named Python-reference runs of Sets 1-4, 0.5 s (shared by the two tests below), on
+    fixed-step RK4 (2 substeps: 8 derivatives per period; rk45 takes two steps per period here,
+    13): the comparisons below run the same integrator on both sides."""
     return {
-        s: run_python(build_setup(scenario(s, NAMED_HORIZON), name)) for s, name in SET_CONTROLLERS
+        s: run_python(build_setup(scenario(s, NAMED_HORIZON), name), integrator="rk4")
+        for s, name in SET_CONTROLLERS
     }
 
 
@@ -120,7 +123,7 @@ def test_object_runs_exactly_as_the_name_python_backend_bit_identical(named_runs
         sc = scenario(set_name, NAMED_HORIZON)
         named = named_runs[set_name]
         setup = build_setup(sc, name)
-        obj = run_python(build_setup(sc, setup.controller_set()))
+        obj = run_python(build_setup(sc, setup.controller_set()), integrator="rk4")
         assert named.status == obj.status == "complete"
         assert obj.controller == named.controller == name
         assert list(obj.signals) == list(named.signals) == list(SIGNAL_NAMES)
@@ -137,7 +140,7 @@ def test_native_plant_with_python_controller_matches_the_python_reference(named_
         sc = scenario(set_name, NAMED_HORIZON)
         ref = named_runs[set_name]
         setup = build_setup(sc, name)
-        nat = backends.run_native_plant(setup, controller=setup.controller_set())
+        nat = backends.run_native_plant(setup, controller=setup.controller_set(), integrator="rk4")
         assert nat.backend == "native" and nat.status == "complete"
         assert list(nat.signals) == list(ref.signals)
         assert nat.parameters == ref.parameters
