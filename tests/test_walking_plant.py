@@ -29,6 +29,7 @@ class StandingGait:
     def __init__(self, sample: GaitSample, lifted: tuple[str, ...] = ()) -> None:
         self.base = sample
         self.params = Gait().params
+        self.period = Gait().period
         self.lifted = lifted
 
     def sample(self, t: float) -> GaitSample:

@@ -20,7 +20,8 @@ from ..errors import BackendUnavailableError, ModelError, SimulationError
 from ..gait.parametric import Gait
 from ..native_config import cylinder_config, float_array, hydraulics_config, load_native
 from .events import ContactError
-from .plant import TOUCHDOWN_CLEARANCE, WalkingPlant
+from .events import TOUCHDOWN_CLEARANCE
+from .plant import WalkingPlant
 
 __all__ = ["GAIT_KEYS", "NativeStepper", "native_config", "native_plant"]
 
