@@ -259,6 +259,50 @@ class WalkPD:
         self._signals["u_cmd"] = u_cmd
         return u
 
+    def native_config(self) -> dict[str, Any]:
+        """The dict ``exodyn._native.WalkPD`` is built from (native/walk_pd.hpp, the compiled
+        twin): the gains (K_p, K_d per cylinder, N m/rad, N m s/rad; the contact threshold N,
+        transfer time s, feedforward share, landing depth m), the controller's model (URDF,
+        payload kg, gravity m/s^2, joint damping N m s/rad) and its leg geometry (m), the
+        gait's parameters and segment lengths (m), the nominal u_max (V) and L1's constants
+        (:class:`arc.low_level.ForceTrackingController`: K4 1/s, the projection's bounds and
+        rates, the derivative filter's bandwidth rad/s, beta_emin Pa)."""
+        from exodyn.native_config import cylinder_config, float_array, hydraulics_config
+        from exodyn.walking.native import GAIT_KEYS, model_config
+
+        g = self.gains
+        geo = self.model.geometry
+        gp = self.gait.params
+        low = ForceTrackingGains(K4=(g.K4, g.K4), Gamma3=(0.0, 0.0, g.Gamma3, g.Gamma3))
+        l1 = ForceTrackingController(self.hydraulics, low, 1e-3)
+        return {
+            "kp": float_array(self._kp),
+            "kd": float_array(self._kd),
+            "contact_threshold": float(g.contact_threshold),
+            "transfer_time": float(g.transfer_time),
+            "feedforward": float(g.feedforward),
+            "landing_depth": float(g.landing_depth),
+            "back_length": float(geo.back_length),
+            "thigh_length": float(geo.thigh_length),
+            "shank_length": float(geo.shank_length),
+            "ankle_height": float(geo.ankle_height),
+            "gait_shank_length": float(gp.shank_length),
+            "gait_thigh_length": float(gp.thigh_length),
+            "valve_limit": float(self.hydraulics.valve_limit),
+            "model": model_config(self.model),
+            "gait": {k: float(getattr(gp, k)) for k in GAIT_KEYS},
+            "low": {
+                "hydraulics": hydraulics_config(self.hydraulics),
+                "cylinders": [cylinder_config(c) for c in l1.cylinders],
+                "K4": float_array(l1.K4),
+                "lower": float_array(l1.proj.lower),
+                "upper": float_array(l1.proj.upper),
+                "rate": float_array(l1.proj.rate),
+                "derivative_bandwidth": float(low.derivative_bandwidth),
+                "beta_min": float(l1.beta_min),
+            },
+        }
+
     def signals(self) -> dict[str, np.ndarray]:
         """The controller's logged signals: u_cmd, tau_d, tau_g, F_Ld (4 each),
         mode_estimate."""

@@ -2,6 +2,7 @@
 // (walking_plant.hpp), a translation unit of its own (compiled in parallel with
 // exodyn_native.cpp). Built from the config dict of exodyn.walking.native.native_config.
 
+#include "walk_pd.hpp"
 #include "walking_plant.hpp"
 
 #include <nanobind/eigen/dense.h>
@@ -10,6 +11,7 @@
 #include <nanobind/stl/string.h>
 
 #include <chrono>
+#include <vector>
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -119,6 +121,213 @@ WalkingConfig parse_config(const nb::dict &cfg) {
   return c;
 }
 
+// The logged signals of one sample (exodyn.walking.plant.WalkingPlant.log_sample, then
+// walk-pd's signals, arc/walk_pd.py WalkPD.signals): name, entries (0: a scalar).
+struct LogField {
+  const char *name;
+  int width;
+};
+constexpr LogField kPlantLog[] = {
+    {"t", 0},           {"q", 9},           {"v", 9},          {"P1", 4},
+    {"P2", 4},          {"u", 4},           {"F_back", 2},     {"F_foot_left", 2},
+    {"F_foot_right", 2}, {"grf_left", 2},   {"grf_right", 2},  {"mode", 0},
+    {"tau_wearer", 2},  {"drift", 0},       {"x_h_back", 2},   {"x_h_foot_left", 2},
+    {"x_h_foot_right", 2}, {"F_L", 4},      {"x_L", 4},        {"F_f", 4},
+    {"x_v", 4}};
+constexpr LogField kControllerLog[] = {
+    {"tau_g", 4}, {"mode_estimate", 1}, {"tau_d", 4}, {"F_Ld", 4}, {"u_cmd", 4}};
+constexpr int log_width(const LogField *f, int n) {
+  int w = 0;
+  for (int i = 0; i < n; ++i) w += f[i].width ? f[i].width : 1;
+  return w;
+}
+constexpr int kPlantLogWidth = log_width(kPlantLog, 21);
+constexpr int kControllerLogWidth = log_width(kControllerLog, 5);
+static_assert(kPlantLogWidth == 67 && kControllerLogWidth == 17, "the log's layout");
+
+// One sample's plant signals (log_sample's order) from the outputs at (t, x) (the forces do
+// not depend on u: the valves move the pressures' rates only) and the command u
+void plant_row(double t, const WState &x, const Vec4 &u, const WOutputs &o, bool spool,
+               int i_spool, double *r) {
+  int k = 0;
+  auto put = [&](const auto &v, int n) {
+    for (int i = 0; i < n; ++i) r[k++] = v[i];
+  };
+  r[k++] = t;
+  put(x.segment<9>(0), 9);
+  put(x.segment<9>(9), 9);
+  put(x.segment<4>(18), 4);
+  put(x.segment<4>(22), 4);
+  put(u, 4);
+  put(o.Fb, 2);
+  put(o.Ff[0], 2);
+  put(o.Ff[1], 2);
+  for (int f = 0; f < 2; ++f) {
+    r[k++] = o.welded[f] ? o.weld[f][1] : 0.0;
+    r[k++] = o.welded[f] ? o.weld[f][0] : 0.0;
+  }
+  r[k++] = static_cast<double>(o.mode);
+  put(o.tau_wearer, 2);
+  r[k++] = o.drift;
+  put(o.hb, 2);
+  put(o.ha[0], 2);
+  put(o.ha[1], 2);
+  put(o.force, 4);
+  put(o.x_l, 4);
+  put(o.friction, 4);
+  if (spool)
+    put(x.segment<4>(i_spool), 4);
+  else
+    put(u, 4);
+}
+
+nb::dict log_dict(const std::vector<double> &rows, long n, const LogField *fields, int count,
+                  int width) {
+  nb::dict d;
+  int offset = 0;
+  for (int f = 0; f < count; ++f) {
+    const int w = fields[f].width;
+    if (w == 0) {
+      VecX a(n);
+      for (long i = 0; i < n; ++i) a[i] = rows[static_cast<size_t>(i * width + offset)];
+      d[fields[f].name] = a;
+      offset += 1;
+    } else {
+      MatXR a(n, w);
+      for (long i = 0; i < n; ++i)
+        for (int j = 0; j < w; ++j) a(i, j) = rows[static_cast<size_t>(i * width + offset + j)];
+      d[fields[f].name] = a;
+      offset += w;
+    }
+  }
+  return d;
+}
+
+Vec2 vec2(const nb::dict &d, const char *key, const std::string &where) {
+  return Vec2(wget_v(d, key, where, 2));
+}
+
+// exodyn._native.WalkPD: walk-pd in C++ (walk_pd.hpp) with the run's log; built from
+// arc.walk_pd.WalkPD.native_config's dict.
+class PyWalkPD {
+ public:
+  explicit PyWalkPD(const nb::dict &c) : pd_(build(c)) {}
+
+  std::vector<double> plant_rows, controller_rows;
+  long rows = 0;
+
+  WalkPDN &pd() { return *pd_; }
+
+  nb::dict logs() const {
+    nb::dict d = log_dict(plant_rows, rows, kPlantLog, 21, kPlantLogWidth);
+    nb::dict c = log_dict(controller_rows, rows, kControllerLog, 5, kControllerLogWidth);
+    for (auto item : c) d[item.first] = item.second;
+    return d;
+  }
+  void clear() {
+    plant_rows.clear();
+    controller_rows.clear();
+    rows = 0;
+  }
+  void record_controller() {
+    const WalkPDN &p = *pd_;
+    for (int i = 0; i < 4; ++i) controller_rows.push_back(p.tau_g[i]);
+    controller_rows.push_back(p.mode_estimate);
+    for (int i = 0; i < 4; ++i) controller_rows.push_back(p.tau_d[i]);
+    for (int i = 0; i < 4; ++i) controller_rows.push_back(p.F_Ld[i]);
+    for (int i = 0; i < 4; ++i) controller_rows.push_back(p.u_cmd[i]);
+  }
+  // the supports' balance (A, b) at a measurement, for tests
+  nb::tuple support(double t, const VecX &q, const VecX &v, const std::string &feet,
+                    bool dynamic) {
+    WalkMeasurement m;
+    m.t = t;
+    m.q = Vec9(q);
+    m.v = Vec9(v);
+    const int code = feet == "both" ? 3 : (feet == "left" ? 1 : (feet == "right" ? 2 : -1));
+    if (code < 0) throw std::invalid_argument("exodyn._native.WalkPD.support: feet = '" + feet +
+                                              "'; allowed: both, left, right");
+    MatX A;
+    VecX b;
+    pd_->support(m, code, dynamic, A, b);
+    return nb::make_tuple(A, b);
+  }
+
+ private:
+  std::unique_ptr<WalkPDN> pd_;
+
+  static std::unique_ptr<WalkPDN> build(const nb::dict &c) {
+    const std::string w = "(walk-pd)";
+    WalkPDConfig k;
+    k.kp = Vec4(wget_v(c, "kp", w, 4));
+    k.kd = Vec4(wget_v(c, "kd", w, 4));
+    k.contact_threshold = wget_f(c, "contact_threshold", w);
+    k.transfer_time = wget_f(c, "transfer_time", w);
+    k.feedforward = wget_f(c, "feedforward", w);
+    k.landing_depth = wget_f(c, "landing_depth", w);
+    k.back_length = wget_f(c, "back_length", w);
+    k.thigh_length = wget_f(c, "thigh_length", w);
+    k.shank_length = wget_f(c, "shank_length", w);
+    k.ankle_height = wget_f(c, "ankle_height", w);
+    k.gait_shank = wget_f(c, "gait_shank_length", w);
+    k.gait_thigh = wget_f(c, "gait_thigh_length", w);
+    k.valve_limit = wget_f(c, "valve_limit", w);
+    // the plant part of the dict: the model and the gait
+    WalkingConfig pc;
+    const nb::dict pd = nb::cast<nb::dict>(witem(c, "model", w));
+    pc.urdf = nb::cast<std::string>(witem(pd, "urdf", w));
+    const nb::object pm = witem(pd, "payload_mass", w);
+    pc.payload_mass = pm.is_none() ? -1.0 : nb::cast<double>(pm);
+    pc.gravity = wget_f(pd, "gravity", w);
+    pc.damping = wget_v(pd, "damping", w, 9);
+    const nb::dict g = nb::cast<nb::dict>(witem(c, "gait", w));
+    WalkingGaitParams gp;
+    const std::string wg = "(walk-pd)['gait']";
+    gp.stride_period = wget_f(g, "stride_period", wg);
+    gp.duty_factor = wget_f(g, "duty_factor", wg);
+    gp.step_length = wget_f(g, "step_length", wg);
+    gp.clearance = wget_f(g, "clearance", wg);
+    gp.hip_height = wget_f(g, "hip_height", wg);
+    gp.back_oscillation = wget_f(g, "back_oscillation", wg);
+    gp.back_angle = wget_f(g, "back_angle", wg);
+    gp.back_angle_amplitude = wget_f(g, "back_angle_amplitude", wg);
+    gp.back_length = wget_f(g, "back_length", wg);
+    gp.ankle_height = wget_f(g, "ankle_height", wg);
+    // L1 (arc.low_level.ForceTrackingController's constants)
+    const nb::dict l = nb::cast<nb::dict>(witem(c, "low", w));
+    const std::string wl = "(walk-pd)['low']";
+    Low low;
+    low.hp = parse_hydraulics(nb::cast<nb::dict>(witem(l, "hydraulics", wl)));
+    const nb::list cyls = nb::cast<nb::list>(witem(l, "cylinders", wl));
+    if (cyls.size() != 2)
+      throw std::invalid_argument(kWho + "walk-pd's L1 needs 2 cylinders (knee, hip)");
+    for (size_t i = 0; i < 2; ++i) {
+      const nb::dict d = nb::cast<nb::dict>(cyls[i]);
+      Cylinder &cy = low.cyl[i];
+      cy.name = nb::cast<std::string>(witem(d, "name", wl));
+      cy.A1 = wget_f(d, "A1", wl);
+      cy.A2 = wget_f(d, "A2", wl);
+      cy.A1sq = wget_f(d, "A1sq", wl);
+      cy.A2sq = wget_f(d, "A2sq", wl);
+      cy.ab = wget_f(d, "ab", wl);
+      cy.a2b2 = wget_f(d, "a2b2", wl);
+      cy.phi0 = wget_f(d, "phi0", wl);
+      cy.l_ret = wget_f(d, "l_retracted", wl);
+      cy.hp = low.hp;
+      cy.ideal_chambers = low.hp.cli == 0.0 && low.hp.eps == 0.0;
+    }
+    low.K4 = vec2(l, "K4", wl);
+    low.proj.lower = wget_v(l, "lower", wl, 4);
+    low.proj.upper = wget_v(l, "upper", wl, 4);
+    low.proj.rate = wget_v(l, "rate", wl, 4);
+    k.derivative_bandwidth = wget_f(l, "derivative_bandwidth", wl);
+    low.beta_min = wget_f(l, "beta_min", wl);
+    low.theta = Vec4(low.hp.be, low.hp.be, 0.0, 0.0);
+    return std::make_unique<WalkPDN>(pc.urdf, pc.payload_mass, pc.gravity, pc.damping, gp, k,
+                                     low);
+  }
+};
+
 // The Python-facing plant: argument checks, numpy conversions, the GIL released while
 // integrating.
 class PyWalkingPlant {
@@ -162,6 +371,77 @@ class PyWalkingPlant {
     d["torque"] = VecX(o.torque);
     d["drift"] = o.drift;
     return d;
+  }
+
+  // One sample's logged plant signals (WalkingPlant.log_sample's names and order) and the
+  // measurement's ground normal forces foot_force (left, right), from one evaluation.
+  nb::dict sample(double t, const VecX &x, const VecX &u) {
+    const WState xs = state_arg(x, "sample");
+    const Vec4 uu = command_arg(u, "sample");
+    WOutputs o;
+    plant_.evaluate(t, xs, uu, o);
+    std::vector<double> row(kPlantLogWidth);
+    plant_row(t, xs, uu, o, spool(), plant_.i_spool, row.data());
+    nb::dict d = log_dict(row, 1, kPlantLog, 21, kPlantLogWidth);
+    nb::dict out;
+    for (auto item : d) {
+      const std::string name = nb::cast<std::string>(item.first);
+      if (name == "t" || name == "mode" || name == "drift")
+        out[item.first] = nb::cast<VecX>(item.second)[0];
+      else
+        out[item.first] = VecX(nb::cast<MatXR>(item.second).row(0).transpose());
+    }
+    out["foot_force"] = VecX(Vec2(o.welded[0] ? o.weld[0][1] : 0.0,
+                                  o.welded[1] ? o.weld[1][1] : 0.0));
+    return out;
+  }
+
+  // One control period of the loop with the compiled walk-pd (sim.loop.run_loop's order): the
+  // measurement at (t, x), the controller's step (initialised first when `first`), the
+  // command saturated at +-u_max, the sample logged into the controller's log, then (with
+  // `advance`) the plant's period. Returns the state at t + dt (x itself without `advance`).
+  VecX cycle(double t, const VecX &x, PyWalkPD &ctrl, bool first, bool advance) {
+    const WState xs = state_arg(x, "cycle");
+    WState out;
+    {
+      nb::gil_scoped_release release;
+      WOutputs o;
+      plant_.evaluate(t, xs, Vec4::Zero(), o);
+      WalkMeasurement m;
+      m.t = t;
+      m.q = xs.segment<9>(0);
+      m.v = xs.segment<9>(9);
+      m.p1 = xs.segment<4>(18);
+      m.p2 = xs.segment<4>(22);
+      m.foot_force = Vec2(o.welded[0] ? o.weld[0][1] : 0.0, o.welded[1] ? o.weld[1][1] : 0.0);
+      WalkPDN &pd = ctrl.pd();
+      Vec4 cmd;
+      try {
+        if (first) pd.initialise(m, plant_.config().dt);
+        cmd = pd.step(m);
+      } catch (const StepFailure &e) {
+        throw std::runtime_error("simulation:t = " + wfmt("%.6f", t) +
+                                 " s: controller walk-pd raised: " + e.message);
+      }
+      if (!cmd.allFinite())
+        throw std::runtime_error(
+            "nonfinite:controller walk-pd produced a non-finite valve command [" +
+            wfmt("%g", cmd[0]) + ", " + wfmt("%g", cmd[1]) + ", " + wfmt("%g", cmd[2]) + ", " +
+            wfmt("%g", cmd[3]) + "] at t = " + wfmt("%g", t) + " s");
+      const double lim = pd.config().valve_limit;
+      Vec4 u;
+      for (int i = 0; i < 4; ++i) {
+        const double up = (cmd[i] >= -lim) ? cmd[i] : -lim;  // np.clip
+        u[i] = (up <= lim) ? up : lim;
+      }
+      const size_t at = ctrl.plant_rows.size();
+      ctrl.plant_rows.resize(at + kPlantLogWidth);
+      plant_row(t, xs, u, o, spool(), plant_.i_spool, ctrl.plant_rows.data() + at);
+      ctrl.record_controller();
+      ++ctrl.rows;
+      out = advance ? plant_.period(t, xs, u) : xs;
+    }
+    return VecX(out);
   }
 
   nb::dict weld_forces(double t, const VecX &x, const VecX &u) {
@@ -254,6 +534,8 @@ class PyWalkingPlant {
  private:
   WalkingPlantN plant_;
 
+  bool spool() const { return plant_.state_size == 45; }
+
   WState state_arg(const VecX &x, const char *what) const {
     if (x.size() != plant_.state_size)
       throw std::invalid_argument(kWho + what + ": state has " + std::to_string(x.size()) +
@@ -276,6 +558,17 @@ class PyWalkingPlant {
 }  // namespace
 
 void bind_walking(nb::module_ &m) {
+  nb::class_<PyWalkPD>(m, "WalkPD",
+                       "walk-pd (arc.walk_pd.WalkPD) in C++, with the log of a run stepped by\n"
+                       "WalkingPlant.cycle. Built from arc.walk_pd.WalkPD.native_config().")
+      .def(nb::init<const nb::dict &>(), "config"_a)
+      .def("logs", &PyWalkPD::logs,
+           "The logged samples so far: the plant's signals (log_sample's order), then tau_g,\n"
+           "mode_estimate, tau_d, F_Ld, u_cmd; arrays (n,) or (n, k).")
+      .def("clear", &PyWalkPD::clear, "Forget the logged samples.")
+      .def("support", &PyWalkPD::support, "t"_a, "q"_a, "v"_a, "feet"_a, "dynamic"_a,
+           "(A, b) of WalkPD.support at (t, q, v) for feet 'both', 'left' or 'right'.")
+      .def_prop_ro("rows", [](const PyWalkPD &p) { return p.rows; }, "Samples logged.");
   nb::class_<PyWalkingPlant>(
       m, "WalkingPlant",
       "The walking plant family (exodyn.walking.plant.WalkingPlant) and its hybrid stepper\n"
@@ -290,6 +583,13 @@ void bind_walking(nb::module_ &m) {
            "the contact events located inside them.")
       .def("outputs", &PyWalkingPlant::outputs, "t"_a, "state"_a, "u"_a,
            "The plant's outputs at (t, state, u) (WalkingPlant.evaluate).")
+      .def("sample", &PyWalkingPlant::sample, "t"_a, "state"_a, "u"_a,
+           "One sample's logged plant signals (WalkingPlant.log_sample) and foot_force (the\n"
+           "ground normal force per foot, N), from one evaluation.")
+      .def("cycle", &PyWalkingPlant::cycle, "t"_a, "state"_a, "controller"_a, "first"_a,
+           "advance"_a,
+           "One control period with the compiled walk-pd: measure, step (initialise first),\n"
+           "saturate, log into the controller's log, then (advance) the plant's period.")
       .def("weld_forces", &PyWalkingPlant::weld_forces, "t"_a, "state"_a, "u"_a,
            "{foot: (tangential, normal, moment)} of the welded feet (N, N, N m).")
       .def("lift_allowed", &PyWalkingPlant::lift_allowed, "t"_a, "state"_a, "foot"_a,

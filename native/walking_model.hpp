@@ -21,6 +21,8 @@
 
 #include <Eigen/LU>
 #include <pinocchio/algorithm/compute-all-terms.hpp>
+#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
@@ -168,15 +170,22 @@ class WalkingModelN {
     return pose_of(f);
   }
 
-  // WalkingModel.terms_unchecked: computeAllTerms, the frame placements, LOCAL_WORLD_ALIGNED
-  // Jacobians (rows 0, 1, 5) and classical accelerations (rows 0, 1, 5)
+  // WalkingModel.terms_unchecked: M, h, the frame placements, LOCAL_WORLD_ALIGNED Jacobians
+  // (rows 0, 1, 5) and classical accelerations (rows 0, 1, 5). The reference calls
+  // computeAllTerms; only the terms it reads are computed here, by the passes that give the
+  // same numbers bit for bit (tests/test_walking_native.py checks the derivatives):
+  // h = rnea(q, v, 0), M = crba(q) in the WORLD convention (which also fills the joint
+  // Jacobians data.J in the world frame), then forwardKinematics(q, v, 0) for the placements
+  // and the joints' velocities and accelerations at a = 0 the frames' drifts read.
   void terms(const Eigen::Matrix<double, 10, 1> &q, const Vec9 &v, WTerms &t) const {
-    pinocchio::computeAllTerms(model, data, q, v);
+    const Vec9 zero = Vec9::Zero();
+    t.h = pinocchio::rnea(model, data, q, v, zero);
+    pinocchio::crba(model, data, q, pinocchio::Convention::WORLD);
+    pinocchio::forwardKinematics(model, data, q, v, zero);
     pinocchio::updateFramePlacements(model, data);
     t.M = data.M;
     t.M.template triangularView<Eigen::StrictlyLower>() = t.M.transpose();
-    t.h = data.nle;
-    pinocchio::Data::Matrix6x J6(6, 9);
+    Eigen::Matrix<double, 6, 9> J6;  // fixed size: no allocation per call
     for (int f = 0; f < F_COUNT; ++f) {
       t.pose[f] = pose_of(f);
       J6.setZero();
@@ -228,19 +237,25 @@ inline void constraint_rows(const WTerms &t, const Vec9 &v, int mode, const Vec3
   r.vres = r.J * v - r.vref;
 }
 
+// the KKT system's matrices: at most 9 + 7 rows, on the stack (the same LU as a heap matrix:
+// Eigen factors up to 16 x 16 unblocked either way)
+using KKTMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 16, 16>;
+using KKTVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 16, 1>;
+using RowVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 7, 1>;
+
 // constraints.kkt_solve: (a, lambda) of M a = force + J^T lambda, J a = gamma
-template <class Rows>
+template <class Rows, class Lam>
 inline void kkt_solve(const Mat9 &M, const Vec9 &force, const Rows &J,
-                      const Eigen::Ref<const VecX> &gamma, Vec9 &a, VecX &lam) {
+                      const Eigen::Ref<const VecX> &gamma, Vec9 &a, Lam &lam) {
   const int m = static_cast<int>(J.rows());
-  MatX K = MatX::Zero(9 + m, 9 + m);
+  KKTMat K = KKTMat::Zero(9 + m, 9 + m);
   K.topLeftCorner(9, 9) = M;
   K.topRightCorner(9, m) = J.transpose();
   K.bottomLeftCorner(m, 9) = J;
-  VecX rhs(9 + m);
+  KKTVec rhs(9 + m);
   rhs.head(9) = force;
   rhs.tail(m) = gamma;
-  const VecX sol = Eigen::PartialPivLU<MatX>(K).solve(rhs);
+  const KKTVec sol = Eigen::PartialPivLU<KKTMat>(K).solve(rhs);
   if (!sol.allFinite()) {
     // numpy.linalg.solve raises on a singular K (kkt_solve's ModelError); the wrapper
     // re-raises "model:" as exodyn.errors.ModelError

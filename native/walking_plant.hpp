@@ -149,9 +149,9 @@ class WalkingPlantN {
     const Vec3 held_foot = swing >= 0 ? Vec3(g_.sole[swing].col(2)) : Vec3::Zero();
     constraint_rows(T_, v, mode, anchors, held_back, held_foot, R_);
     const double w = cfg_.baumgarte;
-    const VecX gamma = -R_.drift + R_.aref - 2.0 * w * R_.vres - w * w * R_.pos;
+    const RowVec gamma = -R_.drift + R_.aref - 2.0 * w * R_.vres - w * w * R_.pos;
     Vec9 a;
-    VecX lam;
+    RowVec lam;
     kkt_solve(T_.M, Vec9(tau - T_.h), R_.J, gamma, a, lam);
     // the rate (world-frame accelerations, plant._world_acceleration)
     WState &rate = o.rate;
@@ -195,9 +195,11 @@ class WalkingPlantN {
     return out_.rate;
   }
 
-  // WalkingPlant.rk4_step
+  // WalkingPlant.rk4_step; k1 is the rate the event check just evaluated at the previous
+  // step's end when (t, x, u) is the same (bit for bit): the same numbers, one evaluation less
   WState rk4_step(double t, const WState &x, const Vec4 &u, double h) {
-    const WState k1 = rate(t, x, u);
+    const bool cached = end_valid_ && t == end_t_ && u == end_u_ && x == end_x_;
+    const WState k1 = cached ? end_rate_ : rate(t, x, u);
     const WState k2 = rate(t + h / 2.0, x + h / 2.0 * k1, u);
     const WState k3 = rate(t + h / 2.0, x + h / 2.0 * k2, u);
     const WState k4 = rate(t + h, x + h * k3, u);
@@ -242,6 +244,12 @@ class WalkingPlantN {
   WOutputs out_;
   Vec4 dp1_, dp2_;
   bool spool_ = false, friction_ = false;
+  // the outputs at the last step's end (first_event), reused as the next step's k1
+  WOutputs end_;
+  bool end_valid_ = false;
+  double end_t_ = 0.0;
+  WState end_x_, end_rate_;
+  Vec4 end_u_ = Vec4::Zero();
 
   void read_anchors(const WState &x, Vec3 anchors[2]) const {
     anchors[0] = x.segment<3>(i_anchor);
@@ -303,8 +311,13 @@ class WalkingPlantN {
       }
     }
     const double mu = cfg_.mu;
-    WOutputs ob;
+    WOutputs &ob = end_;
     evaluate(tb, xb, u, ob);
+    end_valid_ = true;  // the next step's k1 when it starts from (tb, xb) (rk4_step)
+    end_t_ = tb;
+    end_x_ = xb;
+    end_u_ = u;
+    end_rate_ = ob.rate;
     for (int foot = 0; foot < 2; ++foot) {
       if (!ob.welded[foot]) continue;
       const double lam_t = ob.weld[foot][0], lam_n = ob.weld[foot][1];

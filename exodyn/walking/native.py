@@ -16,13 +16,27 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import BackendUnavailableError, ModelError, SimulationError
+from ..errors import (
+    BackendUnavailableError,
+    KinematicsError,
+    ModelError,
+    NonFiniteError,
+    SimulationError,
+)
 from ..gait.parametric import Gait
 from ..native_config import cylinder_config, float_array, hydraulics_config, load_native
-from .events import ContactError
-from .plant import TOUCHDOWN_CLEARANCE, WalkingPlant
+from .events import TOUCHDOWN_CLEARANCE, ContactError
+from .plant import FEET, WalkingMeasurement, WalkingPlant
 
-__all__ = ["GAIT_KEYS", "NativeStepper", "native_config", "native_plant"]
+__all__ = [
+    "GAIT_KEYS",
+    "CompiledMeasurementPlant",
+    "NativeStepper",
+    "model_config",
+    "native_config",
+    "native_plant",
+    "native_walk_pd",
+]
 
 #: The gait parameters the compiled gait reads (:class:`exodyn.gait.parametric.GaitParams`).
 GAIT_KEYS = (
@@ -40,6 +54,22 @@ GAIT_KEYS = (
 _PAYLOAD_FRAME = "payload_mount"
 
 
+def model_config(model: Any) -> dict:
+    """The rigid-body model as the extension rebuilds it: the URDF path, the payload point mass
+    (kg, the mass of the ``payload_mount`` frame; None without one), gravity (m/s^2) and the
+    joint damping (N m s/rad) of a :class:`~exodyn.walking.model.WalkingModel`."""
+    pmodel = model.model
+    payload = None
+    if pmodel.existFrame(_PAYLOAD_FRAME):
+        payload = float(pmodel.frames[pmodel.getFrameId(_PAYLOAD_FRAME)].inertia.mass)
+    return {
+        "urdf": str(model.urdf_path),
+        "payload_mass": payload,
+        "gravity": float(-pmodel.gravity.linear[1]),
+        "damping": float_array(model.damping),
+    }
+
+
 def native_config(plant: WalkingPlant, dt: float, substeps: int) -> dict:
     """The config dict of ``exodyn._native.WalkingPlant`` for ``plant`` with control period
     ``dt`` (s) and ``substeps`` RK4 steps per period: the URDF path, the payload point mass
@@ -55,17 +85,9 @@ def native_config(plant: WalkingPlant, dt: float, substeps: int) -> dict:
             f"(exodyn.gait.parametric.Gait), got {type(plant.gait).__name__}; use "
             "backend='python'"
         )
-    model = plant.model
-    pmodel = model.model
-    payload = None
-    if pmodel.existFrame(_PAYLOAD_FRAME):
-        payload = float(pmodel.frames[pmodel.getFrameId(_PAYLOAD_FRAME)].inertia.mass)
     gp = plant.gait.params
     return {
-        "urdf": str(model.urdf_path),
-        "payload_mass": payload,
-        "gravity": float(-pmodel.gravity.linear[1]),
-        "damping": float_array(model.damping),
+        **model_config(plant.model),
         "hydraulics": hydraulics_config(plant.hydraulics),
         "cylinders": [cylinder_config(c) for c in plant.actuators.cylinders],
         "back_stiffness": float_array(plant.back_interface.stiffness),
@@ -92,17 +114,36 @@ def native_plant(plant: WalkingPlant, dt: float, substeps: int) -> Any:
     return native.WalkingPlant(native_config(plant, dt, substeps))
 
 
+def native_walk_pd(config: dict) -> Any:
+    """The compiled walk-pd ``exodyn._native.WalkPD`` of ``config``
+    (:meth:`arc.walk_pd.WalkPD.native_config`): native/walk_pd.hpp, stepped with its plant
+    by :meth:`NativeStepper.cycle`."""
+    native = load_native()
+    if not hasattr(native, "WalkPD"):
+        raise BackendUnavailableError(
+            "exodyn._native was built from older sources without WalkPD; rebuild it "
+            "(docs/native_build.md)"
+        )
+    return native.WalkPD(config)
+
+
 def _translated(exc: RuntimeError) -> Exception:
     """The exodyn error of a compiled plant's RuntimeError ("contact:<status>:<message>",
-    "simulation:<message>" or "model:<message>"), else the error itself."""
+    "simulation:<message>", "model:<message>", "kinematics:<message>" or
+    "nonfinite:<message>"), else the error itself."""
     text = str(exc)
     if text.startswith("contact:"):
         _, status, message = text.split(":", 2)
         return ContactError(message, status)
     if text.startswith("simulation:"):
         return SimulationError(text[len("simulation:") :])
-    if text.startswith("model:"):
-        return ModelError(text[len("model:") :])
+    for prefix, cls in (
+        ("model:", ModelError),
+        ("kinematics:", KinematicsError),
+        ("nonfinite:", NonFiniteError),
+    ):
+        if text.startswith(prefix):
+            return cls(text[len(prefix) :])
     return exc
 
 
@@ -150,6 +191,23 @@ class NativeStepper:
         self._collect(c)
         return out
 
+    def cycle(self, t: float, x: np.ndarray, controller: Any, first: bool, advance: bool) -> Any:
+        """One control period with the compiled walk-pd ``controller``
+        (:func:`native_walk_pd`) on the compiled plant of t: the measurement at (t, x), the
+        controller's step (initialised first when ``first``), the saturated command and the
+        sample logged into the controller's log, then (``advance``) the period; the state at
+        t + dt (x without ``advance``)."""
+        at = getattr(self.base, "plant_at", None)
+        self.plant = self.base if at is None else at(t)
+        c = self.compiled(self.plant)
+        try:
+            out = c.cycle(float(t), float_array(x), controller, bool(first), bool(advance))
+        except RuntimeError as exc:
+            self._collect(c)
+            raise _translated(exc) from None
+        self._collect(c)
+        return out
+
     def _collect(self, c: Any) -> None:
         events = c.events()
         if events:
@@ -158,3 +216,64 @@ class NativeStepper:
             if flag is not None and self.flag is None:
                 self.flag = (str(flag[0]), str(flag[1]))
             c.reset()
+
+
+class CompiledMeasurementPlant:
+    """A :class:`WalkingPlant` whose :meth:`measure` and :meth:`log_sample` come from its
+    compiled twin (``exodyn._native.WalkingPlant.sample``, one evaluation per sample, reused
+    by the log of the same (t, x)); everything else is the Python plant's. For a controller of
+    the user's own stepped in Python on the compiled plant (sim.backends.native_family)."""
+
+    def __init__(self, plant: WalkingPlant, stepper: NativeStepper) -> None:
+        self._plant = plant
+        self._stepper = stepper
+        self._views: dict[int, CompiledMeasurementPlant] = {}
+        self._last: tuple[float, np.ndarray, dict] | None = None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._plant, name)
+
+    def plant_at(self, t: float) -> CompiledMeasurementPlant:
+        """The view of the Python plant's ``plant_at(t)`` (one per distinct plant)."""
+        plant = self._plant.plant_at(t)
+        if plant is self._plant:
+            return self
+        view = self._views.get(id(plant))
+        if view is None:
+            view = self._views[id(plant)] = CompiledMeasurementPlant(plant, self._stepper)
+        return view
+
+    def _sample(self, t: float, x: np.ndarray) -> dict:
+        last = self._last
+        if last is not None and last[0] == t and np.array_equal(last[1], x):
+            return last[2]
+        c = self._stepper.compiled(self._plant)
+        s = c.sample(float(t), float_array(x), np.zeros(4))
+        self._last = (t, np.array(x), s)
+        return s
+
+    def measure(self, t: float, x: np.ndarray) -> WalkingMeasurement:
+        """:meth:`WalkingPlant.measure` from the compiled plant."""
+        s = self._sample(t, x)
+        return WalkingMeasurement(
+            float(t),
+            np.array(x[0:9]),
+            np.array(x[9:18]),
+            np.array(x[18:22]),
+            np.array(x[22:26]),
+            s["F_back"],
+            {f: s[f"F_foot_{f}"] for f in FEET},
+            s["foot_force"],
+            s["tau_wearer"],
+        )
+
+    def log_sample(self, t: float, x: np.ndarray, u: np.ndarray) -> dict[str, Any]:
+        """:meth:`WalkingPlant.log_sample` from the compiled plant (the forces do not depend on
+        u: the command moves the pressures' rates only)."""
+        s = dict(self._sample(t, x))
+        s.pop("foot_force")
+        s["t"] = t
+        s["u"] = np.array(u, dtype=float)
+        if not self._plant.spool:
+            s["x_v"] = np.array(u, dtype=float)
+        return s

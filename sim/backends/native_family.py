@@ -45,6 +45,7 @@ __all__ = [
     "native_family_loop",
     "run_native_family",
     "run_native_hybrid",
+    "run_native_walk_pd",
 ]
 
 #: The plant families with a compiled plant: family name -> class of ``exodyn._native``.
@@ -205,14 +206,103 @@ def run_native_hybrid(
     integrator: str = DEFAULT_INTEGRATOR,
 ) -> SimulationResult:
     """Run a setup of a hybrid family (:data:`HYBRID_FAMILIES`, e.g. walking) on the native
-    backend: the reference loop (:func:`sim.loop.run_loop`: measurement, controller, logging,
-    state checks, events) with the plant advanced by its compiled stepper
+    backend, ``backend="native"``, the plant advanced by its compiled stepper
     (:class:`exodyn.walking.native.NativeStepper`: RK4 with the scenario's substeps and the
-    contact events inside each step), ``backend="native"``. The integrator is the stepper's
-    RK4 whatever ``integrator`` says (as on the Python backend)."""
-    from exodyn.walking.native import NativeStepper
+    contact events inside each step). The controller given by name ``walk-pd`` runs compiled
+    (native/walk_pd.hpp, :func:`run_native_walk_pd`); a controller object of the user's own
+    runs in Python in the reference loop (:func:`sim.loop.run_loop`) with the measurement and
+    the logged sample from the compiled plant
+    (:class:`exodyn.walking.native.CompiledMeasurementPlant`). The integrator is the
+    stepper's RK4 whatever ``integrator`` says (as on the Python backend)."""
+    from dataclasses import replace
+
+    from exodyn.walking.native import CompiledMeasurementPlant, NativeStepper
     from sim.loop import run_loop
 
     sc = setup.scenario
     stepper = NativeStepper(setup.plant, float(sc.dt), int(sc.substeps))
-    return run_loop(setup, integrator, progress, stepper=stepper, backend="native")
+    if setup.controller == WALK_PD_NAME:
+        return run_native_walk_pd(setup, stepper, progress)
+    measured = replace(setup, plant=CompiledMeasurementPlant(setup.plant, stepper))
+    result = run_loop(measured, integrator, progress, stepper=stepper, backend="native")
+    return result
+
+
+#: The controller set compiled for the walking family (arc.walk_pd.WALK_PD).
+WALK_PD_NAME = "walk-pd"
+#: walk-pd's logged signals, in the order of arc.walk_pd.WalkPD.signals.
+_WALK_PD_SIGNALS = ("tau_g", "mode_estimate", "tau_d", "F_Ld", "u_cmd")
+
+
+def run_native_walk_pd(
+    setup: Any, stepper: Any, progress: Callable[[int, int], None] | None = None
+) -> SimulationResult:
+    """The reference loop of :func:`sim.loop.run_loop` with the compiled walk-pd: per period
+    one call of ``stepper.cycle`` (the compiled plant's measurement, walk-pd's step, the
+    command saturated at +-u_max, the sample logged in C++, the period) and the Python
+    plant's state check; the log read once at the end. Statuses, errors (with the partial
+    result attached), events and the flag as the reference loop's."""
+    from exodyn.walking.native import native_walk_pd
+    from sim.loop.reference import make_result
+    from sim.model.setup import check_progress, check_run_size
+
+    check_progress(progress)
+    sc = setup.scenario
+    check_run_size(sc, "native")
+    dt = float(sc.dt)
+    n_steps = int(round(sc.duration / dt))
+    ctrl = native_walk_pd(setup.make_controller().native_config())
+    base = setup.plant
+    at = getattr(base, "plant_at", None)
+    status, message, error = "complete", "", None
+    forget_last_signal()  # this run's interruption is named by what happens during it
+    wall0 = _time.perf_counter()
+    t = 0.0
+    x = base.initial_state(0.0)
+    try:
+        for k in range(n_steps + 1):
+            t = k * dt
+            advance = k < n_steps
+            x = stepper.cycle(t, x, ctrl, k == 0, advance)
+            if not advance:
+                break
+            plant = base if at is None else at(t)
+            plant.check_state(t + dt, x, setup.pressure_margin)
+            if progress is not None:
+                progress(k + 1, n_steps)
+    except SimulationError as exc:
+        status, message, error = getattr(exc, "status", "diverged"), str(exc), exc
+    except (NonFiniteError, KinematicsError) as exc:
+        error = SimulationError(f"t = {t:.6f} s: {type(exc).__name__}: {exc}")
+        error.__cause__ = exc
+        status, message = "diverged", str(error)
+    except KeyboardInterrupt:
+        status, message = "interrupted", f"interrupted by {interrupted_by()} at t = {t:.3f} s"
+    wall = _time.perf_counter() - wall0
+    if status == "complete" and stepper.flag is not None:
+        status, message = stepper.flag
+    logs = dict(ctrl.logs())
+    if not ctrl.rows:
+        if error is not None:
+            error.result = None  # type: ignore[attr-defined]
+            raise error
+        raise KeyboardInterrupt  # pragma: no cover - interrupted before the first sample
+    names = setup.family.logged(base)
+    ordered = {k: logs[k] for k in names}
+    ordered.update({k: logs[k] for k in _WALK_PD_SIGNALS})
+    result = make_result(
+        setup,
+        ordered,
+        "native",
+        status,
+        message,
+        wall,
+        "rk4",
+        None,
+        {"substeps": int(sc.substeps)},
+        {"events": [dict(e) for e in stepper.events]},
+    )
+    if error is not None:
+        error.result = result  # type: ignore[attr-defined]
+        raise error
+    return result
