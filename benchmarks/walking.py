@@ -9,11 +9,15 @@ native backend (docs/benchmarks.md, docs/design.md §10).
    (the whole state rate: straps, cylinders, constraint rows, the KKT solve). The Python
    reference's ``WalkingPlant.derivatives_unchecked`` is timed beside it (time.perf_counter).
 2. **A walk with walk-pd on the native backend**: the ``walk`` scenario (10 s, 0.5 s with
-   ``--quick``) through ``sim.api.run(setup, backend="native")`` (the reference loop with the
-   compiled stepper, exodyn.walking.native.NativeStepper): the loop's wall time, the real-time
-   factor (simulated s per wall s) and the share spent in the compiled stepper (the rest is
-   the Python loop: walk-pd, the plant's measurement and logged sample); the Python backend on
-   a 0.3 s run for the ratio.
+   ``--quick``) through ``sim.backends.native_family.run_native_walk_pd`` (what
+   ``sim.api.run(setup, backend="native")`` runs for the named walk-pd: one compiled
+   ``WalkingPlant.cycle`` per period, the measurement, the compiled walk-pd, the log and the
+   period in C++, the state check in Python): the wall time, the real-time factor (simulated
+   s per wall s), the share spent in the compiled calls, the derivative evaluations and, when
+   the factor is below :data:`TARGET_RTF`, the derivative cost that would reach it with the
+   rest unchanged. The same walk with walk-pd as a Python object (the reference loop on the
+   compiled plant, the measurement and log compiled) on a shorter run, and the Python backend
+   on a 0.3 s run for the ratio.
 
 Writes ``DIR/walking.md`` and ``DIR/walking.json`` (default ``$TMPDIR/exodyn-benchmarks``).
 Speed is measured here, never asserted in tests.
@@ -33,7 +37,7 @@ from benchmarks.output import default_out
 from exodyn.walking.native import NativeStepper, native_plant
 from sim import backends
 from sim.api import run
-from sim.loop import run_loop
+from sim.backends.native_family import run_native_walk_pd
 from sim.model.setup import as_scenario, build_setup
 
 __all__ = ["main", "measure_derivative", "measure_walk"]
@@ -43,6 +47,8 @@ SCENARIO = "walk"
 CONTROLLER = "walk-pd"
 #: (label, time) of the sampled states: double support, right support
 STATES = (("double support", 0.05), ("single support", 0.3))
+#: The real-time factor aimed at (simulated s per wall s, one core).
+TARGET_RTF = 5.0
 
 
 def _say(msg: str) -> None:
@@ -50,7 +56,7 @@ def _say(msg: str) -> None:
 
 
 class _TimedStepper(NativeStepper):
-    """The compiled stepper with the wall time spent in its periods."""
+    """The compiled stepper with the wall time spent in its compiled calls."""
 
     seconds = 0.0
 
@@ -58,6 +64,13 @@ class _TimedStepper(NativeStepper):
         t0 = time.perf_counter()
         try:
             return super().period(t, x, u)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+    def cycle(self, t, x, controller, first, advance, pressure_margin=1.0e6):
+        t0 = time.perf_counter()
+        try:
+            return super().cycle(t, x, controller, first, advance, pressure_margin)
         finally:
             self.seconds += time.perf_counter() - t0
 
@@ -86,23 +99,34 @@ def measure_derivative(n: int) -> dict:
     return out
 
 
-def measure_walk(duration: float, python_duration: float) -> dict:
-    """Wall time and real-time factor of the walk on the native backend (and the Python one
-    on a shorter run)."""
+def measure_walk(duration: float, object_duration: float, python_duration: float) -> dict:
+    """Wall time and real-time factor of the walk on the native backend with the compiled
+    walk-pd, with walk-pd as a Python object on the compiled plant (``object_duration``), and
+    the Python backend on a shorter run (``python_duration``)."""
     sc = as_scenario(SCENARIO).with_duration(duration)
     setup = build_setup(sc, CONTROLLER)
     stepper = _TimedStepper(setup.plant, sc.dt, sc.substeps)
-    res = run_loop(setup, progress=None, stepper=stepper, backend="native")
+    res = run_native_walk_pd(setup, stepper)
     wall = float(res.meta["wall_time"])
     native = {
         "duration": duration,
         "status": res.status,
         "wall_time": wall,
         "real_time_factor": duration / wall,
-        "stepper_time": stepper.seconds,
-        "stepper_share": stepper.seconds / wall,
+        "compiled_time": stepper.seconds,
+        "compiled_share": stepper.seconds / wall,
         "evaluations": stepper.evaluations,
+        "periods": int(round(duration / sc.dt)),
         "events": len(res.meta.get("events", ())),
+    }
+    osc = as_scenario(SCENARIO).with_duration(object_duration)
+    base = build_setup(osc, CONTROLLER)
+    obj = run(build_setup(osc, base.make_controller()), backend="native")
+    ow = float(obj.meta["wall_time"])
+    python_object = {
+        "duration": object_duration,
+        "wall_time": ow,
+        "real_time_factor": object_duration / ow,
     }
     short = build_setup(as_scenario(SCENARIO).with_duration(python_duration), CONTROLLER)
     ref = run(short, backend="python")
@@ -115,7 +139,23 @@ def measure_walk(duration: float, python_duration: float) -> dict:
         "native_wall_time": nw,
         "ratio": pw / nw,
     }
-    return {"native": native, "python": python}
+    return {"native": native, "python_object": python_object, "python": python}
+
+
+def budget(walk: dict, derivative: float) -> dict:
+    """What the derivative would have to cost (s) for :data:`TARGET_RTF` with everything else
+    (the controller, the measurement, the log, the events' extra work, the Python loop)
+    unchanged: (duration / target - (wall - evaluations * derivative)) / evaluations."""
+    n = walk["evaluations"]
+    rest = walk["wall_time"] - n * derivative
+    allowed = walk["duration"] / TARGET_RTF - rest
+    return {
+        "derivative": derivative,
+        "evaluations_per_period": n / walk["periods"],
+        "rest": rest,
+        "rest_per_period": rest / walk["periods"],
+        "needed_derivative": allowed / n if allowed > 0 else 0.0,
+    }
 
 
 def markdown(results: dict) -> str:
@@ -134,13 +174,29 @@ def markdown(results: dict) -> str:
             f"{d['derivative'] * us:.2f} | {d['python_derivative'] * us:.0f} |"
         )
     w, p = results["walk"]["native"], results["walk"]["python"]
+    o, b = results["walk"]["python_object"], results["budget"]
     lines += [
         "",
-        f"`{SCENARIO}` with `{CONTROLLER}`, {w['duration']:g} s on the native backend: wall "
-        f"{w['wall_time']:.2f} s, real-time factor {w['real_time_factor']:.3f} (status "
-        f"{w['status']}, {w['events']} events, {w['evaluations']} derivative evaluations); "
-        f"{100 * w['stepper_share']:.0f} % of the wall time in the compiled stepper, the rest "
-        "in the Python loop (controller, measurement, logged sample).",
+        f"`{SCENARIO}` with `{CONTROLLER}` compiled, {w['duration']:g} s on the native backend: "
+        f"wall {w['wall_time']:.2f} s, real-time factor {w['real_time_factor']:.2f} (status "
+        f"{w['status']}, {w['events']} events, {w['evaluations']} derivative evaluations, "
+        f"{b['evaluations_per_period']:.1f} per period); {100 * w['compiled_share']:.0f} % of "
+        "the wall time in the compiled calls (measurement, walk-pd, log, period), the rest in "
+        "the Python loop.",
+        "",
+        f"At {b['derivative'] * us:.2f} us per derivative the derivatives take "
+        f"{w['evaluations'] * b['derivative']:.2f} s, the rest {b['rest']:.2f} s "
+        f"({b['rest_per_period'] * us:.0f} us per period). "
+        + (
+            f"Real-time factor {TARGET_RTF:g} reached."
+            if w["real_time_factor"] >= TARGET_RTF
+            else f"For {TARGET_RTF:g}x the derivative would need to cost "
+            f"{b['needed_derivative'] * us:.2f} us (or the evaluations per period shrink)."
+        ),
+        "",
+        f"walk-pd as a Python object on the compiled plant (measurement and log compiled), "
+        f"{o['duration']:g} s: wall {o['wall_time']:.2f} s, real-time factor "
+        f"{o['real_time_factor']:.2f}.",
         "",
         f"{p['duration']:g} s: Python backend {p['python_wall_time']:.2f} s (real-time factor "
         f"{p['python_real_time_factor']:.4f}), native {p['native_wall_time']:.2f} s: "
@@ -165,11 +221,16 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     backends.load_native()
     load0 = os.getloadavg()[0]
-    n, duration, py_duration = (2000, 0.5, 0.1) if args.quick else (20000, 10.0, 0.3)
+    n, duration, obj_duration, py_duration = (
+        (2000, 0.5, 0.2, 0.1) if args.quick else (20000, 10.0, 1.0, 0.3)
+    )
     _say("one walking derivative: C++ pieces and the Python reference ...")
     results: dict = {"derivative": measure_derivative(n)}
     _say(f"the {SCENARIO} scenario with {CONTROLLER}, {duration:g} s on the native backend ...")
-    results["walk"] = measure_walk(duration, py_duration)
+    results["walk"] = measure_walk(duration, obj_duration, py_duration)
+    single = results["derivative"]["single support"]["derivative"]
+    double = results["derivative"]["double support"]["derivative"]
+    results["budget"] = budget(results["walk"]["native"], 0.5 * (single + double))
     results["environment"] = {
         "load_start": load0,
         "load_end": os.getloadavg()[0],

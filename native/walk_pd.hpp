@@ -6,10 +6,11 @@
 // q_h by inverse kinematics (a leg on the ground from the human's back to the exoskeleton's
 // sole, a leg in the air from the exoskeleton's back to the human's sole, landing_depth below
 // the ground once the human's foot has landed); dq_h/dt the gait's analytic joint rates. The
-// support's balance A tau = b: A = N^T S, N a basis of the left null space of J_c^T (SVD of
-// J_c, rank at 1e-10 of the largest singular value, as numpy.linalg.svd), b = N^T (M a_h + h +
-// B v) with a_h the least-squares accelerations of the human's back and swing sole (SVD
-// solve, numpy.linalg.lstsq's cutoff eps * 9), or b = N^T g(q) at rest. tau_g = A^+ b and the
+// support's balance A tau = b: A = N^T S, N a basis of the left null space of J_c^T (from
+// J_c^T by column-pivoted QR, rank at 1e-10 of the largest pivot; numpy.linalg.svd in the
+// reference), b = N^T (M a_h + h + B v) with a_h the minimum-norm least-squares accelerations
+// of the human's back and swing sole (a complete orthogonal decomposition, numpy.linalg.lstsq's
+// SVD in the reference), or b = N^T g(q) at rest. tau_g = A^+ b and the
 // PD's least-norm equivalent A^+ A tau_pd (A^+ by SVD with numpy.linalg.pinv's cutoff 1e-15).
 // The result does not depend on the null-space basis: for N' = N Q (Q orthogonal)
 // (Q^T A)^+ Q^T = A^+. A contact change blends the previous contact's allocation into the new
@@ -20,6 +21,7 @@
 #include "low_level.hpp"
 #include "walking_model.hpp"
 
+#include <Eigen/QR>
 #include <Eigen/SVD>
 #include <pinocchio/algorithm/rnea.hpp>
 
@@ -166,13 +168,14 @@ class WalkPDN {
       refs[r] = g_.sole[swing](2, 2) - T_.drift[F_LSOLE + swing][2];
       ++r;
     }
-    // left null space of J_c^T: N^T J_c^T = 0
-    Eigen::JacobiSVD<MatX> svd(Jc, Eigen::ComputeFullV);
-    const VecX &s = svd.singularValues();
-    int rank = 0;
-    for (int i = 0; i < s.size(); ++i)
-      if (s[i] > 1e-10 * s[0]) ++rank;
-    const MatX N = svd.matrixV().rightCols(9 - rank);
+    // left null space of J_c^T: N^T J_c^T = 0, the last 9 - rank columns of Q in the
+    // column-pivoted QR J_c^T P = Q R (rank at 1e-10 of the largest pivot; the reference
+    // takes the right singular vectors: another basis of the same space, the same result)
+    Eigen::ColPivHouseholderQR<MatX> qr(Jc.transpose());
+    qr.setThreshold(1e-10);
+    const int rank = static_cast<int>(qr.rank());
+    const MatX Q = qr.householderQ();
+    const MatX N = Q.rightCols(9 - rank);
     A.resize(N.cols(), 4);
     for (int k = 0; k < 4; ++k) A.col(k) = N.row(3 + kCylJoint[k]).transpose();  // N^T S
     if (!dynamic) {
@@ -228,13 +231,14 @@ class WalkPDN {
     return Vec3(q[j + 2], q[j + 1], q[j]);  // [ankle, knee, hip]
   }
 
-  // numpy.linalg.lstsq(K, r, rcond=None): the minimum-norm least-squares solution, singular
-  // values below eps * max(rows, cols) of the largest dropped
+  // numpy.linalg.lstsq(K, r, rcond=None): the minimum-norm least-squares solution (here by a
+  // complete orthogonal decomposition, rank at eps * max(rows, cols) of the largest pivot;
+  // the reference's SVD gives the same minimum-norm solution)
   static VecX lstsq(const MatX &K, const VecX &r) {
-    Eigen::JacobiSVD<MatX> svd(K, Eigen::ComputeThinU | Eigen::ComputeThinV);
-    svd.setThreshold(std::numeric_limits<double>::epsilon() *
+    Eigen::CompleteOrthogonalDecomposition<MatX> cod(K);
+    cod.setThreshold(std::numeric_limits<double>::epsilon() *
                      static_cast<double>(std::max(K.rows(), K.cols())));
-    return svd.solve(r);
+    return cod.solve(r);
   }
 
   // numpy.linalg.pinv(A) (singular values below 1e-15 of the largest dropped)

@@ -400,7 +400,8 @@ class PyWalkingPlant {
   // measurement at (t, x), the controller's step (initialised first when `first`), the
   // command saturated at +-u_max, the sample logged into the controller's log, then (with
   // `advance`) the plant's period. Returns the state at t + dt (x itself without `advance`).
-  VecX cycle(double t, const VecX &x, PyWalkPD &ctrl, bool first, bool advance) {
+  VecX cycle(double t, const VecX &x, PyWalkPD &ctrl, bool first, bool advance,
+             double pressure_margin) {
     const WState xs = state_arg(x, "cycle");
     WState out;
     {
@@ -439,7 +440,9 @@ class PyWalkingPlant {
       plant_row(t, xs, u, o, spool(), plant_.i_spool, ctrl.plant_rows.data() + at);
       ctrl.record_controller();
       ++ctrl.rows;
+      if (advance) plant_.prime_step_start(t, xs, u, o);
       out = advance ? plant_.period(t, xs, u) : xs;
+      state_ok_ = plant_.state_clearly_valid(out, pressure_margin);
     }
     return VecX(out);
   }
@@ -528,6 +531,7 @@ class PyWalkingPlant {
   }
 
   long evaluations() const { return plant_.evaluations; }
+  bool state_ok() const { return state_ok_; }
   int state_size() const { return plant_.state_size; }
   double total_mass() const { return plant_.model().total_mass(); }
 
@@ -535,6 +539,7 @@ class PyWalkingPlant {
   WalkingPlantN plant_;
 
   bool spool() const { return plant_.state_size == 45; }
+  bool state_ok_ = false;
 
   WState state_arg(const VecX &x, const char *what) const {
     if (x.size() != plant_.state_size)
@@ -587,9 +592,13 @@ void bind_walking(nb::module_ &m) {
            "One sample's logged plant signals (WalkingPlant.log_sample) and foot_force (the\n"
            "ground normal force per foot, N), from one evaluation.")
       .def("cycle", &PyWalkingPlant::cycle, "t"_a, "state"_a, "controller"_a, "first"_a,
-           "advance"_a,
+           "advance"_a, "pressure_margin"_a,
            "One control period with the compiled walk-pd: measure, step (initialise first),\n"
-           "saturate, log into the controller's log, then (advance) the plant's period.")
+           "saturate, log into the controller's log, then (advance) the plant's period;\n"
+           "state_ok tells whether the state returned clearly passes check_state.")
+      .def_prop_ro("state_ok", &PyWalkingPlant::state_ok,
+                   "Whether the last cycle's state is within check_state's ranges with room "
+                   "(False: run the Python check).")
       .def("weld_forces", &PyWalkingPlant::weld_forces, "t"_a, "state"_a, "u"_a,
            "{foot: (tangential, normal, moment)} of the welded feet (N, N, N m).")
       .def("lift_allowed", &PyWalkingPlant::lift_allowed, "t"_a, "state"_a, "foot"_a,

@@ -176,13 +176,14 @@ class WalkingModelN {
   // same numbers bit for bit (tests/test_walking_native.py checks the derivatives):
   // h = rnea(q, v, 0), M = crba(q) in the WORLD convention (which also fills the joint
   // Jacobians data.J in the world frame), then forwardKinematics(q, v, 0) for the placements
-  // and the joints' velocities and accelerations at a = 0 the frames' drifts read.
+  // and the joints' velocities and accelerations at a = 0 the frames' drifts read; only the
+  // five frames' placements are updated (the model has 33).
   void terms(const Eigen::Matrix<double, 10, 1> &q, const Vec9 &v, WTerms &t) const {
     const Vec9 zero = Vec9::Zero();
     t.h = pinocchio::rnea(model, data, q, v, zero);
     pinocchio::crba(model, data, q, pinocchio::Convention::WORLD);
     pinocchio::forwardKinematics(model, data, q, v, zero);
-    pinocchio::updateFramePlacements(model, data);
+    for (int f = 0; f < F_COUNT; ++f) pinocchio::updateFramePlacement(model, data, fid[f]);
     t.M = data.M;
     t.M.template triangularView<Eigen::StrictlyLower>() = t.M.transpose();
     Eigen::Matrix<double, 6, 9> J6;  // fixed size: no allocation per call

@@ -93,7 +93,11 @@ class WalkingPlantN {
     Vec9 v;
     WalkingModelN::pinocchio_state(x, q, v);
     model_.terms(q, v, T_);
-    gait_.sample(t, g_);
+    if (!(g_valid_ && t == g_t_)) {  // RK4's k2 and k3 share t: one gait sample for both
+      gait_.sample(t, g_);
+      g_t_ = t;
+      g_valid_ = true;
+    }
     // interaction springs (docs/design.md §4): back contact point and each ankle strap
     {
       const Vec2 vb = T_.J[F_BACK].topRows<2>() * v;
@@ -217,12 +221,53 @@ class WalkingPlantN {
     return x;
   }
 
+  // The rate at (t, x, u) from the outputs o of evaluate(t, x, u0): only the valves' terms
+  // depend on the command (the pressure rates without the spool, the spool's acceleration
+  // with it), recomputed here by the same operations; kept as the next RK4 step's k1 at
+  // (t, x, u) (rk4_step), so a period after a measurement saves one evaluation.
+  void prime_step_start(double t, const WState &x, const Vec4 &u, const WOutputs &o) {
+    end_rate_ = o.rate;
+    for (int i = 0; i < 4; ++i) {
+      if (spool_) {
+        const int s = i_spool;
+        const double wv = cfg_.hp.wv;
+        end_rate_[s + 4 + i] =
+            wv * wv * (u[i] - x[s + i]) - 2.0 * cfg_.hp.zv * wv * x[s + 4 + i];
+      } else {
+        double dp1, dp2;
+        cfg_.cyl[i].pressure_rates(o.x_l[i], o.dx_l[i], x[18 + i], x[22 + i], u[i], dp1, dp2);
+        end_rate_[18 + i] = dp1;
+        end_rate_[22 + i] = dp2;
+      }
+    }
+    end_valid_ = true;
+    end_t_ = t;
+    end_x_ = x;
+    end_u_ = u;
+  }
+
   // WalkingPlant.lift_allowed: the human's foot is in the air at t, or the human lifted it
   // since the exoskeleton's foot was welded
   bool lift_allowed(double t, const WState &x, int foot) const {
     if (!gait_.on_ground(t, foot)) return true;
     const double since = x[i_weld_time + foot];
     return gait_.lift_off_between(foot, since, t + 1e-12, t);
+  }
+
+  // WalkingPlant.check_state's conditions held with room to spare (every entry finite, the
+  // pressures within [0, Ps + margin] and the pistons within [0, stroke], each 1e-9 of its
+  // range inside): false sends the state to the Python check, which names what is wrong
+  bool state_clearly_valid(const WState &x, double pressure_margin) const {
+    if (!x.allFinite()) return false;
+    const double hi = cfg_.hp.ps + pressure_margin, room = 1e-9 * hi;
+    for (int k = 18; k < 26; ++k)
+      if (!(x[k] >= room && x[k] <= hi - room)) return false;
+    const double stroke = cfg_.hp.stroke, sroom = 1e-9 * stroke;
+    for (int i = 0; i < 4; ++i) {
+      const double xl = cfg_.cyl[i].piston_position(x[3 + kJointIndex[i]]);
+      if (!(xl >= sroom && xl <= stroke - sroom)) return false;
+    }
+    return true;
   }
 
   double sole_height(const WState &x, int foot) const {
@@ -239,6 +284,8 @@ class WalkingPlantN {
   WalkingModelN model_;
   WalkingGait gait_;
   GaitSampleN g_;
+  bool g_valid_ = false;  // g_ is the gait at g_t_
+  double g_t_ = 0.0;
   WTerms T_;
   WRows R_;
   WOutputs out_;
@@ -379,6 +426,8 @@ class WalkingPlantN {
     x[i_mode] = 0.0;
     x[i_weld_time + foot] = t;
     gait_.sample(t, g_);
+    g_t_ = t;
+    g_valid_ = true;
     const Vec3 held_back = g_.back.col(2);
     Vec3 anchors[2];
     read_anchors(x, anchors);

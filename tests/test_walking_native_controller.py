@@ -141,3 +141,22 @@ def test_users_controller_runs_in_python_on_the_compiled_plant(setup, reference)
     nat = run(own, backend="native")
     assert nat.controller != "walk-pd"
     _assert_equivalent(reference, nat, f"walk {RUN_DURATION} s, a Python controller")
+
+
+def test_a_state_out_of_range_is_named_by_the_python_check(setup):
+    # a NaN weld time (read by no derivative): the compiled plant does not pass the state it
+    # returns, the Python check_state names the entry with the time
+    from exodyn.errors import SimulationError
+
+    plant, sc = setup.plant, setup.scenario
+    stepper = NativeStepper(plant, sc.dt, sc.substeps)
+    ctrl = native_walk_pd(setup.make_controller().native_config())
+    x = plant.initial_state(0.0)
+    good = stepper.cycle(0.0, x, ctrl, True, True, setup.pressure_margin)
+    assert stepper.compiled(plant).state_ok and ctrl.rows == 1
+    bad = good.copy()
+    bad[plant.i_weld_time] = np.nan
+    match = r"t = 0\.002000 s: non-finite state \['weld_time_left'\]"
+    with pytest.raises(SimulationError, match=match):
+        stepper.cycle(sc.dt, bad, ctrl, False, True, setup.pressure_margin)
+    assert not stepper.compiled(plant).state_ok and ctrl.rows == 2

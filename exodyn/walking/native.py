@@ -191,21 +191,39 @@ class NativeStepper:
         self._collect(c)
         return out
 
-    def cycle(self, t: float, x: np.ndarray, controller: Any, first: bool, advance: bool) -> Any:
+    def cycle(
+        self,
+        t: float,
+        x: np.ndarray,
+        controller: Any,
+        first: bool,
+        advance: bool,
+        pressure_margin: float = 1.0e6,
+    ) -> np.ndarray:
         """One control period with the compiled walk-pd ``controller``
         (:func:`native_walk_pd`) on the compiled plant of t: the measurement at (t, x), the
         controller's step (initialised first when ``first``), the saturated command and the
         sample logged into the controller's log, then (``advance``) the period; the state at
-        t + dt (x without ``advance``)."""
+        t + dt (x without ``advance``), checked by the Python plant's ``check_state(t + dt,
+        x, pressure_margin)`` unless the compiled plant finds it clearly within its ranges."""
         at = getattr(self.base, "plant_at", None)
         self.plant = self.base if at is None else at(t)
         c = self.compiled(self.plant)
         try:
-            out = c.cycle(float(t), float_array(x), controller, bool(first), bool(advance))
+            out = c.cycle(
+                float(t),
+                float_array(x),
+                controller,
+                bool(first),
+                bool(advance),
+                float(pressure_margin),
+            )
         except RuntimeError as exc:
             self._collect(c)
             raise _translated(exc) from None
         self._collect(c)
+        if advance and not c.state_ok:
+            self.plant.check_state(t + self.dt, out, pressure_margin)
         return out
 
     def _collect(self, c: Any) -> None:

@@ -239,8 +239,9 @@ def run_native_walk_pd(
 ) -> SimulationResult:
     """The reference loop of :func:`sim.loop.run_loop` with the compiled walk-pd: per period
     one call of ``stepper.cycle`` (the compiled plant's measurement, walk-pd's step, the
-    command saturated at +-u_max, the sample logged in C++, the period) and the Python
-    plant's state check; the log read once at the end. Statuses, errors (with the partial
+    command saturated at +-u_max, the sample logged in C++, the period, the state check: the
+    Python plant's unless the state is clearly within its ranges); the log read once at the
+    end. Statuses, errors (with the partial
     result attached), events and the flag as the reference loop's."""
     from exodyn.walking.native import native_walk_pd
     from sim.loop.reference import make_result
@@ -253,7 +254,6 @@ def run_native_walk_pd(
     n_steps = int(round(sc.duration / dt))
     ctrl = native_walk_pd(setup.make_controller().native_config())
     base = setup.plant
-    at = getattr(base, "plant_at", None)
     status, message, error = "complete", "", None
     forget_last_signal()  # this run's interruption is named by what happens during it
     wall0 = _time.perf_counter()
@@ -263,11 +263,10 @@ def run_native_walk_pd(
         for k in range(n_steps + 1):
             t = k * dt
             advance = k < n_steps
-            x = stepper.cycle(t, x, ctrl, k == 0, advance)
+            # the state check (the Python plant's check_state) inside
+            x = stepper.cycle(t, x, ctrl, k == 0, advance, setup.pressure_margin)
             if not advance:
                 break
-            plant = base if at is None else at(t)
-            plant.check_state(t + dt, x, setup.pressure_margin)
             if progress is not None:
                 progress(k + 1, n_steps)
     except SimulationError as exc:
