@@ -4,8 +4,9 @@ native backend (docs/benchmarks.md, docs/design.md §10).
 1. **One derivative in C++ against its Pinocchio floor**: ``exodyn._native.WalkingPlant.
    time_pieces`` (timed in C++, std::chrono) at a double-support and a single-support state of
    the ``walk`` scenario: ``floor`` (``pinocchio::computeAllTerms`` +
-   ``updateFramePlacements``, the Pinocchio calls every derivative makes), ``terms`` (with the
-   five frames' LOCAL_WORLD_ALIGNED Jacobians and classical accelerations) and ``derivative``
+   ``updateFramePlacements``, what the Python reference calls), ``terms`` (the derivative's own
+   Pinocchio passes, rnea + crba + forward kinematics, with the five frames' LOCAL_WORLD_ALIGNED
+   Jacobians and classical accelerations) and ``derivative``
    (the whole state rate: straps, cylinders, constraint rows, the KKT solve). The Python
    reference's ``WalkingPlant.derivatives_unchecked`` is timed beside it (time.perf_counter).
 2. **A walk with walk-pd on the native backend**: the ``walk`` scenario (10 s, 0.5 s with
@@ -165,7 +166,7 @@ def markdown(results: dict) -> str:
         "",
         "One derivative (us per call; C++ timed in C++, Python with time.perf_counter):",
         "",
-        "| state | Pinocchio floor | + frames | C++ derivative | Python derivative |",
+        "| state | computeAllTerms floor | own terms + frames | C++ derivative | Python derivative |",
         "| --- | ---: | ---: | ---: | ---: |",
     ]
     for label, d in results["derivative"].items():

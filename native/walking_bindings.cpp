@@ -483,8 +483,9 @@ class PyWalkingPlant {
   }
 
   // Seconds per call (std::chrono, n calls at (t, x, u)) of: floor (pinocchio::computeAllTerms
-  // + updateFramePlacements, the Pinocchio calls every derivative makes), terms (the floor and
-  // the five frames' Jacobians and classical accelerations, WalkingModel.terms) and derivative
+  // + updateFramePlacements, the Pinocchio calls of the Python reference), terms (the
+  // derivative's own passes, rnea + crba + forward kinematics, with the five frames' Jacobians
+  // and classical accelerations: WalkingModelN::terms) and derivative
   // (the whole state rate). For benchmarks/.
   nb::dict time_pieces(double t, const VecX &x, const VecX &u, long n) {
     if (n < 1) throw std::invalid_argument(kWho + "time_pieces: need n >= 1");
