@@ -2,6 +2,7 @@
 // (walking_plant.hpp), a translation unit of its own (compiled in parallel with
 // exodyn_native.cpp). Built from the config dict of exodyn.walking.native.native_config.
 
+#include "walk_pd.hpp"
 #include "walking_plant.hpp"
 
 #include <nanobind/eigen/dense.h>
@@ -10,6 +11,7 @@
 #include <nanobind/stl/string.h>
 
 #include <chrono>
+#include <vector>
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -119,6 +121,14 @@ WalkingConfig parse_config(const nb::dict &cfg) {
   return c;
 }
 
+}  // namespace
+}  // namespace exodyn
+
+#include "walking_controller_binding.hpp"
+
+namespace exodyn {
+namespace {
+
 // The Python-facing plant: argument checks, numpy conversions, the GIL released while
 // integrating.
 class PyWalkingPlant {
@@ -164,6 +174,80 @@ class PyWalkingPlant {
     return d;
   }
 
+  // One sample's logged plant signals (WalkingPlant.log_sample's names and order) and the
+  // measurement's ground normal forces foot_force (left, right), from one evaluation.
+  nb::dict sample(double t, const VecX &x, const VecX &u) {
+    const WState xs = state_arg(x, "sample");
+    const Vec4 uu = command_arg(u, "sample");
+    WOutputs o;
+    plant_.evaluate(t, xs, uu, o);
+    std::vector<double> row(kPlantLogWidth);
+    plant_row(t, xs, uu, o, spool(), plant_.i_spool, row.data());
+    nb::dict d = log_dict(row, 1, kPlantLog, 21, kPlantLogWidth);
+    nb::dict out;
+    for (auto item : d) {
+      const std::string name = nb::cast<std::string>(item.first);
+      if (name == "t" || name == "mode" || name == "drift")
+        out[item.first] = nb::cast<VecX>(item.second)[0];
+      else
+        out[item.first] = VecX(nb::cast<MatXR>(item.second).row(0).transpose());
+    }
+    out["foot_force"] = VecX(Vec2(o.welded[0] ? o.weld[0][1] : 0.0,
+                                  o.welded[1] ? o.weld[1][1] : 0.0));
+    return out;
+  }
+
+  // One control period of the loop with the compiled walk-pd (sim.loop.run_loop's order): the
+  // measurement at (t, x), the controller's step (initialised first when `first`), the
+  // command saturated at +-u_max, the sample logged into the controller's log, then (with
+  // `advance`) the plant's period. Returns the state at t + dt (x itself without `advance`).
+  VecX cycle(double t, const VecX &x, PyWalkPD &ctrl, bool first, bool advance,
+             double pressure_margin) {
+    const WState xs = state_arg(x, "cycle");
+    WState out;
+    {
+      nb::gil_scoped_release release;
+      WOutputs o;
+      plant_.evaluate(t, xs, Vec4::Zero(), o);
+      WalkMeasurement m;
+      m.t = t;
+      m.q = xs.segment<9>(0);
+      m.v = xs.segment<9>(9);
+      m.p1 = xs.segment<4>(18);
+      m.p2 = xs.segment<4>(22);
+      m.foot_force = Vec2(o.welded[0] ? o.weld[0][1] : 0.0, o.welded[1] ? o.weld[1][1] : 0.0);
+      WalkPDN &pd = ctrl.pd();
+      Vec4 cmd;
+      try {
+        if (first) pd.initialise(m, plant_.config().dt);
+        cmd = pd.step(m);
+      } catch (const StepFailure &e) {
+        throw std::runtime_error("simulation:t = " + wfmt("%.6f", t) +
+                                 " s: controller walk-pd raised: " + e.message);
+      }
+      if (!cmd.allFinite())
+        throw std::runtime_error(
+            "nonfinite:controller walk-pd produced a non-finite valve command [" +
+            wfmt("%g", cmd[0]) + ", " + wfmt("%g", cmd[1]) + ", " + wfmt("%g", cmd[2]) + ", " +
+            wfmt("%g", cmd[3]) + "] at t = " + wfmt("%g", t) + " s");
+      const double lim = pd.config().valve_limit;
+      Vec4 u;
+      for (int i = 0; i < 4; ++i) {
+        const double up = (cmd[i] >= -lim) ? cmd[i] : -lim;  // np.clip
+        u[i] = (up <= lim) ? up : lim;
+      }
+      const size_t at = ctrl.plant_rows.size();
+      ctrl.plant_rows.resize(at + kPlantLogWidth);
+      plant_row(t, xs, u, o, spool(), plant_.i_spool, ctrl.plant_rows.data() + at);
+      ctrl.record_controller();
+      ++ctrl.rows;
+      if (advance) plant_.prime_step_start(t, xs, u, o);
+      out = advance ? plant_.period(t, xs, u) : xs;
+      state_ok_ = plant_.state_clearly_valid(out, pressure_margin);
+    }
+    return VecX(out);
+  }
+
   nb::dict weld_forces(double t, const VecX &x, const VecX &u) {
     return nb::cast<nb::dict>(outputs(t, x, u)["weld_force"]);
   }
@@ -200,8 +284,9 @@ class PyWalkingPlant {
   }
 
   // Seconds per call (std::chrono, n calls at (t, x, u)) of: floor (pinocchio::computeAllTerms
-  // + updateFramePlacements, the Pinocchio calls every derivative makes), terms (the floor and
-  // the five frames' Jacobians and classical accelerations, WalkingModel.terms) and derivative
+  // + updateFramePlacements, the Pinocchio calls of the Python reference), terms (the
+  // derivative's own passes, rnea + crba + forward kinematics, with the five frames' Jacobians
+  // and classical accelerations: WalkingModelN::terms) and derivative
   // (the whole state rate). For benchmarks/.
   nb::dict time_pieces(double t, const VecX &x, const VecX &u, long n) {
     if (n < 1) throw std::invalid_argument(kWho + "time_pieces: need n >= 1");
@@ -248,11 +333,15 @@ class PyWalkingPlant {
   }
 
   long evaluations() const { return plant_.evaluations; }
+  bool state_ok() const { return state_ok_; }
   int state_size() const { return plant_.state_size; }
   double total_mass() const { return plant_.model().total_mass(); }
 
  private:
   WalkingPlantN plant_;
+
+  bool spool() const { return plant_.state_size == 45; }
+  bool state_ok_ = false;
 
   WState state_arg(const VecX &x, const char *what) const {
     if (x.size() != plant_.state_size)
@@ -276,6 +365,17 @@ class PyWalkingPlant {
 }  // namespace
 
 void bind_walking(nb::module_ &m) {
+  nb::class_<PyWalkPD>(m, "WalkPD",
+                       "walk-pd (arc.walk_pd.WalkPD) in C++, with the log of a run stepped by\n"
+                       "WalkingPlant.cycle. Built from arc.walk_pd.WalkPD.native_config().")
+      .def(nb::init<const nb::dict &>(), "config"_a)
+      .def("logs", &PyWalkPD::logs,
+           "The logged samples so far: the plant's signals (log_sample's order), then tau_g,\n"
+           "mode_estimate, tau_d, F_Ld, u_cmd; arrays (n,) or (n, k).")
+      .def("clear", &PyWalkPD::clear, "Forget the logged samples.")
+      .def("support", &PyWalkPD::support, "t"_a, "q"_a, "v"_a, "feet"_a, "dynamic"_a,
+           "(A, b) of WalkPD.support at (t, q, v) for feet 'both', 'left' or 'right'.")
+      .def_prop_ro("rows", [](const PyWalkPD &p) { return p.rows; }, "Samples logged.");
   nb::class_<PyWalkingPlant>(
       m, "WalkingPlant",
       "The walking plant family (exodyn.walking.plant.WalkingPlant) and its hybrid stepper\n"
@@ -290,6 +390,17 @@ void bind_walking(nb::module_ &m) {
            "the contact events located inside them.")
       .def("outputs", &PyWalkingPlant::outputs, "t"_a, "state"_a, "u"_a,
            "The plant's outputs at (t, state, u) (WalkingPlant.evaluate).")
+      .def("sample", &PyWalkingPlant::sample, "t"_a, "state"_a, "u"_a,
+           "One sample's logged plant signals (WalkingPlant.log_sample) and foot_force (the\n"
+           "ground normal force per foot, N), from one evaluation.")
+      .def("cycle", &PyWalkingPlant::cycle, "t"_a, "state"_a, "controller"_a, "first"_a,
+           "advance"_a, "pressure_margin"_a,
+           "One control period with the compiled walk-pd: measure, step (initialise first),\n"
+           "saturate, log into the controller's log, then (advance) the plant's period;\n"
+           "state_ok tells whether the state returned clearly passes check_state.")
+      .def_prop_ro("state_ok", &PyWalkingPlant::state_ok,
+                   "Whether the last cycle's state is within check_state's ranges with room "
+                   "(False: run the Python check).")
       .def("weld_forces", &PyWalkingPlant::weld_forces, "t"_a, "state"_a, "u"_a,
            "{foot: (tangential, normal, moment)} of the welded feet (N, N, N m).")
       .def("lift_allowed", &PyWalkingPlant::lift_allowed, "t"_a, "state"_a, "foot"_a,

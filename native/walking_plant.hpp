@@ -93,7 +93,11 @@ class WalkingPlantN {
     Vec9 v;
     WalkingModelN::pinocchio_state(x, q, v);
     model_.terms(q, v, T_);
-    gait_.sample(t, g_);
+    if (!(g_valid_ && t == g_t_)) {  // RK4's k2 and k3 share t: one gait sample for both
+      gait_.sample(t, g_);
+      g_t_ = t;
+      g_valid_ = true;
+    }
     // interaction springs (docs/design.md §4): back contact point and each ankle strap
     {
       const Vec2 vb = T_.J[F_BACK].topRows<2>() * v;
@@ -149,9 +153,9 @@ class WalkingPlantN {
     const Vec3 held_foot = swing >= 0 ? Vec3(g_.sole[swing].col(2)) : Vec3::Zero();
     constraint_rows(T_, v, mode, anchors, held_back, held_foot, R_);
     const double w = cfg_.baumgarte;
-    const VecX gamma = -R_.drift + R_.aref - 2.0 * w * R_.vres - w * w * R_.pos;
+    const RowVec gamma = -R_.drift + R_.aref - 2.0 * w * R_.vres - w * w * R_.pos;
     Vec9 a;
-    VecX lam;
+    RowVec lam;
     kkt_solve(T_.M, Vec9(tau - T_.h), R_.J, gamma, a, lam);
     // the rate (world-frame accelerations, plant._world_acceleration)
     WState &rate = o.rate;
@@ -195,9 +199,11 @@ class WalkingPlantN {
     return out_.rate;
   }
 
-  // WalkingPlant.rk4_step
+  // WalkingPlant.rk4_step; k1 is the rate the event check just evaluated at the previous
+  // step's end when (t, x, u) is the same (bit for bit): the same numbers, one evaluation less
   WState rk4_step(double t, const WState &x, const Vec4 &u, double h) {
-    const WState k1 = rate(t, x, u);
+    const bool cached = end_valid_ && t == end_t_ && u == end_u_ && x == end_x_;
+    const WState k1 = cached ? end_rate_ : rate(t, x, u);
     const WState k2 = rate(t + h / 2.0, x + h / 2.0 * k1, u);
     const WState k3 = rate(t + h / 2.0, x + h / 2.0 * k2, u);
     const WState k4 = rate(t + h, x + h * k3, u);
@@ -215,12 +221,53 @@ class WalkingPlantN {
     return x;
   }
 
+  // The rate at (t, x, u) from the outputs o of evaluate(t, x, u0): only the valves' terms
+  // depend on the command (the pressure rates without the spool, the spool's acceleration
+  // with it), recomputed here by the same operations; kept as the next RK4 step's k1 at
+  // (t, x, u) (rk4_step), so a period after a measurement saves one evaluation.
+  void prime_step_start(double t, const WState &x, const Vec4 &u, const WOutputs &o) {
+    end_rate_ = o.rate;
+    for (int i = 0; i < 4; ++i) {
+      if (spool_) {
+        const int s = i_spool;
+        const double wv = cfg_.hp.wv;
+        end_rate_[s + 4 + i] =
+            wv * wv * (u[i] - x[s + i]) - 2.0 * cfg_.hp.zv * wv * x[s + 4 + i];
+      } else {
+        double dp1, dp2;
+        cfg_.cyl[i].pressure_rates(o.x_l[i], o.dx_l[i], x[18 + i], x[22 + i], u[i], dp1, dp2);
+        end_rate_[18 + i] = dp1;
+        end_rate_[22 + i] = dp2;
+      }
+    }
+    end_valid_ = true;
+    end_t_ = t;
+    end_x_ = x;
+    end_u_ = u;
+  }
+
   // WalkingPlant.lift_allowed: the human's foot is in the air at t, or the human lifted it
   // since the exoskeleton's foot was welded
   bool lift_allowed(double t, const WState &x, int foot) const {
     if (!gait_.on_ground(t, foot)) return true;
     const double since = x[i_weld_time + foot];
     return gait_.lift_off_between(foot, since, t + 1e-12, t);
+  }
+
+  // WalkingPlant.check_state's conditions held with room to spare (every entry finite, the
+  // pressures within [0, Ps + margin] and the pistons within [0, stroke], each 1e-9 of its
+  // range inside): false sends the state to the Python check, which names what is wrong
+  bool state_clearly_valid(const WState &x, double pressure_margin) const {
+    if (!x.allFinite()) return false;
+    const double hi = cfg_.hp.ps + pressure_margin, room = 1e-9 * hi;
+    for (int k = 18; k < 26; ++k)
+      if (!(x[k] >= room && x[k] <= hi - room)) return false;
+    const double stroke = cfg_.hp.stroke, sroom = 1e-9 * stroke;
+    for (int i = 0; i < 4; ++i) {
+      const double xl = cfg_.cyl[i].piston_position(x[3 + kJointIndex[i]]);
+      if (!(xl >= sroom && xl <= stroke - sroom)) return false;
+    }
+    return true;
   }
 
   double sole_height(const WState &x, int foot) const {
@@ -237,11 +284,19 @@ class WalkingPlantN {
   WalkingModelN model_;
   WalkingGait gait_;
   GaitSampleN g_;
+  bool g_valid_ = false;  // g_ is the gait at g_t_
+  double g_t_ = 0.0;
   WTerms T_;
   WRows R_;
   WOutputs out_;
   Vec4 dp1_, dp2_;
   bool spool_ = false, friction_ = false;
+  // the outputs at the last step's end (first_event), reused as the next step's k1
+  WOutputs end_;
+  bool end_valid_ = false;
+  double end_t_ = 0.0;
+  WState end_x_, end_rate_;
+  Vec4 end_u_ = Vec4::Zero();
 
   void read_anchors(const WState &x, Vec3 anchors[2]) const {
     anchors[0] = x.segment<3>(i_anchor);
@@ -303,8 +358,13 @@ class WalkingPlantN {
       }
     }
     const double mu = cfg_.mu;
-    WOutputs ob;
+    WOutputs &ob = end_;
     evaluate(tb, xb, u, ob);
+    end_valid_ = true;  // the next step's k1 when it starts from (tb, xb) (rk4_step)
+    end_t_ = tb;
+    end_x_ = xb;
+    end_u_ = u;
+    end_rate_ = ob.rate;
     for (int foot = 0; foot < 2; ++foot) {
       if (!ob.welded[foot]) continue;
       const double lam_t = ob.weld[foot][0], lam_n = ob.weld[foot][1];
@@ -366,6 +426,8 @@ class WalkingPlantN {
     x[i_mode] = 0.0;
     x[i_weld_time + foot] = t;
     gait_.sample(t, g_);
+    g_t_ = t;
+    g_valid_ = true;
     const Vec3 held_back = g_.back.col(2);
     Vec3 anchors[2];
     read_anchors(x, anchors);
