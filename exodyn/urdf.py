@@ -36,6 +36,7 @@ __all__ = [
     "MeshWarning",
     "LegUrdf",
     "validate_leg_urdf",
+    "check_urdf",
     "check_meshes",
     "usable_visual_urdf",
 ]
@@ -97,6 +98,18 @@ def validate_leg_urdf(path: Path) -> LegUrdf:
     joints, links = _joints_and_links(path, root)
     lengths = _leg_geometry(path, joints, links)
     return LegUrdf(lengths, check_meshes(path, root))
+
+
+def check_urdf(path: Path) -> tuple[dict[str, str], set[str]]:
+    """The standard-library checks of any URDF file (well-formed XML with a <robot>, joints
+    whose parents and children exist, physical numbers: finite, masses > 0, valid inertias):
+    ModelError naming the file and the element. Returns (joint name -> joint type, the link
+    names)."""
+    path = Path(path)
+    root = _parse(path)
+    joints, links = _joints_and_links(path, root)
+    _check_physical_numbers(path, root)
+    return {name: j.type for name, j in joints.items()}, set(links)
 
 
 def _parse(path: Path) -> ET.Element:

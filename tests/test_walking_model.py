@@ -66,12 +66,10 @@ def test_urdf_numbers_read_back(model):
 
 def test_urdf_passes_the_standard_library_checks():
     path = walking_urdf_path()
-    root = urdf_checks._parse(path)
-    joints, links = urdf_checks._joints_and_links(path, root)
-    urdf_checks._check_physical_numbers(path, root)
+    joints, links = urdf_checks.check_urdf(path)
     assert set(JOINTS) <= set(joints)
     assert {"back_contact", "hip", "left_sole", "right_sole"} <= links
-    assert all(joints[j].type == "revolute" for j in JOINTS)
+    assert all(joints[j] == "revolute" for j in JOINTS)
     # a stance-leg file it is not: the stance validator must refuse it (no ankle/knee/hip)
     with pytest.raises(ModelError, match="missing joint 'ankle'"):
         urdf_checks.validate_leg_urdf(path)

@@ -34,6 +34,7 @@ import pinocchio as pin
 
 from ..checks import as_vector
 from ..errors import KinematicsError, ModelError, ParameterError
+from ..urdf import check_urdf
 
 __all__ = [
     "LEGS",
@@ -145,6 +146,7 @@ class WalkingModel:
             raise ModelError(f"walking model URDF not found: {self.urdf_path}")
         if not (math.isfinite(gravity) and 0.0 <= gravity <= 100.0):
             raise ParameterError(f"gravity = {gravity!r} m/s^2; allowed range [0, 100] m/s^2")
+        check_urdf(self.urdf_path)  # well-formed, joints and links, physical numbers
         try:
             model = pin.buildModelFromUrdf(str(self.urdf_path), pin.JointModelPlanar())
         except Exception as exc:
