@@ -172,12 +172,6 @@ class WalkPD:
         force = terms.M @ a_h + terms.h + model.damping * v
         return N.T @ S, N.T @ force
 
-    def gravity_torques(self, m: Any, feet: tuple[str, ...]) -> np.ndarray:
-        """tau_g (4, cylinder order): least-norm static holding torques (module docstring)."""
-        A, b = self.support(m, feet, dynamic=False)
-        tau, *_ = np.linalg.lstsq(A, b, rcond=None)
-        return tau
-
     def targets(self, m: Any, feet: tuple[str, ...]) -> np.ndarray:
         """The human's knee and hip angles (4, cylinder order) seen from the exoskeleton:
         a leg on the ground from the human's back pose to the exoskeleton's sole, a leg in

@@ -199,10 +199,7 @@ class WalkingPlant:
     def held_angles(self, t: float, mode: int) -> HeldAngles:
         """The wearer's held angles at t (docs/design.md §10.1): the back angle always, the
         swing foot's sole angle in single support, each (angle, rate, acceleration)."""
-        g = self.gait.sample(t)
-        swing = {LEFT: "right", RIGHT: "left"}.get(mode)
-        foot = g.sole[swing][:, 2] if swing is not None else np.zeros(3)
-        return HeldAngles(back=np.array(g.back[:, 2]), foot=np.array(foot))
+        return self.held_angles_from(self.gait.sample(t), mode)
 
     # ------------------------------------------------------------------ dynamics
     def evaluate(self, t: float, x: np.ndarray, u: np.ndarray) -> WalkingOutputs:
@@ -412,9 +409,21 @@ class WalkingPlant:
         return torques
 
     # ------------------------------------------------------------------ loop interface
+    def _observe(self, t: float, x: np.ndarray) -> WalkingOutputs:
+        """The outputs at (t, x): forces, ground forces, wearer torques, cylinders, drift. None
+        of them depends on the valve command (u only enters the pressure and spool rates), so
+        the loop's measurement and its logged sample of one instant share one evaluation (the
+        last one is kept)."""
+        key = (float(t), x.tobytes())
+        if self._last is None or self._last[0] != key:
+            self._last = (key, self.evaluate(t, x, np.zeros(4)))
+        return self._last[1]
+
+    _last: tuple | None = None
+
     def measure(self, t: float, x: np.ndarray) -> WalkingMeasurement:
         """The controller's (exact) measurement at (t, x)."""
-        o = self.evaluate(t, x, np.zeros(4))
+        o = self._observe(t, x)
         return WalkingMeasurement(
             float(t),
             np.array(x[0:9]),
@@ -429,7 +438,7 @@ class WalkingPlant:
 
     def log_sample(self, t: float, x: np.ndarray, u: np.ndarray) -> dict[str, Any]:
         """The logged plant and command signals of one sample (docs/design.md §10.4)."""
-        o = self.evaluate(t, x, u)
+        o = self._observe(t, x)
         grf = {}
         for f in FEET:
             wf = o.weld_force.get(f)

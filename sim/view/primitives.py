@@ -14,18 +14,11 @@ import numpy as np
 
 from exodyn.errors import ParameterError
 from exodyn.family import SceneBody
-from sim.view.scene import FOV, ROOT, SceneFrame, translation
+from sim.view.scene import FOV, ROOT, SceneFrame, rotation_x, translation
 
 __all__ = ["PrimitiveScene"]
 
 _EPS_SCALE = 1e-9
-
-
-def _rot_x(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    T = np.eye(4)
-    T[1:3, 1:3] = [[c, -s], [s, c]]
-    return T
 
 
 class PrimitiveScene:
@@ -87,7 +80,7 @@ class PrimitiveScene:
     def draw_static(self, vis: meshcat.Visualizer, *, center: np.ndarray, distance: float) -> None:
         """Create every body, the camera and the background (as the leg's scene does)."""
         root = vis[ROOT]
-        root.set_transform(_rot_x(math.pi / 2) @ translation([-center[0], -center[1], 0.0]))
+        root.set_transform(rotation_x(math.pi / 2) @ translation([-center[0], -center[1], 0.0]))
         camera = vis["/Cameras/default/rotated/<object>"]
         camera.set_property("position", [0.0, 0.0, float(distance)])
         camera.set_property("fov", FOV)

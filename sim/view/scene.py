@@ -75,14 +75,15 @@ def _rot_z(angle: float) -> np.ndarray:
     return T
 
 
-def _rot_x(angle: float) -> np.ndarray:
+def rotation_x(angle: float) -> np.ndarray:
+    """The 4x4 rotation by ``angle`` (rad) about x."""
     c, s = math.cos(angle), math.sin(angle)
     T = np.eye(4)
     T[1:3, 1:3] = [[c, -s], [s, c]]
     return T
 
 
-def _y_towards(origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
+def y_towards(origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
     """Rigid transform at ``origin`` whose local +y axis points along ``direction``."""
     d = np.asarray(direction, dtype=float)
     n = float(np.linalg.norm(d))
@@ -156,7 +157,7 @@ def visual_shape(g: Any) -> tuple[mg.Geometry, float, np.ndarray] | None:
     if kind in ("Cylinder", "Capsule"):
         # coal's cylinder is along z, three.js's along y
         r, h = float(geom.radius), 2.0 * float(geom.halfLength)
-        return mg.Cylinder(h, r), h / 2.0, _rot_x(math.pi / 2)
+        return mg.Cylinder(h, r), h / 2.0, rotation_x(math.pi / 2)
     path = str(getattr(g, "meshPath", "") or "")
     suffix = Path(path).suffix.lower()
     loaders = {
@@ -416,8 +417,8 @@ class LegScene:
             poses[f"leg/{self.joint_names[j]}"] = self.data.oMi[j].homogeneous.copy()
         for name, c in self.cylinders.items():
             A, B = self._mounts(c)
-            poses[f"cylinders/{name}/barrel"] = _y_towards(B, A - B)
-            poses[f"cylinders/{name}/rod"] = _y_towards(A, B - A)
+            poses[f"cylinders/{name}/barrel"] = y_towards(B, A - B)
+            poses[f"cylinders/{name}/rod"] = y_towards(A, B - A)
         contact = self.data.oMf[self.contact_frame]
         p_c = contact.translation.copy()
         p_c[2] = self.z_front
@@ -428,7 +429,7 @@ class LegScene:
             length = float(np.linalg.norm(f)) * self.force_scale
             if length > 0.0:
                 self._last_force_dir = f / np.linalg.norm(f)
-            poses["force"] = _y_towards(p_c, self._last_force_dir)
+            poses["force"] = y_towards(p_c, self._last_force_dir)
             head = self._arrow_head
             shaft = max(length - head, _EPS_SCALE)
             k = max(min(1.0, length / head), _EPS_SCALE)
@@ -460,7 +461,7 @@ class LegScene:
         root = vis[ROOT]
         # URDF (y up) -> meshcat world (z up): rotate +90 deg about x, the centre at the origin,
         # where the camera's orbit controls look
-        root.set_transform(_rot_x(math.pi / 2) @ translation([-center[0], -center[1], 0.0]))
+        root.set_transform(rotation_x(math.pi / 2) @ translation([-center[0], -center[1], 0.0]))
         camera = vis["/Cameras/default/rotated/<object>"]
         camera.set_property("position", [0.0, 0.0, float(distance)])
         camera.set_property("fov", FOV)
@@ -495,7 +496,7 @@ class LegScene:
                 pin_node = root[f"leg/{self.joint_names[joint]}/{name}_mount_{which}"]
                 pin_node.set_object(mg.Cylinder(self.z_cylinder + 0.015, 0.006), pin_material)
                 pin_node.set_transform(
-                    translation([local[0], local[1], local[2] / 2.0]) @ _rot_x(math.pi / 2)
+                    translation([local[0], local[1], local[2] / 2.0]) @ rotation_x(math.pi / 2)
                 )
             # the bracket: a plate from the joint to the a mount, on the a link
             j = self.model.getJointId(name)

@@ -34,7 +34,15 @@ from exodyn.errors import ModelError, ParameterError
 from exodyn.family import Arrow, LinkStyle, Marker, UrdfScene
 from sim.results.result import SimulationResult
 from sim.view.leg_visuals import PRIMITIVE_COLOR, link_primitive
-from sim.view.scene import FOV, ROOT, SceneFrame, translation, visual_shape
+from sim.view.scene import (
+    FOV,
+    ROOT,
+    SceneFrame,
+    rotation_x,
+    translation,
+    visual_shape,
+    y_towards,
+)
 
 __all__ = ["GROUND_MARK_STEP", "UrdfModelScene", "UrdfRun"]
 
@@ -44,26 +52,6 @@ _GROUND_COLOR = 0xB8B0A0
 _MARK_COLOR = 0x505050
 _EPS_SCALE = 1e-9  # scale of an object drawn with zero size (a zero scale is singular)
 _REFERENCE = 0.10  # m, the arrow length the legend quotes ("10 cm = ... N")
-
-
-def _rot_x(angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    T = np.eye(4)
-    T[1:3, 1:3] = [[c, -s], [s, c]]
-    return T
-
-
-def _y_towards(origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
-    """Rigid transform at ``origin`` whose local +y axis points along ``direction`` (x-y)."""
-    d = np.asarray(direction, dtype=float)
-    T = np.eye(4)
-    T[:3, 3] = origin
-    n = float(np.hypot(d[0], d[1]))
-    if n < 1e-15:
-        return T
-    y = np.array([d[0] / n, d[1] / n, 0.0])
-    T[:3, 0], T[:3, 1] = [y[1], -y[0], 0.0], y  # x = y x z: a rotation about z
-    return T
 
 
 def _rgba_to_hex(rgba) -> tuple[int, float]:
@@ -197,8 +185,8 @@ class UrdfModelScene:
         if length > 0.0:
             self._last_dir[name] = f / np.hypot(f[0], f[1])
         path = f"world/arrows/{name}"
-        poses[path] = _y_towards(
-            np.array([anchor[0], anchor[1], self.z_front]), self._last_dir[name]
+        poses[path] = y_towards(
+            np.array([anchor[0], anchor[1], self.z_front]), np.append(self._last_dir[name], 0.0)
         )
         head = self.arrow_head
         shaft = max(length - head, _EPS_SCALE)
@@ -260,7 +248,7 @@ class UrdfModelScene:
         """Create every object (once), the camera and the background, as the leg's scene does;
         ``center`` (2,) is the point put in the middle of the view (relative to the followed x)."""
         root = vis[ROOT]
-        root.set_transform(_rot_x(math.pi / 2) @ translation([-center[0], -center[1], 0.0]))
+        root.set_transform(rotation_x(math.pi / 2) @ translation([-center[0], -center[1], 0.0]))
         camera = vis["/Cameras/default/rotated/<object>"]
         camera.set_property("position", [0.0, 0.0, float(distance)])
         camera.set_property("fov", FOV)
