@@ -68,8 +68,15 @@ class ForceIntentController:
         self.z1a = np.zeros(2)
         self._F_prev = np.zeros(2)
 
-    def initialise(self, force_xy: np.ndarray, x_ea: np.ndarray) -> np.ndarray:
-        """Start with x_1a = 0 and Delta_1an_hat = measured x_e(0); return x_m(0)."""
+    def initialise(
+        self, force_xy: np.ndarray, x_ea: np.ndarray, velocity: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Start with x_1a = 0 and Delta_1an_hat = measured x_e(0); return x_m(0).
+
+        ``velocity`` (m/s, FARC only): start instead in the law's steady state for a point moving
+        at that velocity (a walking exoskeleton started mid-stride, docs/design.md §10.3):
+        d Delta_1an_hat/dt = Gamma1 z_1a = velocity, so z_1a(0) = velocity / Gamma1 and
+        Delta_1an_hat(0) = x_e(0) - K1 z_1a(0), which keeps x_m(0) = x_e(0)."""
         g = self.gains
         self.theta = np.array([self.kf0[0], self.kf0[1], x_ea[0], x_ea[1]], dtype=float)
         lo = np.array(
@@ -82,6 +89,10 @@ class ForceIntentController:
         self.proj = Projection(lower=lo, upper=hi, rate=rate)
         self.proj.check_estimate(self.theta, "theta_F")
         self.x1a = np.zeros(2)
+        rates = np.asarray(g.Gamma1, dtype=float)[2:]
+        if velocity is not None and self.adaptive and np.all(rates > 0.0):
+            self.x1a = np.asarray(velocity, dtype=float) / rates
+            self.theta[2:4] = np.asarray(x_ea, dtype=float) - self.K1 * self.x1a
         self._F_prev = np.asarray(force_xy, dtype=float).copy()
         self.z1a = self.x1a.copy()
         self.x_m = self._law()

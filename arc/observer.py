@@ -185,6 +185,12 @@ class DifferentialObserver:
         self._state[0] = x
         self._last_input = x.copy()
 
+    def set_rate(self, rate: ArrayLike) -> None:
+        """Set the rate estimate xi2 (m/s) and zero xi3: a loop started on a moving point
+        (a swing foot at lift-off, docs/design.md §10.3) starts from its measured rate."""
+        self._state[1] = as_vector(rate, self.dim, "rate")
+        self._state[2] = 0.0
+
     def update(self, x: ArrayLike) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Take the sample ``x`` (shape (dim,), m) and return the new estimates.
 

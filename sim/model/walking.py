@@ -17,6 +17,7 @@ from typing import Any
 
 from arc.base import Controller
 from arc.walk_pd import WALK_PD, WalkPD, WalkPDGains
+from arc.walking import WALKING_SETS, controller_gains, walking_set
 from exodyn.config import from_mapping, not_a_file, param
 from exodyn.errors import ExodynError, ParameterError
 from exodyn.gait import NormativeGait, load_gait
@@ -197,7 +198,16 @@ def _plant(hydraulics: HydraulicParams, options: WalkingOptions) -> WalkingPlant
 def _controller(name: str, options: WalkingOptions, setup: Any) -> Controller:
     # the controller's own model (its Pinocchio data is not the plant's), nominal payload
     model = WalkingModel(options.urdf, payload_mass=options.payload_mass)
+    if name in WALKING_SETS:
+        kb, kf = _stiffness(options.back_interface), _stiffness(options.foot_interface)
+        gains = controller_gains(model, options.gait, kb, kf)
+        return walking_set(name, model, setup.nominal_hydraulics, gains, kb, kf)
     return WalkPD(model, options.gait, setup.nominal_hydraulics, options.gains)
+
+
+def _stiffness(interface: InterfaceParams) -> float:
+    """The smallest stiffness of a strap (N/m): the rule's K_min."""
+    return float(min(interface.stiffness))
 
 
 register_family_builder(
@@ -205,7 +215,7 @@ register_family_builder(
         family="walking",
         parse_options=_options,
         make_plant=_plant,
-        controllers=(WALK_PD,),
+        controllers=(WALK_PD, *WALKING_SETS),
         make_controller=_controller,
         hydraulics_for=_hydraulics,
     )
