@@ -257,7 +257,8 @@ class WalkingARC:
         self.obs_back.update(self.x_m[_BACK].copy())
         tau = self._torques(m, tm, commit=True)
         T = self.gains.blend_time
-        alpha = 1.0 if T <= 0.0 else min(1.0, (float(m.t) - self.t_switch) / T)
+        r = 1.0 if T <= 0.0 else min(1.0, (float(m.t) - self.t_switch) / T)
+        alpha = r * r * (3.0 - 2.0 * r)  # smoothstep: no step in the torques nor their rate
         if alpha < 1.0:
             tau = alpha * tau + (1.0 - alpha) * self._tau_from
         self._tau = tau
