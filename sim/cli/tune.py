@@ -226,6 +226,10 @@ def run_tune(args: argparse.Namespace, defaults: Mapping[str, object] = PAPER_IN
         except ExodynError as exc:
             error(PROG, str(exc))
             return EXIT_USAGE
+        if scenario.family == "walking":
+            from sim.cli.tune_walking import tune_walking
+
+            return tune_walking(args, scenario)
     gains_file = args.gains if args.gains is not None or scenario is None else scenario.gains
     leg_file = args.leg if args.leg is not None or scenario is None else scenario.leg
     if gains_file is not None:
