@@ -47,7 +47,8 @@ _ACT = ("left_hip", "left_knee", "right_hip", "right_knee")
 @dataclass(frozen=True)
 class WalkPDGains:
     """Gains of ``walk-pd``: K_p (N m/rad) and K_d (N m s/rad) per joint kind, the contact
-    threshold (N), the transfer time (s) over which the torques pass from one contact's
+    threshold (N; 15 N, 7.5 sigma of the realistic foot load cell's noise, docs/walking.md
+    "Sensors"), the transfer time (s) over which the torques pass from one contact's
     allocation to the next, the share of the model's feedforward of the human's motion
     (0: gravity compensation only, 1: the full feedforward, module docstring), the depth
     (m) below the ground a foot still in the air aims for once the human's has landed, and
@@ -57,7 +58,7 @@ class WalkPDGains:
     kd_hip: float = param(40.0, lo=0.0, hi=1e5, unit="N m s/rad")
     kp_knee: float = param(600.0, lo=0.0, hi=1e6, unit="N m/rad")
     kd_knee: float = param(40.0, lo=0.0, hi=1e5, unit="N m s/rad")
-    contact_threshold: float = param(5.0, lo=0.0, hi=1e4, unit="N")
+    contact_threshold: float = param(15.0, lo=0.0, hi=1e4, unit="N")
     transfer_time: float = param(0.06, lo=0.0, hi=1.0, unit="s")
     feedforward: float = param(1.0, lo=0.0, hi=1.0)
     landing_depth: float = param(0.01, lo=0.0, hi=0.1, unit="m")

@@ -209,11 +209,14 @@ def run_native_hybrid(
     backend, ``backend="native"``, the plant advanced by its compiled stepper
     (:class:`exodyn.walking.native.NativeStepper`: RK4 with the scenario's substeps and the
     contact events inside each step). The controller given by name ``walk-pd`` runs compiled
-    (native/walk_pd.hpp, :func:`run_native_walk_pd`); a controller object of the user's own
-    runs in Python in the reference loop (:func:`sim.loop.run_loop`) with the measurement and
-    the logged sample from the compiled plant
-    (:class:`exodyn.walking.native.CompiledMeasurementPlant`). The integrator is the
-    stepper's RK4 whatever ``integrator`` says (as on the Python backend)."""
+    (native/walk_pd.hpp, :func:`run_native_walk_pd`) with exact sensors; a controller object
+    of the user's own, and walk-pd when the scenario's sensors are not exact (the compiled
+    walk-pd measures inside C++, without the sensors of docs/design.md §8), run in Python in
+    the reference loop (:func:`sim.loop.run_loop`) with the measurement and the logged sample
+    from the compiled plant (:class:`exodyn.walking.native.CompiledMeasurementPlant`), the
+    measurement through the reference loop's sensor chain (the same draws and operations as
+    on the Python backend). The integrator is the stepper's RK4 whatever ``integrator`` says
+    (as on the Python backend)."""
     from dataclasses import replace
 
     from exodyn.walking.native import CompiledMeasurementPlant, NativeStepper
@@ -221,7 +224,7 @@ def run_native_hybrid(
 
     sc = setup.scenario
     stepper = NativeStepper(setup.plant, float(sc.dt), int(sc.substeps))
-    if setup.controller == WALK_PD_NAME:
+    if setup.controller == WALK_PD_NAME and setup.sensor_chain() is None:
         return run_native_walk_pd(setup, stepper, progress)
     measured = replace(setup, plant=CompiledMeasurementPlant(setup.plant, stepper))
     result = run_loop(measured, integrator, progress, stepper=stepper, backend="native")

@@ -143,16 +143,31 @@ class _StanceLoop:
 
 class _FamilyLoop:
     """The loop's view of a family's plant (docs/architecture.md): its initial state, its
-    measurement, the samples it logs by schema name; exact sensors, no schedule."""
+    measurement, the samples it logs by schema name. A family with sensors
+    (``setup.sensor_chain()``, e.g. the walking family's
+    :class:`~sim.model.sensors.WalkingSensorChain`) measures through them: per sample one
+    ``rng.standard_normal(chain.width)`` draw of the generator seeded with the sensors' seed
+    (docs/design.md §8), then the chain; else exactly."""
 
     def __init__(self, setup: object, names: tuple[str, ...]) -> None:
         self.base = setup.plant  # type: ignore[attr-defined]
         self.plant = self.base
         self.names = names
+        make = getattr(setup, "sensor_chain", None)
+        self.chain = make() if make is not None else None
+        self.rng = None
+        if self.chain is not None and self.chain.width:
+            self.rng = np.random.default_rng(self.chain.suite.seed)
+
+    def _sensed(self, m: object) -> object:
+        if self.chain is None:
+            return m
+        w = self.rng.standard_normal(self.chain.width) if self.rng is not None else None
+        return self.chain.apply(m, w)
 
     def initial(self) -> tuple[np.ndarray, object, np.ndarray]:
         x = self.plant.initial_state(0.0)
-        return x, self.plant.measure(0.0, x), x
+        return x, self._sensed(self.plant.measure(0.0, x)), x
 
     def begin(self, t: float) -> None:
         # a plant with a schedule (e.g. a payload change) gives the plant of each period
@@ -161,7 +176,7 @@ class _FamilyLoop:
             self.plant = at(t)
 
     def measure(self, t: float, x: np.ndarray) -> tuple[object, np.ndarray]:
-        return self.plant.measure(t, x), x
+        return self._sensed(self.plant.measure(t, x)), x
 
     def first_command(self, x: np.ndarray, u: np.ndarray, out: object) -> object:
         return out

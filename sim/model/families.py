@@ -58,6 +58,18 @@ class FamilySetup:
     make_named: Callable[[str, Any, Any], Controller]
     pressure_margin: float = 1.0e6
     payload_legs: tuple = ()
+    #: ``make_sensors(suite)``: the family's sensor chain (docs/design.md §8) for a run's
+    #: measurement, None for a family measured exactly (:meth:`sensor_chain`).
+    make_sensors: Callable[[Any], Any] | None = None
+
+    def sensor_chain(self) -> Any | None:
+        """A fresh sensor chain of the scenario's sensors for one run (``apply(m, w)`` and
+        ``width``, standard normals drawn per sample), None when the family is measured
+        exactly or every sensor is exact."""
+        if self.make_sensors is None:
+            return None
+        chain = self.make_sensors(self.scenario.sensor_suite)
+        return None if chain.is_exact else chain
 
     @property
     def controller_name(self) -> str:
@@ -101,6 +113,10 @@ class FamilyBuilder:
     #: ``hydraulics_for(hydraulics, options)``: the family's hydraulics from a preset (e.g.
     #: its own valve size), the plant's and the controllers' nominal; None: the preset's.
     hydraulics_for: Callable[[HydraulicParams, Any], HydraulicParams] | None = None
+    #: ``sensors(suite)``: the family's sensor chain (docs/design.md §8; e.g.
+    #: :class:`sim.model.sensors.WalkingSensorChain`): the family reads a scenario's
+    #: ``[sensors]`` and ``build_setup(sensors=...)``; None: it refuses them.
+    sensors: Callable[[Any], Any] | None = None
 
     def build(
         self,
@@ -133,6 +149,7 @@ class FamilyBuilder:
             nominal_hydraulics=true_h,
             family=get_family(self.family),
             make_named=self.make_controller,
+            make_sensors=self.sensors,
         )
 
 

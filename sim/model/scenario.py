@@ -63,7 +63,7 @@ from exodyn.errors import ParameterError
 from exodyn.hydraulics import CylinderMount, HydraulicParams
 from exodyn.leg import LEG_NAMES, leg_urdf_path
 from exodyn.trajectory import SampledTrajectory, SinusoidTrajectory, Trajectory
-from sim.model.sensors import SensorSuite, parse_sensors_table
+from sim.model.sensors import SENSOR_QUANTITIES, SensorSuite, parse_sensors_table
 
 __all__ = [
     "Scenario",
@@ -480,7 +480,7 @@ def load_scenario(
     raw_noise = top.noise or {}
     noise = from_mapping(NoiseSpec, raw_noise, src, "noise")
     raw_sensors = top.sensors or {}
-    sensors = parse_sensors_table(raw_sensors, src)
+    sensors = parse_sensors_table(raw_sensors, src, quantities=SENSOR_QUANTITIES)
     both = [
         q
         for q in ("force", "position", "velocity", "pressure")
@@ -529,6 +529,10 @@ def _family_scenario(top: ScenarioFile, data: dict[str, Any], src: str) -> Scena
     builder = family_builder(top.family, f"{src}: key 'family'")
     options = builder.parse_options(top, data, src)
     check_timing(top.duration, top.sampling.dt, (), f"{src}: key 'duration'")
+    # a family with sensors (docs/design.md §8) reads [sensors]; the others refuse it
+    sensors = (
+        SensorSuite() if builder.sensors is None else parse_sensors_table(top.sensors or {}, src)
+    )
     return Scenario(
         name=top.name if top.name is not None else Path(src).stem,
         description=top.description,
@@ -543,6 +547,7 @@ def _family_scenario(top: ScenarioFile, data: dict[str, Any], src: str) -> Scena
         substeps=top.sampling.substeps,
         source=src,
         definition=data,
+        sensors=sensors,
         family=top.family,
         family_options=options,
     )

@@ -195,8 +195,9 @@ def build_setup(
     (``farc-c2-l1`` for the stance leg).
 
     A scenario of another plant family (``family = "..."``, docs/design.md §11) gives that
-    family's setup (:class:`sim.model.families.FamilySetup`); ``leg``, ``gains``, ``sensors``
-    and a non-default ``interface`` are the stance leg's and are refused for it.
+    family's setup (:class:`sim.model.families.FamilySetup`); ``leg``, ``gains`` and a
+    non-default ``interface`` are the stance leg's and are refused for it, ``sensors`` too
+    unless the family has sensors (the walking family: docs/walking.md "Sensors").
     ``leg``: a :class:`StanceLeg`, a URDF path or a packaged leg name (loaded with the packaged
     leg.toml), or None for the scenario's ``leg`` (the default leg if it names none).
     ``gains``: None for the rule of Eq. (34) over the scenario's own workspace
@@ -271,11 +272,10 @@ def _family_setup(
     """The setup of a scenario of a family other than the stance leg."""
     from sim.model.families import family_builder
 
-    given = [
-        name
-        for name, value in (("leg", leg), ("gains", gains), ("sensors", sensors))
-        if value is not None
-    ]
+    builder = family_builder(sc.family)
+    given = [name for name, value in (("leg", leg), ("gains", gains)) if value is not None]
+    if sensors is not None and builder.sensors is None:
+        given.append("sensors")
     if interface != "paper":
         given.append("interface")
     if given:
@@ -283,7 +283,9 @@ def _family_setup(
             f"{', '.join(given)}: stance-leg option(s), not used by the {sc.family} family of "
             f"scenario {sc.name}"
         )
-    return family_builder(sc.family).build(sc, controller, hydraulics)
+    if sensors is not None:
+        sc = sc.with_sensors(load_sensors(sensors))
+    return builder.build(sc, controller, hydraulics)
 
 
 def as_scenario(scenario: object) -> Scenario:

@@ -4,7 +4,9 @@ A walking scenario file (``family = "walking"``) holds ``[gait]`` (the wearer's 
 :func:`exodyn.gait.load_gait`: its keys and ranges), ``[walking]`` (the straps' presets, the
 drift correction, mu, the gains of ``walk-pd``), ``[plant]`` (hydraulic overrides, as the
 stance leg's, and ``payload_mass``), ``[[payload_change]]`` (from ``time`` on the back carries
-``added_payload_mass`` more) and ``[sampling]``. The gait is checked before any run: a pose out
+``added_payload_mass`` more), ``[sensors]`` (the sensors of docs/design.md §8 on the walking
+measurement, ``[sensors.foot_force]`` among them: :class:`sim.model.sensors.WalkingSensorChain`,
+docs/walking.md "Sensors") and ``[sampling]``. The gait is checked before any run: a pose out
 of reach, a knee straighter than 10 degrees or a duty factor of 0.5 or less is refused with
 one line naming the value, the time and the pose.
 """
@@ -26,11 +28,12 @@ from exodyn.walking.model import WalkingModel
 from exodyn.walking.plant import WalkingPlant
 from sim.model.families import FamilyBuilder, register_family_builder
 from sim.model.scenario import HYDRAULIC_OVERRIDES
+from sim.model.sensors import WalkingSensorChain
 
 __all__ = ["WalkingOptions", "WalkingTable"]
 
 #: Keys of a scenario file only the stance leg reads (a walking scenario refuses them).
-_STANCE_ONLY = ("leg", "gains", "human", "posture", "noise", "sensors", "reference")
+_STANCE_ONLY = ("leg", "gains", "human", "posture", "noise", "reference")
 #: ``[gait] source``: the parametric gait or the normative data's swing (docs/gait.md).
 GAIT_SOURCES = ("parametric", "normative")
 #: [plant] keys of the walking family besides the hydraulic ones.
@@ -208,5 +211,6 @@ register_family_builder(
         controllers=(WALK_PD,),
         make_controller=_controller,
         hydraulics_for=_hydraulics,
+        sensors=WalkingSensorChain,
     )
 )
