@@ -12,7 +12,7 @@ from .gains import (
     phase_bounds,
     walking_gains,
 )
-from .phase import PhaseEstimator
+from .phase import PhaseEstimator, PhaseEstimatorParams
 from .task_model import CYLINDERS, TaskModel, WalkingTaskModel, task_axes
 
 __all__ = [
@@ -29,6 +29,7 @@ __all__ = [
     "phase_bounds",
     "walking_gains",
     "PhaseEstimator",
+    "PhaseEstimatorParams",
     "CYLINDERS",
     "TaskModel",
     "WalkingTaskModel",
