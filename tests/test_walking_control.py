@@ -135,16 +135,20 @@ def test_weighted_least_norm_against_the_kkt_of_the_qp():
         assert y @ (y / w) > x @ (x / w)
 
 
+@pytest.mark.parametrize("friction_row", [True, False])
 @pytest.mark.parametrize("share", [0.0, 0.35, 0.9])
-def test_allocation_gives_the_force_and_the_share_the_plant_sees(model, share):
+def test_allocation_gives_the_force_and_the_share_the_plant_sees(model, share, friction_row):
     """With the allocated torques the KKT dynamics give the commanded task acceleration, and
-    the plant's own ground forces carry the asked share of the normal load."""
+    the plant's own ground forces carry the asked share of the normal load (and, with the
+    friction row, of the tangential load)."""
     rng = np.random.default_rng(7)
     tasks = WalkingTaskModel(model)
     tm, held = _consistent(tasks, 0, rng)
     ddX = np.array([0.3, -0.5])
     force = tm.M @ ddX + tm.rest
-    alloc = allocate_double_support(tm, force, ddX, share, "left", np.array([300.0] * 4))
+    alloc = allocate_double_support(
+        tm, force, ddX, share, "left", np.array([300.0] * 4), friction_row=friction_row
+    )
     S = np.zeros((9, 4))
     for k, j in enumerate([4, 3, 7, 6]):
         S[j, k] = 1.0
@@ -162,6 +166,9 @@ def test_allocation_gives_the_force_and_the_share_the_plant_sees(model, share):
     n_left, n_right = pd.weld_force["left"][1], pd.weld_force["right"][1]
     assert abs(n_left / (n_left + n_right) - share) < 1e-9
     assert abs(alloc.normal["left"] - n_left) < 1e-8 * abs(n_left + n_right)
+    t_left, t_right = pd.weld_force["left"][0], pd.weld_force["right"][0]
+    if friction_row:
+        assert abs(t_left - share * (t_left + t_right)) < 1e-9 * abs(n_left + n_right)
     assert alloc.internal_force == pytest.approx(
         0.5 * (pd.weld_force["left"][0] - pd.weld_force["right"][0]), abs=1e-8
     )

@@ -9,7 +9,17 @@ chain's internal force and how the weight is shared. The allocation takes
     subject to  B_X tau = F_c,                                   (the back force)
                 (1 - s) lambda_n,lead - s lambda_n,trail = 0,      (the weight share)
 
-with lambda = lambda_0 - B_c tau the ground forces (affine in tau at the commanded acceleration,
+and, by default, the same share of the tangential force,
+
+                (1 - s) lambda_t,lead - s lambda_t,trail = 0,      (the friction share)
+
+so that both feet work at the same friction ratio and the trailing foot's tangential force goes
+to zero with its normal force (at a share of 1 a trailing foot that still carries a tangential
+force slips; measured on ``walk``: without this row the first double support slipped at 0.092 s
+with lambda_t 11 N on lambda_n 14 N). With it the four rows fix the four torques and the
+weighting has nothing left to choose; ``friction_row=False`` leaves the three rows and the
+weighted least squares choosing the internal force. Here
+lambda = lambda_0 - B_c tau are the ground forces (affine in tau at the commanded acceleration,
 :meth:`TaskModel.multipliers`), s in [0, 1] the share of the weight carried by the leading leg
 (the one that touched down last), ramping 0 -> 1 over the double support, and tau_avail the
 torque each cylinder can give at its pose (|h_i(q)| A_1 (P_s - P_t), N m). With A tau = b the
@@ -70,23 +80,30 @@ def allocate_double_support(
     share: float,
     leading: str,
     available: np.ndarray,
+    friction_row: bool = True,
 ) -> Allocation:
     """The torques (4,) that give the back-frame force ``force`` (2, N) in double support with
     the leading foot ``leading`` ("left" or "right") carrying the share ``share`` of the
     weight, at the commanded task acceleration ``ddX`` (2, m/s^2); ``available``: tau_avail
-    (4, N m) (module docstring)."""
+    (4, N m); ``friction_row``: also give the leading foot the share s of the tangential force
+    (module docstring)."""
     if tm.size != 2:
         raise ModelError(f"the allocation is for double support (2 task rows), got {tm.size}")
     if leading not in ("left", "right"):
         raise ParameterError(f"leading = {leading!r}; allowed: left, right")
     s = float(np.clip(share, 0.0, 1.0))
     trail = "right" if leading == "left" else "left"
-    i_lead, i_trail = tm.row(f"{leading}_y"), tm.row(f"{trail}_y")
     lam0 = tm.constraint_rest + tm.constraint_M_x @ ddX
-    c = np.zeros(len(tm.names))
-    c[i_lead], c[i_trail] = 1.0 - s, -s
-    A = np.vstack([tm.B, c @ tm.constraint_B])
-    b = np.concatenate([np.asarray(force, dtype=float), [c @ lam0]])
+    rows = [tm.B]
+    rhs = [np.asarray(force, dtype=float)]
+    for axis in ("y", "x") if friction_row else ("y",):
+        # (1 - s) lambda_lead - s lambda_trail = 0, with lambda = lambda_0 - B_c tau
+        c = np.zeros(len(tm.names))
+        c[tm.row(f"{leading}_{axis}")], c[tm.row(f"{trail}_{axis}")] = 1.0 - s, -s
+        rows.append((c @ tm.constraint_B)[None, :])
+        rhs.append(np.array([c @ lam0]))
+    A = np.vstack(rows)
+    b = np.concatenate(rhs)
     tau = weighted_least_norm(A, b, np.asarray(available, dtype=float) ** 2)
     lam = lam0 - tm.constraint_B @ tau
     normal = {f: float(lam[tm.row(f"{f}_y")]) for f in ("left", "right")}

@@ -117,9 +117,9 @@ class WalkingGains:
     observer_bandwidth: float = param(300.0, lo=0.0, lo_open=True, unit="rad/s")
     K4: float = param(100.0, lo=0.0, lo_open=True, hi=1e6, unit="1/s")
     Gamma3: float = param(2.5e5, lo=0.0, hi=1e12, unit="1/s^2")
-    blend_time: float = param(0.04, lo=0.0, hi=1.0, unit="s")
+    blend_time: float = param(0.01, lo=0.0, hi=1.0, unit="s")
     double_support_time: float = param(0.1, lo=0.0, lo_open=True, hi=10.0, unit="s")
-    share_max: float = param(0.9, lo=0.0, hi=1.0)
+    share_max: float = param(0.95, lo=0.0, hi=1.0)
     contact_on: float = param(30.0, lo=0.0, hi=1e4, unit="N")
     contact_off: float = param(10.0, lo=0.0, hi=1e4, unit="N")
 
