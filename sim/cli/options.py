@@ -76,11 +76,17 @@ def duration_arg(text: str) -> float:
 
 
 def controller_arg(text: str) -> str:
-    """A controller-set name (``farc-c2-l1``); an unknown one lists the valid names."""
+    """A controller-set name (``farc-c2-l1``, or a plant family's set such as ``walk-farc-c2``);
+    an unknown one lists the valid names."""
+    from sim.model.families import family_controllers
+
+    if text in family_controllers():
+        return text
     try:
         return "-".join(parse_controller_name(text))
     except ParameterError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+        others = ", ".join(f"{c} ({f})" for c, f in family_controllers().items())
+        raise argparse.ArgumentTypeError(f"{exc}; of the plant families: {others}") from None
 
 
 def controller_list_arg(text: str) -> tuple[str, ...]:

@@ -28,6 +28,7 @@ __all__ = [
     "FamilyBuilder",
     "FamilySetup",
     "family_builder",
+    "family_controllers",
     "register_family_builder",
 ]
 
@@ -160,6 +161,12 @@ def register_family_builder(builder: FamilyBuilder) -> FamilyBuilder:
     """Register (or replace) the builder of ``builder.family``."""
     _BUILDERS[builder.family] = builder
     return builder
+
+
+def family_controllers() -> dict[str, str]:
+    """Every controller-set name a family builder registers, with its family
+    (``{"walk-pd": "walking", ...}``)."""
+    return {c: b.family for b in _BUILDERS.values() for c in b.controllers}
 
 
 def family_builder(name: str, where: str = "family") -> FamilyBuilder:
