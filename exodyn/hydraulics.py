@@ -33,6 +33,7 @@ __all__ = [
     "EFFECT_PARAMETERS",
     "AIR_REFERENCE_PRESSURE",
     "AIR_POLYTROPIC_INDEX",
+    "SATURATION_FRACTION",
     "effective_bulk_modulus",
     "friction_force",
 ]
@@ -67,6 +68,10 @@ _EFFECT_FIELDS = (
 AIR_REFERENCE_PRESSURE = 1.0e5
 #: n: polytropic index of the entrained air (adiabatic, diatomic gas) (§7).
 AIR_POLYTROPIC_INDEX = 1.4
+#: A run is ``saturated`` when a valve sits at its limit longer than this fraction of it (design
+#: §7): the stance leg's run records (:mod:`sim.results.metrics`) and the walking metrics
+#: (:mod:`exodyn.walking.metrics`) share it.
+SATURATION_FRACTION: float = 0.05
 
 
 @dataclass(frozen=True)

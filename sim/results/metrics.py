@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from exodyn.errors import NonFiniteError, ParameterError, ShapeError
+from exodyn.hydraulics import SATURATION_FRACTION as _SATURATION_FRACTION
 
 __all__ = [
     "REQUIRED_SIGNALS",
@@ -60,8 +61,9 @@ REQUIRED_SIGNALS: tuple[str, ...] = ("t", "F_hm", "u", "x_h", "x_e")
 
 #: A valve counts as saturated when ``|u_cmd| > |u| + SATURATION_RTOL * max(1 V, |u|)``.
 SATURATION_RTOL: float = 1e-9
-#: A run is ``saturated`` when a valve sits at its limit longer than this fraction of it (design §7).
-SATURATION_FRACTION: float = 0.05
+#: A run is ``saturated`` when a valve sits at its limit longer than this fraction of it (design
+#: §7); defined in :mod:`exodyn.hydraulics` (the walking metrics use it too).
+SATURATION_FRACTION: float = _SATURATION_FRACTION
 
 
 # --------------------------------------------------------------------------------------------
