@@ -4,7 +4,11 @@ definition and its gain and design overrides (docs/sweeps.md), checked before an
 Point index ``i = i_grid * n + i_random`` (``n`` draws); a point's sensor-noise seed comes from
 the sweep seed and its index alone (:func:`point_seed`). A dotted path whose head is ``gains``
 overrides a field of the rule's gains, ``design`` a design input of the rule of Eq. (34), any
-other a key of the base scenario's TOML definition (validated by the scenario loader itself).
+other a key of the base scenario's TOML definition (validated by the scenario loader itself);
+``hydraulics`` and ``sensors`` select the point's preset; on a walking scenario
+``walking_speed`` sets ``gait.step_length`` = v T / 2 at the point's stride period
+(:mod:`sim.batch.sweep.walking`), and a point whose gait the leg cannot reach is kept: its
+runs' status is ``error`` with the gait's message, the other points run.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ import itertools
 import json
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -26,7 +30,8 @@ from sim.batch.overrides import (
     parse_path,
     set_path,
 )
-from sim.batch.sweep.spec import SweepSpec
+from sim.batch.sweep.spec import PRESET_KEYS, SweepSpec
+from sim.batch.sweep.walking import WALKING_SPEED, apply_walking_speed, is_gait_refusal
 from sim.batch.tasks import rule_gains
 from sim.model.scenario import load_scenario
 
@@ -35,7 +40,8 @@ __all__ = ["SweepPoint", "expand_points", "point_label", "point_seed", "value_te
 
 @dataclass(frozen=True)
 class SweepPoint:
-    """One point: its index, the swept values (by path), its scenario definition, overrides."""
+    """One point: its index, the swept values (by path), its scenario definition, overrides,
+    and the presets swept (``hydraulics``, ``sensors``: the spec's own apply otherwise)."""
 
     index: int
     values: dict[str, Any]
@@ -43,9 +49,14 @@ class SweepPoint:
     gains: dict[str, Any]
     design: dict[str, Any]
     seed: int
+    presets: dict[str, str] = field(default_factory=dict)
 
 
 def _namespace(path: str) -> str:
+    if path in PRESET_KEYS:
+        return "preset"
+    if path == WALKING_SPEED:
+        return "speed"
     head = parse_path(path)[0]
     return head if head in ("gains", "design") else "scenario"
 
@@ -89,25 +100,32 @@ def expand_points(spec: SweepSpec, validate: bool = True) -> list[SweepPoint]:
             definition = copy.deepcopy(spec.base_definition)
             gains: dict[str, Any] = {}
             design: dict[str, Any] = {}
+            presets: dict[str, str] = {}
             for path, value in values.items():
                 ns = _namespace(path)
                 if ns == "gains":
                     gains[path[len(ns) + 1 :]] = value
                 elif ns == "design":
                     design[path[len(ns) + 1 :]] = value
-                else:
+                elif ns == "preset":
+                    presets[path] = value
+                elif ns == "scenario":
                     try:
                         set_path(definition, path, copy.deepcopy(value))
                     except ParameterError as exc:
                         raise ParameterError(f"{spec.source}: {exc}") from None
+            if WALKING_SPEED in values:  # after the point's stride period is set
+                where = f"{spec.source}: point {index} ('{WALKING_SPEED}')"
+                apply_walking_speed(definition, values[WALKING_SPEED], where)
             if spec.duration is not None:
                 definition["duration"] = spec.duration
             seed = point_seed(spec.seed, index)
-            if "noise.seed" not in values:
+            # the walking family reads no [noise] table: its seed only where the base has one
+            if "noise.seed" not in values and (spec.family != "walking" or "noise" in definition):
                 definition.setdefault("noise", {})
                 if isinstance(definition["noise"], dict):
                     definition["noise"]["seed"] = seed
-            points.append(SweepPoint(index, values, definition, gains, design, seed))
+            points.append(SweepPoint(index, values, definition, gains, design, seed, presets))
     if validate:
         _validate(spec, points)
     return points
@@ -129,8 +147,13 @@ def _validate(spec: SweepSpec, points: Sequence[SweepPoint]) -> None:
                 continue
             seen.add(key)
             label = point_label(spec, point)
-            sc = load_scenario(point.definition, label, spec.base_dir)
-            gains_files[key] = sc.gains
+            try:
+                sc = load_scenario(point.definition, label, spec.base_dir)
+            except ParameterError as exc:
+                if spec.family == "walking" and is_gait_refusal(exc):
+                    continue  # the gait's own refusal: that point's runs say so (status error)
+                raise
+            gains_files[key] = getattr(sc, "gains", None)
             if spec.metrics_from >= sc.duration - sc.dt:
                 raise ParameterError(
                     f"{spec.source}: metrics_from = {spec.metrics_from:g} s leaves no samples "

@@ -27,6 +27,7 @@ from sim.batch.engine import Engine, TaskFailure
 from sim.batch.sweep import storage
 from sim.batch.sweep.points import SweepPoint, expand_points, point_label, value_text
 from sim.batch.sweep.spec import SweepSpec, load_spec
+from sim.batch.sweep.walking import WalkingTask, execute_walking_all
 from sim.batch.tasks import (
     RunRecord,
     RunTask,
@@ -91,13 +92,34 @@ def sweep_tasks(
     backend: str,
     have: set[tuple[int, str]] = frozenset(),  # type: ignore[assignment]
     save_dir: Path | None = None,
-) -> tuple[list[RunTask], list[_Slot]]:
-    """The run tasks of the (point, controller) pairs not in ``have``, with their slots."""
-    tasks, slots = [], []
+) -> tuple[list[RunTask] | list[WalkingTask], list[_Slot]]:
+    """The run tasks of the (point, controller) pairs not in ``have``, with their slots: a
+    :class:`~sim.batch.tasks.RunTask` each for the stance leg, a
+    :class:`~sim.batch.sweep.walking.WalkingTask` each for a walking scenario."""
+    tasks: list = []
+    slots = []
     for p in points:
         label = point_label(spec, p)
+        presets = spec.point_presets(p.presets)
         for c in spec.controllers:
             if (p.index, c) in have:
+                continue
+            if spec.family == "walking":
+                save_to = None if save_dir is None else str(save_dir / f"{p.index:06d}-{c}")
+                tasks.append(
+                    WalkingTask(
+                        p.definition,
+                        c,
+                        backend=backend,
+                        hydraulics=presets.get("hydraulics"),
+                        sensors=presets.get("sensors"),
+                        metrics_from=spec.metrics_from,
+                        label=label,
+                        scenario_dir=spec.base_dir,
+                        save_to=save_to,
+                    )
+                )
+                slots.append(_Slot(p, c))
                 continue
             extra = None
             if save_dir is not None:
@@ -108,8 +130,8 @@ def sweep_tasks(
                     c,
                     spec.interface,
                     backend=backend,
-                    hydraulics=spec.presets.get("hydraulics"),
-                    sensors=spec.presets.get("sensors"),
+                    hydraulics=presets.get("hydraulics"),
+                    sensors=presets.get("sensors"),
                     design=p.design,
                     gain_overrides=p.gains,
                     metrics_from=spec.metrics_from,
@@ -210,7 +232,7 @@ def run_sweep(
 def _run_chunks(
     engine: Engine,
     spec: SweepSpec,
-    tasks: list[RunTask],
+    tasks: list[RunTask] | list[WalkingTask],
     slots: list[_Slot],
     backend: str,
     folder: Path,
@@ -228,7 +250,8 @@ def _run_chunks(
         total=len(tasks), desc="sweep", unit="run", disable=quiet, file=file, dynamic_ncols=True
     )
     try:
-        for i, records in engine.map(execute_all, chunks):
+        execute = execute_walking_all if spec.family == "walking" else execute_all
+        for i, records in engine.map(execute, chunks):
             if isinstance(records, TaskFailure):
                 rows = [
                     record_row(s.point, s.controller, None, records.message) for s in chunk_slots[i]

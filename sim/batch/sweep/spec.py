@@ -103,6 +103,22 @@ class SweepSpec:
     random: dict[str, tuple[str, float, float]]
     crossover: dict | None = None
     base_dir: str | None = None
+    family: str = "stance"
+
+    @property
+    def metric_columns(self) -> tuple[str, ...]:
+        """The metric columns of the sweep's table: :data:`sim.batch.tasks.METRIC_COLUMNS`
+        for the stance leg, :data:`sim.report.walking.WALKING_COLUMNS` for a walking
+        scenario."""
+        if self.family == "walking":
+            from sim.report.walking import WALKING_COLUMNS
+
+            return tuple(WALKING_COLUMNS)
+        return METRIC_COLUMNS
+
+    def point_presets(self, point_presets: Mapping[str, str]) -> dict[str, str]:
+        """The presets of one point: the spec's, with the point's swept ones on top."""
+        return {**self.presets, **point_presets}
 
     @property
     def paths(self) -> tuple[str, ...]:
@@ -238,13 +254,19 @@ def _distribution(path: str, v: Any, src: str) -> tuple[str, float, float]:
     return kind, a, b
 
 
-def _check_names(top: SweepFile, src: str) -> None:
+def _check_names(
+    top: SweepFile, src: str, family: str = "stance", data: Mapping | None = None
+) -> None:
     from arc.controller_set import parse_controller_name
     from exodyn.interface import INTERFACE_PRESETS
     from sim.backends import backend_names
 
-    ctrls = list(top.controllers)
-    if not ctrls:
+    if family == "walking":
+        _check_walking_names(top, src, data or {})
+        ctrls = []
+    else:
+        ctrls = list(top.controllers)
+    if not ctrls and family != "walking":
         raise ParameterError(f"{src}: key 'controllers': expected a non-empty list of names")
     if len(set(ctrls)) != len(ctrls):
         raise ParameterError(f"{src}: key 'controllers' lists a name twice: {ctrls}")
@@ -260,6 +282,90 @@ def _check_names(top: SweepFile, src: str) -> None:
     names = backend_names()  # the live registry: a backend registered later is allowed
     if top.backend is not None and top.backend not in names:
         raise ParameterError(f"{src}: key 'backend' = {top.backend!r}; allowed: {', '.join(names)}")
+
+
+def _check_walking_names(top: SweepFile, src: str, data: Mapping) -> None:
+    """A walking sweep's controllers (the walking family's, :mod:`sim.batch.sweep.walking`)
+    and no ``interface`` key (the straps are the scenario's ``[walking]`` presets)."""
+    from sim.batch.sweep.walking import check_walking_controllers
+
+    check_walking_controllers(_controllers(top, "walking", data), f"{src}: key 'controllers'")
+    if "interface" in data:
+        raise ParameterError(
+            f"{src}: key 'interface' = {top.interface!r} is the stance leg's; a walking scenario "
+            f"sets its straps in [walking] interface and foot_interface (sweep them as "
+            f"'walking.interface')"
+        )
+
+
+def _controllers(top: SweepFile, family: str, data: Mapping) -> tuple[str, ...]:
+    """The spec's controllers; for a walking scenario that names none, the walking sets
+    (:data:`sim.report.walking.WALKING_CONTROLLERS`)."""
+    if family == "walking" and "controllers" not in data:
+        from sim.report.walking import WALKING_CONTROLLERS
+
+        return WALKING_CONTROLLERS
+    return tuple(top.controllers)
+
+
+def _preset_loader(key: str) -> Callable[[Any], Any]:
+    from exodyn.hydraulics import load_hydraulic_params
+    from sim.model.sensors import load_sensors
+
+    return load_hydraulic_params if key == "hydraulics" else load_sensors
+
+
+def _check_swept_presets(raw_grid: Mapping, random: Mapping, top: SweepFile, src: str) -> None:
+    """A ``[grid]`` list of ``hydraulics`` or ``sensors`` presets (or files), each loaded now;
+    not with the spec's own key of that name, never drawn at random."""
+    for key in PRESET_KEYS:
+        if key in random:
+            raise ParameterError(f"{src}: [random] '{key}': a preset is swept in [grid], not drawn")
+        if key not in raw_grid:
+            continue
+        if getattr(top, key) is not None:
+            raise ParameterError(
+                f"{src}: '{key}' is both the spec's key and a [grid] path; give one"
+            )
+        values = raw_grid[key]
+        if not isinstance(values, list):
+            raise ParameterError(f"{src}: [grid] '{key}': expected a list of preset names")
+        for value in values:
+            if not isinstance(value, str) or not value:
+                raise ParameterError(
+                    f"{src}: [grid] '{key}' = {value!r}: expected a preset name or a file"
+                )
+            try:
+                _preset_loader(key)(value)
+            except ExodynError as exc:
+                raise ParameterError(f"{src}: [grid] '{key}' = {value!r}: {exc}") from None
+
+
+def _check_family_paths(paths: list[str], raw_grid: Mapping, family: str, src: str) -> None:
+    """The paths a family reads: ``walking_speed`` for a walking scenario only (and not with
+    ``gait.step_length``, which it sets), each grid value in its range; no stance-leg gains
+    (``gains.``, ``design.``) for a walking scenario."""
+    from sim.batch.sweep.walking import WALKING_SPEED, check_walking_speed
+
+    for path in paths:
+        head = parse_path(path)[0]
+        if family == "walking" and head in ("gains", "design"):
+            raise ParameterError(
+                f"{src}: path '{path}': the stance leg's gains; a walking scenario's gains are "
+                f"its [walking.gains] keys (sweep 'walking.gains.<key>')"
+            )
+        if path == WALKING_SPEED and family != "walking":
+            raise ParameterError(
+                f"{src}: path '{WALKING_SPEED}' needs a walking scenario (family = \"walking\"); "
+                f"the base scenario is of the {family} family"
+            )
+    if WALKING_SPEED in paths and "gait.step_length" in paths:
+        raise ParameterError(
+            f"{src}: '{WALKING_SPEED}' sets gait.step_length = v T / 2; sweep one of the two"
+        )
+    if WALKING_SPEED in raw_grid:
+        for value in _expand_range(raw_grid[WALKING_SPEED]):
+            check_walking_speed(value, f"{src}: [grid] '{WALKING_SPEED}'")
 
 
 def _check_presets(top: SweepFile, src: str) -> dict[str, str]:
@@ -327,7 +433,8 @@ def load_spec(
         base, base_src, base_folder = scenario_definition(top.scenario, spec_dir)
     except ParameterError as exc:
         raise ParameterError(f"{src}: {exc}") from None
-    _check_names(top, src)
+    family = str(base.get("family", "stance"))
+    _check_names(top, src, family, data)
     presets = _check_presets(top, src)
     grid_tab = top.grid or {}
     raw_grid = {
@@ -358,6 +465,8 @@ def load_spec(
         parse_path(path)
         if path == "duration":
             raise ParameterError(f"{src}: sweep the duration with the spec's 'duration' key")
+    _check_family_paths([*raw_grid, *random], raw_grid, family, src)
+    _check_swept_presets(raw_grid, random, top, src)
     n_grid = math.prod(len(v) if isinstance(v, list) else v[3] for v in raw_grid.values())
     n_points = n_grid * (random_n if random else 1)
     duration = top.duration or float(
@@ -365,15 +474,21 @@ def load_spec(
             SweepFile, "duration", base.get("duration", 10.0), f"{base_src}: key 'duration'"
         )
     )
-    check_size(n_points, len(top.controllers), duration, top.backend, base, src)
+    controllers = _controllers(top, family, data)
+    check_size(n_points, len(controllers), duration, top.backend, base, src)
     grid = {path: _expand_range(v) for path, v in raw_grid.items()}
-    crossover = _crossover_spec(top.summary or {}, grid, tuple(top.controllers), src)
+    if family == "walking" and (top.summary or {}):
+        raise ParameterError(
+            f"{src}: [summary] (a crossover of the stance metrics) is not read for a walking "
+            f"scenario; its summary fits each force against the grid's parameters"
+        )
+    crossover = _crossover_spec(top.summary or {}, grid, controllers, src)
     return SweepSpec(
         source=src,
         data=data,
         base_definition=base,
         base_source=base_src,
-        controllers=tuple(top.controllers),
+        controllers=controllers,
         interface=top.interface,
         duration=top.duration,
         metrics_from=top.metrics_from,
@@ -386,6 +501,7 @@ def load_spec(
         random=random,
         crossover=crossover,
         base_dir=base_folder,
+        family=family,
     )
 
 

@@ -24,7 +24,6 @@ from exodyn.errors import ParameterError
 from exodyn.toml_writer import dumps
 from sim.batch.files import atomic_write
 from sim.batch.sweep.spec import SweepSpec
-from sim.batch.tasks import METRIC_COLUMNS
 from sim.results.result import check_can_write
 
 __all__ = [
@@ -44,7 +43,9 @@ _FIXED = ("point", "controller", "status", "saturated", "message")
 
 def table_columns(spec: SweepSpec) -> list[str]:
     """The table's columns, in order: point, the swept paths, controller, status, saturated,
-    message, the metrics, saturation_fraction, seed, wall_time."""
+    message, the metrics (:attr:`SweepSpec.metric_columns`: the stance leg's
+    :data:`~sim.batch.tasks.METRIC_COLUMNS` or the walking columns), saturation_fraction, seed,
+    wall_time."""
     return [
         "point",
         *spec.paths,
@@ -52,7 +53,7 @@ def table_columns(spec: SweepSpec) -> list[str]:
         "status",
         "saturated",
         "message",
-        *METRIC_COLUMNS,
+        *spec.metric_columns,
         "saturation_fraction",
         "seed",
         "wall_time",
@@ -145,7 +146,7 @@ def frame(rows: Sequence[Mapping[str, Any]], spec: SweepSpec) -> Any:
     df["saturated"] = df["saturated"].astype(bool)
     for c in ("controller", "status", "message"):
         df[c] = df[c].astype(str)
-    for c in (*METRIC_COLUMNS, "saturation_fraction", "wall_time"):
+    for c in (*spec.metric_columns, "saturation_fraction", "wall_time"):
         df[c] = df[c].astype(float)
     return df
 

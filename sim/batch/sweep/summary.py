@@ -4,7 +4,8 @@
 metric over the complete runs, and the counts by status (and of saturated runs); with a
 ``[summary.crossover]`` table, where the two controllers' metric curves cross in the grid, beside
 the closed form of docs/design.md §6 (:mod:`sim.analysis.closed_forms`) when the parameter is the wearer's
-motion frequency ``human.omega``. :func:`crossover_report` gives the same numbers as a dict.
+motion frequency ``human.omega``. A walking scenario's summary and figures are
+:mod:`sim.batch.sweep.walking_summary`'s. :func:`crossover_report` gives the same numbers as a dict.
 :func:`draw_figures`: each metric against each grid parameter per controller (median line over
 the other parameters, every run as a dot), and histograms of the metrics for random draws.
 """
@@ -224,7 +225,12 @@ def _crossover_lines(rep: dict) -> list[str]:
 
 
 def summary_markdown(table: Any, spec: SweepSpec, complete: bool = True) -> str:
-    """The sweep's ``summary.md`` (module docstring)."""
+    """The sweep's ``summary.md`` (module docstring; a walking scenario's:
+    :func:`sim.batch.sweep.walking_summary.summary_markdown`)."""
+    if spec.family == "walking":
+        from sim.batch.sweep import walking_summary
+
+        return walking_summary.summary_markdown(table, spec, complete)
     lines = [
         f"# Sweep summary: {spec.source}",
         "",
@@ -279,8 +285,14 @@ def _safe(path: str) -> str:
 
 
 def draw_figures(table: Any, spec: SweepSpec, folder: Path) -> list[Path]:
-    """Write the figures into ``folder``; returns their paths."""
+    """Write the figures into ``folder``; returns their paths (a walking scenario's:
+    :func:`sim.batch.sweep.walking_summary.draw_figures`)."""
     from matplotlib.figure import Figure
+
+    if spec.family == "walking":
+        from sim.batch.sweep import walking_summary
+
+        return walking_summary.draw_figures(table, spec, folder)
 
     written = []
     ok = table[table["status"] == "complete"]
