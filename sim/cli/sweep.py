@@ -6,6 +6,8 @@ scheduler, or with ``--workers 1`` in this process, in order. Writes ``DIR/runs.
 ``DIR/runs.parquet``, ``DIR/spec.toml``, ``DIR/summary.md`` and figures; ``--resume`` continues
 a killed sweep. Exit code 0 when the sweep ran (diverged runs are rows of the table, counted on
 screen), 2 for a bad spec (nothing runs), 130 interrupted (the finished chunks are kept).
+A packaged spec is named by its file's stem (``exodyn sweep frequency``, ``exodyn sweep
+walking_speed``: the walking sets from 0.4 to 1.4 m/s, docs/walking_studies.md).
 """
 
 from __future__ import annotations
@@ -29,12 +31,16 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         description="Run every point of a sweep spec (a [grid] of dotted parameter paths and/or "
         "[random] draws) with each controller set, on Dask distributed or in process, and write "
         "runs.csv, runs.parquet, spec.toml, summary.md and figures into DIR. "
-        "A packaged example: sim/data/sweeps/frequency.toml.",
+        "Packaged specs (sim/data/sweeps/): frequency (the stance leg's wearer frequency), "
+        "walking_speed (the walking sets against the walking speed).",
     )
+    from sim.batch.sweep import packaged_specs
+
     p.add_argument(
         "spec",
         metavar="SPEC.toml",
-        help="the sweep spec: a TOML file, or a packaged one by name (frequency)",
+        help=f"the sweep spec: a TOML file, or a packaged one by name "
+        f"({', '.join(packaged_specs())})",
     )
     p.add_argument("--out", type=Path, metavar="DIR", required=True, help="output folder")
     add_engine_options(p)
@@ -54,6 +60,7 @@ def sweep_command(args: argparse.Namespace) -> int:
     """``exodyn sweep``: check the whole spec, run the missing points, print the counts."""
     from sim.batch.sweep import load_spec, run_sweep
     from sim.batch.sweep.summary import crossover_lines
+    from sim.batch.sweep.walking_summary import console_lines
 
     spec = load_spec(args.spec)
     outcome = run_sweep(
@@ -69,9 +76,10 @@ def sweep_command(args: argparse.Namespace) -> int:
     table = outcome.table
     from sim.batch.tasks import STATUSES
 
-    counts = ", ".join(
-        f"{s} {int((table['status'] == s).sum())}" for s in STATUSES if s != "interrupted"
-    )
+    # the batch's statuses, then any other a run reported (a walking run's pull, slip)
+    statuses = [s for s in STATUSES if s != "interrupted"]
+    statuses += [s for s in dict.fromkeys(table["status"]) if s not in statuses]
+    counts = ", ".join(f"{s} {int((table['status'] == s).sum())}" for s in statuses)
     if not args.quiet:
         note(PROG, f"{outcome.engine}; {outcome.ran} run(s) in {outcome.wall_time:.1f} s")
     print(
@@ -80,5 +88,8 @@ def sweep_command(args: argparse.Namespace) -> int:
     )
     for line in crossover_lines(table, spec):
         print(line)
+    if spec.family == "walking":
+        for line in console_lines(table, spec):
+            print(line)
     print(f"written to {args.out} (summary.md, runs.csv, runs.parquet)")
     return EXIT_OK

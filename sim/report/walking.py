@@ -41,6 +41,7 @@ __all__ = [
     "phase_disagreement",
     "saturation",
     "saturation_text",
+    "survival_lines",
     "walking_label",
     "walking_row",
 ]
@@ -345,3 +346,13 @@ def format_walking_csv(entries: Mapping[str, Any], *, order: Sequence[str] | Non
             + [_csv_cell(saturation(m)), message]
         )
     return buf.getvalue()
+
+
+def survival_lines(entries: Mapping[str, Any]) -> list[str]:
+    """Which sets complete their run (status ``complete``) and which do not (their status)."""
+    done = [c for c, e in entries.items() if _entry_status(e) == "complete"]
+    stopped = [f"{c} ({_entry_status(e)})" for c, e in entries.items() if c not in done]
+    return [
+        f"Complete: {', '.join(done) or 'none'}.",
+        f"Not complete: {', '.join(stopped) or 'none'}.",
+    ]

@@ -232,10 +232,12 @@ def _load(task: WalkingTask) -> Any:
         sc = load_scenario(task.scenario, task.label or "<scenario>", task.scenario_dir)
     elif task.duration is not None:
         # the definition with the run's duration: the gait is checked over the run only
-        from sim.batch.sweep.spec import scenario_definition
+        from exodyn.config import read_toml
+        from sim.model.scenario import scenario_path
 
-        definition, source, folder = scenario_definition(task.scenario)
-        sc = load_scenario({**definition, "duration": task.duration}, source, folder)
+        path = scenario_path(task.scenario)
+        definition = {"name": path.stem, **read_toml(path), "duration": task.duration}
+        sc = load_scenario(definition, str(path), path.parent)
     else:
         sc = load_scenario(task.scenario)
     if sc.family != WALKING_FAMILY:
