@@ -301,7 +301,7 @@ def _run_walking(tasks: Sequence[Any], args: argparse.Namespace, prog: str) -> t
                 if not args.quiet or record.status != "complete":
                     text = f"{tasks[i].name}: {record.status}"
                     if record.status != "complete" and record.message:
-                        text += f": {record.message}"
+                        text += f" ({record.message})"  # one "error:" line: the usage error's
                     bar.write(f"{prog}: {text}", file=sys.stderr)
     except KeyboardInterrupt:
         interrupted = True
