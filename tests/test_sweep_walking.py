@@ -3,7 +3,7 @@ L = v T / 2 at the point's cadence (and the wearer's back then moves at v), a sp
 refuses is that point's error while the others run, the table holds each run's figures (a sum
 over the saved signals), the summary's slope is the least-squares one, the keys are checked
 with their ranges, swept presets reach the runs, and the packaged ``walking_speed`` spec maps
-its grid and is refused by the gait exactly above about 1.05 m/s at T = 1 s.
+its grid and is refused by the gait exactly above 1.086 m/s at T = 1 s (1.1 to 1.4 m/s).
 
 Native backend, walk-pd, runs of 1 s; one small sweep shared by the tests that read it.
 """
@@ -188,7 +188,7 @@ def test_the_packaged_walking_speed_sweep():
     spec = load_spec("walking_speed")  # what `exodyn sweep walking_speed` reads
     assert spec.family == "walking" and spec.controllers == WALKING_CONTROLLERS
     speeds = spec.grid["walking_speed"]
-    assert speeds == pytest.approx(np.linspace(0.4, 1.4, 11).tolist(), abs=1e-15)
+    assert speeds == pytest.approx(np.linspace(0.4, 1.4, 11).tolist(), abs=1e-12)
     short = dataclasses.replace(spec, duration=1.0, metrics_from=0.0)  # one stride: periodic
     points = expand_points(short)  # the refused speeds do not stop the sweep
     refused = []

@@ -20,6 +20,7 @@ runs.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -66,6 +67,23 @@ def _numeric(series: Any) -> np.ndarray:
         except (TypeError, ValueError):
             out.append(math.nan)
     return np.asarray(out, dtype=float)
+
+
+#: The label a sweep puts in front of a point's message (sim.batch.sweep.points.point_label).
+_POINT_LABEL = re.compile(r"^.*?: point \d+ \(.*?\): ")
+
+
+def _reason(message: Any, width: int = 240) -> str:
+    """A run's message without the point's label (the table names the point), shortened."""
+    text = _POINT_LABEL.sub("", str(message), count=1)
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _value(v: Any) -> str:
+    try:
+        return f"{float(v):.6g}"
+    except (TypeError, ValueError):
+        return str(v)
 
 
 def _unit(parameter: str) -> str:
@@ -164,13 +182,13 @@ def _growth_lines(table: Any, spec: SweepSpec, parameter: str) -> list[str]:
         stop = r["stops"]
         sat = r["saturates"]
         stop_text = (
-            f"first not complete at {parameter} = {stop['value']:g} ({stop['status']}: "
-            f"{str(stop['message'])[:160]})"
+            f"first not complete at {parameter} = {stop['value']:.6g} ({stop['status']}: "
+            f"{_reason(stop['message'])})"
             if stop
             else "complete at every value"
         )
         sat_text = (
-            f"saturated from {parameter} = {sat['value']:g} (a valve at its limit "
+            f"saturated from {parameter} = {sat['value']:.6g} (a valve at its limit "
             f"{100 * sat['fraction']:.3g} % of the run)"
             if sat
             else "never saturated"
@@ -180,8 +198,8 @@ def _growth_lines(table: Any, spec: SweepSpec, parameter: str) -> list[str]:
     if refused:
         lines += [
             "",
-            f"The gait refuses {parameter} = {', '.join(f'{v:g}' for v in refused)} (every "
-            f"set's run is an error): {message[:240]}",
+            f"The gait refuses {parameter} = {', '.join(f'{v:.6g}' for v in refused)} (every "
+            f"set's run is an error): {_reason(message)}",
         ]
     return lines
 
@@ -201,7 +219,7 @@ def _per_value_lines(table: Any, spec: SweepSpec, parameter: str) -> list[str]:
             "|" + "---|" * len(head),
         ]
         for _, row in sub.iterrows():
-            cells = [str(row[parameter]), row["status"], "yes" if row["saturated"] else "no"]
+            cells = [_value(row[parameter]), row["status"], "yes" if row["saturated"] else "no"]
             cells += [_fmt(row[col]) for col in L2_COLUMNS]
             cells += [_fmt(row["landing_error"], ".3g"), _fmt(row["energy_per_stride"])]
             lines.append("| " + " | ".join(cells) + " |")
@@ -279,7 +297,7 @@ def console_lines(table: Any, spec: SweepSpec) -> list[str]:
                 if fits[k]
             )
             stop = r["stops"]
-            where = f"; not complete from {stop['value']:g} ({stop['status']})" if stop else ""
+            where = f"; not complete from {stop['value']:.6g} ({stop['status']})" if stop else ""
             out.append(f"{c} over {parameter}: L2 slopes (N per {unit}) {slopes or '-'}{where}")
     return out
 
