@@ -54,6 +54,14 @@ class WalkingRuleInputs:
         (40.0, 120.0, 500.0), lo=0.0, lo_open=True, size=3, unit="rad/s"
     )
     damping: tuple[float, float, float] = param((1.0, 1.414, 1.0), lo=0.0, lo_open=True, size=3)
+    foot_bandwidth: tuple[float, float] = param(
+        (40.0, 120.0),
+        lo=0.0,
+        lo_open=True,
+        size=2,
+        unit="rad/s",
+        doc="omega_d1, omega_d2 of the swing foot's high and middle levels",
+    )
     beta_ratio: float = param(10.0, lo=1.0)
     samples: int = param(60, lo=4, hi=10000, kind="integer", doc="gait samples per stride")
 
@@ -98,6 +106,7 @@ class WalkingGains:
     Gamma1_foot: float = param(1.0e-2, lo=0.0, unit="m/(N s^2)")
     delta_range: float = param(1.0e3, lo=0.0, lo_open=True, unit="m")
     K2: float = param(60.0, lo=0.0, lo_open=True, unit="1/s")
+    K2_foot: float = param(60.0, lo=0.0, lo_open=True, unit="1/s")
     K3_single_back: float = param(8000.0, lo=0.0, lo_open=True, unit="N s/m")
     K3_single_foot: float = param(1500.0, lo=0.0, lo_open=True, unit="N s/m")
     K3_double_back: float = param(8000.0, lo=0.0, lo_open=True, unit="N s/m")
@@ -190,20 +199,23 @@ def walking_gains(
         "single_foot": bounds.single_foot,
         "double_back": bounds.double_back,
     }
+    w1f, w2f = inputs.foot_bandwidth
     middle: dict[str, float] = {}
     for block, M in blocks.items():
-        Kp = w2**2 * M
-        middle[f"K3_{block}"] = 2.0 * x2 * w2 * M
-        middle[f"Gamma2_{block}"] = w2**2 * M
+        w = w2f if block == "single_foot" else w2
+        Kp = w**2 * M
+        middle[f"K3_{block}"] = 2.0 * x2 * w * M
+        middle[f"Gamma2_{block}"] = w**2 * M
         middle[f"Kp_{block}"] = Kp
-        middle[f"Ki_{block}"] = w2 * Kp / 10.0
-        middle[f"Kd_{block}"] = 2.0 * x2 * w2 * M
+        middle[f"Ki_{block}"] = w * Kp / 10.0
+        middle[f"Kd_{block}"] = 2.0 * x2 * w * M
     return WalkingGains(
         K1_back=2.0 * x1 * w1 * kb,
-        K1_foot=2.0 * x1 * w1 * kf,
+        K1_foot=2.0 * x1 * w1f * kf,
         Gamma1_back=w1**2 * kb,
-        Gamma1_foot=w1**2 * kf,
+        Gamma1_foot=w1f**2 * kf,
         K2=w2,
+        K2_foot=w2f,
         K4=2.0 * x3 * w3 / inputs.beta_ratio,
         Gamma3=w3**2,
         double_support_time=double_support_time,

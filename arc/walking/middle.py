@@ -131,7 +131,7 @@ class TaskARC:
         estimates and the logged errors unchanged."""
         n = tm.size
         double = n == 2
-        K2 = self.gains.K2
+        K2 = self.gains.K2 if double else np.array([self.gains.K2] * 2 + [self.gains.K2_foot] * 2)
         K3 = block_gains(self.gains, "K3", double)
         z2 = tm.X - x_m[:n]  # Eq. (17)
         dz2 = tm.dX - dx_m[:n]
