@@ -195,6 +195,22 @@ def compare_command(args: argparse.Namespace) -> int:
 # --------------------------------------------------------------------------------------------
 
 
+def closed_form_lines(entries: dict) -> list[str]:
+    """One line per set: the back force's RMS over the single supports, measured over the
+    high level's closed form (sim.analysis.walking_closed_form)."""
+    lines = ["Back force in single support, measured / closed form (x_e = x_m, docs/design.md §6):"]
+    for name, entry in entries.items():
+        cf = entry.get("closed_form")
+        if cf:
+            lines.append(
+                f"  {name}: {cf['measured']:.4g} N / {cf['predicted']:.4g} N = "
+                f"{cf['ratio']:.4f} over {cf['samples']} samples"
+            )
+        else:
+            lines.append(f"  {name}: - (no single support)")
+    return lines
+
+
 def _scenario_family(scenario: str) -> str:
     """The family of a scenario from its file alone (``family``, default ``stance``)."""
     from sim.batch.sweep.spec import scenario_definition
@@ -363,12 +379,18 @@ def _walking_compare(args: argparse.Namespace) -> int:
         name: {"status": r.status, "message": r.message, "metrics": r.extra.get("metrics")}
         for name, r in done
     }
+    from sim.analysis.walking_closed_form import walking_back_prediction
+
+    for name, r in done:  # measured over predicted back force in single support (§6)
+        if r.result is not None:
+            entries[name]["closed_form"] = walking_back_prediction(r.result, sc)
     title = (
         f"{sc.name}: hydraulics {args.hydraulics or 'ideal'}, sensors "
         f"{args.sensors or 'of the scenario'}, T = {sc.duration:g} s"
     )
     print(format_walking_text(entries, title=title))
     print("\n".join(survival_lines(entries)))
+    print("\n".join(closed_form_lines(entries)))
     outcomes = [
         RunOutcome(
             RunSpec(
@@ -393,9 +415,16 @@ def _walking_compare(args: argparse.Namespace) -> int:
                 out = staged.path
                 markdown = format_walking_markdown(entries, title=title)
                 markdown += "\n\n" + "\n".join(survival_lines(entries))
-                window = single_support_window(
-                    sc.family_options.gait.events(sc.duration), sc.duration
+                markdown += "\n\n" + "\n".join(closed_form_lines(entries))
+                # the single support in the middle of what the sets ran: of the whole run
+                # when one completed, else of the longest partial run (a figure of a
+                # window no set reached would be empty)
+                reached = max(
+                    (float(o.result.time[-1]) for o in outcomes if o.result is not None),
+                    default=float(sc.duration),
                 )
+                reached = min(reached, float(sc.duration))
+                window = single_support_window(sc.family_options.gait.events(reached), reached)
                 if window is not None:
                     markdown += (
                         f"\n\nfigure.png: |F_b| and the {window.swing} foot's |F_f| over the "
