@@ -135,7 +135,7 @@ def compare_command(args: argparse.Namespace) -> int:
     _check_stance_names(args.controllers, args.scenario)
     check_duration(args.scenario, args.duration, args.backend)
     if args.out is not None:
-        check_output_folder(args.out, args.force, COMPARE_LAYOUT)
+        check_output_folder(args.out, args.force, _compare_layout(()))
     specs = [
         RunSpec(
             args.scenario,
@@ -310,9 +310,10 @@ def _run_walking(tasks: Sequence[Any], args: argparse.Namespace, prog: str) -> t
     return records, interrupted
 
 
-def _walking_layout(names: Sequence[str]) -> Any:
-    """The compare folder's layout with a run folder per walking set (so that ``--force``
-    replaces a walking comparison too, and a stance one)."""
+def _compare_layout(names: Sequence[str]) -> Any:
+    """The compare folder's layout (:data:`sim.cli.output.COMPARE_LAYOUT`) with a run folder
+    per walking set too, so that ``--force`` replaces a walking comparison by a stance one and
+    the reverse."""
     from sim.batch.sweep.walking import walking_controller_names
     from sim.results.result import RESULT_LAYOUT, FolderLayout
 
@@ -338,7 +339,7 @@ def _walking_compare(args: argparse.Namespace) -> int:
     prog = "exodyn compare"
     names = _walking_names(args)
     sc = _walking_scenario(args)
-    layout = _walking_layout(names)
+    layout = _compare_layout(names)
     if args.out is not None:
         check_output_folder(args.out, args.force, layout)
     tasks = [

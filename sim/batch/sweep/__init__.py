@@ -42,6 +42,14 @@ every entry):
   know, or a value out of its range, is refused naming the path and the allowed range; a key the
   loader learns later is reached without a change here.
 
+``hydraulics`` and ``sensors`` as ``[grid]`` paths sweep the presets (one per point). A walking
+base scenario (``family = "walking"``, docs/walking_studies.md) makes a walking sweep: walking
+controllers (default :data:`sim.report.walking.WALKING_CONTROLLERS`), the path
+``walking_speed`` (m/s: ``gait.step_length`` = v T / 2 at the point's stride period), each run
+a :class:`sim.batch.sweep.walking.WalkingTask`, a gait the leg cannot reach that point's
+``error`` rows, the walking metric columns (:attr:`SweepSpec.metric_columns`) and the walking
+summary (:mod:`sim.batch.sweep.walking_summary`).
+
 Output folder: ``runs.csv`` and ``runs.parquet`` (one row per point and controller, sorted by
 point index then controller in the spec's order), ``spec.toml`` (a copy), ``sweep.json`` (what
 identifies the sweep, for ``resume``), ``summary.md``, figures (``*.png``), and ``parts/``
