@@ -4,7 +4,9 @@ A walking scenario file (``family = "walking"``) holds ``[gait]`` (the wearer's 
 :func:`exodyn.gait.load_gait`: its keys and ranges), ``[walking]`` (the straps' presets, the
 drift correction, mu, the gains of ``walk-pd``), ``[plant]`` (hydraulic overrides, as the
 stance leg's, and ``payload_mass``), ``[[payload_change]]`` (from ``time`` on the back carries
-``added_payload_mass`` more) and ``[sampling]``. The gait is checked before any run: a pose out
+``added_payload_mass`` more), ``[sensors]`` (the sensors of docs/design.md §8 on the walking
+measurement, ``[sensors.foot_force]`` among them: :class:`sim.model.sensors.WalkingSensorChain`,
+docs/walking.md "Sensors") and ``[sampling]``. The gait is checked before any run: a pose out
 of reach, a knee straighter than 10 degrees or a duty factor of 0.5 or less is refused with
 one line naming the value, the time and the pose.
 """
@@ -17,6 +19,7 @@ from typing import Any
 
 from arc.base import Controller
 from arc.walk_pd import WALK_PD, WalkPD, WalkPDGains
+from arc.walking import WALKING_SETS, controller_gains, walking_set
 from exodyn.config import from_mapping, not_a_file, param
 from exodyn.errors import ExodynError, ParameterError
 from exodyn.gait import NormativeGait, load_gait
@@ -26,11 +29,12 @@ from exodyn.walking.model import WalkingModel
 from exodyn.walking.plant import WalkingPlant
 from sim.model.families import FamilyBuilder, register_family_builder
 from sim.model.scenario import HYDRAULIC_OVERRIDES
+from sim.model.sensors import WalkingSensorChain
 
 __all__ = ["WalkingOptions", "WalkingTable"]
 
 #: Keys of a scenario file only the stance leg reads (a walking scenario refuses them).
-_STANCE_ONLY = ("leg", "gains", "human", "posture", "noise", "sensors", "reference")
+_STANCE_ONLY = ("leg", "gains", "human", "posture", "noise", "reference")
 #: ``[gait] source``: the parametric gait or the normative data's swing (docs/gait.md).
 GAIT_SOURCES = ("parametric", "normative")
 #: [plant] keys of the walking family besides the hydraulic ones.
@@ -197,7 +201,16 @@ def _plant(hydraulics: HydraulicParams, options: WalkingOptions) -> WalkingPlant
 def _controller(name: str, options: WalkingOptions, setup: Any) -> Controller:
     # the controller's own model (its Pinocchio data is not the plant's), nominal payload
     model = WalkingModel(options.urdf, payload_mass=options.payload_mass)
+    if name in WALKING_SETS:
+        kb, kf = _stiffness(options.back_interface), _stiffness(options.foot_interface)
+        gains = controller_gains(model, options.gait, kb, kf)
+        return walking_set(name, model, setup.nominal_hydraulics, gains, kb, kf)
     return WalkPD(model, options.gait, setup.nominal_hydraulics, options.gains)
+
+
+def _stiffness(interface: InterfaceParams) -> float:
+    """The smallest stiffness of a strap (N/m): the rule's K_min."""
+    return float(min(interface.stiffness))
 
 
 register_family_builder(
@@ -205,8 +218,9 @@ register_family_builder(
         family="walking",
         parse_options=_options,
         make_plant=_plant,
-        controllers=(WALK_PD,),
+        controllers=(WALK_PD, *WALKING_SETS),
         make_controller=_controller,
         hydraulics_for=_hydraulics,
+        sensors=WalkingSensorChain,
     )
 )
