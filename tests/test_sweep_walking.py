@@ -189,8 +189,10 @@ def test_the_packaged_walking_speed_sweep():
     assert spec.family == "walking" and spec.controllers == WALKING_CONTROLLERS
     speeds = spec.grid["walking_speed"]
     assert speeds == pytest.approx(np.linspace(0.4, 1.4, 11).tolist(), abs=1e-12)
-    short = dataclasses.replace(spec, duration=1.0, metrics_from=0.0)  # one stride: periodic
-    points = expand_points(short)  # the refused speeds do not stop the sweep
+    # half a stride holds every pose of both legs (the right foot's schedule is the left's half
+    # a stride later); the refusals are checked below, one load per point
+    short = dataclasses.replace(spec, duration=0.5, metrics_from=0.0)
+    points = expand_points(short, validate=False)
     refused = []
     for p in points:
         assert p.definition["gait"]["step_length"] == pytest.approx(p.values["walking_speed"] / 2)
@@ -200,3 +202,58 @@ def test_the_packaged_walking_speed_sweep():
             assert is_gait_refusal(exc)
             refused.append(round(p.values["walking_speed"], 6))
     assert refused == [1.1, 1.2, 1.3, 1.4]
+
+
+class _Stopping:
+    """walk-pd until 0.3 s, then a non-finite command (the run diverges there)."""
+
+    name = "walk-test-stop"
+
+    def __init__(self, inner: object) -> None:
+        self.inner = inner
+
+    def initialise(self, m, **kwargs):
+        return self.inner.initialise(m, **kwargs) if kwargs else self.inner.initialise(m)
+
+    def step(self, m):
+        u = self.inner.step(m)
+        return u * np.nan if m.t >= 0.3 else u
+
+    def signals(self):
+        return self.inner.signals()
+
+
+def test_a_set_that_stops_before_metrics_from_is_its_row_beside_the_others(tmp_path):
+    from sim.batch.sweep import run_sweep
+    from sim.model.families import family_builder, register_family_builder
+
+    base = family_builder("walking")
+
+    def make(name, options, setup):
+        inner = base.make_controller("walk-pd", options, setup)
+        return _Stopping(inner) if name == _Stopping.name else inner
+
+    register_family_builder(
+        dataclasses.replace(
+            base, controllers=(*base.controllers, _Stopping.name), make_controller=make
+        )
+    )
+    try:
+        spec = _spec(
+            controllers=["walk-pd", _Stopping.name],
+            grid={"walking_speed": [0.5, 0.6]},
+            duration=0.4,
+            metrics_from=0.35,  # after the stop
+        )
+        table = run_sweep(load_spec(spec), tmp_path / "out", workers=1, quiet=True).table
+    finally:
+        register_family_builder(base)
+    assert list(table["controller"]) == ["walk-pd", _Stopping.name] * 2
+    done, stopped = table.iloc[2], table.iloc[3]
+    assert (done["status"], stopped["status"]) == ("complete", "diverged")
+    assert np.isfinite(done["right_back_l2"]) and math.isnan(stopped["right_back_l2"])
+    assert stopped["message"].startswith("t = 0.300000 s") and "metrics:" not in stopped["message"]
+    summary = (tmp_path / "out" / "summary.md").read_text()
+    assert (
+        f"{_Stopping.name}: first not complete at walking_speed = 0.5 (diverged: t = 0.3" in summary
+    )

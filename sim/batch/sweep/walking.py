@@ -10,8 +10,8 @@ run went on to its end), ``slip`` or ``pull`` that stopped it, ``diverged``, ``i
 ``error`` (the run could not be set up: a gait the leg cannot reach, an unknown controller;
 ``message`` says why). ``metrics`` holds the walking columns
 (:data:`sim.report.walking.WALKING_COLUMNS`, over ``t >= metrics_from``; NaN for a run that
-stopped before its end), ``extra["metrics"]`` the run's whole metrics dict (partial for a run
-that stopped), and ``saturation_fraction`` the largest fraction of the run a valve spent
+stopped before its end), ``extra["metrics"]`` the run's metrics dict (over ``t >=
+metrics_from``; for a run that stopped, over the whole of its partial run), and ``saturation_fraction`` the largest fraction of the run a valve spent
 saturated (:func:`sim.results.metrics.saturation_time`).
 
 Sweep keys of a walking scenario: ``walking_speed`` (m/s) sets the step at the point's stride
@@ -295,10 +295,12 @@ def execute_walking(
             t = result.signals["t"]
             reached = float(t[-1] - t[0]) if len(t) else 0.0
             try:
-                full = walking_metrics_dict(result, task.metrics_from)
+                # a run that reached its end: the columns over t >= metrics_from; one that
+                # stopped early: NaN columns, and its whole partial run's metrics in extra
+                whole = reached >= float(result.scenario.get("duration", reached)) - 1e-6
+                full = walking_metrics_dict(result, task.metrics_from if whole else 0.0)
                 extra = {"metrics": full}
-                wanted = result.scenario.get("duration", reached)
-                if reached >= float(wanted) - 1e-6:  # a run that stopped early: NaN columns
+                if whole:
                     columns = {
                         k: (math.nan if v is None else v) for k, v in walking_row(full).items()
                     }
