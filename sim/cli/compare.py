@@ -322,6 +322,13 @@ def _compare_layout(names: Sequence[str]) -> Any:
     return FolderLayout(COMPARE_LAYOUT.marker, COMPARE_LAYOUT.format, COMPARE_LAYOUT.files, folders)
 
 
+def _window_span(outcomes: Sequence[RunOutcome], duration: float) -> float:
+    """The span of the runs the figure's window is chosen in: the run's duration, or the
+    longest of the sets' runs when every one stopped early (so that the window holds data)."""
+    ends = [float(o.result.time[-1]) for o in outcomes if o.result is not None]
+    return min(duration, max(ends)) if ends and max(ends) > 0.0 else duration
+
+
 def _walking_compare(args: argparse.Namespace) -> int:
     """``exodyn compare`` on a walking scenario (module docstring)."""
     from sim.batch.sweep.walking import WalkingTask
@@ -394,14 +401,19 @@ def _walking_compare(args: argparse.Namespace) -> int:
                 out = staged.path
                 markdown = format_walking_markdown(entries, title=title)
                 markdown += "\n\n" + "\n".join(survival_lines(entries))
-                window = single_support_window(
-                    sc.family_options.gait.events(sc.duration), sc.duration
-                )
+                span = _window_span(outcomes, sc.duration)
+                window = single_support_window(sc.family_options.gait.events(sc.duration), span)
                 if window is not None:
                     markdown += (
                         f"\n\nfigure.png: |F_b| and the {window.swing} foot's |F_f| over the "
                         f"human's {window.phase} support {window.lift_off:.3f}-"
-                        f"{window.touch_down:.3f} s (window {window.start:.3f}-{window.end:.3f} s)."
+                        f"{window.touch_down:.3f} s (window {window.start:.3f}-{window.end:.3f} s"
+                        + (
+                            f"; every set stopped before {sc.duration:g} s: the window is in "
+                            f"the longest run, {span:.3f} s)."
+                            if span < sc.duration
+                            else ")."
+                        )
                     )
                 (out / "table.md").write_text(markdown.rstrip("\n") + "\n", encoding="utf-8")
                 (out / "table.csv").write_text(format_walking_csv(entries), encoding="utf-8")

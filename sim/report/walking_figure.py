@@ -1,10 +1,11 @@
 """The walking comparison's figure (docs/design.md §10.4, as the follow-up paper's figure):
 the back force and the swing-foot force over one single support, one line per controller set.
 
-The window is chosen from the wearer's gait alone (:func:`single_support_window`), so it is
-the same for every set whatever a set does: the human's single support (from the lift-off of
-its swing foot to that foot's touch-down) whose middle is nearest the middle of the run,
-widened by a quarter of its length on each side (the exoskeleton's own events come some
+The window is chosen from the wearer's gait (:func:`single_support_window`), so it is the
+same for every set: the human's single support (from the lift-off of its swing foot to that
+foot's touch-down) whose middle is nearest the middle of the run (of the longest of the sets'
+runs, when every set stopped early: ``exodyn compare``), widened by a quarter of its length on
+each side (the exoskeleton's own events come some
 10-50 ms after the human's, docs/walking.md). Each panel plots the magnitude
 |F| = sqrt(F_x² + F_y²) (N), the quantity whose L2 and peak the table gives; the dashed
 vertical lines are the human's lift-off and touch-down, the dotted line the desired force 0 N
@@ -68,21 +69,27 @@ def single_support_window(
     events: Sequence[tuple[float, str, str]], duration: float, margin: float = WINDOW_MARGIN
 ) -> SupportWindow | None:
     """The human's single support in the middle of a run of ``duration`` s, from the gait's
-    events ``(time, "lift-off" | "touch-down", foot)`` (:meth:`exodyn.gait.Gait.events`): of
-    the single supports wholly inside the run, the one whose middle is nearest ``duration / 2``;
-    the window widened by ``margin`` times its length on each side, cut to [0, duration]. None
-    when the run holds no whole single support."""
+    events ``(time, "lift-off" | "touch-down", foot)`` (:meth:`exodyn.gait.Gait.events`, which
+    may go on past ``duration``): of the single supports wholly inside the run, the one whose
+    middle is nearest ``duration / 2``; the window widened by ``margin`` times its length on
+    each side, cut to [0, duration]. A run too short for a whole one: the first single support
+    that begins in it, the window from its lift-off (less the margin) to the end of the run.
+    None when no single support begins in the run."""
     ordered = sorted(events)
-    supports = []
+    whole, partial = [], []
     for i, (t_lift, kind, foot) in enumerate(ordered):
-        if kind != "lift-off":
+        if kind != "lift-off" or t_lift >= duration:
             continue
         land = next((t for t, k, f in ordered[i + 1 :] if k == "touch-down" and f == foot), None)
-        if land is not None and land <= duration + 1e-12 and land > t_lift:
-            supports.append((abs(0.5 * (t_lift + land) - 0.5 * duration), t_lift, land, foot))
-    if not supports:
+        if land is None or land <= t_lift:
+            continue
+        if land <= duration + 1e-12:
+            whole.append((abs(0.5 * (t_lift + land) - 0.5 * duration), t_lift, land, foot))
+        else:
+            partial.append((t_lift, t_lift, land, foot))
+    if not whole and not partial:
         return None
-    _, lift, land, foot = min(supports)
+    _, lift, land, foot = min(whole) if whole else min(partial)
     pad = margin * (land - lift)
     return SupportWindow(max(0.0, lift - pad), min(duration, land + pad), lift, land, foot)
 
