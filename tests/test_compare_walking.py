@@ -150,8 +150,8 @@ def test_the_window_is_the_humans_single_support_in_the_middle_of_the_run():
     assert (w.start, w.end) == pytest.approx((0.5, 1.1), abs=1e-12)
     # every set stopped at 0.44 s: the first single support begun, to the end of the span
     w = single_support_window(gait.events(10.0), 0.44)
-    assert (w.swing, w.start, w.end) == ("left", 0.0, 0.44)
-    assert (w.lift_off, w.touch_down) == pytest.approx((0.1, 0.5), abs=1e-12)
+    assert w.swing == "left" and w.end == 0.44
+    assert (w.lift_off, w.touch_down, w.start) == pytest.approx((0.1, 0.5, 0.0), abs=1e-12)
     assert single_support_window(gait.events(10.0), 0.05) is None  # no lift-off yet
 
 
