@@ -252,6 +252,8 @@ def test_a_set_that_stops_before_metrics_from_is_its_row_beside_the_others(tmp_p
     done, stopped = table.iloc[2], table.iloc[3]
     assert (done["status"], stopped["status"]) == ("complete", "diverged")
     assert np.isfinite(done["right_back_l2"]) and math.isnan(stopped["right_back_l2"])
+    # the last sample logged: one control period before the command that failed
+    assert (done["reached"], stopped["reached"]) == pytest.approx((0.4, 0.299), abs=1e-12)
     assert stopped["message"].startswith("t = 0.300000 s") and "metrics:" not in stopped["message"]
     summary = (tmp_path / "out" / "summary.md").read_text()
     assert (

@@ -67,10 +67,16 @@ class _Slot:
 
 
 def record_row(
-    point: SweepPoint, controller: str, record: RunRecord | None, message: str = ""
+    point: SweepPoint,
+    controller: str,
+    record: RunRecord | None,
+    message: str = "",
+    *,
+    as_recorded: bool = False,
 ) -> dict[str, Any]:
     """The table row of one run: its point's values, the record's status, flag, message and
-    metrics (a diverged run's metrics are NaN: the run did not reach its end), or the row of a
+    metrics (a diverged run's metrics are NaN: the run did not reach its end; with
+    ``as_recorded``, a walking run's, the record's own, which says so itself), or the row of a
     run lost with its worker (``record`` None, status ``error``)."""
     row: dict[str, Any] = {"point": point.index}
     row.update({p: value_text(v) for p, v in point.values.items()})
@@ -80,7 +86,8 @@ def record_row(
         row.update(nan_metrics(), saturation_fraction=math.nan, wall_time=math.nan)
     else:
         row.update(status=record.status, saturated=record.saturated, message=record.message)
-        row.update(nan_metrics() if record.status == "diverged" else dict(record.metrics))
+        stopped = record.status == "diverged" and not as_recorded
+        row.update(nan_metrics() if stopped else dict(record.metrics))
         row.update(saturation_fraction=record.saturation_fraction, wall_time=record.wall_time)
     row["seed"] = point.seed
     return row
@@ -258,8 +265,9 @@ def _run_chunks(
                 ]
             else:
                 # an interrupted run is left out: its point stays missing and resume runs it
+                walking = spec.family == "walking"
                 rows = [
-                    record_row(s.point, s.controller, r)
+                    record_row(s.point, s.controller, r, as_recorded=walking)
                     for s, r in zip(chunk_slots[i], records, strict=False)
                     if r.status != "interrupted"
                 ]

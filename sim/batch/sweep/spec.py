@@ -108,12 +108,13 @@ class SweepSpec:
     @property
     def metric_columns(self) -> tuple[str, ...]:
         """The metric columns of the sweep's table: :data:`sim.batch.tasks.METRIC_COLUMNS`
-        for the stance leg, :data:`sim.report.walking.WALKING_COLUMNS` for a walking
-        scenario."""
+        for the stance leg, :data:`sim.report.walking.WALKING_COLUMNS` and ``reached`` (s)
+        for a walking scenario."""
         if self.family == "walking":
+            from sim.batch.sweep.walking import REACHED
             from sim.report.walking import WALKING_COLUMNS
 
-            return tuple(WALKING_COLUMNS)
+            return (*WALKING_COLUMNS, REACHED)
         return METRIC_COLUMNS
 
     def point_presets(self, point_presets: Mapping[str, str]) -> dict[str, str]:

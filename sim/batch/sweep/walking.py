@@ -10,7 +10,8 @@ run went on to its end), ``slip`` or ``pull`` that stopped it, ``diverged``, ``i
 ``error`` (the run could not be set up: a gait the leg cannot reach, an unknown controller;
 ``message`` says why). ``metrics`` holds the walking columns
 (:data:`sim.report.walking.WALKING_COLUMNS`, over ``t >= metrics_from``; NaN for a run that
-stopped before its end), ``extra["metrics"]`` the run's metrics dict (over ``t >=
+stopped before its end; ``reached``, the simulated time the run reached, s, for every run with
+a result), ``extra["metrics"]`` the run's metrics dict (over ``t >=
 metrics_from``; for a run that stopped, over the whole of its partial run), and ``saturation_fraction`` the largest fraction of the run a valve spent
 saturated (:func:`sim.results.metrics.saturation_time`).
 
@@ -43,6 +44,7 @@ from sim.loop.integrator import DEFAULT_INTEGRATOR
 from sim.report.walking import WALKING_COLUMNS, WALKING_CONTROLLERS, walking_row
 
 __all__ = [
+    "REACHED",
     "WALKING_FAMILY",
     "WALKING_SPEED",
     "WalkingTask",
@@ -62,6 +64,8 @@ __all__ = [
 WALKING_FAMILY = "walking"
 #: The sweep key of the walking speed, m/s (module docstring).
 WALKING_SPEED = "walking_speed"
+#: The column of the simulated time a walking run reached, s (its duration when complete).
+REACHED = "reached"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -184,8 +188,8 @@ class WalkingTask:
 
 
 def nan_walking_metrics() -> dict[str, float]:
-    """Every walking column NaN (a run without metrics, or one that stopped early)."""
-    return {k: math.nan for k in WALKING_COLUMNS}
+    """Every walking column (and :data:`REACHED`) NaN: a run without metrics."""
+    return {k: math.nan for k in (*WALKING_COLUMNS, REACHED)}
 
 
 def _window(result: Any, start: float) -> tuple[dict[str, np.ndarray], list]:
@@ -304,6 +308,7 @@ def execute_walking(
                     columns = {
                         k: (math.nan if v is None else v) for k, v in walking_row(full).items()
                     }
+                columns[REACHED] = reached
                 fraction = _saturation_fraction(result)
             except Exception as exc:  # noqa: BLE001 - a record, never an exception
                 message = f"{message}; metrics: {type(exc).__name__}: {exc}".lstrip("; ")

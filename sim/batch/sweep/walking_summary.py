@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from sim.batch.sweep.spec import SweepSpec
-from sim.batch.sweep.walking import WALKING_SPEED
+from sim.batch.sweep.walking import REACHED, WALKING_SPEED
 from sim.report.walking import L2_COLUMNS, WALKING_COLUMNS
 
 __all__ = [
@@ -205,7 +205,7 @@ def _growth_lines(table: Any, spec: SweepSpec, parameter: str) -> list[str]:
 
 
 def _per_value_lines(table: Any, spec: SweepSpec, parameter: str) -> list[str]:
-    head = [parameter, "status", "saturated", *(_L2_NAMES[c] for c in L2_COLUMNS)]
+    head = [parameter, "status", "reached (s)", "saturated", *(_L2_NAMES[c] for c in L2_COLUMNS)]
     head += ["landing error (m)", "energy per stride (J)"]
     lines = []
     for c in spec.controllers:
@@ -219,7 +219,8 @@ def _per_value_lines(table: Any, spec: SweepSpec, parameter: str) -> list[str]:
             "|" + "---|" * len(head),
         ]
         for _, row in sub.iterrows():
-            cells = [_value(row[parameter]), row["status"], "yes" if row["saturated"] else "no"]
+            cells = [_value(row[parameter]), row["status"], _fmt(row[REACHED], ".4g")]
+            cells.append("yes" if row["saturated"] else "no")
             cells += [_fmt(row[col]) for col in L2_COLUMNS]
             cells += [_fmt(row["landing_error"], ".3g"), _fmt(row["energy_per_stride"])]
             lines.append("| " + " | ".join(cells) + " |")
@@ -243,7 +244,7 @@ def _statistics_lines(table: Any, spec: SweepSpec) -> list[str]:
             "| metric | unit | median | 5th percentile | 95th percentile |",
             "|---|---|---|---|---|",
         ]
-        for m, unit in WALKING_COLUMNS.items():
+        for m, unit in {**WALKING_COLUMNS, REACHED: "s"}.items():
             v = ok[m].to_numpy(dtype=float)
             v = v[np.isfinite(v)]
             q = np.percentile(v, [50, 5, 95]) if v.size else [math.nan] * 3
