@@ -231,7 +231,8 @@ def _walking_scenario(args: argparse.Namespace) -> Any:
         sc = load_scenario(definition, source, folder)
         check_run_size(sc, args.backend or default_backend())
     except ExodynError as exc:
-        raise UsageError(f"argument --duration: {exc}") from None
+        option = "--duration" if args.duration is not None else "--scenario"
+        raise UsageError(f"argument {option}: {exc}") from None
     return sc
 
 
