@@ -135,7 +135,7 @@ def compare_command(args: argparse.Namespace) -> int:
     _check_stance_names(args.controllers, args.scenario)
     check_duration(args.scenario, args.duration, args.backend)
     if args.out is not None:
-        check_output_folder(args.out, args.force, COMPARE_LAYOUT)
+        check_output_folder(args.out, args.force, _compare_layout(()))
     specs = [
         RunSpec(
             args.scenario,
@@ -247,7 +247,8 @@ def _walking_scenario(args: argparse.Namespace) -> Any:
         sc = load_scenario(definition, source, folder)
         check_run_size(sc, args.backend or default_backend())
     except ExodynError as exc:
-        raise UsageError(f"argument --duration: {exc}") from None
+        option = "--duration" if args.duration is not None else "--scenario"
+        raise UsageError(f"argument {option}: {exc}") from None
     return sc
 
 
@@ -326,15 +327,23 @@ def _run_walking(tasks: Sequence[Any], args: argparse.Namespace, prog: str) -> t
     return records, interrupted
 
 
-def _walking_layout(names: Sequence[str]) -> Any:
-    """The compare folder's layout with a run folder per walking set (so that ``--force``
-    replaces a walking comparison too, and a stance one)."""
+def _compare_layout(names: Sequence[str]) -> Any:
+    """The compare folder's layout (:data:`sim.cli.output.COMPARE_LAYOUT`) with a run folder
+    per walking set too, so that ``--force`` replaces a walking comparison by a stance one and
+    the reverse."""
     from sim.batch.sweep.walking import walking_controller_names
     from sim.results.result import RESULT_LAYOUT, FolderLayout
 
     folders = dict(COMPARE_LAYOUT.folders)
     folders.update({n: RESULT_LAYOUT for n in (*walking_controller_names(), *names)})
     return FolderLayout(COMPARE_LAYOUT.marker, COMPARE_LAYOUT.format, COMPARE_LAYOUT.files, folders)
+
+
+def _window_span(outcomes: Sequence[RunOutcome], duration: float) -> float:
+    """The span of the runs the figure's window is chosen in: the run's duration, or the
+    longest of the sets' runs when every one stopped early (so that the window holds data)."""
+    ends = [float(o.result.time[-1]) for o in outcomes if o.result is not None]
+    return min(duration, max(ends)) if ends and max(ends) > 0.0 else duration
 
 
 def _walking_compare(args: argparse.Namespace) -> int:
@@ -354,7 +363,7 @@ def _walking_compare(args: argparse.Namespace) -> int:
     prog = "exodyn compare"
     names = _walking_names(args)
     sc = _walking_scenario(args)
-    layout = _walking_layout(names)
+    layout = _compare_layout(names)
     if args.out is not None:
         check_output_folder(args.out, args.force, layout)
     tasks = [
@@ -416,20 +425,19 @@ def _walking_compare(args: argparse.Namespace) -> int:
                 markdown = format_walking_markdown(entries, title=title)
                 markdown += "\n\n" + "\n".join(survival_lines(entries))
                 markdown += "\n\n" + "\n".join(closed_form_lines(entries))
-                # the single support in the middle of what the sets ran: of the whole run
-                # when one completed, else of the longest partial run (a figure of a
-                # window no set reached would be empty)
-                reached = max(
-                    (float(o.result.time[-1]) for o in outcomes if o.result is not None),
-                    default=float(sc.duration),
-                )
-                reached = min(reached, float(sc.duration))
-                window = single_support_window(sc.family_options.gait.events(reached), reached)
+                span = _window_span(outcomes, sc.duration)
+                window = single_support_window(sc.family_options.gait.events(sc.duration), span)
                 if window is not None:
                     markdown += (
                         f"\n\nfigure.png: |F_b| and the {window.swing} foot's |F_f| over the "
                         f"human's {window.phase} support {window.lift_off:.3f}-"
-                        f"{window.touch_down:.3f} s (window {window.start:.3f}-{window.end:.3f} s)."
+                        f"{window.touch_down:.3f} s (window {window.start:.3f}-{window.end:.3f} s"
+                        + (
+                            f"; every set stopped before {sc.duration:g} s: the window is in "
+                            f"the longest run, {span:.3f} s)."
+                            if span < sc.duration
+                            else ")."
+                        )
                     )
                 (out / "table.md").write_text(markdown.rstrip("\n") + "\n", encoding="utf-8")
                 (out / "table.csv").write_text(format_walking_csv(entries), encoding="utf-8")
