@@ -60,3 +60,22 @@ def test_walking_run_back_force_is_the_closed_forms():
     assert cf is not None and cf["samples"] > 200
     assert cf["predicted"] > 1.0
     assert abs(cf["ratio"] - 1.0) < 0.02
+
+
+def test_walking_run_swing_foot_force_is_the_closed_forms():
+    """The swing strap's force in the same run is the closed form of the wearer's ankle
+    acceleration from the lift-off within 8 % (RMS): the strap force is the high level's
+    response to the swing, not a fault of the lower levels."""
+    import sim
+    from sim.analysis.walking_closed_form import walking_foot_prediction
+    from sim.model.scenario import load_scenario
+
+    try:
+        result = sim.simulate(
+            "walk_slow", controller="walk-farc-c2", duration=0.6, backend="native"
+        )
+    except Exception as exc:  # a stop keeps the partial result
+        result = exc.result  # type: ignore[attr-defined]
+    cf = walking_foot_prediction(result, load_scenario("walk_slow"))
+    assert cf is not None and cf["predicted"] > 20.0
+    assert abs(cf["ratio"] - 1.0) < 0.08

@@ -16,7 +16,14 @@ velocity), so the prediction is driven by the back's acceleration from rest:
 the back strap's stiffness, K1 and Gamma1 the walking gains of the back
 (:class:`arc.walking.WalkingGains`), x_h the wearer's back contact point from the gait
 (:meth:`exodyn.gait.Gait.sample`). :func:`walking_back_prediction` compares it with a run's
-measured back force over the run's single supports, where the issue asks for it.
+measured back force over the run's single supports.
+
+The swing foot's strap obeys the same form with the foot's gains and the wearer's ankle point,
+each single support from rest at the exoskeleton's lift-off (its loop starts there in the
+steady state of the measured foot velocity, about zero): for a swing acceleration a the force
+is about a / Gamma1 = a K / omega_d1^2, which is why a swing of tens of m/s^2 gives the strap
+forces of a hundred newtons and more that docs/walking_control.md reports.
+:func:`walking_foot_prediction` gives its measured and predicted RMS.
 """
 
 from __future__ import annotations
@@ -25,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["predicted_back_force", "walking_back_prediction"]
+__all__ = ["predicted_back_force", "walking_back_prediction", "walking_foot_prediction"]
 
 
 def predicted_back_force(
@@ -86,4 +93,64 @@ def walking_back_prediction(result: Any, scenario: Any) -> dict[str, float] | No
         "predicted": predicted,
         "ratio": measured / predicted if predicted > 0.0 else float("nan"),
         "samples": int(single.sum()),
+    }
+
+
+def walking_foot_prediction(result: Any, scenario: Any) -> dict[str, float] | None:
+    """``{"measured", "predicted", "ratio", "samples"}`` of the swing foot's strap force (RMS
+    of |F_f| over the single supports, N; module docstring); None as
+    :func:`walking_back_prediction`."""
+    from arc.walking import WALKING_SETS, controller_gains
+    from exodyn.walking import WalkingModel
+
+    name = str(result.controller)
+    if name not in WALKING_SETS:
+        return None
+    options = scenario.family_options
+    model = WalkingModel(options.urdf, payload_mass=options.payload_mass)
+    kb = float(min(options.back_interface.stiffness))
+    kf = float(min(options.foot_interface.stiffness))
+    gains = controller_gains(model, options.gait, kb, kf)
+    adaptive = WALKING_SETS[name][0] == "farc"
+    t = np.asarray(result.time, dtype=float)
+    mode = np.asarray(result["mode"], dtype=float).reshape(t.size).astype(int)
+    measured, predicted = [], []
+    k = 0
+    while k < t.size:
+        if mode[k] == 0:
+            k += 1
+            continue
+        end = k
+        while end < t.size and mode[end] == mode[k]:
+            end += 1
+        swing = "right" if mode[k] == 1 else "left"
+        seg = slice(k, end)
+        if end - k >= 2:
+            row = 2 if adaptive else 1
+            motion = np.array([options.gait.sample(ti).ankle[swing][row] for ti in t[seg]])
+            if not adaptive:
+                motion = motion - motion[0]
+            force = predicted_back_force(
+                t[seg] - t[k],
+                motion,
+                stiffness=kf,
+                K1=gains.K1_foot,
+                Gamma1=gains.Gamma1_foot,
+                adaptive=adaptive,
+            )
+            measured.append(
+                np.asarray(result[f"F_foot_{swing}"], dtype=float).reshape(t.size, 2)[seg]
+            )
+            predicted.append(force)
+        k = end
+    if not measured:
+        return None
+    fm, fp = np.vstack(measured), np.vstack(predicted)
+    every = np.ones(fm.shape[0], dtype=bool)
+    m, p = _rms(fm, every), _rms(fp, every)
+    return {
+        "measured": m,
+        "predicted": p,
+        "ratio": m / p if p > 0.0 else float("nan"),
+        "samples": int(fm.shape[0]),
     }

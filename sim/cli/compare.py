@@ -196,18 +196,19 @@ def compare_command(args: argparse.Namespace) -> int:
 
 
 def closed_form_lines(entries: dict) -> list[str]:
-    """One line per set: the back force's RMS over the single supports, measured over the
-    high level's closed form (sim.analysis.walking_closed_form)."""
-    lines = ["Back force in single support, measured / closed form (x_e = x_m, docs/design.md §6):"]
+    """Per set: the back and swing-foot forces' RMS over the single supports, measured over
+    the high level's closed form (sim.analysis.walking_closed_form)."""
+    lines = ["Single support, measured / closed form (x_e = x_m, docs/design.md §6; RMS of |F|):"]
     for name, entry in entries.items():
-        cf = entry.get("closed_form")
-        if cf:
-            lines.append(
-                f"  {name}: {cf['measured']:.4g} N / {cf['predicted']:.4g} N = "
-                f"{cf['ratio']:.4f} over {cf['samples']} samples"
-            )
-        else:
-            lines.append(f"  {name}: - (no single support)")
+        cf = entry.get("closed_form") or {}
+        parts = []
+        for which, label in (("back", "back"), ("foot", "swing foot")):
+            c = cf.get(which)
+            if c:
+                parts.append(
+                    f"{label} {c['measured']:.4g} N / {c['predicted']:.4g} N = {c['ratio']:.4f}"
+                )
+        lines.append(f"  {name}: " + ("; ".join(parts) if parts else "- (no single support)"))
     return lines
 
 
@@ -388,11 +389,14 @@ def _walking_compare(args: argparse.Namespace) -> int:
         name: {"status": r.status, "message": r.message, "metrics": r.extra.get("metrics")}
         for name, r in done
     }
-    from sim.analysis.walking_closed_form import walking_back_prediction
+    from sim.analysis.walking_closed_form import walking_back_prediction, walking_foot_prediction
 
-    for name, r in done:  # measured over predicted back force in single support (§6)
+    for name, r in done:  # measured over the closed forms in single support (§6)
         if r.result is not None:
-            entries[name]["closed_form"] = walking_back_prediction(r.result, sc)
+            entries[name]["closed_form"] = {
+                "back": walking_back_prediction(r.result, sc),
+                "foot": walking_foot_prediction(r.result, sc),
+            }
     title = (
         f"{sc.name}: hydraulics {args.hydraulics or 'ideal'}, sensors "
         f"{args.sensors or 'of the scenario'}, T = {sc.duration:g} s"
