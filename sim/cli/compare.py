@@ -205,9 +205,9 @@ def closed_form_lines(entries: dict) -> list[str]:
         for which, label in (("back", "back"), ("foot", "swing foot")):
             c = cf.get(which)
             if c:
-                parts.append(
-                    f"{label} {c['measured']:.4g} N / {c['predicted']:.4g} N = {c['ratio']:.4f}"
-                )
+                ratio = c["ratio"]
+                text = f"{ratio:.4f}" if ratio == ratio else "n/a (nothing predicted)"
+                parts.append(f"{label} {c['measured']:.4g} N / {c['predicted']:.4g} N = {text}")
         lines.append(f"  {name}: " + ("; ".join(parts) if parts else "- (no single support)"))
     return lines
 
