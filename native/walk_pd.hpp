@@ -48,6 +48,9 @@ struct WalkMeasurement {
   Vec9 q = Vec9::Zero(), v = Vec9::Zero();
   Vec4 p1 = Vec4::Zero(), p2 = Vec4::Zero();
   Vec2 foot_force = Vec2::Zero();  // ground normal force per foot (left, right), N
+  // the model's terms at (q, v) when the caller holds them for the same model (the plant's
+  // measurement, WalkingPlant.cycle): read instead of computed again; null: computed here
+  const WTerms *terms = nullptr;
 };
 
 // A pose the legs cannot reach: what() = "kinematics:<message>" (the Python wrapper re-raises
@@ -71,6 +74,7 @@ class WalkPDN {
   double mode_estimate = 0.0;
 
   const WalkPDConfig &config() const { return cfg_; }
+  const WalkingModelN &model() const { return model_; }
 
   // WalkPD.initialise: fresh L1 and contact states for a run sampled at dt (s)
   void initialise(const WalkMeasurement &m, double dt) {
@@ -107,27 +111,28 @@ class WalkPDN {
 
   // WalkPD.contact: the feet above contact_threshold or on the ground in the gait's schedule
   int contact(const WalkMeasurement &m) const {
-    gait_.sample(m.t, g_);
+    const GaitSampleN &g = gait_at(m.t);
     int feet = 0;
     for (int f = 0; f < 2; ++f)
-      if (m.foot_force[f] > cfg_.contact_threshold || g_.on_ground[f]) feet |= (1 << f);
+      if (m.foot_force[f] > cfg_.contact_threshold || g.on_ground[f]) feet |= (1 << f);
     return feet ? feet : kBoth;
   }
 
-  // WalkPD.targets: the human's knee and hip angles (cylinder order) seen from the exoskeleton
-  Vec4 targets(const WalkMeasurement &m, int feet) const {
-    gait_.sample(m.t, g_);
-    const Vec10 q = configuration(m.q);
+  // WalkPD.targets: the human's knee and hip angles (cylinder order) seen from the exoskeleton;
+  // the soles' poses from the terms at m.q (the forward kinematics of q: the same numbers as
+  // WalkingModel.frame_pose)
+  Vec4 targets(const WalkMeasurement &m, int feet, const WTerms &T) const {
+    const GaitSampleN &g = gait_at(m.t);
     Vec4 out;
     for (int leg = 0; leg < 2; ++leg) {
       Vec3 back, sole;
       if (feet & (1 << leg)) {
-        back = g_.back.row(0).transpose();
-        sole = model_.frame_pose(q, F_LSOLE + leg);
+        back = g.back.row(0).transpose();
+        sole = T.pose[F_LSOLE + leg];
       } else {
         back = m.q.head<3>();
-        sole = g_.sole[leg].row(0).transpose();
-        if (g_.on_ground[leg]) sole[1] -= cfg_.landing_depth;  // reach for the ground
+        sole = g.sole[leg].row(0).transpose();
+        if (g.on_ground[leg]) sole[1] -= cfg_.landing_depth;  // reach for the ground
       }
       double hip, knee, ankle;
       leg_inverse_kinematics(back, sole, leg, hip, knee, ankle);
@@ -137,67 +142,81 @@ class WalkPDN {
     return out;
   }
 
+  // The support's balance A tau = b: A is (9 - rank) x 4, b (9 - rank); at most 9 rows (4 in
+  // single support, 2 in double support), on the stack.
+  using SupportA = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 9, 4>;
+  using SupportB = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 9, 1>;
+
   // WalkPD.support: (A, b) of the support's balance A tau = b (dynamic: the feedforward of
   // the human's motion; else at rest, b = N^T g(q))
-  void support(const WalkMeasurement &m, int feet, bool dynamic, MatX &A, VecX &b) const {
-    const Vec10 q = configuration(m.q);
-    Vec9 v = Vec9::Zero();
-    if (dynamic) v = velocity(q, m.v);
-    model_.terms(q, v, T_);
-    gait_.sample(m.t, g_);
+  void support(const WalkMeasurement &m, int feet, bool dynamic, SupportA &A,
+               SupportB &b) const {
+    support(m, feet, dynamic, terms_at(m, dynamic), A, b);
+  }
+
+  // the same with the terms at (q, v) (v = 0 when not dynamic) given
+  void support(const WalkMeasurement &m, int feet, bool dynamic, const WTerms &T, SupportA &A,
+               SupportB &b) const {
+    using Rows = Eigen::Matrix<double, Eigen::Dynamic, 9, 0, 7, 9>;
+    using RowsT = Eigen::Matrix<double, 9, Eigen::Dynamic, 0, 9, 7>;
+    using RowVec7 = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 7, 1>;
+    const GaitSampleN &g = gait_at(m.t);
     const bool single = feet != kBoth;
     const int n_feet = single ? 1 : 2;
     const int rows = 3 * n_feet + 1 + (single ? 1 : 0);
-    MatX Jc(rows, 9);
-    VecX refs(rows);
+    Rows Jc(rows, 9);
+    RowVec7 refs(rows);
     int r = 0;
     for (int f = 0; f < 2; ++f) {
       if (!(feet & (1 << f))) continue;
-      Jc.middleRows<3>(r) = T_.J[F_LSOLE + f];
-      refs.segment<3>(r) = -T_.drift[F_LSOLE + f];
+      Jc.middleRows<3>(r) = T.J[F_LSOLE + f];
+      refs.segment<3>(r) = -T.drift[F_LSOLE + f];
       r += 3;
     }
     Jc.row(r).setZero();
     Jc(r, 2) = 1.0;  // the wearer holds the back angle (the root's rotation rate)
-    refs[r] = g_.back(2, 2);
+    refs[r] = g.back(2, 2);
     ++r;
     int swing = -1;
     if (single) {
       swing = (feet == kLeft) ? 1 : 0;
-      Jc.row(r) = T_.J[F_LSOLE + swing].row(2);
-      refs[r] = g_.sole[swing](2, 2) - T_.drift[F_LSOLE + swing][2];
+      Jc.row(r) = T.J[F_LSOLE + swing].row(2);
+      refs[r] = g.sole[swing](2, 2) - T.drift[F_LSOLE + swing][2];
       ++r;
     }
     // left null space of J_c^T: N^T J_c^T = 0, the last 9 - rank columns of Q in the
     // column-pivoted QR J_c^T P = Q R (rank at 1e-10 of the largest pivot; the reference
     // takes the right singular vectors: another basis of the same space, the same result)
-    Eigen::ColPivHouseholderQR<MatX> qr(Jc.transpose());
+    Eigen::ColPivHouseholderQR<RowsT> qr(RowsT(Jc.transpose()));
     qr.setThreshold(1e-10);
     const int rank = static_cast<int>(qr.rank());
-    const MatX Q = qr.householderQ();
-    const MatX N = Q.rightCols(9 - rank);
-    A.resize(N.cols(), 4);
+    const int n = 9 - rank;
+    Mat9 Q = qr.householderQ();
+    const auto N = Q.rightCols(n);
+    A.resize(n, 4);
     for (int k = 0; k < 4; ++k) A.col(k) = N.row(3 + kCylJoint[k]).transpose();  // N^T S
     if (!dynamic) {
+      const Vec10 q = configuration(m.q);
       pinocchio::computeGeneralizedGravity(model_.model, model_.data, q);
       b = N.transpose() * Vec9(model_.data.g);
       return;
     }
     // the human's accelerations as tasks: the back point and the swing sole (x, y)
     const int n_tasks = single ? 4 : 2;
-    MatX K(rows + n_tasks, 9);
-    VecX rhs(rows + n_tasks);
+    Tasks K(rows + n_tasks, 9);
+    TaskVec rhs(rows + n_tasks);
     K.topRows(rows) = Jc;
     rhs.head(rows) = refs;
-    K.middleRows<2>(rows) = T_.J[F_BACK].topRows<2>();
-    rhs.segment<2>(rows) = g_.back.row(2).head<2>().transpose() - T_.drift[F_BACK].head<2>();
+    K.middleRows<2>(rows) = T.J[F_BACK].topRows<2>();
+    rhs.segment<2>(rows) = g.back.row(2).head<2>().transpose() - T.drift[F_BACK].head<2>();
     if (single) {
-      K.middleRows<2>(rows + 2) = T_.J[F_LSOLE + swing].topRows<2>();
+      K.middleRows<2>(rows + 2) = T.J[F_LSOLE + swing].topRows<2>();
       rhs.segment<2>(rows + 2) =
-          g_.sole[swing].row(2).head<2>().transpose() - T_.drift[F_LSOLE + swing].head<2>();
+          g.sole[swing].row(2).head<2>().transpose() - T.drift[F_LSOLE + swing].head<2>();
     }
-    const VecX a_h = lstsq(K, rhs);
-    const Vec9 force = T_.M * Vec9(a_h) + T_.h + damping_.cwiseProduct(v);
+    const Vec9 a_h = lstsq(K, rhs);
+    const Vec9 v = velocity(configuration(m.q), m.v);
+    const Vec9 force = T.M * a_h + T.h + damping_.cwiseProduct(v);
     b = N.transpose() * force;
   }
 
@@ -212,8 +231,43 @@ class WalkPDN {
   std::array<Low, 2> l1_;
   int feet_ = -1, previous_ = -1;
   double switched_ = 0.0;
+  // the gait sampled at g_t_ (contact, targets, support and the joint rates read the same t)
   mutable GaitSampleN g_;
-  mutable WTerms T_;
+  mutable bool g_valid_ = false;
+  mutable double g_t_ = 0.0;
+  // the model's terms at (q_, v_), one cache for v = velocity (dynamic) and one for v = 0
+  struct TermsCache {
+    bool valid = false;
+    Vec10 q = Vec10::Zero();
+    Vec9 v = Vec9::Zero();
+    WTerms T;
+  };
+  mutable TermsCache cache_[2];
+
+  const GaitSampleN &gait_at(double t) const {
+    if (!(g_valid_ && t == g_t_)) {
+      gait_.sample(t, g_);
+      g_t_ = t;
+      g_valid_ = true;
+    }
+    return g_;
+  }
+
+  // the terms at (q, v) of m (v = 0 unless dynamic): the measurement's when it holds them
+  // (dynamic only: they are at the measured v), else computed once per (q, v)
+  const WTerms &terms_at(const WalkMeasurement &m, bool dynamic) const {
+    if (dynamic && m.terms) return *m.terms;
+    const Vec10 q = configuration(m.q);
+    const Vec9 v = dynamic ? velocity(q, m.v) : Vec9::Zero();
+    TermsCache &c = cache_[dynamic ? 1 : 0];
+    if (!(c.valid && c.q == q && c.v == v)) {
+      model_.terms(q, v, c.T);
+      c.q = q;
+      c.v = v;
+      c.valid = true;
+    }
+    return c.T;
+  }
 
   static Vec10 configuration(const Vec9 &p) {
     Vec10 q;
@@ -231,21 +285,27 @@ class WalkPDN {
     return Vec3(q[j + 2], q[j + 1], q[j]);  // [ankle, knee, hip]
   }
 
+  // the task rows of support (at most 9 x 9) and their right-hand side
+  using Tasks = Eigen::Matrix<double, Eigen::Dynamic, 9, 0, 9, 9>;
+  using TaskVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 9, 1>;
+
   // numpy.linalg.lstsq(K, r, rcond=None): the minimum-norm least-squares solution (here by a
   // complete orthogonal decomposition, rank at eps * max(rows, cols) of the largest pivot;
   // the reference's SVD gives the same minimum-norm solution)
-  static VecX lstsq(const MatX &K, const VecX &r) {
-    Eigen::CompleteOrthogonalDecomposition<MatX> cod(K);
+  static Vec9 lstsq(const Tasks &K, const TaskVec &r) {
+    Eigen::CompleteOrthogonalDecomposition<Tasks> cod(K);
     cod.setThreshold(std::numeric_limits<double>::epsilon() *
                      static_cast<double>(std::max(K.rows(), K.cols())));
     return cod.solve(r);
   }
 
-  // numpy.linalg.pinv(A) (singular values below 1e-15 of the largest dropped)
-  static MatX pinv(const MatX &A) {
-    Eigen::JacobiSVD<MatX> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
-    const VecX &s = svd.singularValues();
-    VecX inv = VecX::Zero(s.size());
+  // numpy.linalg.pinv(A) (singular values below 1e-15 of the largest dropped): 4 x rows
+  using Pinv = Eigen::Matrix<double, 4, Eigen::Dynamic, 0, 4, 9>;
+  static Pinv pinv(const SupportA &A) {
+    Eigen::JacobiSVD<SupportA> svd(A, Eigen::ComputeThinU | Eigen::ComputeThinV);
+    const auto &s = svd.singularValues();
+    Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 4, 1> inv =
+        Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 4, 1>::Zero(s.size());
     for (int i = 0; i < s.size(); ++i)
       if (s[i] > 1e-15 * s[0]) inv[i] = 1.0 / s[i];
     return svd.matrixV() * inv.asDiagonal() * svd.matrixU().transpose();
@@ -284,19 +344,19 @@ class WalkPDN {
   // Gait.joint_rates(t): per foot d/dt [hip q3, knee q2, ankle q1] (rad/s), from D = H - A,
   // dD/dt = l1 E e1 dth1 + l2 E e2 dth2 (a 2x2 solve, LU with partial pivoting)
   void joint_rates(double t, Vec3 rates[2]) const {
-    gait_.sample(t, g_);
+    const GaitSampleN &g = gait_at(t);
     const double lb = gait_.params().back_length;
-    const double th = g_.back(0, 2), dth = g_.back(1, 2);
+    const double th = g.back(0, 2), dth = g.back(1, 2);
     const double c[2] = {std::cos(th), std::sin(th)};
     const double e[2] = {-c[1], c[0]};
     double hip0[2], hip1[2];
     for (int i = 0; i < 2; ++i) {
-      hip0[i] = g_.back(0, i) + lb * c[i];
-      hip1[i] = g_.back(1, i) + lb * dth * e[i];
+      hip0[i] = g.back(0, i) + lb * c[i];
+      hip1[i] = g.back(1, i) + lb * dth * e[i];
     }
     const double l1 = cfg_.gait_shank, l2 = cfg_.gait_thigh;
     for (int f = 0; f < 2; ++f) {
-      const auto &ankle = g_.ankle[f];
+      const auto &ankle = g.ankle[f];
       const double dx = hip0[0] - ankle(0, 0), dy = hip0[1] - ankle(0, 1);
       const double d = std::hypot(dx, dy);
       if (d > l1 + l2 || d < std::abs(l1 - l2))
@@ -312,8 +372,8 @@ class WalkPDN {
       const Vec2 rhs(hip1[0] - ankle(1, 0), hip1[1] - ankle(1, 1));
       const Vec2 sol = Eigen::PartialPivLU<Mat2>(mm).solve(rhs);
       const double dth1 = sol[0], dth2 = sol[1];
-      const double dphi = g_.sole[f](1, 2);
-      rates[f] = Vec3(g_.back(1, 2) - dth2, dth2 - dth1, dth1 - dphi);
+      const double dphi = g.sole[f](1, 2);
+      rates[f] = Vec3(g.back(1, 2) - dth2, dth2 - dth1, dth1 - dphi);
     }
   }
 
@@ -321,16 +381,16 @@ class WalkPDN {
   void allocation(const WalkMeasurement &m, int feet, const Vec4 &tau_pd, Vec4 &tg,
                   Vec4 &tau) const {
     const double share = cfg_.feedforward;
-    MatX A;
-    VecX b;
+    SupportA A;
+    SupportB b;
     support(m, feet, share > 0.0, A, b);
     if (0.0 < share && share < 1.0) {
-      MatX A0;
-      VecX b0;
+      SupportA A0;
+      SupportB b0;
       support(m, feet, false, A0, b0);
       b = share * b + (1.0 - share) * b0;
     }
-    const MatX P = pinv(A);
+    const Pinv P = pinv(A);
     tg = P * b;
     tau = tg + P * (A * tau_pd);
   }
@@ -346,7 +406,7 @@ class WalkPDN {
       dq[k] = m.v[3 + kCylJoint[k]];
     }
     const int feet = contact(m);
-    const Vec4 q_h = targets(m, feet);
+    const Vec4 q_h = targets(m, feet, terms_at(m, cfg_.feedforward > 0.0));
     if (feet != feet_) {
       previous_ = feet_;
       feet_ = feet;

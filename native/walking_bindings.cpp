@@ -201,14 +201,19 @@ class PyWalkingPlant {
   // measurement at (t, x), the controller's step (initialised first when `first`), the
   // command saturated at +-u_max, the sample logged into the controller's log, then (with
   // `advance`) the plant's period. Returns the state at t + dt (x itself without `advance`).
+  // The controller reads the measurement's terms when its model is the plant's (the same
+  // numbers it would compute). The wall time of each part is summed (cycle_times).
   VecX cycle(double t, const VecX &x, PyWalkPD &ctrl, bool first, bool advance,
              double pressure_margin) {
     const WState xs = state_arg(x, "cycle");
     WState out;
     {
       nb::gil_scoped_release release;
-      WOutputs o;
+      using clock = std::chrono::steady_clock;
+      const auto t0 = clock::now();
+      WOutputs &o = cycle_out_;
       plant_.evaluate(t, xs, Vec4::Zero(), o);
+      WalkPDN &pd = ctrl.pd();
       WalkMeasurement m;
       m.t = t;
       m.q = xs.segment<9>(0);
@@ -216,7 +221,8 @@ class PyWalkingPlant {
       m.p1 = xs.segment<4>(18);
       m.p2 = xs.segment<4>(22);
       m.foot_force = Vec2(o.welded[0] ? o.weld[0][1] : 0.0, o.welded[1] ? o.weld[1][1] : 0.0);
-      WalkPDN &pd = ctrl.pd();
+      if (plant_.model().same_as(pd.model())) m.terms = &plant_.last_terms();
+      const auto t1 = clock::now();
       Vec4 cmd;
       try {
         if (first) pd.initialise(m, plant_.config().dt);
@@ -236,16 +242,45 @@ class PyWalkingPlant {
         const double up = (cmd[i] >= -lim) ? cmd[i] : -lim;  // np.clip
         u[i] = (up <= lim) ? up : lim;
       }
+      const auto t2 = clock::now();
       const size_t at = ctrl.plant_rows.size();
       ctrl.plant_rows.resize(at + kPlantLogWidth);
       plant_row(t, xs, u, o, spool(), plant_.i_spool, ctrl.plant_rows.data() + at);
       ctrl.record_controller();
       ++ctrl.rows;
+      const auto t3 = clock::now();
+      const long before = plant_.evaluations;
       if (advance) plant_.prime_step_start(t, xs, u, o);
       out = advance ? plant_.period(t, xs, u) : xs;
+      const auto t4 = clock::now();
       state_ok_ = plant_.state_clearly_valid(out, pressure_margin);
+      const auto t5 = clock::now();
+      auto sec = [](auto a, auto b) { return std::chrono::duration<double>(b - a).count(); };
+      times_.measurement += sec(t0, t1);
+      times_.controller += sec(t1, t2);
+      times_.log += sec(t2, t3);
+      times_.period += sec(t3, t4);
+      times_.check += sec(t4, t5);
+      times_.period_evaluations += plant_.evaluations - before;
+      ++times_.cycles;
     }
     return VecX(out);
+  }
+
+  // The summed wall time (s) of each part of the cycles so far: the measurement (one
+  // evaluation), the controller (walk-pd's step and the saturation), the log, the period
+  // (its RK4 steps and events) and the compiled state check; the cycles and the evaluations
+  // made inside the periods.
+  nb::dict cycle_times() const {
+    nb::dict d;
+    d["measurement"] = times_.measurement;
+    d["controller"] = times_.controller;
+    d["log"] = times_.log;
+    d["period"] = times_.period;
+    d["check"] = times_.check;
+    d["cycles"] = times_.cycles;
+    d["period_evaluations"] = times_.period_evaluations;
+    return d;
   }
 
   nb::dict weld_forces(double t, const VecX &x, const VecX &u) {
@@ -342,6 +377,11 @@ class PyWalkingPlant {
 
   bool spool() const { return plant_.state_size == 45; }
   bool state_ok_ = false;
+  WOutputs cycle_out_;  // the measurement's outputs (cycle)
+  struct CycleTimes {
+    double measurement = 0.0, controller = 0.0, log = 0.0, period = 0.0, check = 0.0;
+    long cycles = 0, period_evaluations = 0;
+  } times_;
 
   WState state_arg(const VecX &x, const char *what) const {
     if (x.size() != plant_.state_size)
@@ -398,6 +438,9 @@ void bind_walking(nb::module_ &m) {
            "One control period with the compiled walk-pd: measure, step (initialise first),\n"
            "saturate, log into the controller's log, then (advance) the plant's period;\n"
            "state_ok tells whether the state returned clearly passes check_state.")
+      .def("cycle_times", &PyWalkingPlant::cycle_times,
+           "The summed wall time (s) of the cycles' parts: measurement, controller, log,\n"
+           "period, check; cycles, period_evaluations.")
       .def_prop_ro("state_ok", &PyWalkingPlant::state_ok,
                    "Whether the last cycle's state is within check_state's ranges with room "
                    "(False: run the Python check).")

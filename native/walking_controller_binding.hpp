@@ -140,10 +140,10 @@ class PyWalkPD {
     const int code = feet == "both" ? 3 : (feet == "left" ? 1 : (feet == "right" ? 2 : -1));
     if (code < 0) throw std::invalid_argument("exodyn._native.WalkPD.support: feet = '" + feet +
                                               "'; allowed: both, left, right");
-    MatX A;
-    VecX b;
+    WalkPDN::SupportA A;
+    WalkPDN::SupportB b;
     pd_->support(m, code, dynamic, A, b);
-    return nb::make_tuple(A, b);
+    return nb::make_tuple(MatX(A), VecX(b));
   }
 
  private:

@@ -21,8 +21,6 @@
 
 #include <Eigen/LU>
 #include <pinocchio/algorithm/compute-all-terms.hpp>
-#include <pinocchio/algorithm/crba.hpp>
-#include <pinocchio/algorithm/rnea.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
@@ -82,6 +80,7 @@ struct WOutputs {
   Vec4 x_l, dx_l, force, friction, torque;
   double drift = 0.0;
   Vec2 hb, ha[2];
+  double sole_y[2] = {0.0, 0.0};  // the soles' heights (m): the events' functions
 };
 
 class WalkingModelN {
@@ -89,6 +88,14 @@ class WalkingModelN {
   pinocchio::Model model;
   mutable pinocchio::Data data;
   pinocchio::FrameIndex fid[F_COUNT];
+  // what the model was built from (build's arguments): two models built from the same are
+  // the same model (the same terms at every (q, v))
+  std::string urdf_path;
+  double payload = -1.0, gravity_value = 0.0;
+
+  bool same_as(const WalkingModelN &o) const {
+    return urdf_path == o.urdf_path && payload == o.payload && gravity_value == o.gravity_value;
+  }
 
   // exodyn/walking/model.py WalkingModel(urdf, payload_mass, gravity); payload_mass < 0: keep
   // the file's
@@ -111,6 +118,9 @@ class WalkingModelN {
     model.gravity.linear(Eigen::Vector3d(0.0, -gravity, 0.0));
     if (payload_mass >= 0.0) set_payload(payload_mass, urdf);
     data = pinocchio::Data(model);
+    urdf_path = urdf;
+    payload = payload_mass;
+    gravity_value = gravity;
   }
 
   // WalkingModel._set_payload: the payload point mass of frame payload_mount set to mass (kg);
@@ -172,18 +182,28 @@ class WalkingModelN {
 
   // WalkingModel.terms_unchecked: M, h, the frame placements, LOCAL_WORLD_ALIGNED Jacobians
   // (rows 0, 1, 5) and classical accelerations (rows 0, 1, 5). The reference calls
-  // computeAllTerms; only the terms it reads are computed here, by the passes that give the
-  // same numbers bit for bit (tests/test_walking_native.py checks the derivatives):
-  // h = rnea(q, v, 0), M = crba(q) in the WORLD convention (which also fills the joint
-  // Jacobians data.J in the world frame), then forwardKinematics(q, v, 0) for the placements
-  // and the joints' velocities and accelerations at a = 0 the frames' drifts read; only the
-  // five frames' placements are updated (the model has 33).
+  // pinocchio::computeAllTerms; here one pass of the same recursion (TermsForward and
+  // TermsBackward below: computeAllTerms' steps, the same operations in the same order) keeps
+  // only what the plant reads: the joint placements, velocities, accelerations at a = 0 (for
+  // the frames' drifts), the world-frame joint Jacobians data.J, M (upper triangle, CRBA in
+  // the world frame) and h = nle (RNEA at a = 0); not the centre of mass, the centroidal
+  // terms, dJ/dt or the energies. Only the five frames' placements are updated (the model
+  // has 33). The same numbers bit for bit as computeAllTerms (tests/test_walking_native.py
+  // checks the derivatives against the reference).
   void terms(const Eigen::Matrix<double, 10, 1> &q, const Vec9 &v, WTerms &t) const {
-    const Vec9 zero = Vec9::Zero();
-    t.h = pinocchio::rnea(model, data, q, v, zero);
-    pinocchio::crba(model, data, q, pinocchio::Convention::WORLD);
-    pinocchio::forwardKinematics(model, data, q, v, zero);
+    data.v[0].setZero();
+    data.a[0].setZero();
+    data.a_gf[0] = -model.gravity;
+    data.oYcrb[0].setZero();
+    for (pinocchio::JointIndex i = 1; i < static_cast<pinocchio::JointIndex>(model.njoints); ++i)
+      TermsForward::run(model.joints[i], data.joints[i],
+                        TermsForward::ArgsType(model, data, q, v));
+    for (pinocchio::JointIndex i = static_cast<pinocchio::JointIndex>(model.njoints - 1); i > 0;
+         --i)
+      TermsBackward::run(model.joints[i], data.joints[i], TermsBackward::ArgsType(model, data));
+    data.M.diagonal() += model.armature;
     for (int f = 0; f < F_COUNT; ++f) pinocchio::updateFramePlacement(model, data, fid[f]);
+    t.h = data.nle;
     t.M = data.M;
     t.M.template triangularView<Eigen::StrictlyLower>() = t.M.transpose();
     Eigen::Matrix<double, 6, 9> J6;  // fixed size: no allocation per call
@@ -199,6 +219,68 @@ class WalkingModelN {
       t.drift[f] = Vec3(acc.linear()[0], acc.linear()[1], acc.angular()[2]);
     }
   }
+
+ private:
+  using Model = pinocchio::Model;
+  using Data = pinocchio::Data;
+  using Q10 = Eigen::Matrix<double, 10, 1>;
+
+  // computeAllTerms' forward step (CATForwardStep) less ov, doYcrb and dJ: joint i's
+  // placement, velocity, acceleration at a = 0 (a and a_gf, with gravity), Jacobian columns,
+  // composite inertia in the world frame and the force f_i = I_i a_gf_i + v_i x (I_i v_i).
+  struct TermsForward : pinocchio::fusion::JointUnaryVisitorBase<TermsForward> {
+    typedef boost::fusion::vector<const Model &, Data &, const Q10 &, const Vec9 &> ArgsType;
+    template <typename JointModel>
+    static void algo(const pinocchio::JointModelBase<JointModel> &jmodel,
+                     pinocchio::JointDataBase<typename JointModel::JointDataDerived> &jdata,
+                     const Model &model, Data &data, const Q10 &q, const Vec9 &v) {
+      typedef typename pinocchio::SizeDepType<JointModel::NV>::template ColsReturn<
+          typename Data::Matrix6x>::Type ColsBlock;
+      const pinocchio::JointIndex i = jmodel.id();
+      const pinocchio::JointIndex parent = model.parents[i];
+      jmodel.calc(jdata.derived(), q, v);
+      data.liMi[i] = model.jointPlacements[i] * jdata.M();
+      data.v[i] = jdata.v();
+      if (parent > 0) {
+        data.oMi[i] = data.oMi[parent] * data.liMi[i];
+        data.v[i] += data.liMi[i].actInv(data.v[parent]);
+      } else {
+        data.oMi[i] = data.liMi[i];
+      }
+      data.oYcrb[i] = data.oMi[i].act(model.inertias[i]);
+      ColsBlock J_cols = jmodel.jointCols(data.J);
+      J_cols = data.oMi[i].act(jdata.S());
+      data.a_gf[i] = data.a[i] = jdata.c() + (data.v[i] ^ jdata.v());
+      if (parent > 0) data.a[i] += data.liMi[i].actInv(data.a[parent]);
+      data.a_gf[i] += data.liMi[i].actInv(data.a_gf[parent]);
+      data.h[i] = model.inertias[i] * data.v[i];
+      data.f[i] = model.inertias[i] * data.a_gf[i] + data.v[i].cross(data.h[i]);
+    }
+  };
+
+  // computeAllTerms' backward step (CATBackwardStep) less dAg, h and the centre of mass:
+  // M's rows of joint i (S_i^T of the composite inertia times the subtree's Jacobian
+  // columns), nle_i = S_i^T f_i, the composite inertia and the force passed to the parent.
+  struct TermsBackward : pinocchio::fusion::JointUnaryVisitorBase<TermsBackward> {
+    typedef boost::fusion::vector<const Model &, Data &> ArgsType;
+    template <typename JointModel>
+    static void algo(const pinocchio::JointModelBase<JointModel> &jmodel,
+                     pinocchio::JointDataBase<typename JointModel::JointDataDerived> &jdata,
+                     const Model &model, Data &data) {
+      typedef typename pinocchio::SizeDepType<JointModel::NV>::template ColsReturn<
+          typename Data::Matrix6x>::Type ColsBlock;
+      const pinocchio::JointIndex i = jmodel.id();
+      const pinocchio::JointIndex parent = model.parents[i];
+      ColsBlock J_cols = jmodel.jointCols(data.J);
+      ColsBlock Ag_cols = jmodel.jointCols(data.Ag);
+      pinocchio::motionSet::inertiaAction(data.oYcrb[i], J_cols, Ag_cols);
+      data.M.block(jmodel.idx_v(), jmodel.idx_v(), jmodel.nv(), data.nvSubtree[i]).noalias() =
+          J_cols.transpose() * data.Ag.middleCols(jmodel.idx_v(), data.nvSubtree[i]);
+      jmodel.jointVelocitySelector(data.nle) = jdata.S().transpose() * data.f[i];
+      data.oYcrb[parent] += data.oYcrb[i];
+      data.f[parent] += data.liMi[i].act(data.f[i]);
+    }
+  };
 };
 
 // constraints.constraint_set: the welded soles' (x, y, angle) rows, left first, the back

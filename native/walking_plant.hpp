@@ -192,18 +192,20 @@ class WalkingPlantN {
     const int kw = 3 * n_feet;
     o.tau_wearer = Vec2(lam[kw], R_.m > kw + 1 ? lam[kw + 1] : 0.0);
     o.drift = R_.m ? R_.pos.cwiseAbs().maxCoeff() : 0.0;
+    for (int f = 0; f < 2; ++f) o.sole_y[f] = T_.pose[F_LSOLE + f][1];
   }
+
+  // The terms of the last evaluation (at its (q, v)).
+  const WTerms &last_terms() const { return T_; }
 
   WState rate(double t, const WState &x, const Vec4 &u) {
     evaluate(t, x, u, out_);
     return out_.rate;
   }
 
-  // WalkingPlant.rk4_step; k1 is the rate the event check just evaluated at the previous
-  // step's end when (t, x, u) is the same (bit for bit): the same numbers, one evaluation less
-  WState rk4_step(double t, const WState &x, const Vec4 &u, double h) {
-    const bool cached = end_valid_ && t == end_t_ && u == end_u_ && x == end_x_;
-    const WState k1 = cached ? end_rate_ : rate(t, x, u);
+  // WalkingPlant.rk4_step from k1 = rate(t, x, u) (given: the same numbers, one evaluation
+  // less)
+  WState rk4_from(double t, const WState &x, const WState &k1, const Vec4 &u, double h) {
     const WState k2 = rate(t + h / 2.0, x + h / 2.0 * k1, u);
     const WState k3 = rate(t + h / 2.0, x + h / 2.0 * k2, u);
     const WState k4 = rate(t + h, x + h * k3, u);
@@ -224,7 +226,7 @@ class WalkingPlantN {
   // The rate at (t, x, u) from the outputs o of evaluate(t, x, u0): only the valves' terms
   // depend on the command (the pressure rates without the spool, the spool's acceleration
   // with it), recomputed here by the same operations; kept as the next RK4 step's k1 at
-  // (t, x, u) (rk4_step), so a period after a measurement saves one evaluation.
+  // (t, x, u) (step_start), so a period after a measurement saves one evaluation.
   void prime_step_start(double t, const WState &x, const Vec4 &u, const WOutputs &o) {
     end_rate_ = o.rate;
     for (int i = 0; i < 4; ++i) {
@@ -244,6 +246,8 @@ class WalkingPlantN {
     end_t_ = t;
     end_x_ = x;
     end_u_ = u;
+    end_sole_y_[0] = o.sole_y[0];
+    end_sole_y_[1] = o.sole_y[1];
   }
 
   // WalkingPlant.lift_allowed: the human's foot is in the air at t, or the human lifted it
@@ -297,6 +301,22 @@ class WalkingPlantN {
   double end_t_ = 0.0;
   WState end_x_, end_rate_;
   Vec4 end_u_ = Vec4::Zero();
+  double end_sole_y_[2] = {0.0, 0.0};
+
+  // k1 = rate(t, x, u) of an RK4 step from (t, x) and the soles' heights there (y): the rate
+  // the last step's end (first_event) or the measurement (prime_step_start) evaluated when
+  // (t, x, u) is the same bit for bit, else evaluated
+  WState step_start(double t, const WState &x, const Vec4 &u, double y[2]) {
+    if (end_valid_ && t == end_t_ && u == end_u_ && x == end_x_) {
+      y[0] = end_sole_y_[0];
+      y[1] = end_sole_y_[1];
+      return end_rate_;
+    }
+    evaluate(t, x, u, out_);
+    y[0] = out_.sole_y[0];
+    y[1] = out_.sole_y[1];
+    return out_.rate;
+  }
 
   void read_anchors(const WState &x, Vec3 anchors[2]) const {
     anchors[0] = x.segment<3>(i_anchor);
@@ -306,11 +326,13 @@ class WalkingPlantN {
   // HybridStepper._step
   WState step(double ta, double tb, WState xa, const Vec4 &u) {
     for (int n = 0; n < 8; ++n) {
-      WState xb = rk4_step(ta, xa, u, tb - ta);
+      double ya[2];
+      const WState k1 = step_start(ta, xa, u, ya);
+      WState xb = rk4_from(ta, xa, k1, u, tb - ta);
       double te;
       int kind, foot;
-      if (!first_event(ta, tb, xa, xb, u, te, kind, foot)) return xb;
-      const WState xe = te > ta ? rk4_step(ta, xa, u, te - ta) : xa;
+      if (!first_event(ta, tb, xa, k1, ya, xb, u, te, kind, foot)) return xb;
+      const WState xe = te > ta ? rk4_from(ta, xa, k1, u, te - ta) : xa;
       xa = apply(te, xe, kind, foot);
       ta = te;
       if (tb - ta <= kTimeTolerance) return xa;
@@ -320,12 +342,13 @@ class WalkingPlantN {
   }
 
   // HybridStepper._root: bisection on s of g(ta + s, rk4(ta, xa, u, s)), g > 0 on the left
+  // (k1 = rate(ta, xa, u))
   template <class G>
-  double root(double ta, double tb, const WState &xa, const Vec4 &u, G g) {
+  double root(double ta, double tb, const WState &xa, const WState &k1, const Vec4 &u, G g) {
     double lo = 0.0, hi = tb - ta;
     while (hi - lo > kTimeTolerance) {
       const double mid = 0.5 * (lo + hi);
-      if (g(ta + mid, rk4_step(ta, xa, u, mid)) > 0.0)
+      if (g(ta + mid, rk4_from(ta, xa, k1, u, mid)) > 0.0)
         lo = mid;
       else
         hi = mid;
@@ -339,43 +362,43 @@ class WalkingPlantN {
     return cfg_.mu * wf[1] - std::abs(wf[0]);
   }
 
-  // HybridStepper._first_event: the earliest event in (ta, tb] (time, kind, foot)
-  bool first_event(double ta, double tb, const WState &xa, WState &xb, const Vec4 &u,
-                   double &te_out, int &kind_out, int &foot_out) {
+  // HybridStepper._first_event: the earliest event in (ta, tb] (time, kind, foot); k1 and ya
+  // the rate and the soles' heights at (ta, xa). The evaluation at the step's end comes
+  // first: the soles' heights at xb are its (the same forward kinematics as sole_height), and
+  // it is kept as the next step's k1 (step_start).
+  bool first_event(double ta, double tb, const WState &xa, const WState &k1, const double ya[2],
+                   WState &xb, const Vec4 &u, double &te_out, int &kind_out, int &foot_out) {
     const int mode = mode_of(xa);
-    std::vector<std::tuple<double, int, int>> found;
+    std::array<std::tuple<double, int, int>, 3> found;
+    int n_found = 0;
     const int swing = mode == 0 ? -1 : (mode == 1 ? 1 : 0);
     const bool armed = swing >= 0 && xa[i_armed + swing] > 0.5;
-    if (swing >= 0 && !armed) {
-      if (sole_height(xb, swing) > cfg_.clearance) xb[i_armed + swing] = 1.0;
-    }
-    if (armed) {
-      const double ya = sole_height(xa, swing), yb = sole_height(xb, swing);
-      if (ya > 0.0 && 0.0 >= yb) {
-        const double te = root(ta, tb, xa, u,
-                               [&](double, const WState &xx) { return sole_height(xx, swing); });
-        found.emplace_back(te, 2, swing);
-      }
-    }
     const double mu = cfg_.mu;
     WOutputs &ob = end_;
     evaluate(tb, xb, u, ob);
-    end_valid_ = true;  // the next step's k1 when it starts from (tb, xb) (rk4_step)
-    end_t_ = tb;
-    end_x_ = xb;
-    end_u_ = u;
-    end_rate_ = ob.rate;
+    const double yb[2] = {ob.sole_y[0], ob.sole_y[1]};
+    if (swing >= 0 && !armed) {
+      if (yb[swing] > cfg_.clearance) xb[i_armed + swing] = 1.0;
+    }
+    if (armed) {
+      if (ya[swing] > 0.0 && 0.0 >= yb[swing]) {
+        const double te = root(ta, tb, xa, k1, u, [&](double, const WState &xx) {
+          return sole_height(xx, swing);
+        });
+        found[n_found++] = std::make_tuple(te, 2, swing);
+      }
+    }
     for (int foot = 0; foot < 2; ++foot) {
       if (!ob.welded[foot]) continue;
       const double lam_t = ob.weld[foot][0], lam_n = ob.weld[foot][1];
       if (mu * lam_n - std::abs(lam_t) >= 0.0) continue;
-      const double te = root(ta, tb, xa, u, [&](double tt, const WState &xx) {
+      const double te = root(ta, tb, xa, k1, u, [&](double tt, const WState &xx) {
         return cone(tt, xx, u, foot);
       });
       if (mode == 0 && lift_allowed(te, xa, foot)) {
-        found.emplace_back(te, 0, foot);
+        found[n_found++] = std::make_tuple(te, 0, foot);
       } else if (mode == 0 && lam_n < 0.0) {
-        found.emplace_back(te, 1, foot);
+        found[n_found++] = std::make_tuple(te, 1, foot);
       } else if (lam_n < 0.0) {
         throw ContactFailure("pull", "t = " + wfmt("%.6f", te) + " s: the " + kFeet[foot] +
                                          " foot's ground normal force would pull (" +
@@ -390,8 +413,17 @@ class WalkingPlantN {
                         wfmt("%.4g", lam_n) + " N at t = " + wfmt("%.6f", tb) + " s)");
       }
     }
-    if (found.empty()) return false;
-    const auto best = *std::min_element(found.begin(), found.end());
+    // the next step's k1 when it starts from (tb, xb) (step_start); the roots above
+    // evaluated into out_, end_ (ob) holds the evaluation at (tb, xb)
+    end_valid_ = true;
+    end_t_ = tb;
+    end_x_ = xb;
+    end_u_ = u;
+    end_rate_ = ob.rate;
+    end_sole_y_[0] = yb[0];
+    end_sole_y_[1] = yb[1];
+    if (n_found == 0) return false;
+    const auto best = *std::min_element(found.begin(), found.begin() + n_found);
     te_out = std::get<0>(best);
     kind_out = std::get<1>(best);
     foot_out = std::get<2>(best);
