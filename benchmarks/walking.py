@@ -5,20 +5,25 @@ native backend (docs/benchmarks.md, docs/design.md §10).
    time_pieces`` (timed in C++, std::chrono) at a double-support and a single-support state of
    the ``walk`` scenario: ``floor`` (``pinocchio::computeAllTerms`` +
    ``updateFramePlacements``, what the Python reference calls), ``terms`` (the derivative's own
-   Pinocchio passes, rnea + crba + forward kinematics, with the five frames' LOCAL_WORLD_ALIGNED
-   Jacobians and classical accelerations) and ``derivative``
+   Pinocchio pass: computeAllTerms' recursion less the terms the plant does not read, with the
+   five frames' LOCAL_WORLD_ALIGNED Jacobians and classical accelerations) and ``derivative``
    (the whole state rate: straps, cylinders, constraint rows, the KKT solve). The Python
    reference's ``WalkingPlant.derivatives_unchecked`` is timed beside it (time.perf_counter).
 2. **A walk with walk-pd on the native backend**: the ``walk`` scenario (10 s, 0.5 s with
    ``--quick``) through ``sim.backends.native_family.run_native_walk_pd`` (what
    ``sim.api.run(setup, backend="native")`` runs for the named walk-pd: one compiled
    ``WalkingPlant.cycle`` per period, the measurement, the compiled walk-pd, the log and the
-   period in C++, the state check in Python): the wall time, the real-time factor (simulated
-   s per wall s), the share spent in the compiled calls, the derivative evaluations and, when
-   the factor is below :data:`TARGET_RTF`, the derivative cost that would reach it with the
-   rest unchanged. The same walk with walk-pd as a Python object (the reference loop on the
-   compiled plant, the measurement and log compiled) on a shorter run, and the Python backend
-   on a 0.3 s run for the ratio.
+   period in C++, the state check in Python only when the compiled check is not clearly
+   passed): the wall time, the real-time factor (simulated s per wall s, against
+   :data:`TARGET_RTF`), the derivative evaluations and where the time goes per control
+   period, from the run's own C++ timing of each part (``WalkingPlant.cycle_times``): the
+   measurement (one evaluation), walk-pd's step, the log, the period (its derivatives at the
+   cost of part 1, and the rest of it: the RK4 arithmetic, the event checks and the event
+   location), the compiled state check, and the Python loop with the bindings (the wall time
+   less the compiled parts). When the factor is below the target: the derivative cost that
+   would reach it with the rest unchanged. The same walk with walk-pd as a Python object
+   (the reference loop on the compiled plant, the measurement and log compiled) on a shorter
+   run, and the Python backend on a 0.3 s run for the ratio.
 
 Writes ``DIR/walking.md`` and ``DIR/walking.json`` (default ``$TMPDIR/exodyn-benchmarks``).
 Speed is measured here, never asserted in tests.
@@ -41,7 +46,7 @@ from sim.api import run
 from sim.backends.native_family import run_native_walk_pd
 from sim.model.setup import as_scenario, build_setup
 
-__all__ = ["main", "measure_derivative", "measure_walk"]
+__all__ = ["main", "measure_derivative", "measure_walk", "per_period"]
 
 DEFAULT_OUT = default_out()
 SCENARIO = "walk"
@@ -54,26 +59,6 @@ TARGET_RTF = 5.0
 
 def _say(msg: str) -> None:
     print(msg, flush=True)
-
-
-class _TimedStepper(NativeStepper):
-    """The compiled stepper with the wall time spent in its compiled calls."""
-
-    seconds = 0.0
-
-    def period(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-        t0 = time.perf_counter()
-        try:
-            return super().period(t, x, u)
-        finally:
-            self.seconds += time.perf_counter() - t0
-
-    def cycle(self, t, x, controller, first, advance, pressure_margin=1.0e6):
-        t0 = time.perf_counter()
-        try:
-            return super().cycle(t, x, controller, first, advance, pressure_margin)
-        finally:
-            self.seconds += time.perf_counter() - t0
 
 
 def measure_derivative(n: int) -> dict:
@@ -106,16 +91,19 @@ def measure_walk(duration: float, object_duration: float, python_duration: float
     the Python backend on a shorter run (``python_duration``)."""
     sc = as_scenario(SCENARIO).with_duration(duration)
     setup = build_setup(sc, CONTROLLER)
-    stepper = _TimedStepper(setup.plant, sc.dt, sc.substeps)
+    stepper = NativeStepper(setup.plant, sc.dt, sc.substeps)
     res = run_native_walk_pd(setup, stepper)
     wall = float(res.meta["wall_time"])
+    parts = stepper.cycle_times()
+    compiled = sum(parts[k] for k in PARTS)
     native = {
         "duration": duration,
         "status": res.status,
         "wall_time": wall,
         "real_time_factor": duration / wall,
-        "compiled_time": stepper.seconds,
-        "compiled_share": stepper.seconds / wall,
+        "compiled_time": compiled,
+        "compiled_share": compiled / wall,
+        "parts": parts,
         "evaluations": stepper.evaluations,
         "periods": int(round(duration / sc.dt)),
         "events": len(res.meta.get("events", ())),
@@ -141,6 +129,27 @@ def measure_walk(duration: float, object_duration: float, python_duration: float
         "ratio": pw / nw,
     }
     return {"native": native, "python_object": python_object, "python": python}
+
+
+#: The parts of a cycle timed in C++ (``WalkingPlant.cycle_times``), in the order of a cycle.
+PARTS = ("measurement", "controller", "log", "period", "check")
+
+
+def per_period(walk: dict, derivative: float) -> dict:
+    """Seconds per control period of each part of the run: the C++ parts
+    (:data:`PARTS`), the period's derivatives (its evaluations times ``derivative``, the cost
+    of one derivative timed alone) and the rest of the period, and the Python loop with the
+    bindings (wall time less the compiled parts); ``total`` = wall / periods."""
+    p, n = walk["parts"], walk["periods"]
+    cycles = max(int(p["cycles"]), 1)
+    out = {k: p[k] / cycles for k in PARTS}
+    evals = p["period_evaluations"] / cycles
+    out["period_derivatives"] = evals * derivative
+    out["period_rest"] = out["period"] - out["period_derivatives"]
+    out["period_evaluations"] = evals
+    out["python"] = (walk["wall_time"] - walk["compiled_time"]) / cycles
+    out["total"] = walk["wall_time"] / n
+    return out
 
 
 def budget(walk: dict, derivative: float) -> dict:
@@ -176,19 +185,40 @@ def markdown(results: dict) -> str:
         )
     w, p = results["walk"]["native"], results["walk"]["python"]
     o, b = results["walk"]["python_object"], results["budget"]
+    pp = results["per_period"]
     lines += [
         "",
         f"`{SCENARIO}` with `{CONTROLLER}` compiled, {w['duration']:g} s on the native backend: "
-        f"wall {w['wall_time']:.2f} s, real-time factor {w['real_time_factor']:.2f} (status "
-        f"{w['status']}, {w['events']} events, {w['evaluations']} derivative evaluations, "
-        f"{b['evaluations_per_period']:.1f} per period); {100 * w['compiled_share']:.0f} % of "
-        "the wall time in the compiled calls (measurement, walk-pd, log, period), the rest in "
-        "the Python loop.",
+        f"wall {w['wall_time']:.2f} s, real-time factor {w['real_time_factor']:.2f} (target "
+        f"{TARGET_RTF:g}; status {w['status']}, {w['events']} events, {w['evaluations']} "
+        f"derivative evaluations, {b['evaluations_per_period']:.2f} per period); "
+        f"{100 * w['compiled_share']:.0f} % of the wall time in the compiled calls.",
         "",
-        f"At {b['derivative'] * us:.2f} us per derivative the derivatives take "
-        f"{w['evaluations'] * b['derivative']:.2f} s, the rest {b['rest']:.2f} s "
-        f"({b['rest_per_period'] * us:.0f} us per period). "
-        + (
+        "Where a control period's time goes (us per period; the run's own C++ timing of each "
+        "part, `WalkingPlant.cycle_times`; the derivatives at the mean of the two states "
+        f"above, {b['derivative'] * us:.2f} us):",
+        "",
+        "| part | us per period | share |",
+        "| --- | ---: | ---: |",
+    ]
+    rows = (
+        ("measurement (one plant evaluation)", pp["measurement"]),
+        ("walk-pd step (compiled)", pp["controller"]),
+        ("log (one sample)", pp["log"]),
+        (
+            f"period: {pp['period_evaluations']:.2f} derivatives",
+            pp["period_derivatives"],
+        ),
+        ("period: the rest (RK4 arithmetic, event checks and location)", pp["period_rest"]),
+        ("state check (compiled)", pp["check"]),
+        ("Python loop and bindings", pp["python"]),
+        ("total (wall / periods)", pp["total"]),
+    )
+    for label, sec in rows:
+        lines.append(f"| {label} | {sec * us:.1f} | {100 * sec / pp['total']:.0f} % |")
+    lines += [
+        "",
+        (
             f"Real-time factor {TARGET_RTF:g} reached."
             if w["real_time_factor"] >= TARGET_RTF
             else f"For {TARGET_RTF:g}x the derivative would need to cost "
@@ -232,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     single = results["derivative"]["single support"]["derivative"]
     double = results["derivative"]["double support"]["derivative"]
     results["budget"] = budget(results["walk"]["native"], 0.5 * (single + double))
+    results["per_period"] = per_period(results["walk"]["native"], 0.5 * (single + double))
     results["environment"] = {
         "load_start": load0,
         "load_end": os.getloadavg()[0],

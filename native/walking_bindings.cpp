@@ -320,8 +320,9 @@ class PyWalkingPlant {
 
   // Seconds per call (std::chrono, n calls at (t, x, u)) of: floor (pinocchio::computeAllTerms
   // + updateFramePlacements, the Pinocchio calls of the Python reference), terms (the
-  // derivative's own passes, rnea + crba + forward kinematics, with the five frames' Jacobians
-  // and classical accelerations: WalkingModelN::terms) and derivative
+  // derivative's own pass, computeAllTerms' recursion less what the plant does not read, with
+  // the five frames' Jacobians and classical accelerations: WalkingModelN::terms) and
+  // derivative
   // (the whole state rate). For benchmarks/.
   nb::dict time_pieces(double t, const VecX &x, const VecX &u, long n) {
     if (n < 1) throw std::invalid_argument(kWho + "time_pieces: need n >= 1");
@@ -413,6 +414,7 @@ void bind_walking(nb::module_ &m) {
            "The logged samples so far: the plant's signals (log_sample's order), then tau_g,\n"
            "mode_estimate, tau_d, F_Ld, u_cmd; arrays (n,) or (n, k).")
       .def("clear", &PyWalkPD::clear, "Forget the logged samples.")
+      .def("reserve", &PyWalkPD::reserve, "n"_a, "Room for n logged samples.")
       .def("support", &PyWalkPD::support, "t"_a, "q"_a, "v"_a, "feet"_a, "dynamic"_a,
            "(A, b) of WalkPD.support at (t, q, v) for feet 'both', 'left' or 'right'.")
       .def_prop_ro("rows", [](const PyWalkPD &p) { return p.rows; }, "Samples logged.");

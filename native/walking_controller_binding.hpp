@@ -122,6 +122,12 @@ class PyWalkPD {
     controller_rows.clear();
     rows = 0;
   }
+  // room for n samples in the log (a run's length is known: no reallocation while it runs)
+  void reserve(long n) {
+    if (n < 0) throw std::invalid_argument("exodyn._native.WalkPD.reserve: n < 0");
+    plant_rows.reserve(static_cast<size_t>(n) * kPlantLogWidth);
+    controller_rows.reserve(static_cast<size_t>(n) * kControllerLogWidth);
+  }
   void record_controller() {
     const WalkPDN &p = *pd_;
     for (int i = 0; i < 4; ++i) controller_rows.push_back(p.tau_g[i]);

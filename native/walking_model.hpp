@@ -320,34 +320,52 @@ inline void constraint_rows(const WTerms &t, const Vec9 &v, int mode, const Vec3
   r.vres = r.J * v - r.vref;
 }
 
-// the KKT system's matrices: at most 9 + 7 rows, on the stack (the same LU as a heap matrix:
-// Eigen factors up to 16 x 16 unblocked either way)
+// the KKT system's matrices: at most 9 + 7 rows, on the stack
 using KKTMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 16, 16>;
 using KKTVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 16, 1>;
 using RowVec = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 7, 1>;
 
-// constraints.kkt_solve: (a, lambda) of M a = force + J^T lambda, J a = gamma
+// [M J^T; J 0] [a; -lambda] = [force; gamma] with K of size N = 9 + m (compile-time N:
+// Eigen unrolls the unblocked LU's loops; the same pivots and operations as the run-time size,
+// the same numbers); false when the solution is not finite (K singular)
+template <int N, class Rows, class Lam>
+inline bool kkt_lu(const Mat9 &M, const Vec9 &force, const Rows &J,
+                   const Eigen::Ref<const VecX> &gamma, Vec9 &a, Lam &lam) {
+  constexpr int Nmax = N == Eigen::Dynamic ? 16 : N;
+  using Mat = Eigen::Matrix<double, N, N, 0, Nmax, Nmax>;
+  using Vec = Eigen::Matrix<double, N, 1, 0, Nmax, 1>;
+  const int m = static_cast<int>(J.rows());
+  Mat K = Mat::Zero(9 + m, 9 + m);
+  K.topLeftCorner(9, 9) = M;
+  K.topRightCorner(9, m) = J.transpose();
+  K.bottomLeftCorner(m, 9) = J;
+  Vec rhs(9 + m);
+  rhs.head(9) = force;
+  rhs.tail(m) = gamma;
+  const Vec sol = Eigen::PartialPivLU<Mat>(K).solve(rhs);
+  if (!sol.allFinite()) return false;
+  a = sol.head(9);
+  lam = -sol.tail(m);
+  return true;
+}
+
+// constraints.kkt_solve: (a, lambda) of M a = force + J^T lambda, J a = gamma: one LU with
+// partial pivoting of [M J^T; J 0] (numpy.linalg.solve in the reference); the modes' m = 7
+// (double support) and 5 (single support) rows at compile-time sizes
 template <class Rows, class Lam>
 inline void kkt_solve(const Mat9 &M, const Vec9 &force, const Rows &J,
                       const Eigen::Ref<const VecX> &gamma, Vec9 &a, Lam &lam) {
   const int m = static_cast<int>(J.rows());
-  KKTMat K = KKTMat::Zero(9 + m, 9 + m);
-  K.topLeftCorner(9, 9) = M;
-  K.topRightCorner(9, m) = J.transpose();
-  K.bottomLeftCorner(m, 9) = J;
-  KKTVec rhs(9 + m);
-  rhs.head(9) = force;
-  rhs.tail(m) = gamma;
-  const KKTVec sol = Eigen::PartialPivLU<KKTMat>(K).solve(rhs);
-  if (!sol.allFinite()) {
+  const bool ok = m == 7   ? kkt_lu<16>(M, force, J, gamma, a, lam)
+                  : m == 5 ? kkt_lu<14>(M, force, J, gamma, a, lam)
+                           : kkt_lu<Eigen::Dynamic>(M, force, J, gamma, a, lam);
+  if (!ok) {
     // numpy.linalg.solve raises on a singular K (kkt_solve's ModelError); the wrapper
     // re-raises "model:" as exodyn.errors.ModelError
     const long rank = Eigen::FullPivLU<MatX>(MatX(J)).rank();
     throw std::runtime_error("model:the constraint rows are singular: rank " +
                              std::to_string(rank) + " of " + std::to_string(m) + " rows");
   }
-  a = sol.head(9);
-  lam = -sol.tail(m);
 }
 
 }  // namespace exodyn

@@ -178,6 +178,19 @@ class NativeStepper:
         """Derivative evaluations of every compiled plant so far."""
         return sum(int(c.evaluations) for _, c in self._compiled.values())
 
+    def cycle_times(self) -> dict[str, float]:
+        """The wall time (s) of each part of the :meth:`cycle` calls so far, timed in C++ and
+        summed over the compiled plants: ``measurement`` (one plant evaluation),
+        ``controller`` (the compiled walk-pd's step and the saturation), ``log``, ``period``
+        (the RK4 steps and the contact events), ``check`` (the compiled state check); with
+        ``cycles`` and ``period_evaluations`` (the derivative evaluations inside the
+        periods)."""
+        out: dict[str, float] = {}
+        for _, c in self._compiled.values():
+            for key, value in c.cycle_times().items():
+                out[key] = out.get(key, 0) + value
+        return out
+
     def period(self, t: float, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The state one control period after (t, x) with u held (zero-order hold)."""
         at = getattr(self.base, "plant_at", None)

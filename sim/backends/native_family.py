@@ -253,6 +253,7 @@ def run_native_walk_pd(
     dt = float(sc.dt)
     n_steps = int(round(sc.duration / dt))
     ctrl = native_walk_pd(setup.make_controller().native_config())
+    ctrl.reserve(n_steps + 1)  # the log's room for every sample
     base = setup.plant
     status, message, error = "complete", "", None
     forget_last_signal()  # this run's interruption is named by what happens during it
