@@ -92,7 +92,9 @@ def measure_walk(duration: float, object_duration: float, python_duration: float
     sc = as_scenario(SCENARIO).with_duration(duration)
     setup = build_setup(sc, CONTROLLER)
     stepper = NativeStepper(setup.plant, sc.dt, sc.substeps)
+    cpu0 = time.process_time()
     res = run_native_walk_pd(setup, stepper)
+    cpu = time.process_time() - cpu0
     wall = float(res.meta["wall_time"])
     parts = stepper.cycle_times()
     compiled = sum(parts[k] for k in PARTS)
@@ -101,6 +103,8 @@ def measure_walk(duration: float, object_duration: float, python_duration: float
         "status": res.status,
         "wall_time": wall,
         "real_time_factor": duration / wall,
+        "cpu_time": cpu,
+        "cpu_real_time_factor": duration / cpu,
         "compiled_time": compiled,
         "compiled_share": compiled / wall,
         "parts": parts,
@@ -192,7 +196,10 @@ def markdown(results: dict) -> str:
         f"wall {w['wall_time']:.2f} s, real-time factor {w['real_time_factor']:.2f} (target "
         f"{TARGET_RTF:g}; status {w['status']}, {w['events']} events, {w['evaluations']} "
         f"derivative evaluations, {b['evaluations_per_period']:.2f} per period); "
-        f"{100 * w['compiled_share']:.0f} % of the wall time in the compiled calls.",
+        f"{100 * w['compiled_share']:.0f} % of the wall time in the compiled calls. CPU time "
+        f"{w['cpu_time']:.2f} s (real-time factor {w['cpu_real_time_factor']:.2f}: the wall "
+        "time's excess over it is the time the process waited for a core on a loaded "
+        "machine).",
         "",
         "Where a control period's time goes (us per period; the run's own C++ timing of each "
         "part, `WalkingPlant.cycle_times`; the derivatives at the mean of the two states "

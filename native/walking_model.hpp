@@ -29,6 +29,7 @@
 
 #include <array>
 #include <cmath>
+#include <limits>
 #include <stdexcept>
 #include <string>
 
@@ -58,7 +59,7 @@ constexpr const char *kWFrameNames[F_COUNT] = {"back_contact", "left_ankle", "ri
 struct WTerms {
   Mat9 M;
   Vec9 h;
-  Vec3 pose[F_COUNT];
+  Vec3 pose[F_COUNT];  // (x, y, angle); the ankles' angle, read by nothing, is NaN
   Mat39 J[F_COUNT];
   Vec3 drift[F_COUNT];
 };
@@ -208,7 +209,12 @@ class WalkingModelN {
     t.M.template triangularView<Eigen::StrictlyLower>() = t.M.transpose();
     Eigen::Matrix<double, 6, 9> J6;  // fixed size: no allocation per call
     for (int f = 0; f < F_COUNT; ++f) {
-      t.pose[f] = pose_of(f);
+      if (f == F_LANKLE || f == F_RANKLE) {  // the straps read the ankles' position only
+        const auto &p = data.oMf[fid[f]].translation();
+        t.pose[f] = Vec3(p[0], p[1], std::numeric_limits<double>::quiet_NaN());
+      } else {
+        t.pose[f] = pose_of(f);
+      }
       J6.setZero();
       pinocchio::getFrameJacobian(model, data, fid[f], pinocchio::LOCAL_WORLD_ALIGNED, J6);
       t.J[f].row(0) = J6.row(0);
