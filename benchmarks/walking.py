@@ -197,9 +197,8 @@ def markdown(results: dict) -> str:
         f"{TARGET_RTF:g}; status {w['status']}, {w['events']} events, {w['evaluations']} "
         f"derivative evaluations, {b['evaluations_per_period']:.2f} per period); "
         f"{100 * w['compiled_share']:.0f} % of the wall time in the compiled calls. CPU time "
-        f"{w['cpu_time']:.2f} s (real-time factor {w['cpu_real_time_factor']:.2f}: the wall "
-        "time's excess over it is the time the process waited for a core on a loaded "
-        "machine).",
+        f"{w['cpu_time']:.2f} s (real-time factor {w['cpu_real_time_factor']:.2f}; a wall time "
+        "well above it is time the process waited for a core on a loaded machine).",
         "",
         "Where a control period's time goes (us per period; the run's own C++ timing of each "
         "part, `WalkingPlant.cycle_times`; the derivatives at the mean of the two states "
