@@ -46,7 +46,7 @@ __all__ = [
     "walking_row",
 ]
 
-#: The walking controller sets (issue 19): FARC + C1, FARC + C2 and FSMC + C3 on the walking
+#: The walking controller sets: FARC + C1, FARC + C2 and FSMC + C3 on the walking
 #: model (arc/walking/, built by the walking family's builder, sim/model/walking.py). The
 #: default list of ``exodyn compare`` on a walking scenario and of the packaged
 #: ``walking_speed`` sweep.
