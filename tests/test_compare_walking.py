@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 import pytest
+from cli_helpers import SHORT, assert_one_line_error, is_png, run
 
 from arc.controller_set import CONTROLLER_NAMES, PAPER_CONTROLLERS
 from exodyn.errors import ParameterError
@@ -25,7 +26,6 @@ from sim.model.families import family_builder, register_family_builder
 from sim.report.walking import WALKING_COLUMNS, walking_row
 from sim.report.walking_figure import plot_walking_comparison, single_support_window
 from sim.results.result import SimulationResult
-from tests.cli_helpers import SHORT, assert_one_line_error, is_png, run
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
