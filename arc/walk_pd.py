@@ -32,6 +32,7 @@ from exodyn.config import param, validate_instance
 from exodyn.hydraulics import HydraulicParams
 
 from .low_level import ForceTrackingController, ForceTrackingGains
+from .walking.legs_l1 import WalkingL1
 
 __all__ = ["WALK_PD", "WalkPD", "WalkPDGains"]
 
@@ -94,7 +95,7 @@ class WalkPD:
         g = self.gains
         self._kp = np.array([g.kp_knee, g.kp_hip, g.kp_knee, g.kp_hip])
         self._kd = np.array([g.kd_knee, g.kd_hip, g.kd_knee, g.kd_hip])
-        self._l1: tuple[ForceTrackingController, ...] = ()
+        self._l1: WalkingL1 | None = None
         self._signals: dict[str, np.ndarray] = {}
         self._feet: tuple[str, ...] | None = None
         self._previous: tuple[str, ...] | None = None
@@ -104,17 +105,8 @@ class WalkPD:
         """Fresh L1 and contact states for a run sampled at ``dt`` (s)."""
         self._feet, self._previous, self._switched = None, None, -np.inf
         g = self.gains
-        low = ForceTrackingGains(K4=(g.K4, g.K4), Gamma3=(0.0, 0.0, g.Gamma3, g.Gamma3))
-        self._l1 = tuple(ForceTrackingController(self.hydraulics, low, dt) for _ in range(2))
-        tau = self._desired_torques(measurement)
-        for leg, l1 in enumerate(self._l1):
-            l1.initialise(tau[2 * leg : 2 * leg + 2], self._leg_angles(measurement.q, leg))
-
-    @staticmethod
-    def _leg_angles(q: np.ndarray, leg: int) -> np.ndarray:
-        """[ankle, knee, hip] of one leg (the stance convention's order L1 indexes)."""
-        j = 3 + 3 * leg
-        return np.array([q[j + 2], q[j + 1], q[j]])
+        self._l1 = WalkingL1(self.hydraulics, g.K4, g.Gamma3, dt)
+        self._l1.initialise(self._desired_torques(measurement), measurement.q)
 
     def contact(self, measurement: Any) -> tuple[str, ...]:
         """The feet the controller treats as on the ground: those whose normal force sensor
@@ -238,20 +230,11 @@ class WalkPD:
         """Valve commands u (4, V) from one measurement."""
         m = measurement
         tau = self._desired_torques(m)
-        u = np.empty(4)
-        u_cmd = np.empty(4)
-        F_Ld = np.empty(4)
-        for leg, l1 in enumerate(self._l1):
-            k = slice(2 * leg, 2 * leg + 2)
-            j = 3 + 3 * leg
-            qa = self._leg_angles(m.q, leg)
-            dqa = np.array([m.v[j + 2], m.v[j + 1], m.v[j]])
-            u[k] = l1.step(tau[k], qa, dqa, m.p1[k], m.p2[k])
-            u_cmd[k] = l1.u_cmd
-            F_Ld[k] = l1.F_Ld
+        assert self._l1 is not None
+        u = self._l1.step(tau, m)
         self._signals["tau_d"] = tau
-        self._signals["F_Ld"] = F_Ld
-        self._signals["u_cmd"] = u_cmd
+        self._signals["F_Ld"] = self._l1.F_Ld.copy()
+        self._signals["u_cmd"] = self._l1.u_cmd.copy()
         return u
 
     def native_config(self) -> dict[str, Any]:

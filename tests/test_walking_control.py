@@ -197,17 +197,34 @@ def test_observer_set_rate_tracks_a_ramp_exactly():
         assert np.allclose(dx, v, atol=1e-9) and np.allclose(ddx, 0.0, atol=1e-8)
 
 
-def test_gain_rule_per_phase_closed_forms():
-    """Eq. (34) per block: K1 = 2 xi1 w1 / K, Gamma1 = w1^2 / K, K3 = 2 xi2 w2 M, Gamma2 =
-    w2^2 M, K4 = 2 xi3 w3 / (beta_e/beta_emin), Gamma3 = w3^2."""
+def test_gain_rule_places_each_loop_at_its_bandwidth():
+    """Eq. (34) per phase and block: the high level's force loop, whose characteristic
+    polynomial is s^2 + K K1 s + K Gamma1 (the closed form of docs/design.md §6), has its
+    roots at omega_d1 with damping xi_d1 for each strap (roots found numerically); the middle
+    level's z3 loop M dz3/dt = -K3 z3 has its pole at 2 xi_d2 omega_d2 on each block's bound
+    mass, and the swing foot's block takes its own bandwidths; L1's pole
+    (beta_e / beta_emin) K4 is 2 xi_d3 omega_d3."""
     b = PhaseBounds(48.0, 1.6, 46.0, 36, 24)
-    inp = WalkingRuleInputs(bandwidth=(40.0, 120.0, 500.0), damping=(1.0, 1.414, 1.0))
+    inp = WalkingRuleInputs(
+        bandwidth=(40.0, 120.0, 500.0), damping=(0.7, 1.414, 1.0), foot_bandwidth=(30.0, 90.0)
+    )
     g = walking_gains(b, 1e4, 2e4, 0.1, inp)
-    assert g.K1_back == pytest.approx(2 * 40 / 1e4) and g.K1_foot == pytest.approx(2 * 40 / 2e4)
-    assert g.Gamma1_foot == pytest.approx(1600 / 2e4)
-    assert g.K3_single_foot == pytest.approx(2 * 1.414 * 120 * 1.6)
-    assert g.Gamma2_double_back == pytest.approx(120**2 * 46.0)
-    assert g.K4 == pytest.approx(100.0) and g.Gamma3 == pytest.approx(2.5e5)
+    for K, K1, G1, w in (
+        (1e4, g.K1_back, g.Gamma1_back, 40.0),
+        (2e4, g.K1_foot, g.Gamma1_foot, 30.0),
+    ):
+        roots = np.roots([1.0, K * K1, K * G1])
+        assert np.allclose(np.abs(roots), w, rtol=1e-12)
+        assert np.allclose(-roots.real / np.abs(roots), 0.7, rtol=1e-12)
+    for block, M, w in (
+        ("single_back", 48.0, 120.0),
+        ("single_foot", 1.6, 90.0),
+        ("double_back", 46.0, 120.0),
+    ):
+        assert getattr(g, f"K3_{block}") / M == pytest.approx(2 * 1.414 * w, rel=1e-12)
+        assert getattr(g, f"Kp_{block}") / M == pytest.approx(w**2, rel=1e-12)
+    assert g.K2 == 120.0 and g.K2_foot == 90.0
+    assert 10.0 * g.K4 == pytest.approx(2 * 1.0 * 500.0) and g.Gamma3 == pytest.approx(500.0**2)
     assert g.double_support_time == 0.1
 
 

@@ -9,6 +9,7 @@ from .gains import (
     WalkingGains,
     WalkingRuleInputs,
     controller_gains,
+    double_support_time,
     phase_bounds,
     walking_gains,
 )
@@ -26,6 +27,7 @@ __all__ = [
     "WalkingGains",
     "WalkingRuleInputs",
     "controller_gains",
+    "double_support_time",
     "phase_bounds",
     "walking_gains",
     "PhaseEstimator",

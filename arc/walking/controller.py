@@ -35,10 +35,10 @@ from exodyn.hydraulics import HydraulicParams
 from exodyn.walking.constraints import DOUBLE, LEFT, RIGHT
 
 from ..high_level import ForceIntentController, HighLevelGains
-from ..low_level import ForceTrackingController, ForceTrackingGains
 from ..observer import DifferentialObserver
 from .allocation import allocate_double_support
 from .gains import WalkingGains
+from .legs_l1 import WalkingL1
 from .middle import TaskARC, TaskPID
 from .phase import PhaseEstimator
 from .task_model import WalkingTaskModel
@@ -94,6 +94,7 @@ class WalkingARC:
         self.middle_kind = middle
         self.name = name or f"walk-{high}-{middle}"
         self.tasks = WalkingTaskModel(model)
+        self._needs_gravity = middle == "c1"  # C1's G_X(q); C2/C3 take n_X from the regressor
         self.stiffness = (float(back_stiffness), float(foot_stiffness))
         self._signals: dict[str, np.ndarray] = {}
         hp = hydraulics
@@ -124,9 +125,8 @@ class WalkingARC:
             self.middle: TaskPID | TaskARC = TaskPID(g, self.dt)
         else:
             self.middle = TaskARC(self.tasks, g, self.dt, adaptive=self.middle_kind == "c2")
-        low = ForceTrackingGains(K4=(g.K4, g.K4), Gamma3=(0.0, 0.0, g.Gamma3, g.Gamma3))
-        self._l1 = tuple(ForceTrackingController(self.hydraulics, low, self.dt) for _ in range(2))
-        tm = self.tasks.evaluate(m.q, m.v, self.mode)
+        self._l1 = WalkingL1(self.hydraulics, g.K4, g.Gamma3, self.dt)
+        tm = self.tasks.evaluate(m.q, m.v, self.mode, gravity=self._needs_gravity)
         self.high_back.initialise(np.asarray(m.force_back), tm.X[_BACK], tm.dX[_BACK])
         # the observer one period back on the measured motion: its first update (this
         # instant's x_m) then returns (x, dx/dt, 0) exactly for a point moving steadily
@@ -151,15 +151,8 @@ class WalkingARC:
         self._shift_back(self.obs_back, tm.X[_BACK], tm.dX[_BACK])
         if self.mode != DOUBLE:
             self._shift_back(self.obs_foot, tm.X[_FOOT], tm.dX[_FOOT])
-        for leg, l1 in enumerate(self._l1):
-            l1.initialise(tau[2 * leg : 2 * leg + 2], self._leg_angles(m.q, leg))
+        self._l1.initialise(tau, m.q)
         self._record(tau, np.zeros(4), np.zeros(4), np.zeros(4))
-
-    @staticmethod
-    def _leg_angles(q: np.ndarray, leg: int) -> np.ndarray:
-        """[ankle, knee, hip] of one leg (the order L1 indexes)."""
-        j = 3 + 3 * leg
-        return np.array([q[j + 2], q[j + 1], q[j]])
 
     def _front_foot(self, tm: Any) -> str:
         """The foot whose sole is ahead (larger x): the leading leg of a double support."""
@@ -224,29 +217,18 @@ class WalkingARC:
         return float(lead / total) if total > 0.0 else 0.0
 
     def _measured_torques(self, m: Any) -> np.ndarray:
-        """The cylinder torques h_i(q) (A_1 P_1 - A_2 P_2) of the measured pressures (4, N m)."""
-        out = np.empty(4)
-        for leg, l1 in enumerate(self._l1):
-            qa = self._leg_angles(m.q, leg)
-            for i, cyl in enumerate(l1.cylinders):
-                k = 2 * leg + i
-                out[k] = cyl.moment_arm(qa[i + 1]) * (cyl.A1 * m.p1[k] - cyl.A2 * m.p2[k])
-        return out
+        """The cylinder torques of the measured pressures (4, N m)."""
+        return self._l1.pressure_torques(m.q, m.p1, m.p2)
 
     def _available(self, q: np.ndarray) -> np.ndarray:
         """tau_avail (4, N m): |h_i(q)| A_1 (P_s - P_t) per cylinder (:mod:`.allocation`)."""
-        out = np.empty(4)
-        for leg, l1 in enumerate(self._l1):
-            qa = self._leg_angles(q, leg)
-            for i, cyl in enumerate(l1.cylinders):
-                out[2 * leg + i] = abs(cyl.moment_arm(qa[i + 1])) * self._force_max
-        return out
+        return np.abs(self._l1.moment_arms(q)) * self._force_max
 
     def step(self, measurement: Any) -> np.ndarray:
         """Valve commands u (4, V) from one measurement (module docstring)."""
         m = measurement
         mode = int(self.phase.update(np.asarray(m.foot_force, dtype=float)))
-        tm = self.tasks.evaluate(m.q, m.v, mode)
+        tm = self.tasks.evaluate(m.q, m.v, mode, gravity=self._needs_gravity)
         if mode != self.mode:
             self._switch(m, mode, tm)
         self.x_m[_BACK] = self.high_back.step(np.asarray(m.force_back))
@@ -262,18 +244,8 @@ class WalkingARC:
         if alpha < 1.0:
             tau = alpha * tau + (1.0 - alpha) * self._tau_from
         self._tau = tau
-        u = np.empty(4)
-        u_cmd = np.empty(4)
-        F_Ld = np.empty(4)
-        for leg, l1 in enumerate(self._l1):
-            k = slice(2 * leg, 2 * leg + 2)
-            j = 3 + 3 * leg
-            qa = self._leg_angles(m.q, leg)
-            dqa = np.array([m.v[j + 2], m.v[j + 1], m.v[j]])
-            u[k] = l1.step(tau[k], qa, dqa, m.p1[k], m.p2[k])
-            u_cmd[k] = l1.u_cmd
-            F_Ld[k] = l1.F_Ld
-        self._record(tau, u_cmd, F_Ld, self.middle.z2)
+        u = self._l1.step(tau, m)
+        self._record(tau, self._l1.u_cmd, self._l1.F_Ld, self.middle.z2)
         return u
 
     def _record(self, tau: np.ndarray, u_cmd: np.ndarray, F_Ld: np.ndarray, z2: np.ndarray) -> None:

@@ -41,6 +41,7 @@ __all__ = [
     "WalkingGains",
     "WalkingRuleInputs",
     "controller_gains",
+    "double_support_time",
     "phase_bounds",
     "walking_gains",
 ]
@@ -162,7 +163,7 @@ def phase_bounds(model: object, gait: object, samples: int = 60) -> PhaseBounds:
         joint_rates = np.concatenate([rates["left"], rates["right"]])
         q9 = np.concatenate([g.back[0], joints])
         v9 = np.concatenate([g.back[1], joint_rates])
-        tm = tasks.evaluate(q9, v9, g.mode)
+        tm = tasks.evaluate(q9, v9, g.mode, gravity=False)
         if g.mode == DOUBLE:
             db = max(db, float(np.linalg.eigvalsh(tm.M).max()))
             n_double += 1
@@ -223,6 +224,12 @@ def walking_gains(
     )
 
 
+def double_support_time(gait: object) -> float:
+    """One double support of the gait (s): (duty factor - 1/2) T (docs/design.md §10.2)."""
+    params = gait.params  # type: ignore[attr-defined]
+    return (float(params.duty_factor) - 0.5) * float(gait.period)  # type: ignore[attr-defined]
+
+
 _CACHE: dict[tuple, WalkingGains] = {}
 
 
@@ -244,6 +251,7 @@ def controller_gains(
     )
     if key not in _CACHE:
         bounds = phase_bounds(model, gait)
-        ds = (float(params.duty_factor) - 0.5) * float(gait.period)  # type: ignore[attr-defined]
-        _CACHE[key] = walking_gains(bounds, back_stiffness, foot_stiffness, ds)
+        _CACHE[key] = walking_gains(
+            bounds, back_stiffness, foot_stiffness, double_support_time(gait)
+        )
     return _CACHE[key]

@@ -41,21 +41,42 @@ def block_gains(gains: WalkingGains, prefix: str, mode_is_double: bool) -> np.nd
     return np.array([b, b, f, f])
 
 
-class TaskPID:
-    """C1 on the task coordinates (module docstring)."""
+class _TaskLevel:
+    """What C1 and C2/C3 share: the logged errors z2, z3 per task coordinate (4), their start
+    on a phase change, and the tracking errors z2 = X - x_m_hat, dz2/dt of Eq. (17)."""
 
-    def __init__(self, gains: WalkingGains, dt: float) -> None:
-        self.gains = gains
-        self.dt = float(dt)
-        self.integral = np.zeros(4)  # Ki int z2 dt per task coordinate, N
+    def __init__(self) -> None:
         self.z2 = np.zeros(4)
         self.z3 = np.zeros(4)
 
+    def _reset(self, axes: slice) -> None:  # the level's own states of ``axes``
+        raise NotImplementedError
+
     def start(self, axes: slice) -> None:
-        """Start the integral of the task coordinates ``axes`` at zero."""
-        self.integral[axes] = 0.0
+        """Start the task coordinates ``axes`` (the swing foot's at lift-off) at zero."""
+        self._reset(axes)
         self.z2[axes] = 0.0
         self.z3[axes] = 0.0
+
+    @staticmethod
+    def _errors(
+        tm: TaskModel, x_m: np.ndarray, dx_m: np.ndarray
+    ) -> tuple[int, bool, np.ndarray, np.ndarray]:
+        n = tm.size
+        return n, n == 2, tm.X - x_m[:n], tm.dX - dx_m[:n]
+
+
+class TaskPID(_TaskLevel):
+    """C1 on the task coordinates (module docstring)."""
+
+    def __init__(self, gains: WalkingGains, dt: float) -> None:
+        super().__init__()
+        self.gains = gains
+        self.dt = float(dt)
+        self.integral = np.zeros(4)  # Ki int z2 dt per task coordinate, N
+
+    def _reset(self, axes: slice) -> None:
+        self.integral[axes] = 0.0
 
     def force(
         self,
@@ -66,13 +87,11 @@ class TaskPID:
         commit: bool = True,
     ) -> np.ndarray:
         """F_c (n, N) of Eq. (35) at the task model ``tm``; ``commit=False`` leaves the state."""
-        n = tm.size
-        double = n == 2
+        n, double, z2, dz2 = self._errors(tm, x_m, dx_m)
         kp = block_gains(self.gains, "Kp", double)
         ki = block_gains(self.gains, "Ki", double)
         kd = block_gains(self.gains, "Kd", double)
-        z2 = tm.X - x_m[:n]
-        dz2 = tm.dX - dx_m[:n]
+        assert tm.gravity is not None, "C1 needs the task model's gravity term"
         F = tm.gravity - kp * z2 - self.integral[:n] - kd * dz2
         if commit:
             self.integral[:n] += ki * z2 * self.dt
@@ -80,7 +99,7 @@ class TaskPID:
         return F
 
 
-class TaskARC:
+class TaskARC(_TaskLevel):
     """C2 (``adaptive=True``) or C3 on the task coordinates (module docstring).
 
     theta = [beta (4: m, m c_x, m c_y, I_zz of the back body), Delta_3an (4)]; beta_hat stays
@@ -95,6 +114,7 @@ class TaskARC:
         adaptive: bool = True,
         beta_rate: float = 0.0,
     ) -> None:
+        super().__init__()
         self.tasks = tasks
         self.gains = gains
         self.dt = float(dt)
@@ -110,14 +130,9 @@ class TaskARC:
             rate=np.ones(8),
         )
         self.theta = np.concatenate([b0, np.zeros(4)])
-        self.z2 = np.zeros(4)
-        self.z3 = np.zeros(4)
 
-    def start(self, axes: slice) -> None:
-        """Start Delta_3an_hat of the task coordinates ``axes`` at zero."""
+    def _reset(self, axes: slice) -> None:  # Delta_3an_hat of the axes
         self.theta[4:][axes] = 0.0
-        self.z2[axes] = 0.0
-        self.z3[axes] = 0.0
 
     def force(
         self,
@@ -129,12 +144,9 @@ class TaskARC:
     ) -> np.ndarray:
         """F_c (n, N) of Eq. (17)-(19) at the task model ``tm``; ``commit=False`` leaves the
         estimates and the logged errors unchanged."""
-        n = tm.size
-        double = n == 2
+        n, double, z2, dz2 = self._errors(tm, x_m, dx_m)  # Eq. (17)
         K2 = self.gains.K2 if double else np.array([self.gains.K2] * 2 + [self.gains.K2_foot] * 2)
         K3 = block_gains(self.gains, "K3", double)
-        z2 = tm.X - x_m[:n]  # Eq. (17)
-        dz2 = tm.dX - dx_m[:n]
         dX_r = dx_m[:n] - K2 * z2
         ddX_r = ddx_m[:n] - K2 * dz2
         z3 = tm.dX - dX_r

@@ -68,7 +68,7 @@ class TaskModel:
     """The task model of one phase at one measured state (module docstring), SI units.
 
     ``X``, ``dX`` (n,): task positions (m) and rates (m/s); ``M`` (n, n) M_X (kg); ``rest``
-    (n,) n_X (N); ``gravity`` (n,) n_X at rest (v = 0) (N); ``B`` (n, 4) B_X (1/m, cylinder
+    (n,) n_X (N); ``gravity`` (n,) n_X at rest (v = 0) (N; None when not asked for); ``B`` (n, 4) B_X (1/m, cylinder
     order :data:`CYLINDERS`); ``constraint_rest`` (m,) and ``constraint_B`` (m, 4): lambda =
     constraint_rest + constraint_M_x ddX - constraint_B tau with ``constraint_M_x`` (m, n);
     ``Kinv`` (9, 9); ``a0`` (9,); ``names``: the constraint rows (as
@@ -80,7 +80,7 @@ class TaskModel:
     dX: np.ndarray
     M: np.ndarray
     rest: np.ndarray
-    gravity: np.ndarray
+    gravity: np.ndarray | None
     B: np.ndarray
     constraint_rest: np.ndarray
     constraint_M_x: np.ndarray
@@ -136,9 +136,12 @@ class WalkingTaskModel:
         q = m.configuration(q9[0:3], q9[3:9])  # type: ignore[attr-defined]
         return q, m.velocity(q, v9[0:3], v9[3:9])  # type: ignore[attr-defined]
 
-    def evaluate(self, q9: np.ndarray, v9: np.ndarray, mode: int) -> TaskModel:
+    def evaluate(
+        self, q9: np.ndarray, v9: np.ndarray, mode: int, gravity: bool = True
+    ) -> TaskModel:
         """The task model of ``mode`` (0 double, 1 left, 2 right support) at the measured
-        world coordinates q9 and rates v9 (9 each)."""
+        world coordinates q9 and rates v9 (9 each); ``gravity=False`` skips n_X at rest
+        (``TaskModel.gravity`` None: only C1 reads it)."""
         model = self.model
         q, v = self.state(np.asarray(q9, dtype=float), np.asarray(v9, dtype=float))
         t = model.terms_unchecked(q, v, _FRAMES)  # type: ignore[attr-defined]
@@ -170,7 +173,8 @@ class WalkingTaskModel:
             Kinv = np.linalg.inv(K)
         except np.linalg.LinAlgError:
             Kinv = None
-        if Kinv is None or np.linalg.cond(K) > _CONDITION_LIMIT:
+        # 1-norm condition number ||K||_1 ||K^-1||_1 (no SVD on the control step's path)
+        if Kinv is None or np.linalg.norm(K, 1) * np.linalg.norm(Kinv, 1) > _CONDITION_LIMIT:
             raise KinematicsError(
                 f"the task model of mode {mode} is singular at q = {np.round(q9, 4).tolist()} "
                 f"(a straight knee?)"
@@ -181,8 +185,10 @@ class WalkingTaskModel:
         full = KT @ (t.M @ a0 + t.h + damping)
         Lam = KT @ t.M @ Kinv
         KS = KT @ self._S
-        g = pin.computeGeneralizedGravity(model.model, self._gravity_data, q)  # type: ignore[attr-defined]
-        rest_g = KT @ g
+        rest_g = None
+        if gravity:
+            g = pin.computeGeneralizedGravity(model.model, self._gravity_data, q)  # type: ignore[attr-defined]
+            rest_g = (KT @ g)[m_c:]
         X = np.concatenate([p for _, p in task])
         dX = K[m_c:] @ v
         return TaskModel(
@@ -191,7 +197,7 @@ class WalkingTaskModel:
             dX=dX,
             M=Lam[m_c:, m_c:],
             rest=full[m_c:],
-            gravity=rest_g[m_c:],
+            gravity=rest_g,
             B=KS[m_c:],
             constraint_rest=full[:m_c],
             constraint_M_x=Lam[:m_c, m_c:],

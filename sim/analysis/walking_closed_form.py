@@ -57,6 +57,20 @@ def predicted_back_force(
     return out
 
 
+def _set_setup(result: Any, scenario: Any) -> tuple | None:
+    """(options, gains, K_back, K_foot, adaptive) of a run of a walking set; None for
+    another controller."""
+    from arc.walking import WALKING_SETS
+    from sim.model.walking import strap_stiffness, walking_set_gains
+
+    name = str(result.controller)
+    if name not in WALKING_SETS:
+        return None
+    options = scenario.family_options
+    kb, kf = strap_stiffness(options)
+    return options, walking_set_gains(options), kb, kf, WALKING_SETS[name][0] == "farc"
+
+
 def _rms(force: np.ndarray, mask: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.sum(force[mask] ** 2, axis=1)))) if mask.any() else float("nan")
 
@@ -65,18 +79,10 @@ def walking_back_prediction(result: Any, scenario: Any) -> dict[str, float] | No
     """``{"measured", "predicted", "ratio", "samples"}``: the RMS of |F_b| (N) over the run's
     single-support samples, measured and by the closed form, and their ratio; None for a
     controller that is not a walking FARC/FSMC set or a run without single support."""
-    from arc.walking import WALKING_SETS, controller_gains
-    from exodyn.walking import WalkingModel
-
-    name = str(result.controller)
-    if name not in WALKING_SETS:
+    setup = _set_setup(result, scenario)
+    if setup is None:
         return None
-    options = scenario.family_options
-    model = WalkingModel(options.urdf, payload_mass=options.payload_mass)
-    kb = float(min(options.back_interface.stiffness))
-    kf = float(min(options.foot_interface.stiffness))
-    gains = controller_gains(model, options.gait, kb, kf)
-    adaptive = WALKING_SETS[name][0] == "farc"
+    options, gains, kb, kf, adaptive = setup
     t = np.asarray(result.time, dtype=float)
     row = 2 if adaptive else 1
     motion = np.array([options.gait.sample(ti).back[row, :2] for ti in t])
@@ -100,18 +106,10 @@ def walking_foot_prediction(result: Any, scenario: Any) -> dict[str, float] | No
     """``{"measured", "predicted", "ratio", "samples"}`` of the swing foot's strap force (RMS
     of |F_f| over the single supports, N; module docstring); None as
     :func:`walking_back_prediction`."""
-    from arc.walking import WALKING_SETS, controller_gains
-    from exodyn.walking import WalkingModel
-
-    name = str(result.controller)
-    if name not in WALKING_SETS:
+    setup = _set_setup(result, scenario)
+    if setup is None:
         return None
-    options = scenario.family_options
-    model = WalkingModel(options.urdf, payload_mass=options.payload_mass)
-    kb = float(min(options.back_interface.stiffness))
-    kf = float(min(options.foot_interface.stiffness))
-    gains = controller_gains(model, options.gait, kb, kf)
-    adaptive = WALKING_SETS[name][0] == "farc"
+    options, gains, kb, kf, adaptive = setup
     t = np.asarray(result.time, dtype=float)
     mode = np.asarray(result["mode"], dtype=float).reshape(t.size).astype(int)
     measured, predicted = [], []

@@ -367,18 +367,16 @@ def _walking_compare(args: argparse.Namespace) -> int:
     layout = _compare_layout(names)
     if args.out is not None:
         check_output_folder(args.out, args.force, layout)
+    # what a run is: the same for the tasks and the saved runs' specs
+    run = {
+        "duration": sc.duration,
+        "backend": args.backend,
+        "integrator": args.integrator,
+        "hydraulics": args.hydraulics,
+        "sensors": args.sensors,
+    }
     tasks = [
-        WalkingTask(
-            args.scenario,
-            name,
-            duration=sc.duration,
-            backend=args.backend,
-            integrator=args.integrator,
-            hydraulics=args.hydraulics,
-            sensors=args.sensors,
-            label=f"{sc.name} {name}",
-            keep_result=True,
-        )
+        WalkingTask(args.scenario, name, label=f"{sc.name} {name}", keep_result=True, **run)
         for name in names
     ]
     records, interrupted = _run_walking(tasks, args, prog)
@@ -405,20 +403,7 @@ def _walking_compare(args: argparse.Namespace) -> int:
     print("\n".join(survival_lines(entries)))
     print("\n".join(closed_form_lines(entries)))
     outcomes = [
-        RunOutcome(
-            RunSpec(
-                args.scenario,
-                name,
-                duration=sc.duration,
-                backend=args.backend,
-                integrator=args.integrator,
-                hydraulics=args.hydraulics,
-                sensors=args.sensors,
-            ),
-            r.result,
-            r.status,
-            r.message,
-        )
+        RunOutcome(RunSpec(args.scenario, name, **run), r.result, r.status, r.message)
         for name, r in done
     ]
     if args.out is not None:

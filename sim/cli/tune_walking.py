@@ -13,12 +13,13 @@ import json
 from dataclasses import asdict
 from typing import Any
 
-from arc.walking import WalkingRuleInputs, phase_bounds, walking_gains
+from arc.walking import WalkingRuleInputs, double_support_time, phase_bounds, walking_gains
 from exodyn.errors import ExodynError
 from exodyn.toml_writer import write_toml
 from exodyn.walking import WalkingModel
 from sim.cli.errors import EXIT_OK, EXIT_USAGE, UsageError, error
 from sim.cli.output import check_output_file
+from sim.model.walking import strap_stiffness
 
 __all__ = ["tune_walking"]
 
@@ -34,11 +35,8 @@ def tune_walking(args: argparse.Namespace, scenario: Any) -> int:
         model = WalkingModel(options.urdf, payload_mass=options.payload_mass)
         inputs = WalkingRuleInputs()
         bounds = phase_bounds(model, options.gait, inputs.samples)
-        kb = float(min(options.back_interface.stiffness))
-        kf = float(min(options.foot_interface.stiffness))
-        params = options.gait.params
-        ds = (float(params.duty_factor) - 0.5) * float(options.gait.period)
-        gains = walking_gains(bounds, kb, kf, ds, inputs)
+        kb, kf = strap_stiffness(options)
+        gains = walking_gains(bounds, kb, kf, double_support_time(options.gait), inputs)
     except UsageError as exc:
         error(PROG, str(exc))
         return EXIT_USAGE

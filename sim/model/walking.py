@@ -202,15 +202,26 @@ def _controller(name: str, options: WalkingOptions, setup: Any) -> Controller:
     # the controller's own model (its Pinocchio data is not the plant's), nominal payload
     model = WalkingModel(options.urdf, payload_mass=options.payload_mass)
     if name in WALKING_SETS:
-        kb, kf = _stiffness(options.back_interface), _stiffness(options.foot_interface)
+        kb, kf = strap_stiffness(options)
         gains = controller_gains(model, options.gait, kb, kf)
         return walking_set(name, model, setup.nominal_hydraulics, gains, kb, kf)
     return WalkPD(model, options.gait, setup.nominal_hydraulics, options.gains)
 
 
-def _stiffness(interface: InterfaceParams) -> float:
-    """The smallest stiffness of a strap (N/m): the rule's K_min."""
-    return float(min(interface.stiffness))
+def strap_stiffness(options: WalkingOptions) -> tuple[float, float]:
+    """(K_back, K_foot) (N/m): each strap's smallest stiffness, the rule's K_min and the
+    walking sets' nominal stiffness."""
+    return (
+        float(min(options.back_interface.stiffness)),
+        float(min(options.foot_interface.stiffness)),
+    )
+
+
+def walking_set_gains(options: WalkingOptions) -> Any:
+    """The gains the walking sets of a scenario run with (:func:`arc.walking.controller_gains`
+    on the scenario's nominal model, gait and straps)."""
+    model = WalkingModel(options.urdf, payload_mass=options.payload_mass)
+    return controller_gains(model, options.gait, *strap_stiffness(options))
 
 
 register_family_builder(

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from sim.analysis.closed_forms import closed_form_crossover, grid_crossovers, steady_amplitude
-from sim.batch.sweep.spec import SweepSpec
+from sim.batch.sweep.spec import SweepSpec, sampling_lines
 from sim.batch.tasks import METRIC_COLUMNS, STATUSES
 
 __all__ = [
@@ -238,21 +238,7 @@ def summary_markdown(table: Any, spec: SweepSpec, complete: bool = True) -> str:
         f"{spec.n_points} point(s) x {len(spec.controllers)} controller set(s); "
         f"metrics over t >= {spec.metrics_from:g} s.",
     ]
-    if spec.grid:
-        lines.append(
-            "Grid: " + "; ".join(f"{p} ({len(v)} values)" for p, v in spec.grid.items()) + "."
-        )
-    if spec.random:
-        lines.append(
-            f"Random ({spec.random_n} draws, seed {spec.random_seed}): "
-            + "; ".join(f"{p} ~ {d[0]}({d[1]:g}, {d[2]:g})" for p, d in spec.random.items())
-            + "."
-        )
-    if not complete:
-        lines.append(
-            f"**Incomplete**: {len(table)} of {spec.n_points * len(spec.controllers)} runs saved "
-            "(continue with resume)."
-        )
+    lines.extend(sampling_lines(spec, len(table), complete))
     for c in spec.controllers:
         sub = table[table["controller"] == c]
         ok = sub[sub["status"] == "complete"]

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from sim.batch.sweep.spec import SweepSpec
+from sim.batch.sweep.spec import SweepSpec, sampling_lines
 from sim.batch.sweep.walking import REACHED, WALKING_SPEED
 from sim.report.walking import L2_COLUMNS, WALKING_COLUMNS
 
@@ -261,21 +261,7 @@ def summary_markdown(table: Any, spec: SweepSpec, complete: bool = True) -> str:
         f"{len(spec.controllers)} controller set(s) ({', '.join(spec.controllers)}); metrics "
         f"over t >= {spec.metrics_from:g} s; presets {spec.presets or 'none'}.",
     ]
-    if spec.grid:
-        lines.append(
-            "Grid: " + "; ".join(f"{p} ({len(v)} values)" for p, v in spec.grid.items()) + "."
-        )
-    if spec.random:
-        lines.append(
-            f"Random ({spec.random_n} draws, seed {spec.random_seed}): "
-            + "; ".join(f"{p} ~ {d[0]}({d[1]:g}, {d[2]:g})" for p, d in spec.random.items())
-            + "."
-        )
-    if not complete:
-        lines.append(
-            f"**Incomplete**: {len(table)} of {spec.n_points * len(spec.controllers)} runs saved "
-            "(continue with resume)."
-        )
+    lines.extend(sampling_lines(spec, len(table), complete))
     if len(table):
         for parameter in _numeric_parameters(spec):
             lines += _growth_lines(table, spec, parameter)
