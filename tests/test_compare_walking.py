@@ -10,7 +10,6 @@ Native backend, runs of 1 s or less; one walking comparison shared by the tests 
 from __future__ import annotations
 
 import csv
-import dataclasses
 import io
 import json
 import math
@@ -18,56 +17,25 @@ import math
 import numpy as np
 import pytest
 from cli_helpers import SHORT, assert_one_line_error, is_png, run
+from walking_helpers import STOPPING, T_STOP, stopping_set_registered
 
 from arc.controller_set import CONTROLLER_NAMES, PAPER_CONTROLLERS
 from exodyn.errors import ParameterError
 from sim import cli, report
-from sim.model.families import family_builder, register_family_builder
 from sim.report.walking import WALKING_COLUMNS, walking_row
 from sim.report.walking_figure import plot_walking_comparison, single_support_window
 from sim.results.result import SimulationResult
 
 pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
 
-#: A walking controller of these tests: walk-pd whose command turns NaN from T_STOP on.
-STOPPING = "walk-test-stop"
-T_STOP = 0.3  # s
 DURATION = "1.0"  # s
-
-
-class _Stopping:
-    """walk-pd until T_STOP, then a non-finite command (the run diverges there)."""
-
-    name = STOPPING
-
-    def __init__(self, inner: object) -> None:
-        self.inner = inner
-
-    def initialise(self, m, **kwargs):
-        return self.inner.initialise(m, **kwargs) if kwargs else self.inner.initialise(m)
-
-    def step(self, m):
-        u = self.inner.step(m)
-        return u * np.nan if m.t >= T_STOP else u
-
-    def signals(self):
-        return self.inner.signals()
 
 
 @pytest.fixture(scope="module")
 def stopping_set():
     """The walking family's builder with STOPPING registered too (restored after)."""
-    base = family_builder("walking")
-
-    def make(name, options, setup):
-        inner = base.make_controller("walk-pd", options, setup)
-        return _Stopping(inner) if name == STOPPING else inner
-
-    register_family_builder(
-        dataclasses.replace(base, controllers=(*base.controllers, STOPPING), make_controller=make)
-    )
-    yield STOPPING
-    register_family_builder(base)
+    with stopping_set_registered() as name:
+        yield name
 
 
 @pytest.fixture(scope="module")

@@ -18,6 +18,7 @@ import tomllib
 
 import numpy as np
 import pytest
+from walking_helpers import STOPPING, stopping_set_registered
 
 from exodyn.errors import ParameterError
 from sim import cli
@@ -204,51 +205,18 @@ def test_the_packaged_walking_speed_sweep():
     assert refused == [1.1, 1.2, 1.3, 1.4]
 
 
-class _Stopping:
-    """walk-pd until 0.3 s, then a non-finite command (the run diverges there)."""
-
-    name = "walk-test-stop"
-
-    def __init__(self, inner: object) -> None:
-        self.inner = inner
-
-    def initialise(self, m, **kwargs):
-        return self.inner.initialise(m, **kwargs) if kwargs else self.inner.initialise(m)
-
-    def step(self, m):
-        u = self.inner.step(m)
-        return u * np.nan if m.t >= 0.3 else u
-
-    def signals(self):
-        return self.inner.signals()
-
-
 def test_a_set_that_stops_before_metrics_from_is_its_row_beside_the_others(tmp_path):
     from sim.batch.sweep import run_sweep
-    from sim.model.families import family_builder, register_family_builder
 
-    base = family_builder("walking")
-
-    def make(name, options, setup):
-        inner = base.make_controller("walk-pd", options, setup)
-        return _Stopping(inner) if name == _Stopping.name else inner
-
-    register_family_builder(
-        dataclasses.replace(
-            base, controllers=(*base.controllers, _Stopping.name), make_controller=make
-        )
-    )
-    try:
+    with stopping_set_registered():
         spec = _spec(
-            controllers=["walk-pd", _Stopping.name],
+            controllers=["walk-pd", STOPPING],
             grid={"walking_speed": [0.5, 0.6]},
             duration=0.4,
             metrics_from=0.35,  # after the stop
         )
         table = run_sweep(load_spec(spec), tmp_path / "out", workers=1, quiet=True).table
-    finally:
-        register_family_builder(base)
-    assert list(table["controller"]) == ["walk-pd", _Stopping.name] * 2
+    assert list(table["controller"]) == ["walk-pd", STOPPING] * 2
     done, stopped = table.iloc[2], table.iloc[3]
     assert (done["status"], stopped["status"]) == ("complete", "diverged")
     assert np.isfinite(done["right_back_l2"]) and math.isnan(stopped["right_back_l2"])
@@ -256,6 +224,4 @@ def test_a_set_that_stops_before_metrics_from_is_its_row_beside_the_others(tmp_p
     assert (done["reached"], stopped["reached"]) == pytest.approx((0.4, 0.299), abs=1e-12)
     assert stopped["message"].startswith("t = 0.300000 s") and "metrics:" not in stopped["message"]
     summary = (tmp_path / "out" / "summary.md").read_text()
-    assert (
-        f"{_Stopping.name}: first not complete at walking_speed = 0.5 (diverged: t = 0.3" in summary
-    )
+    assert f"{STOPPING}: first not complete at walking_speed = 0.5 (diverged: t = 0.3" in summary

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ from sim.batch.tasks import METRIC_COLUMNS, STATUSES
 
 __all__ = [
     "summary_markdown",
+    "statistics_lines",
     "crossover_report",
     "crossover_lines",
     "draw_figures",
@@ -224,6 +226,35 @@ def _crossover_lines(rep: dict) -> list[str]:
     return lines
 
 
+def statistics_lines(
+    table: Any, controllers: Sequence[str], statuses: Sequence[str], units: Mapping[str, str]
+) -> list[str]:
+    """Per controller set: its runs' count per status and the saturated ones, then the median
+    and the 5th and 95th percentiles of each metric in ``units`` (column -> unit) over its
+    complete runs."""
+    lines: list[str] = []
+    for c in controllers:
+        sub = table[table["controller"] == c]
+        ok = sub[sub["status"] == "complete"]
+        counts = ", ".join(f"{s} {int((sub['status'] == s).sum())}" for s in statuses)
+        lines += [
+            "",
+            f"## {c}",
+            "",
+            f"{len(sub)} runs: {counts}; saturated (valve at its limit > 5 % of the time) "
+            f"{int(sub['saturated'].sum())}.",
+            "",
+            "| metric | unit | median | 5th percentile | 95th percentile |",
+            "|---|---|---|---|---|",
+        ]
+        for m, unit in units.items():
+            v = ok[m].to_numpy(dtype=float)
+            v = v[np.isfinite(v)]
+            q = np.percentile(v, [50, 5, 95]) if v.size else [math.nan] * 3
+            lines.append(f"| {m} | {unit} | {_fmt(q[0])} | {_fmt(q[1])} | {_fmt(q[2])} |")
+    return lines
+
+
 def summary_markdown(table: Any, spec: SweepSpec, complete: bool = True) -> str:
     """The sweep's ``summary.md`` (module docstring; a walking scenario's:
     :func:`sim.batch.sweep.walking_summary.summary_markdown`)."""
@@ -239,27 +270,9 @@ def summary_markdown(table: Any, spec: SweepSpec, complete: bool = True) -> str:
         f"metrics over t >= {spec.metrics_from:g} s.",
     ]
     lines.extend(sampling_lines(spec, len(table), complete))
-    for c in spec.controllers:
-        sub = table[table["controller"] == c]
-        ok = sub[sub["status"] == "complete"]
-        counts = ", ".join(f"{s} {int((sub['status'] == s).sum())}" for s in STATUSES)
-        lines += [
-            "",
-            f"## {c}",
-            "",
-            f"{len(sub)} runs: {counts}; saturated (valve at its limit > 5 % of the time) "
-            f"{int(sub['saturated'].sum())}.",
-            "",
-            "| metric | unit | median | 5th percentile | 95th percentile |",
-            "|---|---|---|---|---|",
-        ]
-        for m in METRIC_COLUMNS:
-            v = ok[m].to_numpy(dtype=float)
-            v = v[np.isfinite(v)]
-            q = np.percentile(v, [50, 5, 95]) if v.size else [math.nan] * 3
-            lines.append(
-                f"| {m} | {METRIC_UNITS[m]} | {_fmt(q[0])} | {_fmt(q[1])} | {_fmt(q[2])} |"
-            )
+    lines += statistics_lines(
+        table, spec.controllers, STATUSES, {m: METRIC_UNITS[m] for m in METRIC_COLUMNS}
+    )
     rep = crossover_report(table, spec)
     if rep is not None:
         lines += _crossover_lines(rep)

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from sim.batch.sweep.spec import SweepSpec, sampling_lines
+from sim.batch.sweep.summary import statistics_lines
 from sim.batch.sweep.walking import REACHED, WALKING_SPEED
 from sim.report.walking import L2_COLUMNS, WALKING_COLUMNS
 
@@ -229,27 +230,7 @@ def _per_value_lines(table: Any, spec: SweepSpec, parameter: str) -> list[str]:
 
 def _statistics_lines(table: Any, spec: SweepSpec) -> list[str]:
     statuses = list(dict.fromkeys(["complete", "diverged", "error", *table["status"].unique()]))
-    lines = []
-    for c in spec.controllers:
-        sub = table[table["controller"] == c]
-        ok = sub[sub["status"] == "complete"]
-        counts = ", ".join(f"{s} {int((sub['status'] == s).sum())}" for s in statuses)
-        lines += [
-            "",
-            f"## {c}",
-            "",
-            f"{len(sub)} runs: {counts}; saturated (valve at its limit > 5 % of the time) "
-            f"{int(sub['saturated'].sum())}.",
-            "",
-            "| metric | unit | median | 5th percentile | 95th percentile |",
-            "|---|---|---|---|---|",
-        ]
-        for m, unit in {**WALKING_COLUMNS, REACHED: "s"}.items():
-            v = ok[m].to_numpy(dtype=float)
-            v = v[np.isfinite(v)]
-            q = np.percentile(v, [50, 5, 95]) if v.size else [math.nan] * 3
-            lines.append(f"| {m} | {unit} | {_fmt(q[0])} | {_fmt(q[1])} | {_fmt(q[2])} |")
-    return lines
+    return statistics_lines(table, spec.controllers, statuses, {**WALKING_COLUMNS, REACHED: "s"})
 
 
 def summary_markdown(table: Any, spec: SweepSpec, complete: bool = True) -> str:
