@@ -33,7 +33,6 @@ __all__ = [
     "check_size",
     "load_spec",
     "packaged_specs",
-    "sampling_lines",
     "scenario_definition",
     "spec_path",
 ]
@@ -531,25 +530,3 @@ def _crossover_spec(summary: Any, grid: Mapping, ctrls: tuple, src: str) -> dict
     if not isinstance(pair, list) or len(pair) != 2 or not all(c in ctrls for c in pair):
         raise ParameterError(f"{where}: controllers must be two of the spec's {list(ctrls)}")
     return {"parameter": par, "metric": list(metrics), "controllers": list(pair)}
-
-
-def sampling_lines(spec: SweepSpec, saved: int, complete: bool) -> list[str]:
-    """The summary's lines on how the points were drawn (grid, random draws) and, for an
-    incomplete sweep, how many of its runs were saved (``saved``)."""
-    lines = []
-    if spec.grid:
-        lines.append(
-            "Grid: " + "; ".join(f"{p} ({len(v)} values)" for p, v in spec.grid.items()) + "."
-        )
-    if spec.random:
-        lines.append(
-            f"Random ({spec.random_n} draws, seed {spec.random_seed}): "
-            + "; ".join(f"{p} ~ {d[0]}({d[1]:g}, {d[2]:g})" for p, d in spec.random.items())
-            + "."
-        )
-    if not complete:
-        lines.append(
-            f"**Incomplete**: {saved} of {spec.n_points * len(spec.controllers)} runs saved "
-            "(continue with resume)."
-        )
-    return lines

@@ -14,19 +14,18 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from sim.analysis.closed_forms import closed_form_crossover, grid_crossovers, steady_amplitude
-from sim.batch.sweep.spec import SweepSpec, sampling_lines
+from sim.batch.sweep.spec import SweepSpec
+from sim.batch.sweep.summary_lines import sampling_lines, statistics_lines
 from sim.batch.tasks import METRIC_COLUMNS, STATUSES
 
 __all__ = [
     "summary_markdown",
-    "statistics_lines",
     "crossover_report",
     "crossover_lines",
     "draw_figures",
@@ -223,35 +222,6 @@ def _crossover_lines(rep: dict) -> list[str]:
                     f"| {w:.4g} | {w / (2 * math.pi):.4g} | {_fmt(va)} | {_fmt(ca)} | "
                     f"{_fmt(vb)} | {_fmt(cb)} |"
                 )
-    return lines
-
-
-def statistics_lines(
-    table: Any, controllers: Sequence[str], statuses: Sequence[str], units: Mapping[str, str]
-) -> list[str]:
-    """Per controller set: its runs' count per status and the saturated ones, then the median
-    and the 5th and 95th percentiles of each metric in ``units`` (column -> unit) over its
-    complete runs."""
-    lines: list[str] = []
-    for c in controllers:
-        sub = table[table["controller"] == c]
-        ok = sub[sub["status"] == "complete"]
-        counts = ", ".join(f"{s} {int((sub['status'] == s).sum())}" for s in statuses)
-        lines += [
-            "",
-            f"## {c}",
-            "",
-            f"{len(sub)} runs: {counts}; saturated (valve at its limit > 5 % of the time) "
-            f"{int(sub['saturated'].sum())}.",
-            "",
-            "| metric | unit | median | 5th percentile | 95th percentile |",
-            "|---|---|---|---|---|",
-        ]
-        for m, unit in units.items():
-            v = ok[m].to_numpy(dtype=float)
-            v = v[np.isfinite(v)]
-            q = np.percentile(v, [50, 5, 95]) if v.size else [math.nan] * 3
-            lines.append(f"| {m} | {unit} | {_fmt(q[0])} | {_fmt(q[1])} | {_fmt(q[2])} |")
     return lines
 
 

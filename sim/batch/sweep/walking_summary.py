@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from sim.batch.sweep.spec import SweepSpec, sampling_lines
-from sim.batch.sweep.summary import statistics_lines
+from sim.batch.sweep.spec import SweepSpec
+from sim.batch.sweep.summary_lines import sampling_lines, statistics_lines
 from sim.batch.sweep.walking import REACHED, WALKING_SPEED
 from sim.report.walking import L2_COLUMNS, WALKING_COLUMNS
 
