@@ -4,6 +4,7 @@ the double support's allocation and the three-level sets ``walk-farc-c1``, ``wal
 
 from .allocation import Allocation, allocate_double_support, weighted_least_norm
 from .controller import WALKING_SETS, WalkingARC, walking_set
+from .friction import FrictionLimit, friction_compatible_force
 from .gains import (
     PhaseBounds,
     WalkingGains,
@@ -23,6 +24,8 @@ __all__ = [
     "WALKING_SETS",
     "WalkingARC",
     "walking_set",
+    "FrictionLimit",
+    "friction_compatible_force",
     "PhaseBounds",
     "WalkingGains",
     "WalkingRuleInputs",

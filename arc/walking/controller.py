@@ -14,7 +14,9 @@ Per control period, from the measurement (:class:`exodyn.walking.plant.WalkingMe
    (:mod:`.task_model`: [x_b, y_b, x_f, y_f] in single support, [x_b, y_b] in double) gives the
    task force F_c; single support: tau = B_X^-1 F_c (B_X square); double support: the allocation
    (:mod:`.allocation`: weighted least squares, the leading leg's weight share ramping 0 -> 1
-   over ``double_support_time`` from the estimated touch-down).
+   over ``double_support_time`` from the estimated touch-down). In single support the task force
+   is first brought within the stance sole's friction cone (:mod:`.friction`, ``friction_limit``
+   below the plant's mu, ``normal_min``): the closest force in the task-inertia metric.
 4. **Low level** L1 per cylinder (Eq. 22-26, :class:`arc.low_level.ForceTrackingController`).
 
 Switching (§10.3): the back's high-level states (x_1a, Delta_1an_hat), observer and middle-level
@@ -37,6 +39,7 @@ from exodyn.walking.constraints import DOUBLE, LEFT, RIGHT
 from ..high_level import ForceIntentController, HighLevelGains
 from ..observer import DifferentialObserver
 from .allocation import allocate_double_support
+from .friction import friction_compatible_force
 from .gains import WalkingGains
 from .legs_l1 import WalkingL1
 from .middle import TaskARC, TaskPID
@@ -192,12 +195,21 @@ class WalkingARC:
             self._start_foot(m, tm_new)
 
     def _torques(self, m: Any, tm: Any, commit: bool) -> np.ndarray:
+        self._friction = (0.0, 0.0)
         x_hat = np.concatenate([self.obs_back.state[0], self.obs_foot.state[0]])
         dx_hat = np.concatenate([self.obs_back.state[1], self.obs_foot.state[1]])
         ddx_hat = np.concatenate([self.obs_back.state[2], self.obs_foot.state[2]])
         F_c = self.middle.force(tm, x_hat, dx_hat, ddx_hat, commit=commit)
         if tm.size == 4:
             self._share, self._internal = np.nan, 0.0
+            mu_s = self.gains.friction_limit
+            if mu_s > 0.0:
+                swing = _swing(self.mode)
+                stance = "left" if swing == "right" else "right"
+                F = np.concatenate([m.force_back, m.force_foot[swing]])
+                lim = friction_compatible_force(tm, F_c, F, stance, mu_s, self.gains.normal_min)
+                F_c = lim.force
+                self._friction = (lim.ratio_asked, lim.ratio)
             return np.linalg.solve(tm.B, F_c)
         T = self.gains.double_support_time
         ramp = min(1.0, max(0.0, (float(m.t) - self.ds_start) / T))
@@ -258,13 +270,16 @@ class WalkingARC:
             "z2": np.array(z2),
             "weight_share": np.array(0.0 if np.isnan(self._share) else self._share),
             "internal_force": np.array(self._internal),
+            "friction_ratio": np.array(self._friction),
         }
 
     def signals(self) -> dict[str, np.ndarray]:
         """The logged signals: mode_estimate (0 double, 1 left, 2 right support), tau_d,
         u_cmd, F_Ld (4 each, cylinder order), x_m (4: back x, y, swing ankle x, y; the foot's
         last value in double support), z2 (4), weight_share (the leading leg's share s, 0 in
-        single support) and internal_force (N, the allocation's, 0 in single support)."""
+        single support) and internal_force (N, the allocation's, 0 in single support), friction_ratio (2: the stance
+        sole's friction ratio |lambda_t| / lambda_n the middle level's force asked and the one
+        kept within ``friction_limit``, :mod:`.friction`; 0 in double support)."""
         return {k: np.array(v) for k, v in self._signals.items()}
 
 

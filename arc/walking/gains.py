@@ -99,6 +99,10 @@ class WalkingGains:
     value at touch-down to ``share_max`` (the trailing foot keeps the rest until the wearer
     lifts it: at zero normal force any tangential force would leave the friction cone).
     Phase estimate: ``contact_on``, ``contact_off`` (N), the foot force thresholds.
+    Single support within the friction cone (:mod:`.friction`): ``friction_limit`` mu_s, the
+    friction ratio the task force may ask of the stance sole (below the plant's mu), and
+    ``normal_min`` (N), the least normal force it may leave there; ``friction_limit = 0`` turns
+    the limit off.
     """
 
     K1_back: float = param(2.0e-3, lo=0.0, lo_open=True, unit="m/(N s)")
@@ -132,6 +136,8 @@ class WalkingGains:
     share_max: float = param(0.95, lo=0.0, hi=1.0)
     contact_on: float = param(30.0, lo=0.0, hi=1e4, unit="N")
     contact_off: float = param(10.0, lo=0.0, hi=1e4, unit="N")
+    friction_limit: float = param(0.75, lo=0.0, hi=10.0)
+    normal_min: float = param(30.0, lo=0.0, hi=1e4, unit="N")
 
     def __post_init__(self) -> None:
         validate_instance(self, "WalkingGains")
