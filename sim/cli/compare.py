@@ -402,6 +402,10 @@ def _walking_compare(args: argparse.Namespace) -> int:
     print(format_walking_text(entries, title=title))
     print("\n".join(survival_lines(entries)))
     print("\n".join(closed_form_lines(entries)))
+    from sim.analysis.walking_transparency import transparency_line
+
+    demand = transparency_line(sc)
+    print(demand)
     outcomes = [
         RunOutcome(RunSpec(args.scenario, name, **run), r.result, r.status, r.message)
         for name, r in done
@@ -414,6 +418,7 @@ def _walking_compare(args: argparse.Namespace) -> int:
                 markdown = format_walking_markdown(entries, title=title)
                 markdown += "\n\n" + "\n".join(survival_lines(entries))
                 markdown += "\n\n" + "\n".join(closed_form_lines(entries))
+                markdown += "\n\n" + demand
                 span = _window_span(outcomes, sc.duration)
                 window = single_support_window(sc.family_options.gait.events(sc.duration), span)
                 if window is not None:
