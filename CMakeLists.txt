@@ -124,14 +124,16 @@ message(STATUS "exodyn: CMAKE_BUILD_PARALLEL_LEVEL=$ENV{CMAKE_BUILD_PARALLEL_LEV
 # --- the extension ---------------------------------------------------------------------------
 # NOMINSIZE: nanobind defaults to -Os for the module; the Pinocchio numerics want -O3.
 nanobind_add_module(_native NB_STATIC NOMINSIZE
-  native/exodyn_native.cpp native/walking_bindings.cpp
+  native/exodyn_native.cpp native/walking_bindings.cpp native/walking_arc_bindings.cpp
   native/types.hpp native/failure.hpp native/trajectory.hpp native/hydraulics.hpp
   native/projection.hpp native/observer.hpp native/linalg.hpp native/leg.hpp native/plant.hpp
   native/base.hpp native/high_level.hpp native/regressor.hpp native/middle_level.hpp
   native/low_level.hpp native/controller_set.hpp native/config.hpp native/loop.hpp
   native/timing.hpp native/controller_config.hpp native/controller_binding.hpp
   native/plant_stepper.hpp native/step_failure.hpp
-  native/walking_gait.hpp native/walking_model.hpp native/walking_plant.hpp)
+  native/walking_gait.hpp native/walking_model.hpp native/walking_plant.hpp
+  native/walking_measurement.hpp native/walking_config.hpp native/walking_log.hpp
+  native/walking_task_model.hpp native/walking_arc.hpp)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # Warnings-free with -Wall -Wextra (Pinocchio/Eigen/nanobind headers are not ours). The
   # floating-point semantics stay IEEE (no -ffast-math, no FMA contraction): the native backend

@@ -41,6 +41,9 @@ namespace exodyn {
 
 // The walking family's WalkingPlant (native/walking_bindings.cpp, its own translation unit).
 void bind_walking(nb::module_ &m);
+// The walking controller sets' WalkingARC (native/walking_arc_bindings.cpp, its own
+// translation unit; registered after bind_walking: it derives from WalkingController).
+void bind_walking_arc(nb::module_ &m);
 
 // Projection.step as a free function (arc/projection.py), for the equivalence tests.
 VecX projection_step_py(const VecX &theta, const VecX &tau, double dt, const VecX &lower,
@@ -124,6 +127,7 @@ NB_MODULE(_native, m) {
   m.doc() = "exodyn native backend (C++/Pinocchio, built with nanobind)";
   exodyn::register_step_failure(m);
   exodyn::bind_walking(m);
+  exodyn::bind_walking_arc(m);
 
   m.def("joint_space_dynamics", &exodyn::joint_space_dynamics, "urdf_path"_a, "q"_a, "v"_a,
         nb::call_guard<nb::gil_scoped_release>(),

@@ -22,6 +22,11 @@ struct Observer {
     state.row(0) = x0.transpose();
     last_input = x0;
   }
+  // set_rate: the rate estimate xi2 (m/s) set, xi3 zeroed (a loop started on a moving point)
+  void set_rate(const Vec2 &rate) {
+    state.row(1) = rate.transpose();
+    state.row(2).setZero();
+  }
   void update(const Vec2 &x, Vec2 &xh, Vec2 &dxh, Vec2 &ddxh) {
     if (!std::isfinite(x[0]) || !std::isfinite(x[1])) {
       StepFailure f("observer", "x must be finite (no NaN or inf), got " + list_repr(x.data(), 2));

@@ -19,6 +19,7 @@
 #pragma once
 
 #include "low_level.hpp"
+#include "walking_measurement.hpp"
 #include "walking_model.hpp"
 
 #include <Eigen/QR>
@@ -40,23 +41,6 @@ struct WalkPDConfig {
   double gait_shank = 0.43, gait_thigh = 0.43;
   double valve_limit = 10.0;  // the nominal valves' u_max (V): the loop's saturation
   double derivative_bandwidth = 500.0;  // L1's filter of dF_Ld/dt (rad/s)
-};
-
-// WalkingMeasurement (exact sensors): what walk-pd reads
-struct WalkMeasurement {
-  double t = 0.0;
-  Vec9 q = Vec9::Zero(), v = Vec9::Zero();
-  Vec4 p1 = Vec4::Zero(), p2 = Vec4::Zero();
-  Vec2 foot_force = Vec2::Zero();  // ground normal force per foot (left, right), N
-  // the model's terms at (q, v) when the caller holds them for the same model (the plant's
-  // measurement, WalkingPlant.cycle): read instead of computed again; null: computed here
-  const WTerms *terms = nullptr;
-};
-
-// A pose the legs cannot reach: what() = "kinematics:<message>" (the Python wrapper re-raises
-// exodyn.errors.KinematicsError)
-struct KinematicsFailure : std::runtime_error {
-  explicit KinematicsFailure(const std::string &m) : std::runtime_error("kinematics:" + m) {}
 };
 
 class WalkPDN {

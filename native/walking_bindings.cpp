@@ -3,6 +3,8 @@
 // exodyn_native.cpp). Built from the config dict of exodyn.walking.native.native_config.
 
 #include "walk_pd.hpp"
+#include "walking_config.hpp"
+#include "walking_log.hpp"
 #include "walking_plant.hpp"
 
 #include <nanobind/eigen/dense.h>
@@ -19,47 +21,6 @@ using namespace nb::literals;
 namespace exodyn {
 namespace {
 
-const std::string kWho = "exodyn._native.WalkingPlant: ";
-
-nb::object witem(const nb::dict &d, const char *key, const std::string &where) {
-  if (!d.contains(key))
-    throw std::invalid_argument(kWho + "config " + where + " has no key '" + key + "'");
-  return d[key];
-}
-double wget_f(const nb::dict &d, const char *key, const std::string &where) {
-  return nb::cast<double>(witem(d, key, where));
-}
-VecX wget_v(const nb::dict &d, const char *key, const std::string &where, long n) {
-  VecX v = nb::cast<VecX>(witem(d, key, where));
-  if (v.size() != n)
-    throw std::invalid_argument(kWho + "config " + where + "['" + key + "'] has size " +
-                                std::to_string(v.size()) + ", expected " + std::to_string(n));
-  return v;
-}
-
-HydParams parse_hydraulics(const nb::dict &d) {
-  const std::string w = "['hydraulics']";
-  HydParams p;
-  p.ps = wget_f(d, "supply_pressure", w);
-  p.pr = wget_f(d, "tank_pressure", w);
-  p.be = wget_f(d, "bulk_modulus", w);
-  p.stroke = wget_f(d, "stroke", w);
-  p.vdead = wget_f(d, "dead_volume", w);
-  p.kq = wget_f(d, "flow_gain", w);
-  p.dp0 = wget_f(d, "laminar_pressure_drop", w);
-  p.valve_limit = wget_f(d, "valve_limit", w);
-  p.wv = wget_f(d, "valve_bandwidth", w);
-  p.zv = wget_f(d, "valve_damping", w);
-  p.Fc = wget_f(d, "coulomb_friction", w);
-  p.Fs = wget_f(d, "static_friction", w);
-  p.vs = wget_f(d, "stribeck_velocity", w);
-  p.vt = wget_f(d, "friction_smoothing_velocity", w);
-  p.bv = wget_f(d, "viscous_friction", w);
-  p.cli = wget_f(d, "internal_leakage", w);
-  p.eps = wget_f(d, "air_fraction", w);
-  return p;
-}
-
 WalkingConfig parse_config(const nb::dict &cfg) {
   WalkingConfig c;
   const std::string w = "";
@@ -73,22 +34,9 @@ WalkingConfig parse_config(const nb::dict &cfg) {
   if (cyls.size() != 4)
     throw std::invalid_argument(kWho + "config['cylinders'] needs 4 cylinders (left knee, "
                                        "left hip, right knee, right hip)");
-  for (size_t i = 0; i < 4; ++i) {
-    const nb::dict d = nb::cast<nb::dict>(cyls[i]);
-    const std::string wi = "['cylinders'][" + std::to_string(i) + "]";
-    Cylinder &cy = c.cyl[i];
-    cy.name = nb::cast<std::string>(witem(d, "name", wi));
-    cy.A1 = wget_f(d, "A1", wi);
-    cy.A2 = wget_f(d, "A2", wi);
-    cy.A1sq = wget_f(d, "A1sq", wi);
-    cy.A2sq = wget_f(d, "A2sq", wi);
-    cy.ab = wget_f(d, "ab", wi);
-    cy.a2b2 = wget_f(d, "a2b2", wi);
-    cy.phi0 = wget_f(d, "phi0", wi);
-    cy.l_ret = wget_f(d, "l_retracted", wi);
-    cy.hp = c.hp;
-    cy.ideal_chambers = c.hp.cli == 0.0 && c.hp.eps == 0.0;
-  }
+  for (size_t i = 0; i < 4; ++i)
+    parse_cylinder(nb::cast<nb::dict>(cyls[i]), c.hp, "['cylinders'][" + std::to_string(i) + "]",
+                   c.cyl[i]);
   c.Kb = wget_v(cfg, "back_stiffness", w, 2);
   c.Bb = wget_v(cfg, "back_damping", w, 2);
   c.Kf = wget_v(cfg, "foot_stiffness", w, 2);
@@ -183,7 +131,7 @@ class PyWalkingPlant {
     plant_.evaluate(t, xs, uu, o);
     std::vector<double> row(kPlantLogWidth);
     plant_row(t, xs, uu, o, spool(), plant_.i_spool, row.data());
-    nb::dict d = log_dict(row, 1, kPlantLog, 21, kPlantLogWidth);
+    nb::dict d = log_dict(row, 1, kPlantLog, kPlantLogCount, kPlantLogWidth);
     nb::dict out;
     for (auto item : d) {
       const std::string name = nb::cast<std::string>(item.first);
@@ -197,13 +145,14 @@ class PyWalkingPlant {
     return out;
   }
 
-  // One control period of the loop with the compiled walk-pd (sim.loop.run_loop's order): the
+  // One control period of the loop with a compiled walking controller (walk-pd, a walking
+  // set; sim.loop.run_loop's order): the
   // measurement at (t, x), the controller's step (initialised first when `first`), the
   // command saturated at +-u_max, the sample logged into the controller's log, then (with
   // `advance`) the plant's period. Returns the state at t + dt (x itself without `advance`).
   // The controller reads the measurement's terms when its model is the plant's (the same
   // numbers it would compute). The wall time of each part is summed (cycle_times).
-  VecX cycle(double t, const VecX &x, PyWalkPD &ctrl, bool first, bool advance,
+  VecX cycle(double t, const VecX &x, PyWalkingController &ctrl, bool first, bool advance,
              double pressure_margin) {
     const WState xs = state_arg(x, "cycle");
     WState out;
@@ -213,7 +162,6 @@ class PyWalkingPlant {
       const auto t0 = clock::now();
       WOutputs &o = cycle_out_;
       plant_.evaluate(t, xs, Vec4::Zero(), o);
-      WalkPDN &pd = ctrl.pd();
       WalkMeasurement m;
       m.t = t;
       m.q = xs.segment<9>(0);
@@ -221,22 +169,25 @@ class PyWalkingPlant {
       m.p1 = xs.segment<4>(18);
       m.p2 = xs.segment<4>(22);
       m.foot_force = Vec2(o.welded[0] ? o.weld[0][1] : 0.0, o.welded[1] ? o.weld[1][1] : 0.0);
-      if (plant_.model().same_as(pd.model())) m.terms = &plant_.last_terms();
+      m.force_back = o.Fb;
+      m.force_foot[0] = o.Ff[0];
+      m.force_foot[1] = o.Ff[1];
+      if (plant_.model().same_as(ctrl.model())) m.terms = &plant_.last_terms();
       const auto t1 = clock::now();
       Vec4 cmd;
       try {
-        if (first) pd.initialise(m, plant_.config().dt);
-        cmd = pd.step(m);
+        if (first) ctrl.initialise(m, plant_.config().dt);
+        cmd = ctrl.step(m);
       } catch (const StepFailure &e) {
-        throw std::runtime_error("simulation:t = " + wfmt("%.6f", t) +
-                                 " s: controller walk-pd raised: " + e.message);
+        throw std::runtime_error("simulation:t = " + wfmt("%.6f", t) + " s: controller " +
+                                 ctrl.name() + " raised: " + e.message);
       }
       if (!cmd.allFinite())
         throw std::runtime_error(
-            "nonfinite:controller walk-pd produced a non-finite valve command [" +
+            "nonfinite:controller " + ctrl.name() + " produced a non-finite valve command [" +
             wfmt("%g", cmd[0]) + ", " + wfmt("%g", cmd[1]) + ", " + wfmt("%g", cmd[2]) + ", " +
             wfmt("%g", cmd[3]) + "] at t = " + wfmt("%g", t) + " s");
-      const double lim = pd.config().valve_limit;
+      const double lim = ctrl.valve_limit();
       Vec4 u;
       for (int i = 0; i < 4; ++i) {
         const double up = (cmd[i] >= -lim) ? cmd[i] : -lim;  // np.clip
@@ -405,19 +356,33 @@ class PyWalkingPlant {
 
 }  // namespace
 
+void bind_walking_controller(nb::module_ &m) {
+  nb::class_<PyWalkingController>(
+      m, "WalkingController",
+      "A compiled walking controller (WalkPD, WalkingARC) with the log of a run stepped by\n"
+      "WalkingPlant.cycle.")
+      .def("logs", &PyWalkingController::logs,
+           "The logged samples so far: the plant's signals (log_sample's order), then the\n"
+           "controller's (signal_names()); arrays (n,) or (n, k).")
+      .def("clear", &PyWalkingController::clear, "Forget the logged samples.")
+      .def("reserve", &PyWalkingController::reserve, "n"_a, "Room for n logged samples.")
+      .def("signal_names", &PyWalkingController::signal_names,
+           "The controller's own logged signals, in the log's order.")
+      .def_prop_ro("name", &PyWalkingController::name, "The controller set's name.")
+      .def_prop_ro("rows", [](const PyWalkingController &p) { return p.rows; },
+                   "Samples logged.");
+}
+
 void bind_walking(nb::module_ &m) {
-  nb::class_<PyWalkPD>(m, "WalkPD",
-                       "walk-pd (arc.walk_pd.WalkPD) in C++, with the log of a run stepped by\n"
-                       "WalkingPlant.cycle. Built from arc.walk_pd.WalkPD.native_config().")
+  bind_walking_controller(m);
+  nb::class_<PyWalkPD, PyWalkingController>(
+      m, "WalkPD",
+      "walk-pd (arc.walk_pd.WalkPD) in C++, with the log of a run stepped by\n"
+      "WalkingPlant.cycle (logs: the plant's signals, then tau_g, mode_estimate, tau_d, F_Ld,\n"
+      "u_cmd). Built from arc.walk_pd.WalkPD.native_config().")
       .def(nb::init<const nb::dict &>(), "config"_a)
-      .def("logs", &PyWalkPD::logs,
-           "The logged samples so far: the plant's signals (log_sample's order), then tau_g,\n"
-           "mode_estimate, tau_d, F_Ld, u_cmd; arrays (n,) or (n, k).")
-      .def("clear", &PyWalkPD::clear, "Forget the logged samples.")
-      .def("reserve", &PyWalkPD::reserve, "n"_a, "Room for n logged samples.")
       .def("support", &PyWalkPD::support, "t"_a, "q"_a, "v"_a, "feet"_a, "dynamic"_a,
-           "(A, b) of WalkPD.support at (t, q, v) for feet 'both', 'left' or 'right'.")
-      .def_prop_ro("rows", [](const PyWalkPD &p) { return p.rows; }, "Samples logged.");
+           "(A, b) of WalkPD.support at (t, q, v) for feet 'both', 'left' or 'right'.");
   nb::class_<PyWalkingPlant>(
       m, "WalkingPlant",
       "The walking plant family (exodyn.walking.plant.WalkingPlant) and its hybrid stepper\n"
@@ -437,7 +402,8 @@ void bind_walking(nb::module_ &m) {
            "ground normal force per foot, N), from one evaluation.")
       .def("cycle", &PyWalkingPlant::cycle, "t"_a, "state"_a, "controller"_a, "first"_a,
            "advance"_a, "pressure_margin"_a,
-           "One control period with the compiled walk-pd: measure, step (initialise first),\n"
+           "One control period with a compiled walking controller (WalkPD, WalkingARC):\n"
+           "measure, step (initialise first),\n"
            "saturate, log into the controller's log, then (advance) the plant's period;\n"
            "state_ok tells whether the state returned clearly passes check_state.")
       .def("cycle_times", &PyWalkingPlant::cycle_times,

@@ -260,6 +260,67 @@ class WalkingARC:
             "internal_force": np.array(self._internal),
         }
 
+    def native_config(self, dt: float = 1e-3) -> dict[str, Any]:
+        """The dict ``exodyn._native.WalkingARC`` is built from (native/walking_arc.hpp, the
+        compiled twin) for a run sampled at ``dt`` (s): the set's ``name``, ``high``
+        (farc|fsmc) and ``middle`` (c1|c2|c3), the gains (:class:`.gains.WalkingGains`'
+        fields, SI units), the straps' nominal stiffness (N/m) and the high level's compliance
+        bounds (m/N), the observer's exact discrete matrices at dt (hold "foh"), C2/C3's
+        nominal beta = [m, m c_x, m c_y, I_zz] of the back body and the projection's bounds of
+        theta = [beta, Delta_3an] and beta's rate, A_1 (P_s - P_t) (N), the nominal u_max (V),
+        the controller's model (:func:`exodyn.walking.native.model_config`) and L1's constants
+        (:class:`arc.low_level.ForceTrackingController`: the nominal hydraulics, the knee and
+        hip cylinders, K4 1/s, the projection's bounds and rates, the derivative filter's
+        bandwidth rad/s, beta_emin Pa)."""
+        from dataclasses import asdict
+
+        from exodyn.native_config import cylinder_config, float_array, hydraulics_config
+        from exodyn.walking.native import model_config
+
+        from ..high_level import HighLevelGains
+
+        g = self.gains
+        obs = DifferentialObserver(g.observer_bandwidth, 2, float(dt), hold="foh")
+        arc = TaskARC(self.tasks, g, float(dt), adaptive=self.middle_kind == "c2")
+        l1 = WalkingL1(self.hydraulics, g.K4, g.Gamma3, float(dt)).legs[0]
+        hl = HighLevelGains(  # as _high builds them: the compliance bounds are its defaults
+            K1=(g.K1_back, g.K1_back),
+            Gamma1=(0.0, 0.0, g.Gamma1_back, g.Gamma1_back),
+            delta_range=g.delta_range,
+        )
+        return {
+            "name": self.name,
+            "high": self.high,
+            "middle": self.middle_kind,
+            "dt": float(dt),
+            "gains": {k: float(v) for k, v in asdict(g).items()},
+            "back_stiffness": self.stiffness[0],
+            "foot_stiffness": self.stiffness[1],
+            "compliance_bounds": float_array(hl.compliance_bounds),
+            "observer": {
+                "transition": np.array(obs.transition, dtype=float),
+                "input_gain": float_array(obs.input_gain),
+                "slope_gain": float_array(obs.slope_gain),
+            },
+            "beta_nominal": float_array(self.tasks.beta_nominal),
+            "theta_lower": float_array(arc.proj.lower),
+            "theta_upper": float_array(arc.proj.upper),
+            "beta_rate": float(arc.beta_rate),
+            "force_max": float(self._force_max),
+            "valve_limit": float(self.hydraulics.valve_limit),
+            "model": model_config(self.model),
+            "low": {
+                "hydraulics": hydraulics_config(self.hydraulics),
+                "cylinders": [cylinder_config(c) for c in l1.cylinders],
+                "K4": float_array(l1.K4),
+                "lower": float_array(l1.proj.lower),
+                "upper": float_array(l1.proj.upper),
+                "rate": float_array(l1.proj.rate),
+                "derivative_bandwidth": float(l1.gains.derivative_bandwidth),
+                "beta_min": float(l1.beta_min),
+            },
+        }
+
     def signals(self) -> dict[str, np.ndarray]:
         """The logged signals: mode_estimate (0 double, 1 left, 2 right support), tau_d,
         u_cmd, F_Ld (4 each, cylinder order), x_m (4: back x, y, swing ankle x, y; the foot's

@@ -36,6 +36,7 @@ __all__ = [
     "native_config",
     "native_plant",
     "native_walk_pd",
+    "native_walking_arc",
 ]
 
 #: The gait parameters the compiled gait reads (:class:`exodyn.gait.parametric.GaitParams`).
@@ -127,6 +128,19 @@ def native_walk_pd(config: dict) -> Any:
     return native.WalkPD(config)
 
 
+def native_walking_arc(config: dict) -> Any:
+    """The compiled walking set ``exodyn._native.WalkingARC`` of ``config``
+    (:meth:`arc.walking.WalkingARC.native_config`: walk-farc-c1, walk-farc-c2, walk-fsmc-c3;
+    native/walking_arc.hpp), stepped with its plant by :meth:`NativeStepper.cycle`."""
+    native = load_native()
+    if not hasattr(native, "WalkingARC"):
+        raise BackendUnavailableError(
+            "exodyn._native was built from older sources without WalkingARC; rebuild it "
+            "(docs/native_build.md)"
+        )
+    return native.WalkingARC(config)
+
+
 def _translated(exc: RuntimeError) -> Exception:
     """The exodyn error of a compiled plant's RuntimeError ("contact:<status>:<message>",
     "simulation:<message>", "model:<message>", "kinematics:<message>" or
@@ -181,7 +195,7 @@ class NativeStepper:
     def cycle_times(self) -> dict[str, float]:
         """The wall time (s) of each part of the :meth:`cycle` calls so far, timed in C++ and
         summed over the compiled plants: ``measurement`` (one plant evaluation),
-        ``controller`` (the compiled walk-pd's step and the saturation), ``log``, ``period``
+        ``controller`` (the compiled controller's step and the saturation), ``log``, ``period``
         (the RK4 steps and the contact events), ``check`` (the compiled state check); with
         ``cycles`` and ``period_evaluations`` (the derivative evaluations inside the
         periods)."""
@@ -213,8 +227,9 @@ class NativeStepper:
         advance: bool,
         pressure_margin: float = 1.0e6,
     ) -> np.ndarray:
-        """One control period with the compiled walk-pd ``controller``
-        (:func:`native_walk_pd`) on the compiled plant of t: the measurement at (t, x), the
+        """One control period with a compiled walking ``controller`` (walk-pd,
+        :func:`native_walk_pd`, or a walking set, :func:`native_walking_arc`) on the compiled
+        plant of t: the measurement at (t, x), the
         controller's step (initialised first when ``first``), the saturated command and the
         sample logged into the controller's log, then (``advance``) the period; the state at
         t + dt (x without ``advance``), checked by the Python plant's ``check_state(t + dt,

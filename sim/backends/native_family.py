@@ -15,6 +15,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from arc.base import Controller, check_command, initialise_controller
+from arc.walking import WALKING_SETS
 from exodyn.errors import (
     BackendUnavailableError,
     KinematicsError,
@@ -46,6 +47,7 @@ __all__ = [
     "run_native_family",
     "run_native_hybrid",
     "run_native_walk_pd",
+    "run_native_walking",
 ]
 
 #: The plant families with a compiled plant: family name -> class of ``exodyn._native``.
@@ -208,15 +210,17 @@ def run_native_hybrid(
     """Run a setup of a hybrid family (:data:`HYBRID_FAMILIES`, e.g. walking) on the native
     backend, ``backend="native"``, the plant advanced by its compiled stepper
     (:class:`exodyn.walking.native.NativeStepper`: RK4 with the scenario's substeps and the
-    contact events inside each step). The controller given by name ``walk-pd`` runs compiled
-    (native/walk_pd.hpp, :func:`run_native_walk_pd`) with exact sensors; a controller object
-    of the user's own, and walk-pd when the scenario's sensors are not exact (the compiled
-    walk-pd measures inside C++, without the sensors of docs/design.md §8), run in Python in
-    the reference loop (:func:`sim.loop.run_loop`) with the measurement and the logged sample
-    from the compiled plant (:class:`exodyn.walking.native.CompiledMeasurementPlant`), the
-    measurement through the reference loop's sensor chain (the same draws and operations as
-    on the Python backend). The integrator is the stepper's RK4 whatever ``integrator`` says
-    (as on the Python backend)."""
+    contact events inside each step). A controller given by name that is compiled
+    (:data:`COMPILED_WALKING`: ``walk-pd``, native/walk_pd.hpp, and the walking sets
+    ``walk-farc-c1``, ``walk-farc-c2``, ``walk-fsmc-c3``, native/walking_arc.hpp) runs
+    compiled (:func:`run_native_walking`) with exact sensors; a controller object of the
+    user's own, and a compiled set when the scenario's sensors are not exact (the compiled
+    controllers measure inside C++, without the sensors of docs/design.md §8), run in Python
+    in the reference loop (:func:`sim.loop.run_loop`) with the measurement and the logged
+    sample from the compiled plant (:class:`exodyn.walking.native.CompiledMeasurementPlant`),
+    the measurement through the reference loop's sensor chain (the same draws and operations
+    as on the Python backend). The integrator is the stepper's RK4 whatever ``integrator``
+    says (as on the Python backend)."""
     from dataclasses import replace
 
     from exodyn.walking.native import CompiledMeasurementPlant, NativeStepper
@@ -224,29 +228,47 @@ def run_native_hybrid(
 
     sc = setup.scenario
     stepper = NativeStepper(setup.plant, float(sc.dt), int(sc.substeps))
-    if setup.controller == WALK_PD_NAME and setup.sensor_chain() is None:
-        return run_native_walk_pd(setup, stepper, progress)
+    if setup.controller in COMPILED_WALKING and setup.sensor_chain() is None:
+        return run_native_walking(setup, stepper, progress)
     measured = replace(setup, plant=CompiledMeasurementPlant(setup.plant, stepper))
     result = run_loop(measured, integrator, progress, stepper=stepper, backend="native")
     return result
 
 
-#: The controller set compiled for the walking family (arc.walk_pd.WALK_PD).
+#: The controller set walk-pd (arc.walk_pd.WALK_PD), compiled for the walking family.
 WALK_PD_NAME = "walk-pd"
-#: walk-pd's logged signals, in the order of arc.walk_pd.WalkPD.signals.
-_WALK_PD_SIGNALS = ("tau_g", "mode_estimate", "tau_d", "F_Ld", "u_cmd")
+#: The controller sets compiled for the walking family: walk-pd and the walking sets.
+COMPILED_WALKING: tuple[str, ...] = (WALK_PD_NAME, *WALKING_SETS)
 
 
-def run_native_walk_pd(
+def compiled_walking_controller(setup: Any) -> Any:
+    """The compiled twin (``exodyn._native.WalkPD`` or ``WalkingARC``) of the setup's named
+    walking controller (:data:`COMPILED_WALKING`), built from the Python controller's
+    ``native_config``."""
+    from exodyn.walking.native import native_walk_pd, native_walking_arc
+
+    ctrl = setup.make_controller()
+    if setup.controller == WALK_PD_NAME:
+        return native_walk_pd(ctrl.native_config())
+    if setup.controller in WALKING_SETS:
+        return native_walking_arc(ctrl.native_config(float(setup.scenario.dt)))
+    raise BackendUnavailableError(
+        f"controller {setup.controller!r} is not compiled for the walking family (compiled: "
+        f"{', '.join(COMPILED_WALKING)})"
+    )
+
+
+def run_native_walking(
     setup: Any, stepper: Any, progress: Callable[[int, int], None] | None = None
 ) -> SimulationResult:
-    """The reference loop of :func:`sim.loop.run_loop` with the compiled walk-pd: per period
-    one call of ``stepper.cycle`` (the compiled plant's measurement, walk-pd's step, the
-    command saturated at +-u_max, the sample logged in C++, the period, the state check: the
-    Python plant's unless the state is clearly within its ranges); the log read once at the
-    end. Statuses, errors (with the partial
-    result attached), events and the flag as the reference loop's."""
-    from exodyn.walking.native import native_walk_pd
+    """The reference loop of :func:`sim.loop.run_loop` with a compiled walking controller
+    (:func:`compiled_walking_controller`): per period one call of ``stepper.cycle`` (the
+    compiled plant's measurement, the controller's step, the command saturated at +-u_max,
+    the sample logged in C++, the period, the state check: the Python plant's unless the
+    state is clearly within its ranges); the log read once at the end, the controller's
+    signals in its own order (``signal_names()``, that of the Python controller's
+    ``signals()``). Statuses, errors (with the partial result attached), events and the
+    flag as the reference loop's."""
     from sim.loop.reference import make_result
     from sim.model.setup import check_progress, check_run_size
 
@@ -255,7 +277,7 @@ def run_native_walk_pd(
     check_run_size(sc, "native")
     dt = float(sc.dt)
     n_steps = int(round(sc.duration / dt))
-    ctrl = native_walk_pd(setup.make_controller().native_config())
+    ctrl = compiled_walking_controller(setup)
     ctrl.reserve(n_steps + 1)  # the log's room for every sample
     base = setup.plant
     status, message, error = "complete", "", None
@@ -292,7 +314,7 @@ def run_native_walk_pd(
         raise KeyboardInterrupt  # pragma: no cover - interrupted before the first sample
     names = setup.family.logged(base)
     ordered = {k: logs[k] for k in names}
-    ordered.update({k: logs[k] for k in _WALK_PD_SIGNALS})
+    ordered.update({k: logs[k] for k in ctrl.signal_names()})
     result = make_result(
         setup,
         ordered,
@@ -309,3 +331,7 @@ def run_native_walk_pd(
         error.result = result  # type: ignore[attr-defined]
         raise error
     return result
+
+
+#: The former name of :func:`run_native_walking` (walk-pd was its only compiled set).
+run_native_walk_pd = run_native_walking
