@@ -133,7 +133,7 @@ nanobind_add_module(_native NB_STATIC NOMINSIZE
   native/plant_stepper.hpp native/step_failure.hpp
   native/walking_gait.hpp native/walking_model.hpp native/walking_plant.hpp
   native/walking_measurement.hpp native/walking_config.hpp native/walking_log.hpp
-  native/walking_task_model.hpp native/walking_arc.hpp)
+  native/walking_task_model.hpp native/walking_arc.hpp native/walking_friction.hpp)
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   # Warnings-free with -Wall -Wextra (Pinocchio/Eigen/nanobind headers are not ours). The
   # floating-point semantics stay IEEE (no -ffast-math, no FMA contraction): the native backend

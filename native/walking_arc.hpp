@@ -16,6 +16,7 @@
 #include "high_level.hpp"
 #include "low_level.hpp"
 #include "observer.hpp"
+#include "walking_friction.hpp"
 #include "walking_task_model.hpp"
 
 #include <limits>
@@ -100,6 +101,7 @@ struct WalkingARCConfig {
   // switching and allocation
   double blend_time = 0.01, double_support_time = 0.1, share_max = 0.95;
   double contact_on = 30.0, contact_off = 10.0;  // the phase estimate's thresholds (N)
+  double friction_limit = 0.75, normal_min = 30.0;  // the single support's friction cone
   double force_max = 0.0;    // A_1 (P_s - P_t) of the nominal hydraulics (N)
   double valve_limit = 10.0;  // the nominal valves' u_max (V): the loop's saturation
   double derivative_bandwidth = 500.0;  // L1's filter of dF_Ld/dt (rad/s)
@@ -197,6 +199,7 @@ class WalkingARCN {
 
   // the logged signals (WalkingARC.signals)
   double mode_estimate = 0.0, weight_share = 0.0, internal_force = 0.0;
+  Vec2 friction_ratio = Vec2::Zero();
   Vec4 tau_d = Vec4::Zero(), u_cmd = Vec4::Zero(), F_Ld = Vec4::Zero(), x_m = Vec4::Zero(),
        z2 = Vec4::Zero();
   long transitions = 0;
@@ -353,6 +356,7 @@ class WalkingARCN {
   Vec4 tau_from_ = Vec4::Zero(), tau_ = Vec4::Zero();
   double share_ = 0.0, internal_ = 0.0;
   bool share_nan_ = true;
+  Vec2 friction_ = Vec2::Zero();  // the asked and kept friction ratio (single support)
 
   static Vec3 leg_angles(const Vec9 &q, int leg) {
     const int j = 3 + 3 * leg;
@@ -414,12 +418,23 @@ class WalkingARCN {
     xh << obs_[0].state.row(0).transpose(), obs_[1].state.row(0).transpose();
     dxh << obs_[0].state.row(1).transpose(), obs_[1].state.row(1).transpose();
     ddxh << obs_[0].state.row(2).transpose(), obs_[1].state.row(2).transpose();
+    friction_ = Vec2::Zero();
     const TaskV F_c = middle_.force(tm, xh, dxh, ddxh, commit);
     if (tm.n == 4) {
       share_nan_ = true;
       internal_ = 0.0;
+      Vec4 F4 = F_c;
+      if (cfg_.friction_limit > 0.0) {  // within the stance sole's friction cone
+        const int swing = swing_of(mode_);
+        Vec4 Fi;
+        Fi << m.force_back, m.force_foot[swing];
+        const WFrictionLimit lim =
+            friction_compatible_force(tm, F4, Fi, cfg_.friction_limit, cfg_.normal_min);
+        F4 = lim.force;
+        friction_ = Vec2(lim.ratio_asked, lim.ratio);
+      }
       const Mat4 B = tm.B;
-      return Eigen::PartialPivLU<Mat4>(B).solve(Vec4(F_c));
+      return Eigen::PartialPivLU<Mat4>(B).solve(F4);
     }
     const double T = cfg_.double_support_time;
     const double ramp = std::min(1.0, std::max(0.0, (m.t - ds_start_) / T));
@@ -441,6 +456,7 @@ class WalkingARCN {
     z2 = e2;
     weight_share = share_nan_ ? 0.0 : share_;
     internal_force = internal_;
+    friction_ratio = friction_;
   }
 };
 

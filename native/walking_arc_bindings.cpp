@@ -22,9 +22,10 @@ namespace {
 // the walking sets' logged signals (arc/walking/controller.py WalkingARC.signals' order)
 constexpr LogField kArcLog[] = {{"mode_estimate", 0}, {"tau_d", 4}, {"u_cmd", 4},
                                 {"F_Ld", 4},          {"x_m", 4},   {"z2", 4},
-                                {"weight_share", 0},  {"internal_force", 0}};
-constexpr int kArcLogCount = 8;
-static_assert(log_width(kArcLog, kArcLogCount) == 23, "the walking sets' log layout");
+                                {"weight_share", 0},  {"internal_force", 0},
+                                {"friction_ratio", 2}};
+constexpr int kArcLogCount = 9;
+static_assert(log_width(kArcLog, kArcLogCount) == 25, "the walking sets' log layout");
 
 BlockGain block(const nb::dict &g, const std::string &prefix, const std::string &w) {
   BlockGain b;
@@ -60,6 +61,8 @@ class PyWalkingARC : public PyWalkingController {
     put4(a.z2);
     controller_rows.push_back(a.weight_share);
     controller_rows.push_back(a.internal_force);
+    controller_rows.push_back(a.friction_ratio[0]);
+    controller_rows.push_back(a.friction_ratio[1]);
   }
 
   // WalkingTaskModel.evaluate at (q, v) (world coordinates and rates, 9 each), for tests
@@ -172,6 +175,8 @@ class PyWalkingARC : public PyWalkingController {
     k.share_max = wget_f(g, "share_max", wg);
     k.contact_on = wget_f(g, "contact_on", wg);
     k.contact_off = wget_f(g, "contact_off", wg);
+    k.friction_limit = wget_f(g, "friction_limit", wg);
+    k.normal_min = wget_f(g, "normal_min", wg);
     k.stiffness[0] = wget_f(c, "back_stiffness", w);
     k.stiffness[1] = wget_f(c, "foot_stiffness", w);
     const VecX cb = wget_v(c, "compliance_bounds", w, 2);
@@ -206,7 +211,7 @@ void bind_walking_arc(nb::module_ &m) {
       "A walking controller set (arc.walking.WalkingARC: walk-farc-c1, walk-farc-c2,\n"
       "walk-fsmc-c3) in C++, with the log of a run stepped by WalkingPlant.cycle (logs: the\n"
       "plant's signals, then mode_estimate, tau_d, u_cmd, F_Ld, x_m, z2, weight_share,\n"
-      "internal_force). Built from arc.walking.WalkingARC.native_config(dt).")
+      "internal_force, friction_ratio). Built from arc.walking.WalkingARC.native_config(dt).")
       .def(nb::init<const nb::dict &>(), "config"_a)
       .def("task_model", &PyWalkingARC::task_model, "q"_a, "v"_a, "mode"_a, "gravity"_a = true,
            "WalkingTaskModel.evaluate at the world coordinates q and rates v (9 each): dict X,\n"

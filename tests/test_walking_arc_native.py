@@ -39,11 +39,11 @@ if ok:
 #: (scenario, set, duration s, status, stop time s): each run stops early (the stance foot
 #: slips, or a chamber's pressure leaves its range), walk_slow's runs later than walk's
 RUNS = (
-    ("walk", "walk-farc-c1", 0.3, "slip", 0.176),
+    ("walk", "walk-farc-c1", 0.3, "slip", 0.199),
     ("walk", "walk-farc-c2", 0.6, "diverged", 0.443),
     ("walk", "walk-fsmc-c3", 0.1, "slip", 0.002),
-    ("walk_slow", "walk-farc-c1", 0.8, "slip", 0.704),
-    ("walk_slow", "walk-farc-c2", 0.8, "slip", 0.665),
+    ("walk_slow", "walk-farc-c1", 1.0, "slip", 0.988),
+    ("walk_slow", "walk-farc-c2", 0.8, "slip", 0.668),
 )
 #: (gait time s, mode) of the sampled states: double, right and left support
 STATES = ((0.05, 0), (0.3, 2), (0.8, 1))
