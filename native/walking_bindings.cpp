@@ -218,6 +218,29 @@ class PyWalkingPlant {
     return VecX(out);
   }
 
+  // Up to n advancing cycles from the period k0 (t = k dt, k = k0, k0 + 1, ...; the loop's
+  // own arithmetic), the first initialising the controller when `first`; stops after a cycle
+  // whose state is not clearly within check_state's ranges (state_ok false) or that recorded
+  // a contact event or a flag, so that the caller checks and collects them. Returns (state,
+  // cycles done); last_cycle_time is the t of the last cycle begun (an error's time).
+  nb::tuple cycles(long k0, double dt, const VecX &x, PyWalkingController &ctrl, bool first,
+                   long n, double pressure_margin) {
+    if (n < 1) throw std::invalid_argument(kWho + "cycles: need n >= 1");
+    VecX xs = x;
+    long done = 0;
+    const size_t events0 = plant_.events.size();
+    const bool flag0 = static_cast<bool>(plant_.flag);
+    while (done < n) {
+      last_cycle_time_ = static_cast<double>(k0 + done) * dt;
+      xs = cycle(last_cycle_time_, xs, ctrl, first && done == 0, true, pressure_margin);
+      ++done;
+      if (!state_ok_ || plant_.events.size() != events0 || static_cast<bool>(plant_.flag) != flag0)
+        break;
+    }
+    return nb::make_tuple(xs, done);
+  }
+  double last_cycle_time() const { return last_cycle_time_; }
+
   // The summed wall time (s) of each part of the cycles so far: the measurement (one
   // evaluation), the controller (walk-pd's step and the saturation), the log, the period
   // (its RK4 steps and events) and the compiled state check; the cycles and the evaluations
@@ -330,6 +353,7 @@ class PyWalkingPlant {
   bool spool() const { return plant_.state_size == 45; }
   bool state_ok_ = false;
   WOutputs cycle_out_;  // the measurement's outputs (cycle)
+  double last_cycle_time_ = 0.0;  // the t of the last cycle begun by cycles()
   struct CycleTimes {
     double measurement = 0.0, controller = 0.0, log = 0.0, period = 0.0, check = 0.0;
     long cycles = 0, period_evaluations = 0;
@@ -406,6 +430,12 @@ void bind_walking(nb::module_ &m) {
            "measure, step (initialise first),\n"
            "saturate, log into the controller's log, then (advance) the plant's period;\n"
            "state_ok tells whether the state returned clearly passes check_state.")
+      .def("cycles", &PyWalkingPlant::cycles, "k0"_a, "dt"_a, "state"_a, "controller"_a,
+           "first"_a, "n"_a, "pressure_margin"_a,
+           "Up to n advancing cycles from period k0 (t = k dt), stopping after one whose state\n"
+           "is not clearly valid (state_ok) or that recorded an event or a flag: (state, done).")
+      .def_prop_ro("last_cycle_time", &PyWalkingPlant::last_cycle_time,
+                   "The t (s) of the last cycle begun by cycles().")
       .def("cycle_times", &PyWalkingPlant::cycle_times,
            "The summed wall time (s) of the cycles' parts: measurement, controller, log,\n"
            "period, check; cycles, period_evaluations.")

@@ -173,6 +173,7 @@ class NativeStepper:
         self.base = plant
         self.plant = plant
         self.dt = float(dt)
+        self.last_time = 0.0  # the t of the last cycle begun by cycles()
         self.substeps = int(substeps)
         self.events: list[dict[str, Any]] = []
         self.flag: tuple[str, str] | None = None
@@ -253,6 +254,47 @@ class NativeStepper:
         if advance and not c.state_ok:
             self.plant.check_state(t + self.dt, out, pressure_margin)
         return out
+
+    def cycles(
+        self,
+        k0: int,
+        x: np.ndarray,
+        controller: Any,
+        first: bool,
+        n: int,
+        pressure_margin: float = 1.0e6,
+    ) -> tuple[np.ndarray, int]:
+        """Up to ``n`` advancing :meth:`cycle` calls from the period ``k0`` (t = k dt) in one
+        call of the compiled plant, which stops early after a cycle with a contact event, a
+        flag or a state not clearly within the check's ranges (then checked here, as
+        :meth:`cycle` does): (the state, the cycles done). A plant with a payload schedule
+        (``plant_at``) takes one cycle per call, the plant of each period being its own;
+        ``last_time`` is the t of the last cycle begun."""
+        if getattr(self.base, "plant_at", None) is not None:
+            self.last_time = k0 * self.dt
+            out = self.cycle(self.last_time, x, controller, first, True, pressure_margin)
+            return out, 1
+        self.plant = self.base
+        c = self.compiled(self.plant)
+        try:
+            out, done = c.cycles(
+                int(k0),
+                float(self.dt),
+                float_array(x),
+                controller,
+                bool(first),
+                int(n),
+                float(pressure_margin),
+            )
+        except RuntimeError as exc:
+            self.last_time = float(c.last_cycle_time)
+            self._collect(c)
+            raise _translated(exc) from None
+        self.last_time = float(c.last_cycle_time)
+        self._collect(c)
+        if not c.state_ok:
+            self.plant.check_state(self.last_time + self.dt, out, pressure_margin)
+        return out, int(done)
 
     def _collect(self, c: Any) -> None:
         events = c.events()

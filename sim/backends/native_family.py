@@ -235,6 +235,9 @@ def run_native_hybrid(
     return result
 
 
+#: Periods per call of the compiled plant's ``cycles`` (the Python loop's overhead shared by
+#: them; a Ctrl-C waits for at most one chunk, a few milliseconds).
+CYCLE_CHUNK = 64
 #: The controller set walk-pd (arc.walk_pd.WALK_PD), compiled for the walking family.
 WALK_PD_NAME = "walk-pd"
 #: The controller sets compiled for the walking family: walk-pd and the walking sets.
@@ -262,10 +265,11 @@ def run_native_walking(
     setup: Any, stepper: Any, progress: Callable[[int, int], None] | None = None
 ) -> SimulationResult:
     """The reference loop of :func:`sim.loop.run_loop` with a compiled walking controller
-    (:func:`compiled_walking_controller`): per period one call of ``stepper.cycle`` (the
-    compiled plant's measurement, the controller's step, the command saturated at +-u_max,
-    the sample logged in C++, the period, the state check: the Python plant's unless the
-    state is clearly within its ranges); the log read once at the end, the controller's
+    (:func:`compiled_walking_controller`): up to :data:`CYCLE_CHUNK` periods per call of
+    ``stepper.cycles``, each the compiled plant's measurement, the controller's step, the
+    command saturated at +-u_max, the sample logged in C++, the period and the state check
+    (the Python plant's unless the state is clearly within its ranges), a call ending early
+    at a contact event; the last sample by ``stepper.cycle``; the log read once at the end, the controller's
     signals in its own order (``signal_names()``, that of the Python controller's
     ``signals()``). Statuses, errors (with the partial result attached), events and the
     flag as the reference loop's."""
@@ -285,23 +289,27 @@ def run_native_walking(
     wall0 = _time.perf_counter()
     t = 0.0
     x = base.initial_state(0.0)
+    k = 0
     try:
-        for k in range(n_steps + 1):
-            t = k * dt
-            advance = k < n_steps
-            # the state check (the Python plant's check_state) inside
-            x = stepper.cycle(t, x, ctrl, k == 0, advance, setup.pressure_margin)
-            if not advance:
-                break
+        while k < n_steps:
+            # up to CYCLE_CHUNK periods per call, the state check (the Python plant's
+            # check_state) inside; a chunk ends early at an event or a state to check
+            n = min(CYCLE_CHUNK, n_steps - k)
+            x, done = stepper.cycles(k, x, ctrl, k == 0, n, setup.pressure_margin)
+            k += done
             if progress is not None:
-                progress(k + 1, n_steps)
+                progress(k, n_steps)
+        t = n_steps * dt  # the last sample, logged without a period
+        x = stepper.cycle(t, x, ctrl, n_steps == 0, False, setup.pressure_margin)
     except SimulationError as exc:
         status, message, error = getattr(exc, "status", "diverged"), str(exc), exc
     except (NonFiniteError, KinematicsError) as exc:
+        t = stepper.last_time if k < n_steps else t
         error = SimulationError(f"t = {t:.6f} s: {type(exc).__name__}: {exc}")
         error.__cause__ = exc
         status, message = "diverged", str(error)
     except KeyboardInterrupt:
+        t = k * dt if k < n_steps else t
         status, message = "interrupted", f"interrupted by {interrupted_by()} at t = {t:.3f} s"
     wall = _time.perf_counter() - wall0
     if status == "complete" and stepper.flag is not None:
