@@ -160,3 +160,41 @@ def test_a_state_out_of_range_is_named_by_the_python_check(setup):
     with pytest.raises(SimulationError, match=match):
         stepper.cycle(sc.dt, bad, ctrl, False, True, setup.pressure_margin)
     assert not stepper.compiled(plant).state_ok and ctrl.rows == 2
+
+
+def test_chunked_cycles_equal_one_period_per_call(setup, monkeypatch):
+    """The native run with up to 64 periods per call of the compiled plant
+    (WalkingPlant.cycles) is bit for bit the run with one period per call, events included
+    (the chunks end at each contact event), across a payload change, and a stop is named at
+    the same time."""
+    import sim.backends.native_family as nf
+
+    chunked = run(setup, backend="native")
+    monkeypatch.setattr(nf, "CYCLE_CHUNK", 1)
+    single = run(setup, backend="native")
+    assert chunked.meta["events"] == single.meta["events"] and len(single.meta["events"]) >= 2
+    for name, values in single.signals.items():
+        assert np.array_equal(chunked.signals[name], values), name
+    # a set that stops: the same status, message and last sample either way
+    # a payload change (walk_loaded, 10 kg at 3.3 s): a chunk never spans it
+    loaded = build_setup(as_scenario("walk_loaded").with_duration(3.4), "walk-pd")
+    monkeypatch.setattr(nf, "CYCLE_CHUNK", 64)
+    a = run(loaded, backend="native")
+    monkeypatch.setattr(nf, "CYCLE_CHUNK", 1)
+    b = run(loaded, backend="native")
+    assert a.meta["events"] == b.meta["events"]
+    for name, values in b.signals.items():
+        assert np.array_equal(a.signals[name], values), name
+    from exodyn.errors import SimulationError
+
+    stopping = build_setup(as_scenario("walk").with_duration(0.3), "walk-farc-c1")
+    stops = []
+    for chunk in (64, 1):
+        monkeypatch.setattr(nf, "CYCLE_CHUNK", chunk)
+        with pytest.raises(SimulationError) as info:
+            run(stopping, backend="native")
+        stops.append((str(info.value), info.value.result))
+    (msg_a, a), (msg_b, b) = stops
+    assert msg_a == msg_b and a.status == b.status == "slip"
+    for name, values in b.signals.items():
+        assert np.array_equal(a.signals[name], values), name

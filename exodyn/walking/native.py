@@ -12,6 +12,7 @@ plastic impacts). Only the parametric gait (:class:`exodyn.gait.parametric.Gait`
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -267,14 +268,18 @@ class NativeStepper:
         """Up to ``n`` advancing :meth:`cycle` calls from the period ``k0`` (t = k dt) in one
         call of the compiled plant, which stops early after a cycle with a contact event, a
         flag or a state not clearly within the check's ranges (then checked here, as
-        :meth:`cycle` does): (the state, the cycles done). A plant with a payload schedule
-        (``plant_at``) takes one cycle per call, the plant of each period being its own;
-        ``last_time`` is the t of the last cycle begun."""
-        if getattr(self.base, "plant_at", None) is not None:
-            self.last_time = k0 * self.dt
-            out = self.cycle(self.last_time, x, controller, first, True, pressure_margin)
-            return out, 1
-        self.plant = self.base
+        :meth:`cycle` does): (the state, the cycles done). A chunk ends before a payload
+        change (``payload_times``: the plant of each period is ``plant_at(t)``'s, as in
+        :meth:`cycle`); ``last_time`` is the t of the last cycle begun."""
+        t0 = k0 * self.dt
+        at = getattr(self.base, "plant_at", None)
+        self.plant = self.base if at is None else at(t0)
+        for tc in getattr(self.base, "payload_times", ()):  # a chunk keeps one plant
+            if tc - 1e-12 > t0:
+                k = max(k0 + 1, math.ceil((tc - 1e-12) / self.dt) - 1)
+                while k * self.dt < tc - 1e-12:  # the first period of the new plant
+                    k += 1
+                n = min(n, k - k0)
         c = self.compiled(self.plant)
         try:
             out, done = c.cycles(

@@ -557,6 +557,11 @@ class WalkingPlant:
 
     _schedule: tuple = ()
 
+    @property
+    def payload_times(self) -> tuple[float, ...]:
+        """The times (s) of the payload changes of :meth:`with_payload_schedule` (none: ())."""
+        return tuple(t for t, _ in self._schedule)
+
     def plant_at(self, t: float) -> WalkingPlant:
         """The plant of the control period starting at t (the last payload change at or
         before t, this plant before the first)."""
