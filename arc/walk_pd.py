@@ -31,7 +31,6 @@ import numpy as np
 from exodyn.config import param, validate_instance
 from exodyn.hydraulics import HydraulicParams
 
-from .low_level import ForceTrackingController, ForceTrackingGains
 from .walking.legs_l1 import WalkingL1
 
 __all__ = ["WALK_PD", "WalkPD", "WalkPDGains"]
@@ -245,14 +244,12 @@ class WalkPD:
         gait's parameters and segment lengths (m), the nominal u_max (V) and L1's constants
         (:class:`arc.low_level.ForceTrackingController`: K4 1/s, the projection's bounds and
         rates, the derivative filter's bandwidth rad/s, beta_emin Pa)."""
-        from exodyn.native_config import cylinder_config, float_array, hydraulics_config
+        from exodyn.native_config import float_array
         from exodyn.walking.native import GAIT_KEYS, model_config
 
         g = self.gains
         geo = self.model.geometry
         gp = self.gait.params
-        low = ForceTrackingGains(K4=(g.K4, g.K4), Gamma3=(0.0, 0.0, g.Gamma3, g.Gamma3))
-        l1 = ForceTrackingController(self.hydraulics, low, 1e-3)
         return {
             "kp": float_array(self._kp),
             "kd": float_array(self._kd),
@@ -269,16 +266,7 @@ class WalkPD:
             "valve_limit": float(self.hydraulics.valve_limit),
             "model": model_config(self.model),
             "gait": {k: float(getattr(gp, k)) for k in GAIT_KEYS},
-            "low": {
-                "hydraulics": hydraulics_config(self.hydraulics),
-                "cylinders": [cylinder_config(c) for c in l1.cylinders],
-                "K4": float_array(l1.K4),
-                "lower": float_array(l1.proj.lower),
-                "upper": float_array(l1.proj.upper),
-                "rate": float_array(l1.proj.rate),
-                "derivative_bandwidth": float(low.derivative_bandwidth),
-                "beta_min": float(l1.beta_min),
-            },
+            "low": WalkingL1(self.hydraulics, g.K4, g.Gamma3, 1e-3).native_config(),
         }
 
     def signals(self) -> dict[str, np.ndarray]:

@@ -287,7 +287,7 @@ class WalkingARC:
         bandwidth rad/s, beta_emin Pa)."""
         from dataclasses import asdict
 
-        from exodyn.native_config import cylinder_config, float_array, hydraulics_config
+        from exodyn.native_config import float_array
         from exodyn.walking.native import model_config
 
         from ..high_level import HighLevelGains
@@ -295,7 +295,6 @@ class WalkingARC:
         g = self.gains
         obs = DifferentialObserver(g.observer_bandwidth, 2, float(dt), hold="foh")
         arc = TaskARC(self.tasks, g, float(dt), adaptive=self.middle_kind == "c2")
-        l1 = WalkingL1(self.hydraulics, g.K4, g.Gamma3, float(dt)).legs[0]
         hl = HighLevelGains(  # as _high builds them: the compliance bounds are its defaults
             K1=(g.K1_back, g.K1_back),
             Gamma1=(0.0, 0.0, g.Gamma1_back, g.Gamma1_back),
@@ -322,16 +321,7 @@ class WalkingARC:
             "force_max": float(self._force_max),
             "valve_limit": float(self.hydraulics.valve_limit),
             "model": model_config(self.model),
-            "low": {
-                "hydraulics": hydraulics_config(self.hydraulics),
-                "cylinders": [cylinder_config(c) for c in l1.cylinders],
-                "K4": float_array(l1.K4),
-                "lower": float_array(l1.proj.lower),
-                "upper": float_array(l1.proj.upper),
-                "rate": float_array(l1.proj.rate),
-                "derivative_bandwidth": float(l1.gains.derivative_bandwidth),
-                "beta_min": float(l1.beta_min),
-            },
+            "low": WalkingL1(self.hydraulics, g.K4, g.Gamma3, float(dt)).native_config(),
         }
 
     def signals(self) -> dict[str, np.ndarray]:

@@ -57,6 +57,25 @@ class WalkingL1:
             self.F_Ld[k] = l1.F_Ld
         return u
 
+    def native_config(self) -> dict[str, Any]:
+        """The ``low`` dict of the compiled walking controllers (native/walking_config.hpp
+        ``parse_low``): one leg's L1 constants (both legs' are equal): the nominal
+        hydraulics, the leg's cylinders, K4 (1/s), the projection's bounds and rates, the
+        derivative filter's bandwidth (rad/s) and beta_emin (Pa)."""
+        from exodyn.native_config import cylinder_config, float_array, hydraulics_config
+
+        l1 = self.legs[0]
+        return {
+            "hydraulics": hydraulics_config(l1.hp),
+            "cylinders": [cylinder_config(c) for c in l1.cylinders],
+            "K4": float_array(l1.K4),
+            "lower": float_array(l1.proj.lower),
+            "upper": float_array(l1.proj.upper),
+            "rate": float_array(l1.proj.rate),
+            "derivative_bandwidth": float(l1.gains.derivative_bandwidth),
+            "beta_min": float(l1.beta_min),
+        }
+
     def moment_arms(self, q: np.ndarray) -> np.ndarray:
         """dl/dq (4, m/rad) of each cylinder at q (Eq. 1)."""
         out = np.empty(4)
