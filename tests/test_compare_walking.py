@@ -166,13 +166,13 @@ def test_hydraulics_and_sensors_reach_every_walking_run(capsys, monkeypatch):
 def test_realistic_hydraulics_says_which_sets_complete(capsys):
     code, out, _ = run(
         capsys,
-        "compare", "--scenario", "walk", "--controllers", "walk-pd", "--duration", "0.2",
-        "--backend", "native", "--hydraulics", "realistic", "--quiet",
+        "compare", "--scenario", "walk", "--controllers", "walk-pd,walk-farc-c2",
+        "--duration", "0.2", "--backend", "native", "--hydraulics", "realistic", "--quiet",
     )  # fmt: skip
-    # the realistic return line lets the trailing foot pull at once (a contact opened in
-    # double support): the run goes on to its end with the status pull
+    # with the realistic valves walk-pd walks (its spools start where the cylinders' forces
+    # are steady); walk-farc-c2's trailing foot slips in the first double support
     assert code == cli.EXIT_FAILED
-    assert "walk-pd [pull]" in out and "Not complete: walk-pd (pull)." in out
+    assert "Complete: walk-pd." in out and "Not complete: walk-farc-c2 (slip)." in out
 
 
 def test_controllers_of_the_other_family_are_usage_errors(capsys):

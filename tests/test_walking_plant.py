@@ -256,3 +256,36 @@ def test_mode_and_anchors_are_state(standing):
         np.testing.assert_allclose(
             a.of(foot), standing.model.frame_pose(q, f"{foot}_sole"), atol=1e-12
         )
+
+
+def test_realistic_start_holds_each_cylinders_force_steady():
+    """With §7's valve dynamics the start's spools are where each cylinder's force is steady
+    at its piston velocity (docs/walking.md "The start"): A1 dP1/dt - A2 dP2/dt = 0 in the
+    plant's own derivative, against millions of N/s with the spools closed, and the spools at
+    rest; the ideal plant has no spool state (Python reference)."""
+    import sim
+
+    sc = sim.load_scenario("walk")
+    plant = sim.build_setup(sc, controller="walk-pd", hydraulics="realistic").plant
+    assert plant.spool
+    x = plant.initial_state(0.0)
+    s = plant.i_spool
+    u = x[s : s + 4].copy()
+    assert np.abs(u).max() > 0.0 and np.all(x[s + 4 : s + 8] == 0.0)
+    act = plant.actuators
+    areas = np.array([[c.A1, c.A2] for c in act.cylinders])
+
+    def force_rates(state):
+        rate = plant.derivatives(0.0, state, u)
+        return areas[:, 0] * rate[18:22] - areas[:, 1] * rate[22:26]
+
+    steady = force_rates(x)
+    closed = x.copy()
+    closed[s : s + 4] = 0.0
+    unsteady = force_rates(closed)
+    assert np.abs(unsteady).max() > 1e5  # N/s: a closed spool on moving pistons
+    assert np.abs(steady).max() < 1e-6 * np.abs(unsteady).max()
+    rate = plant.derivatives(0.0, x, u)
+    assert np.abs(rate[s : s + 8]).max() == 0.0  # the spools at rest at u = x_v
+    ideal = sim.build_setup(sc, controller="walk-pd").plant
+    assert not ideal.spool and ideal.initial_state(0.0).size == x.size - 8
