@@ -384,8 +384,14 @@ class WalkingPlant:
             xl, dxl = cyl.length(q) - cyl.l_retracted, cyl.moment_arm(q) * dq
             p1, p2 = float(x[18 + i]), float(x[22 + i])
 
-            def force_rate(u: float, cyl: Any = cyl, xl: float = xl, dxl: float = dxl,
-                           p1: float = p1, p2: float = p2) -> float:
+            def force_rate(
+                u: float,
+                cyl: Any = cyl,
+                xl: float = xl,
+                dxl: float = dxl,
+                p1: float = p1,
+                p2: float = p2,
+            ) -> float:
                 dp1, dp2 = cyl.pressure_rates(xl, dxl, p1, p2, u)
                 return cyl.A1 * dp1 - cyl.A2 * dp2
 
