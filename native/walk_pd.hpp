@@ -180,7 +180,7 @@ class WalkPDN {
     A.resize(n, 4);
     for (int k = 0; k < 4; ++k) A.col(k) = N.row(3 + kCylJoint[k]).transpose();  // N^T S
     if (!dynamic) {
-      const Vec10 q = configuration(m.q);
+      const Vec10 q = walking_configuration(m.q);
       pinocchio::computeGeneralizedGravity(model_.model, model_.data, q);
       b = N.transpose() * Vec9(model_.data.g);
       return;
@@ -199,7 +199,7 @@ class WalkPDN {
           g.sole[swing].row(2).head<2>().transpose() - T.drift[F_LSOLE + swing].head<2>();
     }
     const Vec9 a_h = lstsq(K, rhs);
-    const Vec9 v = velocity(configuration(m.q), m.v);
+    const Vec9 v = walking_velocity(walking_configuration(m.q), m.v);
     const Vec9 force = T.M * a_h + T.h + damping_.cwiseProduct(v);
     b = N.transpose() * force;
   }
@@ -241,8 +241,8 @@ class WalkPDN {
   // (dynamic only: they are at the measured v), else computed once per (q, v)
   const WTerms &terms_at(const WalkMeasurement &m, bool dynamic) const {
     if (dynamic && m.terms) return *m.terms;
-    const Vec10 q = configuration(m.q);
-    const Vec9 v = dynamic ? velocity(q, m.v) : Vec9::Zero();
+    const Vec10 q = walking_configuration(m.q);
+    const Vec9 v = dynamic ? walking_velocity(q, m.v) : Vec9::Zero();
     TermsCache &c = cache_[dynamic ? 1 : 0];
     if (!(c.valid && c.q == q && c.v == v)) {
       model_.terms(q, v, c.T);
@@ -253,17 +253,6 @@ class WalkPDN {
     return c.T;
   }
 
-  static Vec10 configuration(const Vec9 &p) {
-    Vec10 q;
-    q << p[0], p[1], std::cos(p[2]), std::sin(p[2]), p.tail<6>();
-    return q;
-  }
-  static Vec9 velocity(const Vec10 &q, const Vec9 &r) {
-    const double c = q[2], s = q[3];
-    Vec9 v;
-    v << c * r[0] + s * r[1], -s * r[0] + c * r[1], r[2], r.tail<6>();
-    return v;
-  }
   static Vec3 leg_angles(const Vec9 &q, int leg) {
     const int j = 3 + 3 * leg;
     return Vec3(q[j + 2], q[j + 1], q[j]);  // [ankle, knee, hip]

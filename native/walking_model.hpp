@@ -84,6 +84,20 @@ struct WOutputs {
   double sole_y[2] = {0.0, 0.0};  // the soles' heights (m): the events' functions
 };
 
+// world coordinates p (9) -> Pinocchio's q (10); world rates -> v (WalkingModel.configuration,
+// WalkingModel.velocity)
+inline Vec10 walking_configuration(const Vec9 &p) {
+  Vec10 q;
+  q << p[0], p[1], std::cos(p[2]), std::sin(p[2]), p.tail<6>();
+  return q;
+}
+inline Vec9 walking_velocity(const Vec10 &q, const Vec9 &r) {
+  const double c = q[2], s = q[3];
+  Vec9 v;
+  v << c * r[0] + s * r[1], -s * r[0] + c * r[1], r[2], r.tail<6>();
+  return v;
+}
+
 class WalkingModelN {
  public:
   pinocchio::Model model;

@@ -38,19 +38,6 @@ constexpr int kDouble = 0, kLeftSupport = 1, kRightSupport = 2;
 // the swing foot of a mode: -1 (double support), 0 left, 1 right
 inline int swing_of(int mode) { return mode == kDouble ? -1 : (mode == kLeftSupport ? 1 : 0); }
 
-// world coordinates p (9) -> Pinocchio's q (10); world rates -> v (WalkingModel.configuration,
-// WalkingModel.velocity)
-inline Vec10 walking_configuration(const Vec9 &p) {
-  Vec10 q;
-  q << p[0], p[1], std::cos(p[2]), std::sin(p[2]), p.tail<6>();
-  return q;
-}
-inline Vec9 walking_velocity(const Vec10 &q, const Vec9 &r) {
-  const double c = q[2], s = q[3];
-  Vec9 v;
-  v << c * r[0] + s * r[1], -s * r[0] + c * r[1], r[2], r.tail<6>();
-  return v;
-}
 
 // TaskModel (arc/walking/task_model.py): the leading n rows / m_c rows of each block are used
 struct WTaskModel {
