@@ -13,6 +13,8 @@ Cylinders in signal order: left knee, left hip, right knee, right hip (:data:`CY
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from ..hydraulics import Cylinder, HydraulicParams
@@ -115,6 +117,36 @@ class WalkingActuators:
             force = float(torques[i]) / cyl.moment_arm(float(joints[j]))
             p1[i] = (force + cyl.A2 * p2[i]) / cyl.A1
         return p1, p2
+
+    def steady_spools(
+        self, joints: np.ndarray, joint_rates: np.ndarray, p1: np.ndarray, p2: np.ndarray
+    ) -> np.ndarray:
+        """The spool positions x_v (4, V) at which each cylinder's force F_L = A1 P1 - A2 P2 is
+        steady at joint angles ``joints`` and rates ``joint_rates`` (6 each, rad, rad/s) and
+        chamber pressures p1, p2 (4 each, Pa): A1 dP1/dt - A2 dP2/dt = 0 (Eq. 1 with the
+        valve's flows; docs/walking.md "The start"), by Brent's method on [-u_max, u_max] (the
+        end nearer a root where there is none). A spool started closed on moving pistons would
+        let the chambers' pressures run by megapascals within a millisecond."""
+        from scipy.optimize import brentq
+
+        lim = float(self.hydraulics.valve_limit)
+        out = np.zeros(4)
+        for i, (cyl, j) in enumerate(zip(self.cylinders, self.joint_index, strict=True)):
+            q, dq = float(joints[j]), float(joint_rates[j])
+            xl, dxl = cyl.length(q) - cyl.l_retracted, cyl.moment_arm(q) * dq
+            pa, pb = float(p1[i]), float(p2[i])
+
+            def force_rate(u: float, cyl: Any = cyl, xl: float = xl, dxl: float = dxl,
+                           pa: float = pa, pb: float = pb) -> float:  # fmt: skip
+                dp1, dp2 = cyl.pressure_rates(xl, dxl, pa, pb, u)
+                return cyl.A1 * dp1 - cyl.A2 * dp2
+
+            lo, hi = force_rate(-lim), force_rate(lim)
+            if lo * hi > 0.0:
+                out[i] = -lim if abs(lo) < abs(hi) else lim
+            else:
+                out[i] = brentq(force_rate, -lim, lim, xtol=1e-12, rtol=1e-14)
+        return out
 
     def piston_positions(self, joints: np.ndarray) -> np.ndarray:
         """x_L of the four pistons at joint angles ``joints`` (6, rad), m."""

@@ -364,43 +364,11 @@ class WalkingPlant:
                 )
         x[18:22], x[22:26] = p1, p2
         if self.spool:  # the spools where the cylinders' forces are steady, at rest
-            x[self.i_spool : self.i_spool + 4] = self._steady_spools(x)
+            x[self.i_spool : self.i_spool + 4] = self.actuators.steady_spools(
+                x[3:9], x[12:18], p1, p2
+            )
         self.check_state(t0, x)
         return x
-
-    def _steady_spools(self, x: np.ndarray) -> np.ndarray:
-        """The spool positions x_v (4, V) at which each cylinder's force F_L = A1 P1 - A2 P2 is
-        steady at the state's piston velocity: A1 dP1/dt - A2 dP2/dt = 0 (Eq. 1 with the
-        valve's flows; docs/walking.md "The start"), by Brent's method on [-u_max, u_max]
-        (the end nearer a root where there is none). A spool started closed on moving pistons
-        would let the chambers' pressures run by megapascals within a millisecond."""
-        from scipy.optimize import brentq
-
-        act = self.actuators
-        lim = float(self.hydraulics.valve_limit)
-        out = np.zeros(4)
-        for i, (cyl, j) in enumerate(zip(act.cylinders, act.joint_index, strict=True)):
-            q, dq = float(x[3 + j]), float(x[12 + j])
-            xl, dxl = cyl.length(q) - cyl.l_retracted, cyl.moment_arm(q) * dq
-            p1, p2 = float(x[18 + i]), float(x[22 + i])
-
-            def force_rate(
-                u: float,
-                cyl: Any = cyl,
-                xl: float = xl,
-                dxl: float = dxl,
-                p1: float = p1,
-                p2: float = p2,
-            ) -> float:
-                dp1, dp2 = cyl.pressure_rates(xl, dxl, p1, p2, u)
-                return cyl.A1 * dp1 - cyl.A2 * dp2
-
-            lo, hi = force_rate(-lim), force_rate(lim)
-            if lo * hi > 0.0:
-                out[i] = -lim if abs(lo) < abs(hi) else lim
-            else:
-                out[i] = brentq(force_rate, -lim, lim, xtol=1e-12, rtol=1e-14)
-        return out
 
     def _consistent_rates(self, t: float, x: np.ndarray, g: Any) -> np.ndarray:
         """The rates of q with the back at the human's back rate and every active constraint's
