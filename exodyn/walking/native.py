@@ -116,30 +116,29 @@ def native_plant(plant: WalkingPlant, dt: float, substeps: int) -> Any:
     return native.WalkingPlant(native_config(plant, dt, substeps))
 
 
+def _compiled_controller(name: str, config: dict) -> Any:
+    """``exodyn._native.<name>(config)``, or BackendUnavailableError from an older build."""
+    native = load_native()
+    if not hasattr(native, name):
+        raise BackendUnavailableError(
+            f"exodyn._native was built from older sources without {name}; rebuild it "
+            "(docs/native_build.md)"
+        )
+    return getattr(native, name)(config)
+
+
 def native_walk_pd(config: dict) -> Any:
     """The compiled walk-pd ``exodyn._native.WalkPD`` of ``config``
     (:meth:`arc.walk_pd.WalkPD.native_config`): native/walk_pd.hpp, stepped with its plant
     by :meth:`NativeStepper.cycle`."""
-    native = load_native()
-    if not hasattr(native, "WalkPD"):
-        raise BackendUnavailableError(
-            "exodyn._native was built from older sources without WalkPD; rebuild it "
-            "(docs/native_build.md)"
-        )
-    return native.WalkPD(config)
+    return _compiled_controller("WalkPD", config)
 
 
 def native_walking_arc(config: dict) -> Any:
     """The compiled walking set ``exodyn._native.WalkingARC`` of ``config``
     (:meth:`arc.walking.WalkingARC.native_config`: walk-farc-c1, walk-farc-c2, walk-fsmc-c3;
     native/walking_arc.hpp), stepped with its plant by :meth:`NativeStepper.cycle`."""
-    native = load_native()
-    if not hasattr(native, "WalkingARC"):
-        raise BackendUnavailableError(
-            "exodyn._native was built from older sources without WalkingARC; rebuild it "
-            "(docs/native_build.md)"
-        )
-    return native.WalkingARC(config)
+    return _compiled_controller("WalkingARC", config)
 
 
 def _translated(exc: RuntimeError) -> Exception:

@@ -13,7 +13,6 @@ status.
 from __future__ import annotations
 
 import argparse
-import signal
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -350,7 +349,6 @@ def _window_span(outcomes: Sequence[RunOutcome], duration: float) -> float:
 def _walking_compare(args: argparse.Namespace) -> int:
     """``exodyn compare`` on a walking scenario (module docstring)."""
     from sim.batch.sweep.walking import WalkingTask
-    from sim.cli.errors import EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_TERMINATED
     from sim.report.walking import (
         format_walking_csv,
         format_walking_markdown,
@@ -359,7 +357,6 @@ def _walking_compare(args: argparse.Namespace) -> int:
         walking_label,
     )
     from sim.report.walking_figure import plot_walking_comparison, single_support_window
-    from sim.runtime.shutdown import last_signal
 
     prog = "exodyn compare"
     names = _walking_names(args)
@@ -450,6 +447,4 @@ def _walking_compare(args: argparse.Namespace) -> int:
                 staged.discard()
                 raise
         print(f"written to {args.out}")
-    if interrupted or any(r.status == "interrupted" for _, r in done):
-        return EXIT_TERMINATED if last_signal() == signal.SIGTERM else EXIT_INTERRUPTED
-    return EXIT_OK if all(r.status == "complete" for _, r in done) else EXIT_FAILED
+    return exit_code(outcomes, interrupted)

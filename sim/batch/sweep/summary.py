@@ -12,7 +12,6 @@ the other parameters, every run as a dot), and histograms of the metrics for ran
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,13 @@ import numpy as np
 
 from sim.analysis.closed_forms import closed_form_crossover, grid_crossovers, steady_amplitude
 from sim.batch.sweep.spec import SweepSpec
-from sim.batch.sweep.summary_lines import sampling_lines, statistics_lines
+from sim.batch.sweep.summary_lines import (
+    file_stem,
+    median_lines,
+    numeric_values,
+    sampling_lines,
+    statistics_lines,
+)
 from sim.batch.tasks import METRIC_COLUMNS, STATUSES
 
 __all__ = [
@@ -50,20 +55,6 @@ METRIC_UNITS = {
 
 def _fmt(v: float) -> str:
     return "-" if v is None or not math.isfinite(v) else f"{v:.4g}"
-
-
-def _numeric(series: Any) -> np.ndarray:
-    out = []
-    for v in series:
-        try:
-            out.append(float(v))
-        except (TypeError, ValueError):
-            try:
-                val = json.loads(v)
-                out.append(float(np.ravel(val)[0]))
-            except (TypeError, ValueError, IndexError):
-                out.append(math.nan)
-    return np.asarray(out, dtype=float)
 
 
 def _closed_form_inputs(spec: SweepSpec, pair: list[str]) -> dict | None:
@@ -122,7 +113,7 @@ def crossover_report(table: Any, spec: SweepSpec) -> dict | None:
         curves = {}
         for c in pair:
             sub = ok[ok["controller"] == c]
-            x = _numeric(sub[par])
+            x = numeric_values(sub[par])
             med = {xv: float(np.median(sub[metric].to_numpy()[x == xv])) for xv in np.unique(x)}
             curves[c] = med
         xs = sorted(set(curves[pair[0]]) & set(curves[pair[1]]))
@@ -249,10 +240,6 @@ def summary_markdown(table: Any, spec: SweepSpec, complete: bool = True) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _safe(path: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in path)
-
-
 def draw_figures(table: Any, spec: SweepSpec, folder: Path) -> list[Path]:
     """Write the figures into ``folder``; returns their paths (a walking scenario's:
     :func:`sim.batch.sweep.walking_summary.draw_figures`)."""
@@ -273,19 +260,10 @@ def draw_figures(table: Any, spec: SweepSpec, folder: Path) -> list[Path]:
         fig = Figure(figsize=(4.0 * ncol, 3.0 * nrow), layout="constrained")
         axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
         for ax, m in zip(axes, METRIC_COLUMNS, strict=False):
-            for c in spec.controllers:
-                sub = ok[ok["controller"] == c]
-                x = _numeric(sub[par])
-                y = sub[m].to_numpy(dtype=float)
-                if not np.isfinite(x).any():
-                    continue
-                ux = np.unique(x[np.isfinite(x)])
-                med = [np.median(y[x == u]) for u in ux]
-                (line,) = ax.plot(ux, med, "-", label=c)
-                ax.plot(x, y, ".", color=line.get_color(), alpha=0.3, markersize=3)
+            median_lines(ax, ok, spec.controllers, par, m)
             ax.set_xlabel(par)
             ax.set_ylabel(f"{m} ({METRIC_UNITS[m]})")
-            xs = _numeric(ok[par])
+            xs = numeric_values(ok[par])
             if np.all(xs[np.isfinite(xs)] > 0) and len(values) > 2:
                 ax.set_xscale("log")
             finite = ok[m].to_numpy(dtype=float)
@@ -295,7 +273,7 @@ def draw_figures(table: Any, spec: SweepSpec, folder: Path) -> list[Path]:
         axes[0].legend(fontsize="small")
         for ax in axes[len(METRIC_COLUMNS) :]:
             ax.set_visible(False)
-        path = folder / f"grid_{_safe(par)}.png"
+        path = folder / f"grid_{file_stem(par)}.png"
         fig.savefig(path, dpi=90)
         written.append(path)
     if spec.random:
@@ -319,7 +297,7 @@ def draw_figures(table: Any, spec: SweepSpec, folder: Path) -> list[Path]:
         axes = fig.subplots(1, len(spec.random), squeeze=False).ravel()
         first = table[table["controller"] == spec.controllers[0]]
         for ax, par in zip(axes, spec.random, strict=True):
-            ax.hist(_numeric(first[par]), bins=min(30, max(5, len(first) // 3)))
+            ax.hist(numeric_values(first[par]), bins=min(30, max(5, len(first) // 3)))
             ax.set_xlabel(par)
             ax.set_ylabel("draws")
         path = folder / "random_parameters.png"

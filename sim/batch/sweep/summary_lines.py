@@ -1,9 +1,12 @@
-"""Lines both sweep summaries print (the stance leg's, :mod:`sim.batch.sweep.summary`, and
-the walking exoskeleton's, :mod:`sim.batch.sweep.walking_summary`): how the points were drawn,
-and per controller set its statuses and the percentiles of each metric."""
+"""What both sweep summaries share (the stance leg's, :mod:`sim.batch.sweep.summary`, and the
+walking exoskeleton's, :mod:`sim.batch.sweep.walking_summary`): the lines on how the points
+were drawn and, per controller set, its statuses and the percentiles of each metric; a grid
+column read as numbers; a figure's file stem; the median line of a metric against a
+parameter."""
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -12,7 +15,46 @@ import numpy as np
 
 from sim.batch.sweep.spec import SweepSpec
 
-__all__ = ["sampling_lines", "statistics_lines"]
+__all__ = ["file_stem", "median_lines", "numeric_values", "sampling_lines", "statistics_lines"]
+
+
+def numeric_values(series: Any) -> np.ndarray:
+    """The values of a grid column as floats: a number, the first entry of a JSON list, else
+    NaN (a preset's name)."""
+    out = []
+    for v in series:
+        try:
+            out.append(float(v))
+        except (TypeError, ValueError):
+            try:
+                val = json.loads(v)
+                out.append(float(np.ravel(val)[0]))
+            except (TypeError, ValueError, IndexError):
+                out.append(math.nan)
+    return np.asarray(out, dtype=float)
+
+
+def file_stem(path: str) -> str:
+    """A grid path as a file name's stem (``grid_<stem>.png``)."""
+    return "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in path)
+
+
+def median_lines(
+    ax: Any, complete: Any, controllers: Sequence[str], parameter: str, metric: str
+) -> None:
+    """On ``ax``, per controller set, the median of ``metric`` over its ``complete`` runs at
+    each value of ``parameter`` (a line), and every run a dot; a set without a numeric value
+    of the parameter is left out."""
+    for c in controllers:
+        sub = complete[complete["controller"] == c]
+        x = numeric_values(sub[parameter])
+        y = sub[metric].to_numpy(dtype=float)
+        if not np.isfinite(x).any():
+            continue
+        ux = np.unique(x[np.isfinite(x)])
+        med = [np.median(y[x == u]) for u in ux]
+        (line,) = ax.plot(ux, med, "-", label=c)
+        ax.plot(x, y, ".", color=line.get_color(), alpha=0.3, markersize=3)
 
 
 def _fmt(v: float) -> str:

@@ -28,7 +28,13 @@ from typing import Any
 import numpy as np
 
 from sim.batch.sweep.spec import SweepSpec
-from sim.batch.sweep.summary_lines import sampling_lines, statistics_lines
+from sim.batch.sweep.summary_lines import (
+    file_stem,
+    median_lines,
+    numeric_values,
+    sampling_lines,
+    statistics_lines,
+)
 from sim.batch.sweep.walking import REACHED, WALKING_SPEED
 from sim.report.walking import L2_COLUMNS, WALKING_COLUMNS
 
@@ -58,16 +64,6 @@ def _fmt(v: Any, spec: str = ".4g") -> str:
     except (TypeError, ValueError):
         return "-"
     return format(x, spec) if math.isfinite(x) else "-"
-
-
-def _numeric(series: Any) -> np.ndarray:
-    out = []
-    for v in series:
-        try:
-            out.append(float(v))
-        except (TypeError, ValueError):
-            out.append(math.nan)
-    return np.asarray(out, dtype=float)
 
 
 #: The label a sweep puts in front of a point's message (sim.batch.sweep.points.point_label).
@@ -108,7 +104,7 @@ def _numeric_parameters(spec: SweepSpec) -> list[str]:
     """The grid paths with two or more numeric values (``walking_speed`` first)."""
     out = []
     for path, values in spec.grid.items():
-        nums = _numeric(values)
+        nums = numeric_values(values)
         if np.isfinite(nums).sum() >= 2:
             out.append(path)
     return sorted(out, key=lambda p: p != WALKING_SPEED)
@@ -122,7 +118,7 @@ def growth_report(table: Any, spec: SweepSpec, parameter: str) -> dict[str, dict
     report: dict[str, dict[str, Any]] = {}
     for c in spec.controllers:
         sub = table[table["controller"] == c]
-        x = _numeric(sub[parameter])
+        x = numeric_values(sub[parameter])
         order = np.argsort(x, kind="stable")
         sub, x = sub.iloc[order], x[order]
         complete = (sub["status"] == "complete").to_numpy()
@@ -211,7 +207,7 @@ def _per_value_lines(table: Any, spec: SweepSpec, parameter: str) -> list[str]:
     lines = []
     for c in spec.controllers:
         sub = table[table["controller"] == c]
-        sub = sub.iloc[np.argsort(_numeric(sub[parameter]), kind="stable")]
+        sub = sub.iloc[np.argsort(numeric_values(sub[parameter]), kind="stable")]
         lines += [
             "",
             f"### {c}: figures against {parameter} (N unless stated)",
@@ -270,10 +266,6 @@ def console_lines(table: Any, spec: SweepSpec) -> list[str]:
     return out
 
 
-def _safe(path: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "._-" else "_" for ch in path)
-
-
 def draw_figures(table: Any, spec: SweepSpec, folder: Path) -> list[Path]:
     """``grid_<path>.png`` per numeric grid parameter: each L2, the landing error, the energy
     per stride and the valve peak against it, one line (the median over the other parameters)
@@ -288,22 +280,14 @@ def draw_figures(table: Any, spec: SweepSpec, folder: Path) -> list[Path]:
         fig = Figure(figsize=(4.0 * ncol, 3.0 * nrow), layout="constrained")
         axes = fig.subplots(nrow, ncol, squeeze=False).ravel()
         for ax, m in zip(axes, _FIGURE_COLUMNS, strict=False):
-            for c in spec.controllers:
-                sub = ok[ok["controller"] == c]
-                x = _numeric(sub[par])
-                y = sub[m].to_numpy(dtype=float)
-                finite = np.isfinite(x)
-                ux = np.unique(x[finite])
-                med = [np.median(y[x == u]) for u in ux]
-                (line,) = ax.plot(ux, med, "-", label=c)
-                ax.plot(x, y, ".", color=line.get_color(), alpha=0.3, markersize=3)
+            median_lines(ax, ok, spec.controllers, par, m)
             ax.set_xlabel(f"{par} ({'m/s' if par == WALKING_SPEED else '-'})")
             ax.set_ylabel(f"{m} ({WALKING_COLUMNS[m]})")
             ax.grid(True, alpha=0.3)
         axes[0].legend(fontsize="small")
         for ax in axes[len(_FIGURE_COLUMNS) :]:
             ax.set_visible(False)
-        path = folder / f"grid_{_safe(par)}.png"
+        path = folder / f"grid_{file_stem(par)}.png"
         fig.savefig(path, dpi=90)
         written.append(path)
     return written
